@@ -1,0 +1,37 @@
+# pddsim: two commands set up a fresh Debian 12 machine and do the work.
+#   make run    installs what is missing, builds, runs the reference device -> out/reference.h5
+#   make test   installs what is missing, builds, runs every test and the linkage checks
+SHELL := /bin/bash
+DEBIAN_PACKAGES := libsundials-dev libhdf5-dev libclang-dev pkg-config hdf5-tools
+export HDF5_DIR := /usr/lib/x86_64-linux-gnu/hdf5/serial
+PDD := target/release/pdd
+
+.PHONY: deps build run test check-linkage clean
+
+deps:
+	@missing=""; for p in $(DEBIAN_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages:$$missing"; \
+	  if [ "$$(id -u)" = 0 ]; then SUDO=""; else SUDO="sudo"; fi; \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing; \
+	fi
+
+build: deps
+	cargo build --release --locked
+
+run: build
+	@mkdir -p out
+	$(PDD) run -o out/reference.h5
+
+check-linkage: build
+	@echo "pdd links Debian's shared libraries:"; ldd $(PDD) | grep -E 'sundials|hdf5'
+	@ldd $(PDD) | grep -E -q '=> (/usr)?/lib/x86_64-linux-gnu/libsundials_cvodes.so.6 ' || { echo "error: pdd does not load Debian's libsundials_cvodes.so.6"; exit 1; }
+	@ldd $(PDD) | grep -E -q '=> (/usr)?/lib/x86_64-linux-gnu/libsundials_idas.so.5 ' || { echo "error: pdd does not load Debian's libsundials_idas.so.5"; exit 1; }
+	@ldd $(PDD) | grep -E -q '=> (/usr)?/lib/x86_64-linux-gnu/libhdf5_serial.so' || { echo "error: pdd does not load Debian's serial HDF5"; exit 1; }
+	@! ldd $(PDD) | grep -E -q 'libsundials_(cvode|ida)\.so|openmpi|mpich' || { echo "error: pdd links plain CVODE/IDA or an MPI HDF5"; exit 1; }
+
+test: check-linkage
+	cargo test --release --locked
+
+clean:
+	cargo clean

@@ -1,0 +1,1199 @@
+//! Measured test data: the CSV exchange format.
+//!
+//! ```text
+//! # test: deployment
+//! # temperature_c: 21
+//! # note: free text, may repeat
+//! time_s,p_gg_pa,p_pl_pa,force_n
+//! 0.0000,101325,101325,3.1
+//! 0.0001,,101400,
+//! ```
+//!
+//! - Comment lines `# key: value` come first. Known keys are checked (`test`,
+//!   `temperature_c`, `assembly_temperature_c`, `initiators`, `propellant_g`, `tank_cm3`);
+//!   other keys are kept in [`MeasuredRun::meta`] unchecked. `note` may repeat: the lines are
+//!   joined with `\n`. A comment that is not `key: value` is free text and joins `note`.
+//! - Then one header row (column 1 is `time_s`, the others any subset of [`CHANNELS`] in any
+//!   order), then one row per sample. A blank cell means "not sampled in this row"; each
+//!   [`Channel`] keeps only its sampled rows.
+//! - Time must not decrease. Equal time stamps in successive rows are allowed, because
+//!   merged multi-rate acquisitions write one row per recorder; but one channel may not have
+//!   two samples at the same time (its value there would be ambiguous).
+//! - Blank lines are allowed before the header and at the end; CRLF line ends and a UTF-8
+//!   byte-order mark (spreadsheet exports) are accepted.
+//! - Nothing is filtered or shifted: noise and the trigger offset reach the caller as
+//!   measured.
+//!
+//! Every error names the file, the 1-based line and the column.
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::io::Write;
+use std::path::Path;
+
+/// Name of the first, mandatory column.
+pub const TIME_COLUMN: &str = "time_s";
+
+/// What a channel measures; decides its unit sanity check.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Quantity {
+    Pressure,
+    Force,
+    Velocity,
+    Displacement,
+    Temperature,
+}
+
+/// A column the format knows.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChannelInfo {
+    pub name: &'static str,
+    pub unit: &'static str,
+    pub quantity: Quantity,
+    pub description: &'static str,
+    /// Plausible range of the channel's peak |value| in its SI unit; outside it the data
+    /// are almost certainly in another unit. Peak rather than every value, because real
+    /// data start with noise around zero.
+    pub peak_range: (f64, f64),
+}
+
+/// All channel columns, in the order [`MeasuredRun::write_csv`] prefers.
+pub const CHANNELS: [ChannelInfo; 8] = [
+    ChannelInfo {
+        name: "p_gg_pa",
+        unit: "Pa",
+        quantity: Quantity::Pressure,
+        description: "gas-generator pressure",
+        peak_range: (1e4, 2e9),
+    },
+    ChannelInfo {
+        name: "p_pl_pa",
+        unit: "Pa",
+        quantity: Quantity::Pressure,
+        description: "plenum pressure (tank pressure in a closed-bomb test)",
+        peak_range: (1e4, 2e9),
+    },
+    ChannelInfo {
+        name: "force_n",
+        unit: "N",
+        quantity: Quantity::Force,
+        description: "reaction load on the mortar mount (load cell)",
+        peak_range: (100.0, 1e8),
+    },
+    ChannelInfo {
+        name: "v_pack_m_s",
+        unit: "m/s",
+        quantity: Quantity::Velocity,
+        description: "parachute-pack velocity (high-speed video)",
+        peak_range: (0.1, 1e3),
+    },
+    ChannelInfo {
+        name: "x_pack_m",
+        unit: "m",
+        quantity: Quantity::Displacement,
+        description: "parachute-pack displacement",
+        peak_range: (0.0, 100.0),
+    },
+    ChannelInfo {
+        name: "x_piston_m",
+        unit: "m",
+        quantity: Quantity::Displacement,
+        description: "piston displacement",
+        peak_range: (0.0, 10.0),
+    },
+    ChannelInfo {
+        name: "t_gg_k",
+        unit: "K",
+        quantity: Quantity::Temperature,
+        description: "gas-generator gas temperature",
+        peak_range: (100.0, 6000.0),
+    },
+    ChannelInfo {
+        name: "t_pl_k",
+        unit: "K",
+        quantity: Quantity::Temperature,
+        description: "plenum gas temperature",
+        peak_range: (100.0, 6000.0),
+    },
+];
+
+/// Looks up a channel column by name.
+pub fn channel_info(name: &str) -> Option<&'static ChannelInfo> {
+    CHANNELS.iter().find(|c| c.name == name)
+}
+
+/// Lowest plausible gas temperature in K: anything below is far colder than any test
+/// condition and looks like °C.
+const MIN_TEMPERATURE_K: f64 = 100.0;
+
+/// Kind of test, from the `# test:` comment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TestKind {
+    ClosedBomb,
+    Deployment,
+    Ejection,
+    Flight,
+}
+
+impl TestKind {
+    pub const ALL: [TestKind; 4] = [
+        TestKind::ClosedBomb,
+        TestKind::Deployment,
+        TestKind::Ejection,
+        TestKind::Flight,
+    ];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            TestKind::ClosedBomb => "closed_bomb",
+            TestKind::Deployment => "deployment",
+            TestKind::Ejection => "ejection",
+            TestKind::Flight => "flight",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.as_str() == s)
+    }
+}
+
+impl fmt::Display for TestKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// One measured channel; only the rows in which it was sampled.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Channel {
+    pub name: String,
+    pub unit: String,
+    pub times_s: Vec<f64>,
+    pub values: Vec<f64>,
+}
+
+/// A measured test run.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct MeasuredRun {
+    /// Where the data came from (file path or a name given to [`MeasuredRun::parse`]); used
+    /// in error messages. Not the `# source:` comment, which is in `meta["source"]`.
+    pub source: String,
+    pub meta: BTreeMap<String, String>,
+    pub channels: Vec<Channel>,
+}
+
+/// What went wrong; see [`MeasuredError`] for where.
+#[derive(Debug)]
+pub enum ErrorKind {
+    Io(std::io::Error),
+    /// No header row at all.
+    NoHeader,
+    /// The first header cell is not `time_s`.
+    MissingTime {
+        found: String,
+    },
+    UnknownColumn {
+        name: String,
+    },
+    DuplicateColumn {
+        first_column: usize,
+    },
+    /// Only `time_s`.
+    NoChannels,
+    /// Header but no sample rows.
+    NoRows,
+    FieldCount {
+        expected: usize,
+        found: usize,
+    },
+    NonNumeric {
+        text: String,
+    },
+    NonFinite {
+        text: String,
+    },
+    /// `time_s` is blank in a row.
+    MissingTimeValue,
+    TimeBackwards {
+        previous: f64,
+        previous_line: usize,
+        now: f64,
+    },
+    /// A channel sampled twice at the same time.
+    DuplicateSample {
+        time: f64,
+        previous_line: usize,
+    },
+    CommentAfterHeader,
+    BlankLineInData,
+    /// A known `# key:` whose value is not valid.
+    BadMeta {
+        key: String,
+        value: String,
+        expected: String,
+    },
+    /// A known `# key:` given twice with different meanings possible.
+    DuplicateMeta {
+        key: String,
+        first_line: usize,
+    },
+    /// The channel's magnitude says it is in another unit.
+    Unit {
+        value: f64,
+        message: String,
+    },
+}
+
+/// An error reading measured data: file, line (1-based), column, and what.
+#[derive(Debug)]
+pub struct MeasuredError {
+    pub file: String,
+    pub line: Option<usize>,
+    pub column: Option<String>,
+    /// Boxed to keep `Result`s small on the happy path.
+    pub kind: Box<ErrorKind>,
+}
+
+impl fmt::Display for MeasuredError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.file)?;
+        if let Some(line) = self.line {
+            write!(f, ":{line}")?;
+        }
+        if let Some(col) = &self.column {
+            write!(f, ": column `{col}`")?;
+        }
+        f.write_str(": ")?;
+        match &*self.kind {
+            ErrorKind::Io(e) => write!(f, "cannot read: {e}"),
+            ErrorKind::NoHeader => write!(f, "no header row (expected `{TIME_COLUMN},...`)"),
+            ErrorKind::MissingTime { found } => {
+                let hint = if found.contains(';') || found.contains('\t') {
+                    " (the delimiter must be a comma)"
+                } else {
+                    ""
+                };
+                write!(
+                    f,
+                    "first column must be `{TIME_COLUMN}`, found `{found}`{hint}"
+                )
+            }
+            ErrorKind::UnknownColumn { name } => write!(
+                f,
+                "unknown column `{name}`; allowed: {}",
+                CHANNELS.map(|c| c.name).join(", ")
+            ),
+            ErrorKind::DuplicateColumn { first_column } => {
+                write!(f, "duplicate column (first given as column {first_column})")
+            }
+            ErrorKind::NoChannels => write!(f, "header has no channel besides `{TIME_COLUMN}`"),
+            ErrorKind::NoRows => write!(f, "no sample rows after the header"),
+            ErrorKind::FieldCount { expected, found } => write!(
+                f,
+                "row has {found} fields, the header has {expected} (blank cells still need their commas)"
+            ),
+            ErrorKind::NonNumeric { text } => write!(f, "not a number: `{text}`"),
+            ErrorKind::NonFinite { text } => write!(f, "not a finite number: `{text}`"),
+            ErrorKind::MissingTimeValue => write!(f, "`{TIME_COLUMN}` is blank"),
+            ErrorKind::TimeBackwards {
+                previous,
+                previous_line,
+                now,
+            } => write!(
+                f,
+                "time goes backwards: {now} s after {previous} s at line {previous_line}"
+            ),
+            ErrorKind::DuplicateSample {
+                time,
+                previous_line,
+            } => write!(
+                f,
+                "second sample at time {time} s (first at line {previous_line})"
+            ),
+            ErrorKind::CommentAfterHeader => {
+                write!(f, "comment lines must come before the header row")
+            }
+            ErrorKind::BlankLineInData => {
+                write!(f, "blank line between sample rows (allowed only at the end)")
+            }
+            ErrorKind::BadMeta {
+                key,
+                value,
+                expected,
+            } => write!(f, "`# {key}: {value}`: expected {expected}"),
+            ErrorKind::DuplicateMeta { key, first_line } => {
+                write!(f, "`# {key}:` given twice (first at line {first_line})")
+            }
+            ErrorKind::Unit { message, .. } => f.write_str(message),
+        }
+    }
+}
+
+impl std::error::Error for MeasuredError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match &*self.kind {
+            ErrorKind::Io(e) => Some(e),
+            _ => None,
+        }
+    }
+}
+
+pub type Result<T> = std::result::Result<T, MeasuredError>;
+
+/// Checks a known meta key's value; unknown keys pass unchecked.
+fn check_meta(key: &str, value: &str) -> std::result::Result<(), String> {
+    let number = || -> std::result::Result<f64, String> {
+        value
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| "a number".to_string())
+    };
+    match key {
+        "test" => TestKind::parse(value)
+            .map(|_| ())
+            .ok_or_else(|| format!("one of {}", TestKind::ALL.map(|k| k.as_str()).join(", "))),
+        "temperature_c" | "assembly_temperature_c" => {
+            let v = number()?;
+            if (200.0..400.0).contains(&v) {
+                Err(format!("°C; {v} looks like K"))
+            } else if !(-100.0..=200.0).contains(&v) {
+                Err("a temperature in °C between -100 and 200".into())
+            } else {
+                Ok(())
+            }
+        }
+        "initiators" => value
+            .parse::<u32>()
+            .map(|_| ())
+            .map_err(|_| "a whole number of initiators".into()),
+        "propellant_g" | "tank_cm3" => {
+            let v = number()?;
+            if v > 0.0 {
+                Ok(())
+            } else {
+                Err("a positive number".into())
+            }
+        }
+        _ => Ok(()),
+    }
+}
+
+/// Keys whose lines are joined rather than refused when repeated.
+fn is_multiline_key(key: &str) -> bool {
+    !matches!(
+        key,
+        "test"
+            | "temperature_c"
+            | "assembly_temperature_c"
+            | "initiators"
+            | "propellant_g"
+            | "tank_cm3"
+    )
+}
+
+fn is_key(s: &str) -> bool {
+    !s.is_empty() && s.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+}
+
+struct Parser<'a> {
+    file: &'a str,
+}
+
+impl Parser<'_> {
+    fn err(&self, line: usize, column: Option<&str>, kind: ErrorKind) -> MeasuredError {
+        MeasuredError {
+            file: self.file.to_string(),
+            line: Some(line),
+            column: column.map(str::to_string),
+            kind: Box::new(kind),
+        }
+    }
+}
+
+/// Per channel while parsing: sample lines kept for errors found after the last row.
+struct Pending {
+    info: &'static ChannelInfo,
+    times: Vec<f64>,
+    values: Vec<f64>,
+    lines: Vec<usize>,
+}
+
+impl MeasuredRun {
+    /// Parses CSV `text`; `source_name` names it in errors (usually the file path).
+    pub fn parse(text: &str, source_name: &str) -> Result<Self> {
+        let p = Parser { file: source_name };
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+        let mut meta: BTreeMap<String, String> = BTreeMap::new();
+        let mut meta_line: BTreeMap<String, usize> = BTreeMap::new();
+        let mut lines = text
+            .split('\n')
+            .map(|l| l.strip_suffix('\r').unwrap_or(l))
+            .enumerate()
+            .map(|(i, l)| (i + 1, l));
+
+        // Comments and the header.
+        let (header_line, header) = loop {
+            let Some((n, line)) = lines.next() else {
+                return Err(MeasuredError {
+                    file: source_name.to_string(),
+                    line: None,
+                    column: None,
+                    kind: Box::new(ErrorKind::NoHeader),
+                });
+            };
+            let trimmed = line.trim();
+            if trimmed.is_empty() {
+                continue;
+            }
+            let Some(comment) = trimmed.strip_prefix('#') else {
+                break (n, line);
+            };
+            let comment = comment.trim();
+            let (key, value) = match comment.split_once(':') {
+                Some((k, v)) if is_key(k.trim()) => (k.trim(), v.trim()),
+                _ if comment.is_empty() => continue,
+                _ => ("note", comment),
+            };
+            if let Err(expected) = check_meta(key, value) {
+                return Err(p.err(
+                    n,
+                    None,
+                    ErrorKind::BadMeta {
+                        key: key.into(),
+                        value: value.into(),
+                        expected,
+                    },
+                ));
+            }
+            match meta.get_mut(key) {
+                Some(old) if is_multiline_key(key) => {
+                    old.push('\n');
+                    old.push_str(value);
+                }
+                Some(_) => {
+                    return Err(p.err(
+                        n,
+                        None,
+                        ErrorKind::DuplicateMeta {
+                            key: key.into(),
+                            first_line: meta_line[key],
+                        },
+                    ))
+                }
+                None => {
+                    meta.insert(key.into(), value.into());
+                    meta_line.insert(key.into(), n);
+                }
+            }
+        };
+
+        let names: Vec<&str> = header.split(',').map(str::trim).collect();
+        if names[0] != TIME_COLUMN {
+            return Err(p.err(
+                header_line,
+                Some(names[0]),
+                ErrorKind::MissingTime {
+                    found: names[0].into(),
+                },
+            ));
+        }
+        let mut pending: Vec<Pending> = Vec::new();
+        for (i, name) in names.iter().enumerate().skip(1) {
+            if let Some(first) = names[..i].iter().position(|n| n == name) {
+                return Err(p.err(
+                    header_line,
+                    Some(name),
+                    ErrorKind::DuplicateColumn {
+                        first_column: first + 1,
+                    },
+                ));
+            }
+            let info = channel_info(name).ok_or_else(|| {
+                p.err(
+                    header_line,
+                    Some(name),
+                    ErrorKind::UnknownColumn {
+                        name: (*name).into(),
+                    },
+                )
+            })?;
+            pending.push(Pending {
+                info,
+                times: Vec::new(),
+                values: Vec::new(),
+                lines: Vec::new(),
+            });
+        }
+        if pending.is_empty() {
+            return Err(p.err(header_line, None, ErrorKind::NoChannels));
+        }
+
+        // Sample rows.
+        let mut rows = 0usize;
+        let mut last_time: Option<(f64, usize)> = None;
+        let mut blank_at: Option<usize> = None;
+        let parse_num = |n: usize, col: &str, cell: &str| -> Result<f64> {
+            let v: f64 = cell
+                .parse()
+                .map_err(|_| p.err(n, Some(col), ErrorKind::NonNumeric { text: cell.into() }))?;
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                Err(p.err(n, Some(col), ErrorKind::NonFinite { text: cell.into() }))
+            }
+        };
+        for (n, line) in lines {
+            if line.trim().is_empty() {
+                blank_at.get_or_insert(n);
+                continue;
+            }
+            if let Some(b) = blank_at {
+                return Err(p.err(b, None, ErrorKind::BlankLineInData));
+            }
+            if line.trim_start().starts_with('#') {
+                return Err(p.err(n, None, ErrorKind::CommentAfterHeader));
+            }
+            let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+            if cells.len() != names.len() {
+                return Err(p.err(
+                    n,
+                    None,
+                    ErrorKind::FieldCount {
+                        expected: names.len(),
+                        found: cells.len(),
+                    },
+                ));
+            }
+            if cells[0].is_empty() {
+                return Err(p.err(n, Some(TIME_COLUMN), ErrorKind::MissingTimeValue));
+            }
+            let t = parse_num(n, TIME_COLUMN, cells[0])?;
+            if let Some((prev, prev_line)) = last_time {
+                if t < prev {
+                    return Err(p.err(
+                        n,
+                        Some(TIME_COLUMN),
+                        ErrorKind::TimeBackwards {
+                            previous: prev,
+                            previous_line: prev_line,
+                            now: t,
+                        },
+                    ));
+                }
+            }
+            last_time = Some((t, n));
+            rows += 1;
+            for (ch, cell) in pending.iter_mut().zip(&cells[1..]) {
+                if cell.is_empty() {
+                    continue;
+                }
+                let v = parse_num(n, ch.info.name, cell)?;
+                if ch.times.last() == Some(&t) {
+                    return Err(p.err(
+                        n,
+                        Some(ch.info.name),
+                        ErrorKind::DuplicateSample {
+                            time: t,
+                            previous_line: *ch.lines.last().unwrap_or(&0),
+                        },
+                    ));
+                }
+                ch.times.push(t);
+                ch.values.push(v);
+                ch.lines.push(n);
+            }
+        }
+        if rows == 0 {
+            return Err(p.err(header_line, None, ErrorKind::NoRows));
+        }
+
+        for ch in &pending {
+            check_unit(&p, ch)?;
+        }
+        Ok(MeasuredRun {
+            source: source_name.to_string(),
+            meta,
+            channels: pending
+                .into_iter()
+                .map(|c| Channel {
+                    name: c.info.name.to_string(),
+                    unit: c.info.unit.to_string(),
+                    times_s: c.times,
+                    values: c.values,
+                })
+                .collect(),
+        })
+    }
+
+    /// Reads and parses a CSV file.
+    pub fn read(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref();
+        let name = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| MeasuredError {
+            file: name.clone(),
+            line: None,
+            column: None,
+            kind: Box::new(ErrorKind::Io(e)),
+        })?;
+        Self::parse(&text, &name)
+    }
+
+    pub fn channel(&self, name: &str) -> Option<&Channel> {
+        self.channels.iter().find(|c| c.name == name)
+    }
+
+    fn meta_f64(&self, key: &str) -> Option<f64> {
+        self.meta.get(key).and_then(|v| v.parse().ok())
+    }
+
+    /// `# test:`; `None` if absent (or invalid, which [`parse`](Self::parse) refuses).
+    pub fn test_kind(&self) -> Option<TestKind> {
+        self.meta.get("test").and_then(|v| TestKind::parse(v))
+    }
+
+    /// Propellant / ground test temperature, °C.
+    pub fn temperature_c(&self) -> Option<f64> {
+        self.meta_f64("temperature_c")
+    }
+
+    /// Assembly temperature, °C.
+    pub fn assembly_temperature_c(&self) -> Option<f64> {
+        self.meta_f64("assembly_temperature_c")
+    }
+
+    pub fn initiators(&self) -> Option<u32> {
+        self.meta.get("initiators").and_then(|v| v.parse().ok())
+    }
+
+    pub fn propellant_g(&self) -> Option<f64> {
+        self.meta_f64("propellant_g")
+    }
+
+    pub fn tank_cm3(&self) -> Option<f64> {
+        self.meta_f64("tank_cm3")
+    }
+
+    /// The `# note:` text (lines joined with `\n`).
+    pub fn note(&self) -> Option<&str> {
+        self.meta.get("note").map(String::as_str)
+    }
+
+    /// Writes the run in the exchange format; [`parse`](Self::parse) reads it back to the
+    /// same values (floats are written in shortest round-trip form).
+    ///
+    /// Refuses (with `InvalidInput`) a run that could not be read back: unknown or duplicate
+    /// channel names, mismatched lengths, times not strictly increasing within a channel, or
+    /// non-finite numbers.
+    pub fn write_csv<W: Write>(&self, mut out: W) -> std::io::Result<()> {
+        self.check_writable()?;
+        for (key, value) in &self.meta {
+            for line in value.split('\n') {
+                writeln!(out, "# {key}: {}", line.trim())?;
+            }
+        }
+        write!(out, "{TIME_COLUMN}")?;
+        for ch in &self.channels {
+            write!(out, ",{}", ch.name)?;
+        }
+        writeln!(out)?;
+        let mut times: Vec<f64> = self
+            .channels
+            .iter()
+            .flat_map(|c| c.times_s.iter().copied())
+            .collect();
+        times.sort_by(f64::total_cmp);
+        times.dedup();
+        let mut next = vec![0usize; self.channels.len()];
+        let mut row = String::new();
+        for t in times {
+            row.clear();
+            row.push_str(&format_f64(t));
+            for (ch, i) in self.channels.iter().zip(next.iter_mut()) {
+                row.push(',');
+                if ch.times_s.get(*i) == Some(&t) {
+                    row.push_str(&format_f64(ch.values[*i]));
+                    *i += 1;
+                }
+            }
+            writeln!(out, "{row}")?;
+        }
+        out.flush()
+    }
+
+    /// The CSV text of [`write_csv`](Self::write_csv).
+    pub fn to_csv(&self) -> std::io::Result<String> {
+        let mut buf = Vec::new();
+        self.write_csv(&mut buf)?;
+        String::from_utf8(buf).map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, e))
+    }
+
+    fn check_writable(&self) -> std::io::Result<()> {
+        let bad = |msg: String| {
+            Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                format!("{}: {msg}", self.source),
+            ))
+        };
+        for (key, value) in &self.meta {
+            if !is_key(key) {
+                return bad(format!("meta key {key:?} is not [A-Za-z0-9_]+"));
+            }
+            if let Err(expected) = check_meta(key, value) {
+                return bad(format!("meta `{key}: {value}`: expected {expected}"));
+            }
+        }
+        for (i, ch) in self.channels.iter().enumerate() {
+            if channel_info(&ch.name).is_none() {
+                return bad(format!("unknown channel `{}`", ch.name));
+            }
+            if self.channels[..i].iter().any(|c| c.name == ch.name) {
+                return bad(format!("duplicate channel `{}`", ch.name));
+            }
+            if ch.times_s.len() != ch.values.len() {
+                return bad(format!(
+                    "channel `{}` has {} times but {} values",
+                    ch.name,
+                    ch.times_s.len(),
+                    ch.values.len()
+                ));
+            }
+            if ch.times_s.iter().chain(&ch.values).any(|v| !v.is_finite()) {
+                return bad(format!("channel `{}` has non-finite numbers", ch.name));
+            }
+            if ch.times_s.windows(2).any(|w| w[1] <= w[0]) {
+                return bad(format!(
+                    "channel `{}` times are not strictly increasing",
+                    ch.name
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Parses CSV text; see [`MeasuredRun::parse`].
+pub fn parse(text: &str, source_name: &str) -> Result<MeasuredRun> {
+    MeasuredRun::parse(text, source_name)
+}
+
+/// Reads a CSV file; see [`MeasuredRun::read`].
+pub fn read(path: impl AsRef<Path>) -> Result<MeasuredRun> {
+    MeasuredRun::read(path)
+}
+
+/// Writes a run as CSV; see [`MeasuredRun::write_csv`].
+pub fn write_csv<W: Write>(run: &MeasuredRun, out: W) -> std::io::Result<()> {
+    run.write_csv(out)
+}
+
+/// Shortest text that parses back to the same `f64`; exponent form only where plain
+/// decimals would be long (Rust's `Display` never uses an exponent).
+fn format_f64(v: f64) -> String {
+    let a = v.abs();
+    if a == 0.0 || (1e-4..1e15).contains(&a) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
+fn check_unit(p: &Parser<'_>, ch: &Pending) -> Result<()> {
+    let info = ch.info;
+    let Some((i_peak, peak)) = ch
+        .values
+        .iter()
+        .map(|v| v.abs())
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+    else {
+        // A column that was never sampled: nothing to judge.
+        return Ok(());
+    };
+    let (lo, hi) = info.peak_range;
+    let err = |i: usize, value: f64, message: String| {
+        Err(p.err(
+            ch.lines[i],
+            Some(info.name),
+            ErrorKind::Unit { value, message },
+        ))
+    };
+    let peak_value = ch.values[i_peak];
+    if info.quantity == Quantity::Temperature {
+        let (i_min, min) = ch
+            .values
+            .iter()
+            .copied()
+            .enumerate()
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap_or((0, 0.0));
+        if min < MIN_TEMPERATURE_K {
+            return err(
+                i_min,
+                min,
+                format!("value {min} is below {MIN_TEMPERATURE_K} K: looks like °C, expected K"),
+            );
+        }
+    }
+    if peak < lo {
+        let guess = match info.quantity {
+            Quantity::Pressure if peak < 1e3 => "looks like MPa or bar, expected Pa",
+            Quantity::Pressure => "looks like kPa, expected Pa",
+            Quantity::Force => "looks like kN, expected N",
+            Quantity::Velocity => "implausibly slow for m/s (km/s?)",
+            Quantity::Displacement | Quantity::Temperature => "implausibly small",
+        };
+        return err(
+            i_peak,
+            peak_value,
+            format!(
+                "peak |value| {peak} {}: {guess} (plausible peak {lo:e} to {hi:e})",
+                info.unit
+            ),
+        );
+    }
+    if peak > hi {
+        let guess = match info.quantity {
+            Quantity::Velocity => "looks like mm/s, expected m/s",
+            Quantity::Displacement => "looks like mm, expected m",
+            Quantity::Force => "implausibly large, expected N",
+            Quantity::Pressure => "implausibly large, expected Pa",
+            Quantity::Temperature => "implausibly hot, expected K",
+        };
+        return err(
+            i_peak,
+            peak_value,
+            format!(
+                "peak |value| {peak} {}: {guess} (plausible peak {lo:e} to {hi:e})",
+                info.unit
+            ),
+        );
+    }
+    Ok(())
+}
+
+/// Linear interpolation of `channel` at `t`; `None` outside its sampled time span (no
+/// extrapolation: a comparison must not invent data) or if it has no samples.
+pub fn interpolate(channel: &Channel, t: f64) -> Option<f64> {
+    let ts = &channel.times_s;
+    let vs = &channel.values;
+    let (&first, &last) = (ts.first()?, ts.last()?);
+    if !(first..=last).contains(&t) {
+        return None;
+    }
+    // Index of the first sample strictly after t.
+    let k = ts.partition_point(|&x| x <= t);
+    if k == 0 {
+        return Some(vs[0]);
+    }
+    if k == ts.len() {
+        return Some(vs[k - 1]);
+    }
+    let (t0, t1, v0, v1) = (ts[k - 1], ts[k], vs[k - 1], vs[k]);
+    Some(v0 + (v1 - v0) * (t - t0) / (t1 - t0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = "\u{feff}# test: deployment\r\n\
+        # temperature_c: -40\r\n\
+        # initiators: 2\r\n\
+        # propellant_g: 1.8\r\n\
+        # source: lab X, shot 17\r\n\
+        # note: first line\r\n\
+        # rig: B3\r\n\
+        # note: second line\r\n\
+        \r\n\
+        time_s, p_gg_pa ,force_n,x_piston_m\r\n\
+        -0.002,101325,5,0\r\n\
+        0.000,101325,,\r\n\
+        0.000,,3,\r\n\
+        0.001,2.5e7,12000,0.01\r\n\
+        0.003,1.0e7,8000,\r\n\
+        \r\n\
+        \r\n";
+
+    fn err(text: &str) -> MeasuredError {
+        MeasuredRun::parse(text, "shot.csv").expect_err("must be rejected")
+    }
+
+    fn assert_at(e: &MeasuredError, line: usize, column: Option<&str>) {
+        assert_eq!(e.line, Some(line), "{e}");
+        assert_eq!(e.column.as_deref(), column, "{e}");
+        let msg = e.to_string();
+        assert!(msg.starts_with(&format!("shot.csv:{line}")), "{msg}");
+        if let Some(c) = column {
+            assert!(msg.contains(&format!("column `{c}`")), "{msg}");
+        }
+    }
+
+    #[test]
+    fn good_file_with_comments_blanks_and_crlf() {
+        let run = MeasuredRun::parse(GOOD, "shot.csv").unwrap();
+        assert_eq!(run.source, "shot.csv");
+        assert_eq!(run.test_kind(), Some(TestKind::Deployment));
+        assert_eq!(run.temperature_c(), Some(-40.0));
+        assert_eq!(run.initiators(), Some(2));
+        assert_eq!(run.propellant_g(), Some(1.8));
+        assert_eq!(run.tank_cm3(), None);
+        assert_eq!(run.meta["source"], "lab X, shot 17");
+        assert_eq!(run.meta["rig"], "B3");
+        assert_eq!(run.note(), Some("first line\nsecond line"));
+        let names: Vec<&str> = run.channels.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(names, ["p_gg_pa", "force_n", "x_piston_m"]);
+        let p = run.channel("p_gg_pa").unwrap();
+        assert_eq!(p.unit, "Pa");
+        assert_eq!(p.times_s, [-0.002, 0.0, 0.001, 0.003]);
+        assert_eq!(p.values, [101325.0, 101325.0, 2.5e7, 1.0e7]);
+        let f = run.channel("force_n").unwrap();
+        assert_eq!(f.times_s, [-0.002, 0.0, 0.001, 0.003]);
+        assert_eq!(f.values, [5.0, 3.0, 12000.0, 8000.0]);
+        let x = run.channel("x_piston_m").unwrap();
+        assert_eq!(x.times_s, [-0.002, 0.001]);
+    }
+
+    #[test]
+    fn header_errors_name_line_and_column() {
+        let e = err("# test: flight\nt,p_gg_pa\n0,1e6\n");
+        assert_at(&e, 2, Some("t"));
+        assert!(matches!(*e.kind, ErrorKind::MissingTime { .. }));
+
+        let e = err("time_s;p_gg_pa\n0;1e6\n");
+        assert!(e.to_string().contains("delimiter must be a comma"), "{e}");
+
+        let e = err("time_s,p_gg_pa,p_gg_bar\n0,1e6,10\n");
+        assert_at(&e, 1, Some("p_gg_bar"));
+        let msg = e.to_string();
+        assert!(msg.contains("allowed: p_gg_pa, p_pl_pa, force_n"), "{msg}");
+
+        let e = err("\n\ntime_s,force_n,force_n\n0,1e3,1e3\n");
+        assert_at(&e, 3, Some("force_n"));
+        assert!(matches!(
+            *e.kind,
+            ErrorKind::DuplicateColumn { first_column: 2 }
+        ));
+
+        let e = err("time_s\n0\n");
+        assert!(matches!(*e.kind, ErrorKind::NoChannels), "{e}");
+        let e = err("time_s,force_n\n\n");
+        assert!(matches!(*e.kind, ErrorKind::NoRows), "{e}");
+        let e = err("# only: comments\n");
+        assert!(matches!(*e.kind, ErrorKind::NoHeader), "{e}");
+    }
+
+    #[test]
+    fn row_errors_name_line_and_column() {
+        let head = "# test: ejection\ntime_s,p_pl_pa,force_n\n";
+        let e = err(&format!("{head}0,1e6,2000\n0.001,1.2e6,abc\n"));
+        assert_at(&e, 4, Some("force_n"));
+        assert!(e.to_string().contains("`abc`"), "{e}");
+
+        let e = err(&format!("{head}0,1e6,2000\n0.001,NaN,1\n"));
+        assert_at(&e, 4, Some("p_pl_pa"));
+        assert!(matches!(*e.kind, ErrorKind::NonFinite { .. }));
+
+        let e = err(&format!(
+            "{head}0,1e6,2000\n0.002,1e6,2000\n0.001,1e6,2000\n"
+        ));
+        assert_at(&e, 5, Some("time_s"));
+        assert!(
+            matches!(
+                *e.kind,
+                ErrorKind::TimeBackwards {
+                    previous_line: 4,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+
+        let e = err(&format!("{head}0,1e6,2000\n0,1.1e6,\n"));
+        assert_at(&e, 4, Some("p_pl_pa"));
+        assert!(matches!(
+            *e.kind,
+            ErrorKind::DuplicateSample {
+                previous_line: 3,
+                ..
+            }
+        ));
+
+        let e = err(&format!("{head}0,1e6,2000\n,1e6,2000\n"));
+        assert_at(&e, 4, Some("time_s"));
+
+        let e = err(&format!("{head}0,1e6,2000\n0.001,1e6\n"));
+        assert_at(&e, 4, None);
+        assert!(matches!(
+            *e.kind,
+            ErrorKind::FieldCount {
+                expected: 3,
+                found: 2
+            }
+        ));
+
+        let e = err(&format!("{head}0,1e6,2000\n\n0.001,1e6,2000\n"));
+        assert_at(&e, 4, None);
+        assert!(matches!(*e.kind, ErrorKind::BlankLineInData));
+
+        let e = err(&format!("{head}0,1e6,2000\n# late: comment\n"));
+        assert_at(&e, 4, None);
+        assert!(matches!(*e.kind, ErrorKind::CommentAfterHeader));
+    }
+
+    #[test]
+    fn meta_errors_name_line() {
+        let e = err("# test: static\ntime_s,force_n\n0,1e3\n");
+        assert_at(&e, 1, None);
+        assert!(e.to_string().contains("closed_bomb, deployment"), "{e}");
+        let e = err("# test: flight\n# temperature_c: 293\ntime_s,force_n\n0,1e3\n");
+        assert_at(&e, 2, None);
+        assert!(e.to_string().contains("looks like K"), "{e}");
+        let e = err("# initiators: two\ntime_s,force_n\n0,1e3\n");
+        assert_at(&e, 1, None);
+        let e = err("# tank_cm3: -5\ntime_s,force_n\n0,1e3\n");
+        assert_at(&e, 1, None);
+        let e = err("# test: flight\n# test: ejection\ntime_s,force_n\n0,1e3\n");
+        assert_at(&e, 2, None);
+        assert!(matches!(
+            *e.kind,
+            ErrorKind::DuplicateMeta { first_line: 1, .. }
+        ));
+        // Unknown keys and free text are kept, not refused.
+        let run = MeasuredRun::parse(
+            "# operator: J. Doe\n# Shot fired after a hold: 3 min\n#\ntime_s,force_n\n0,1e3\n",
+            "x",
+        )
+        .unwrap();
+        assert_eq!(run.meta["operator"], "J. Doe");
+        assert_eq!(run.note(), Some("Shot fired after a hold: 3 min"));
+    }
+
+    #[test]
+    fn wrong_units_are_caught_at_the_peak() {
+        // Gas-generator pressure in MPa: peak 25 at line 4.
+        let e =
+            err("time_s,p_gg_pa,force_n\n0,0.1,2000\n0.001,3,2500\n0.002,25,1000\n0.003,10,900\n");
+        assert_at(&e, 4, Some("p_gg_pa"));
+        assert!(e.to_string().contains("looks like MPa"), "{e}");
+        // kPa.
+        let e = err("time_s,p_pl_pa\n0,101\n0.001,5000\n");
+        assert_at(&e, 3, Some("p_pl_pa"));
+        assert!(e.to_string().contains("looks like kPa"), "{e}");
+        // Force in kN, negative peak (tension).
+        let e = err("time_s,force_n\n0,0.01\n0.001,-12.5\n0.002,3\n");
+        assert_at(&e, 3, Some("force_n"));
+        assert!(e.to_string().contains("looks like kN"), "{e}");
+        // Temperature in °C.
+        let e = err("time_s,t_gg_k\n0,20\n0.001,900\n");
+        assert_at(&e, 2, Some("t_gg_k"));
+        assert!(e.to_string().contains("looks like °C"), "{e}");
+        // Displacement in mm.
+        let e = err("time_s,x_piston_m\n0,0\n0.001,150\n");
+        assert_at(&e, 3, Some("x_piston_m"));
+        assert!(e.to_string().contains("looks like mm"), "{e}");
+        // Velocity in mm/s.
+        let e = err("time_s,v_pack_m_s\n0,0\n0.001,35000\n");
+        assert_at(&e, 3, Some("v_pack_m_s"));
+        // Plausible SI values pass, noise around zero included.
+        MeasuredRun::parse(
+            "time_s,p_gg_pa,force_n,v_pack_m_s,x_pack_m,t_gg_k\n\
+             0,-300,-2,-0.01,0,295\n0.004,3.2e7,45000,38,0.4,2100\n",
+            "ok.csv",
+        )
+        .unwrap();
+    }
+
+    #[test]
+    fn write_then_parse_round_trips() {
+        let run = MeasuredRun::parse(GOOD, "shot.csv").unwrap();
+        let text = run.to_csv().unwrap();
+        let back = MeasuredRun::parse(&text, "shot.csv").unwrap();
+        assert_eq!(back, run, "{text}");
+
+        // Awkward floats survive exactly.
+        let mut run = MeasuredRun {
+            source: "sim".into(),
+            ..Default::default()
+        };
+        run.meta.insert("test".into(), "closed_bomb".into());
+        run.meta.insert("tank_cm3".into(), "100".into());
+        run.channels.push(Channel {
+            name: "p_pl_pa".into(),
+            unit: "Pa".into(),
+            times_s: vec![-1.5e-3, 1e-7, 0.1 + 0.2, 1.0 / 3.0],
+            values: vec![101325.0, 1.0e5 / 3.0, 123456789.123, 5e-300],
+        });
+        run.channels.push(Channel {
+            name: "t_pl_k".into(),
+            unit: "K".into(),
+            times_s: vec![1e-7, 0.5],
+            values: vec![293.15, 1700.0 / 7.0],
+        });
+        let text = run.to_csv().unwrap();
+        assert!(text.starts_with("# tank_cm3: 100\n# test: closed_bomb\ntime_s,p_pl_pa,t_pl_k\n"));
+        let back = MeasuredRun::parse(&text, "sim").unwrap();
+        assert_eq!(back, run, "{text}");
+
+        // What cannot be read back is refused.
+        run.channels[1].name = "t_bad".into();
+        assert!(run.to_csv().is_err());
+    }
+
+    #[test]
+    fn interpolation_is_linear_and_bounded() {
+        let ch = Channel {
+            name: "force_n".into(),
+            unit: "N".into(),
+            times_s: vec![0.0, 1.0, 3.0],
+            values: vec![10.0, 20.0, 0.0],
+        };
+        assert_eq!(interpolate(&ch, 0.0), Some(10.0));
+        assert_eq!(interpolate(&ch, 0.25), Some(12.5));
+        assert_eq!(interpolate(&ch, 1.0), Some(20.0));
+        assert_eq!(interpolate(&ch, 2.5), Some(5.0));
+        assert_eq!(interpolate(&ch, 3.0), Some(0.0));
+        assert_eq!(interpolate(&ch, -0.1), None);
+        assert_eq!(interpolate(&ch, 3.1), None);
+        assert_eq!(interpolate(&ch, f64::NAN), None);
+        let empty = Channel {
+            times_s: vec![],
+            values: vec![],
+            ..ch.clone()
+        };
+        assert_eq!(interpolate(&empty, 0.0), None);
+    }
+
+    #[test]
+    fn sample_file_reads() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/data/measured_example.csv"
+        );
+        let run = MeasuredRun::read(path).unwrap();
+        assert_eq!(run.meta["source"], "synthetic example");
+        assert_eq!(run.test_kind(), Some(TestKind::Deployment));
+        let p = run.channel("p_gg_pa").unwrap();
+        assert!(p.values.len() >= 40, "{}", p.values.len());
+        // Video-rate channels are sampled on fewer rows than the pressures.
+        let v = run.channel("v_pack_m_s").unwrap();
+        assert!(v.values.len() < p.values.len());
+        let peak = p.values.iter().cloned().fold(f64::MIN, f64::max);
+        assert!((1e6..1e9).contains(&peak), "{peak}");
+
+        let e = MeasuredRun::read(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/data/measured_bad_units.csv"
+        ))
+        .unwrap_err();
+        assert!(e.to_string().contains("measured_bad_units.csv:"), "{e}");
+        // Both pressures are in MPa; the first column is reported, at its peak (last row).
+        assert_eq!(e.column.as_deref(), Some("p_pl_pa"), "{e}");
+        assert_eq!(e.line, Some(15), "{e}");
+        assert!(e.to_string().contains("looks like MPa"), "{e}");
+
+        let e = MeasuredRun::read("/nonexistent/shot.csv").unwrap_err();
+        assert!(matches!(*e.kind, ErrorKind::Io(_)));
+        assert!(e.to_string().contains("/nonexistent/shot.csv"), "{e}");
+    }
+}

@@ -1,0 +1,213 @@
+//! SUNDIALS' own examples cvRoberts_dns and idaRoberts_dns, run through the safe solver layer
+//! with the examples' settings, against the published outputs in `tests/oracles/` (SUNDIALS
+//! 6.x; Debian's 6.4.1 reproduces them). Every number the examples print must match to the
+//! digits printed: root times, states at output times, root directions, step counts, orders,
+//! step sizes and the final statistics.
+
+mod common;
+
+use common::{c_exp, fixture};
+use pddsim::solver::{AbsTol, CallbackError, Cvode, DaeSystem, DenseMatrixView, Ida, OdeSystem, Outcome, RootDirection, SolverOptions};
+
+/// Robertson kinetics as an ODE, with the example's analytic Jacobian and root functions.
+struct RobertsOde;
+
+impl OdeSystem for RobertsOde {
+    fn rhs(&mut self, _t: f64, y: &[f64], yd: &mut [f64]) -> Result<(), CallbackError> {
+        yd[0] = -0.04 * y[0] + 1.0e4 * y[1] * y[2];
+        yd[2] = 3.0e7 * y[1] * y[1];
+        yd[1] = -yd[0] - yd[2];
+        Ok(())
+    }
+    fn has_jacobian(&self) -> bool {
+        true
+    }
+    fn jacobian(&mut self, _t: f64, y: &[f64], _fy: &[f64], j: &mut DenseMatrixView<'_>) -> Result<(), CallbackError> {
+        j.fill(0.0);
+        j.set(0, 0, -0.04);
+        j.set(0, 1, 1.0e4 * y[2]);
+        j.set(0, 2, 1.0e4 * y[1]);
+        j.set(1, 0, 0.04);
+        j.set(1, 1, -1.0e4 * y[2] - 6.0e7 * y[1]);
+        j.set(1, 2, -1.0e4 * y[1]);
+        j.set(2, 1, 6.0e7 * y[1]);
+        Ok(())
+    }
+    fn roots(&mut self, _t: f64, y: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
+        g[0] = y[0] - 1.0e-4;
+        g[1] = y[2] - 0.01;
+        Ok(())
+    }
+}
+
+/// Robertson kinetics as a DAE (mass conservation as the algebraic equation).
+struct RobertsDae;
+
+impl DaeSystem for RobertsDae {
+    fn residual(&mut self, _t: f64, y: &[f64], yp: &[f64], r: &mut [f64]) -> Result<(), CallbackError> {
+        r[0] = -0.04 * y[0] + 1.0e4 * y[1] * y[2];
+        r[1] = -r[0] - 3.0e7 * y[1] * y[1] - yp[1];
+        r[0] -= yp[0];
+        r[2] = y[0] + y[1] + y[2] - 1.0;
+        Ok(())
+    }
+    fn has_jacobian(&self) -> bool {
+        true
+    }
+    fn jacobian(&mut self, _t: f64, cj: f64, y: &[f64], _yp: &[f64], _r: &[f64], j: &mut DenseMatrixView<'_>) -> Result<(), CallbackError> {
+        j.set(0, 0, -0.04 - cj);
+        j.set(1, 0, 0.04);
+        j.set(2, 0, 1.0);
+        j.set(0, 1, 1.0e4 * y[2]);
+        j.set(1, 1, -1.0e4 * y[2] - 6.0e7 * y[1] - cj);
+        j.set(2, 1, 1.0);
+        j.set(0, 2, 1.0e4 * y[1]);
+        j.set(1, 2, -1.0e4 * y[1]);
+        j.set(2, 2, 1.0);
+        Ok(())
+    }
+    fn roots(&mut self, _t: f64, y: &[f64], _yp: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
+        g[0] = y[0] - 1.0e-4;
+        g[1] = y[2] - 0.01;
+        Ok(())
+    }
+}
+
+/// The oracle's value after `key =` on the "Final Statistics" block.
+fn final_stat(out: &str, key: &str) -> String {
+    out.lines()
+        .find_map(|l| l.strip_prefix(key).and_then(|rest| rest.trim_start().strip_prefix('=')).map(|v| v.trim().to_string()))
+        .unwrap_or_else(|| panic!("oracle has no '{key}'"))
+}
+
+#[test]
+fn cv_roberts_dns_matches_published_output() {
+    let oracle = fixture("oracles/cvRoberts_dns.out");
+    let expected: Vec<String> = oracle
+        .lines()
+        .filter(|l| l.starts_with("At t") || l.contains("rootsfound"))
+        .map(|l| l.split_whitespace().collect::<Vec<_>>().join(" "))
+        .collect();
+    assert_eq!(expected.len(), 16, "oracle has 14 outputs and 2 root lines");
+
+    let mut opts = SolverOptions::new(1.0e-4, AbsTol::Vector(vec![1.0e-8, 1.0e-14, 1.0e-6]));
+    opts.max_steps = 500;
+    let mut cv = Cvode::new(RobertsOde, 0.0, &[1.0, 0.0, 0.0], &opts).unwrap();
+    cv.set_roots(&[RootDirection::Either, RootDirection::Either]).unwrap();
+
+    let mut got = Vec::new();
+    let (mut tout, mut iout) = (0.4, 0);
+    while iout < 12 {
+        let outcome = cv.solve_to(tout).unwrap();
+        let y = cv.y();
+        got.push(format!("At t = {} y = {} {} {}", c_exp(cv.t(), 4), c_exp(y[0], 6), c_exp(y[1], 6), c_exp(y[2], 6)));
+        match outcome {
+            Outcome::Root(info) => got.push(format!("rootsfound[] = {} {}", info[0], info[1])),
+            Outcome::Reached => {
+                iout += 1;
+                tout *= 10.0;
+            }
+            other => panic!("unexpected outcome {other:?}"),
+        }
+    }
+    assert_eq!(got, expected);
+
+    let s = cv.stats();
+    assert_eq!(s.steps.to_string(), final_stat(&oracle, "Steps"));
+    assert_eq!(s.fn_evals.to_string(), final_stat(&oracle, "RHS fn evals"));
+    assert_eq!(s.err_test_fails.to_string(), final_stat(&oracle, "Error test fails"));
+    assert_eq!(s.nonlin_iters.to_string(), final_stat(&oracle, "NLS iters"));
+    assert_eq!(s.nonlin_conv_fails.to_string(), final_stat(&oracle, "NLS fails"));
+    assert_eq!(s.lin_setups.to_string(), final_stat(&oracle, "LS setups"));
+    assert_eq!(s.jac_evals.to_string(), final_stat(&oracle, "Jac fn evals"));
+    assert_eq!(s.root_fn_evals.to_string(), final_stat(&oracle, "Root fn evals"));
+    assert_eq!(cv.roots_found(), 2);
+}
+
+#[test]
+fn cv_roberts_root_times_full_precision() {
+    // Full-precision root times Debian's 6.4.1 gives for the example (oracle README).
+    let opts = SolverOptions::new(1.0e-4, AbsTol::Vector(vec![1.0e-8, 1.0e-14, 1.0e-6]));
+    let mut cv = Cvode::new(RobertsOde, 0.0, &[1.0, 0.0, 0.0], &opts).unwrap();
+    cv.set_roots(&[RootDirection::Either, RootDirection::Either]).unwrap();
+    let mut roots = Vec::new();
+    let mut tout = 0.4;
+    while tout < 4.1e10 {
+        match cv.solve_to(tout).unwrap() {
+            Outcome::Root(_) => roots.push(cv.t()),
+            _ => tout *= 10.0,
+        }
+    }
+    assert_eq!(roots.len(), 2);
+    assert!((roots[0] - 0.26390567654038205).abs() <= 1e-15 * 0.264, "{}", roots[0]);
+    assert!((roots[1] - 20790023.400326956).abs() <= 1e-15 * 2.08e7, "{}", roots[1]);
+}
+
+#[test]
+fn ida_roberts_dns_matches_published_output() {
+    let oracle = fixture("oracles/idaRoberts_dns.out");
+    let table: Vec<String> = oracle
+        .lines()
+        .filter(|l| l.contains('|') && !l.trim_start().starts_with('t') || l.contains("rootsfound"))
+        .map(|l| l.split_whitespace().collect::<Vec<_>>().join(" "))
+        .collect();
+    assert_eq!(table.len(), 16, "oracle has 14 outputs and 2 root lines");
+
+    let opts = SolverOptions::new(1.0e-4, AbsTol::Vector(vec![1.0e-8, 1.0e-6, 1.0e-6]));
+    let mut ida = Ida::new(RobertsDae, 0.0, &[1.0, 0.0, 0.0], &[-0.04, 0.04, 0.0], &opts).unwrap();
+    ida.set_roots(&[RootDirection::Either, RootDirection::Either]).unwrap();
+
+    let mut got = Vec::new();
+    let (mut tout, mut iout) = (0.4, 0);
+    while iout < 12 {
+        let outcome = ida.solve_to(tout).unwrap();
+        let y = ida.y().to_vec();
+        let s = ida.stats();
+        got.push(format!(
+            "{} {} {} {} | {} {} {}",
+            c_exp(ida.t(), 4),
+            c_exp(y[0], 4),
+            c_exp(y[1], 4),
+            c_exp(y[2], 4),
+            s.steps,
+            s.last_order,
+            c_exp(s.last_step_s, 4)
+        ));
+        match outcome {
+            Outcome::Root(info) => got.push(format!("rootsfound[] = {} {}", info[0], info[1])),
+            Outcome::Reached => {
+                iout += 1;
+                tout *= 10.0;
+            }
+            other => panic!("unexpected outcome {other:?}"),
+        }
+    }
+    assert_eq!(got, table);
+
+    let s = ida.stats();
+    assert_eq!(s.steps.to_string(), final_stat(&oracle, "Steps"));
+    assert_eq!(s.fn_evals.to_string(), final_stat(&oracle, "Residual fn evals"));
+    assert_eq!(s.err_test_fails.to_string(), final_stat(&oracle, "Error test fails"));
+    assert_eq!(s.nonlin_iters.to_string(), final_stat(&oracle, "NLS iters"));
+    assert_eq!(s.nonlin_conv_fails.to_string(), final_stat(&oracle, "NLS fails"));
+    assert_eq!(s.jac_evals.to_string(), final_stat(&oracle, "Jac fn evals"));
+    assert_eq!(s.root_fn_evals.to_string(), final_stat(&oracle, "Root fn evals"));
+}
+
+#[test]
+fn ida_roberts_root_times_full_precision() {
+    let opts = SolverOptions::new(1.0e-4, AbsTol::Vector(vec![1.0e-8, 1.0e-6, 1.0e-6]));
+    let mut ida = Ida::new(RobertsDae, 0.0, &[1.0, 0.0, 0.0], &[-0.04, 0.04, 0.0], &opts).unwrap();
+    ida.set_roots(&[RootDirection::Either, RootDirection::Either]).unwrap();
+    let mut roots = Vec::new();
+    let mut tout = 0.4;
+    while tout < 4.1e10 {
+        match ida.solve_to(tout).unwrap() {
+            Outcome::Root(_) => roots.push(ida.t()),
+            _ => tout *= 10.0,
+        }
+    }
+    assert_eq!(roots.len(), 2);
+    assert!((roots[0] - 0.26401600143062631).abs() <= 1e-15 * 0.264, "{}", roots[0]);
+    assert!((roots[1] - 20787968.211733352).abs() <= 1e-15 * 2.08e7, "{}", roots[1]);
+}
