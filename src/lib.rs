@@ -10,3 +10,4 @@
 pub mod solver;
 
 pub mod io;
+pub mod physics;

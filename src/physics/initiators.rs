@@ -125,7 +125,7 @@ pub fn legacy_pressure_pa(ini: &Initiators, p_output_pa: f64, t_s: f64) -> f64 {
 
 /// The thesis' ad-hoc initiator enthalpy term (eq 3.30, 3.32, 3.34), J, for comparison only:
 /// `H_init = n h_output (t - t_delay) / t_init` while burning, 0 afterwards, with
-/// `h_output = h_init m_zpp` (J) per initiator; eq 3.21 integrates it as the state s[19].
+/// `h_output = h_init m_zpp` (J) per initiator; eq 3.21 integrates it as the state `s[19]`.
 pub fn legacy_enthalpy_j(ini: &Initiators, h_output_j: f64, t_s: f64) -> f64 {
     match ini.phase_at(t_s) {
         InitiatorPhase::Burning if ini.t_init_s > 0.0 => {
