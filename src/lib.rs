@@ -10,4 +10,5 @@
 pub mod solver;
 
 pub mod io;
+pub mod model;
 pub mod physics;

@@ -1,0 +1,256 @@
+//! Root functions of the events and what each event changes. A root function is active only
+//! in the phases where its event can happen; inactive ones return a constant so SUNDIALS never
+//! sees them cross. Each is written so that the awaited crossing has the slot's direction.
+
+use crate::physics::grain::GrainPhase;
+use crate::physics::initiators::InitiatorPhase;
+use crate::physics::mechanics::SlideState;
+
+use super::assembly::Evaluation;
+use super::params::ModelParams;
+use super::phase::{BurstDisk, Event, Phase, EVENTS, N_ROOTS};
+use super::state::*;
+
+const INACTIVE: f64 = 1.0;
+
+/// Values of all root functions at (t, x) with the evaluation `ev` in phase `ph`.
+pub fn root_values(p: &ModelParams, ph: &Phase, t: f64, x: &[f64], ev: &Evaluation) -> [f64; N_ROOTS] {
+    let mut g = [INACTIVE; N_ROOTS];
+    for (slot, event) in EVENTS.iter().enumerate() {
+        if let Some(v) = root(p, ph, *event, t, x, ev) {
+            g[slot] = v;
+        }
+    }
+    g
+}
+
+/// The root function of one event, or None when it is inactive in this phase.
+pub fn root(p: &ModelParams, ph: &Phase, event: Event, t: f64, x: &[f64], ev: &Evaluation) -> Option<f64> {
+    let dev = &p.device;
+    let mech = !p.closed_bomb;
+    let p_env = dev.environment.operation.pressure_pa;
+    let boundaries = p.grain.phase_boundaries_m();
+    let scale_f = 1e3;
+    match event {
+        // E1 (eq 3.24): pressure difference across the burst disk reaches P_burst.
+        Event::BurstDisk => (ph.burst == BurstDisk::Closed).then(|| (ev.p_gg_pa - ev.p_pl_pa - dev.gas_generator.chamber.p_burst_pa) / dev.gas_generator.chamber.p_burst_pa),
+        Event::BurstOpen => match ph.burst {
+            BurstDisk::Opening { t_open_s } => Some(t - t_open_s - dev.gas_generator.chamber.burst_open_time_s),
+            _ => None,
+        },
+        // E2 (eq 3.25): the pack spring force reaches N F_pin - F_preload.
+        Event::ShearPins => (mech && !ph.pins_broken).then(|| (p.spring.force_n(x[X_PISTON]) - p.pin_break_force_n) / p.pin_break_force_n),
+        Event::TopRingExit => (mech && ph.rings == 2 && !ph.captured).then(|| x[X_PISTON] - dev.mortar.seals.top_exit_m),
+        Event::BottomRingExit => (mech && ph.rings == 1 && !ph.captured).then(|| x[X_PISTON] - dev.mortar.seals.bottom_exit_m),
+        Event::PackOut => (mech && ph.pack_in_tube).then(|| x[X_PACK] - dev.mortar.pack.length_m),
+        // E3 (eq 3.26): the piston skirt reaches the end of the stroke.
+        Event::StrokeEnd => (mech && !ph.venting).then(|| x[X_PISTON] - p.x_stroke_end_m),
+        Event::VentFullyOpen => (ph.venting && !ph.vent_full && !ph.captured).then(|| (ev.vent_area_eff_m2 - p.vent_bore_area_eff_m2) / p.vent_bore_area_eff_m2),
+        // E4 (eq 3.27, with a small tolerance since it is approached asymptotically).
+        Event::VentComplete => (ph.venting && !ph.vent_complete).then(|| (ev.p_pl_pa - p_env * (1.0 + dev.numerics.e4_tol)) / p_env),
+        Event::InitiatorStart => (ph.initiator == InitiatorPhase::Waiting).then(|| t - p.initiators.t_start_s()),
+        Event::InitiatorBurnout => (ph.initiator == InitiatorPhase::Burning).then(|| t - p.initiators.t_end_s()),
+        Event::WebBurnthrough => (ph.grain == GrainPhase::PreBurnthrough).then(|| (x[WEB] - boundaries[0]) / boundaries[2]),
+        Event::SmallSliversOut => (ph.grain == GrainPhase::Slivers).then(|| (x[WEB] - boundaries[1]) / boundaries[2]),
+        Event::GrainBurnout => (ph.grain == GrainPhase::LastSlivers).then(|| (x[WEB] - boundaries[2]) / boundaries[2]),
+        Event::IgnitionTemperature => {
+            let d = ev.t_gg_k - dev.gas_generator.propellant.ignition_temperature_k;
+            Some(if ph.ignited { -d } else { d })
+        }
+        Event::PistonSlideA | Event::PistonSlideB => {
+            if !mech || ph.captured {
+                return None;
+            }
+            let on_base = !ph.pins_broken && x[X_PISTON] <= 0.0;
+            slide_root(ph.piston_slide, event == Event::PistonSlideA, x[V_PISTON], ev.drive_piston_n, ev.friction_limit_piston_n, on_base, scale_f)
+        }
+        Event::PackSlideA | Event::PackSlideB => {
+            if !mech || !ph.pins_broken {
+                return None;
+            }
+            slide_root(ph.pack_slide, event == Event::PackSlideA, x[V_PACK], ev.drive_pack_n, ev.friction_limit_pack_n, false, scale_f)
+        }
+        Event::Contact => (mech && ph.pins_broken).then(|| if ph.contact { -ev.compression_m } else { ev.compression_m }),
+        Event::PlenumAmbient => (mech && ph.pack_in_tube).then(|| {
+            let d = (ev.p_pl_pa - p_env) / p_env;
+            if ph.plenum_above_ambient {
+                -d
+            } else {
+                d
+            }
+        }),
+        // E6 (eq 3.29 with ground at the start level): the pack falls back to the ground.
+        Event::Ground => (mech && dev.test.ground && ph.apex && !ph.ground).then(|| x[X_PACK]),
+    }
+}
+
+/// Stick/slip roots of one body: while stuck, A is the break-away margin upwards and B
+/// downwards; while sliding, A is the velocity crossing zero.
+fn slide_root(state: SlideState, a: bool, v: f64, drive: f64, limit: f64, on_base: bool, scale: f64) -> Option<f64> {
+    match (state, a) {
+        (SlideState::Stuck, true) => Some((drive - limit) / scale),
+        (SlideState::Stuck, false) => (!on_base).then(|| -(drive + limit) / scale),
+        (SlideState::SlidingPositive, true) => Some(-v),
+        (SlideState::SlidingNegative, true) => Some(v),
+        _ => None,
+    }
+}
+
+/// The name an event gets in the outputs (thesis code first where it has one).
+pub fn event_name(event: Event, ph_before: &Phase, ph_after: &Phase) -> String {
+    match event {
+        Event::BurstDisk => "E1 burst disk".into(),
+        Event::BurstOpen => "burst disk fully open".into(),
+        Event::ShearPins => "E2 shear pins".into(),
+        Event::TopRingExit => "top O-ring leaves the bore (l2)".into(),
+        Event::BottomRingExit => "bottom O-ring leaves the bore (l1)".into(),
+        Event::PackOut => "pack out of the tube".into(),
+        Event::StrokeEnd => "E3 stroke end, vent start".into(),
+        Event::VentFullyOpen => "vent open to the full bore".into(),
+        Event::VentComplete => "E4 vent complete".into(),
+        Event::InitiatorStart => "initiators start".into(),
+        Event::InitiatorBurnout => "initiator burnout".into(),
+        Event::WebBurnthrough => "web burnthrough".into(),
+        Event::SmallSliversOut => "small slivers burnt out".into(),
+        Event::GrainBurnout => "grain burnout".into(),
+        Event::IgnitionTemperature => {
+            if ph_after.ignited {
+                "gas above propellant ignition temperature".into()
+            } else {
+                "gas below propellant ignition temperature".into()
+            }
+        }
+        Event::PistonSlideA | Event::PistonSlideB => {
+            let body = if ph_before.pins_broken { "piston" } else { "stack" };
+            slide_name(body, ph_before.piston_slide, ph_after.piston_slide)
+        }
+        Event::PackSlideA | Event::PackSlideB => {
+            if !ph_before.apex && ph_after.apex {
+                "E5 maximum distance".into()
+            } else {
+                slide_name("pack", ph_before.pack_slide, ph_after.pack_slide)
+            }
+        }
+        Event::Contact => {
+            if ph_after.contact {
+                "pack strikes the piston".into()
+            } else {
+                "pack separates from the piston".into()
+            }
+        }
+        Event::PlenumAmbient => {
+            if ph_after.plenum_above_ambient {
+                "plenum above ambient".into()
+            } else {
+                "plenum below ambient".into()
+            }
+        }
+        Event::Ground => "E6 ground".into(),
+    }
+}
+
+fn slide_name(body: &str, before: SlideState, after: SlideState) -> String {
+    match (before, after) {
+        (SlideState::Stuck, SlideState::SlidingPositive) => format!("{body} starts moving"),
+        (SlideState::Stuck, SlideState::SlidingNegative) => format!("{body} starts moving back"),
+        (_, SlideState::Stuck) => format!("{body} stops"),
+        _ => format!("{body} reverses"),
+    }
+}
+
+/// What a body does when its velocity reaches zero: stick if friction can hold it, otherwise
+/// slide the way the drive pushes.
+fn after_stop(drive: f64, limit: f64, on_base: bool) -> SlideState {
+    if drive > limit {
+        SlideState::SlidingPositive
+    } else if drive < -limit && !on_base {
+        SlideState::SlidingNegative
+    } else {
+        SlideState::Stuck
+    }
+}
+
+/// Applies an event: changes the phase and, where the event is an impact or a stop, the
+/// state. Returns true when the run ends here.
+pub fn apply(p: &ModelParams, ph: &mut Phase, event: Event, t: f64, x: &mut [f64], ev: &Evaluation) -> bool {
+    let dev = &p.device;
+    match event {
+        Event::BurstDisk => ph.burst = BurstDisk::Opening { t_open_s: t },
+        Event::BurstOpen => ph.burst = BurstDisk::Open,
+        Event::ShearPins => {
+            ph.pins_broken = true;
+            ph.x_break_m = x[X_PISTON];
+            ph.contact = true;
+            ph.pack_slide = ph.piston_slide;
+        }
+        Event::TopRingExit => ph.rings = 1,
+        Event::BottomRingExit => ph.rings = 0,
+        Event::PackOut => ph.pack_in_tube = false,
+        Event::StrokeEnd => {
+            ph.venting = true;
+            if dev.model.piston_capture {
+                ph.captured = true;
+                // The sabot stops on the end of the stroke: its kinetic energy goes into the
+                // impact, booked with the dissipated work.
+                x[W_FRICTION] += 0.5 * dev.mortar.piston.mass_kg * x[V_PISTON] * x[V_PISTON];
+                x[V_PISTON] = 0.0;
+                ph.piston_slide = SlideState::Stuck;
+            }
+        }
+        Event::VentFullyOpen => ph.vent_full = true,
+        Event::VentComplete => ph.vent_complete = true,
+        Event::InitiatorStart => ph.initiator = InitiatorPhase::Burning,
+        Event::InitiatorBurnout => ph.initiator = InitiatorPhase::Done,
+        Event::WebBurnthrough => ph.grain = GrainPhase::Slivers,
+        Event::SmallSliversOut => ph.grain = GrainPhase::LastSlivers,
+        Event::GrainBurnout => ph.grain = GrainPhase::BurntOut,
+        Event::IgnitionTemperature => ph.ignited = !ph.ignited,
+        Event::PistonSlideA | Event::PistonSlideB => {
+            let on_base = !ph.pins_broken && x[X_PISTON] <= 0.0;
+            ph.piston_slide = match ph.piston_slide {
+                SlideState::Stuck => {
+                    if event == Event::PistonSlideA {
+                        SlideState::SlidingPositive
+                    } else {
+                        SlideState::SlidingNegative
+                    }
+                }
+                _ => {
+                    x[V_PISTON] = 0.0;
+                    if !ph.pins_broken {
+                        x[V_PACK] = 0.0;
+                    }
+                    after_stop(ev.drive_piston_n, ev.friction_limit_piston_n, on_base)
+                }
+            };
+            if !ph.pins_broken {
+                ph.pack_slide = ph.piston_slide;
+            }
+        }
+        Event::PackSlideA | Event::PackSlideB => {
+            ph.pack_slide = match ph.pack_slide {
+                SlideState::Stuck => {
+                    if event == Event::PackSlideA {
+                        SlideState::SlidingPositive
+                    } else {
+                        SlideState::SlidingNegative
+                    }
+                }
+                before => {
+                    x[V_PACK] = 0.0;
+                    if before == SlideState::SlidingPositive && !ph.pack_in_tube {
+                        ph.apex = true;
+                    }
+                    after_stop(ev.drive_pack_n, ev.friction_limit_pack_n, false)
+                }
+            }
+        }
+        Event::Contact => ph.contact = !ph.contact,
+        Event::PlenumAmbient => ph.plenum_above_ambient = !ph.plenum_above_ambient,
+        Event::Ground => {
+            ph.ground = true;
+            return true;
+        }
+    }
+    false
+}

@@ -1,0 +1,106 @@
+//! The state vector. Differential states are conserved quantities (component gas masses and
+//! extensive internal energies of each volume, the propellant and initiator charges left,
+//! heat absorbed by the walls, positions and velocities, and the running totals of what left
+//! the system), so mass and energy balances close to round-off and no event can create mass.
+//! The DAE form adds the pressures and temperatures as algebraic states tied by the
+//! Noble-Abel equation of state.
+
+/// Gas-generator component masses (air, products, initiator gas), kg.
+pub const M_GG: [usize; 3] = [0, 1, 2];
+/// Gas-generator internal energy, J.
+pub const U_GG: usize = 3;
+/// Plenum (or closed-bomb tank) component masses, kg.
+pub const M_PL: [usize; 3] = [4, 5, 6];
+/// Plenum internal energy, J.
+pub const U_PL: usize = 7;
+/// Distance each grain surface has regressed, m.
+pub const WEB: usize = 8;
+/// Unburnt propellant, kg.
+pub const M_PROP: usize = 9;
+/// Initiator charge not yet released, kg.
+pub const M_INIT: usize = 10;
+/// Heat absorbed by the gas-generator and plenum walls, J.
+pub const Q_WALL_GG: usize = 11;
+pub const Q_WALL_PL: usize = 12;
+/// Piston (sabot) displacement and velocity, m and m/s.
+pub const X_PISTON: usize = 13;
+pub const V_PISTON: usize = 14;
+/// Pack (with the lid after E2) displacement and velocity, m and m/s.
+pub const X_PACK: usize = 15;
+pub const V_PACK: usize = 16;
+/// Net mass and enthalpy vented to the surroundings, kg and J.
+pub const M_VENTED: usize = 17;
+pub const H_VENTED: usize = 18;
+/// Work dissipated by Coulomb friction, by the pack damper, by lid drag, and work done on
+/// the surroundings by the piston face, J.
+pub const W_FRICTION: usize = 19;
+pub const W_DAMPER: usize = 20;
+pub const W_DRAG: usize = 21;
+pub const W_AMBIENT: usize = 22;
+/// Number of differential states (the ODE form's whole state).
+pub const N_DIFF: usize = 23;
+/// Algebraic states of the DAE form.
+pub const P_GG: usize = 23;
+pub const T_GG: usize = 24;
+pub const P_PL: usize = 25;
+pub const T_PL: usize = 26;
+/// Number of DAE states.
+pub const N_DAE: usize = 27;
+
+/// Name, unit and typical magnitude (for the absolute tolerances) of each DAE state.
+pub const STATES: [(&str, &str, f64); N_DAE] = [
+    ("m_gg_air", "kg", 1e-2),
+    ("m_gg_products", "kg", 1e-2),
+    ("m_gg_initiator", "kg", 1e-2),
+    ("u_gg", "J", 1e4),
+    ("m_pl_air", "kg", 1e-2),
+    ("m_pl_products", "kg", 1e-2),
+    ("m_pl_initiator", "kg", 1e-2),
+    ("u_pl", "J", 1e4),
+    ("web_regressed", "m", 1e-3),
+    ("propellant_mass", "kg", 1e-2),
+    ("initiator_charge", "kg", 1e-4),
+    ("q_wall_gg", "J", 1e3),
+    ("q_wall_pl", "J", 1e3),
+    ("x_piston", "m", 1.0),
+    ("v_piston", "m/s", 1e2),
+    ("x_pack", "m", 1.0),
+    ("v_pack", "m/s", 1e2),
+    ("m_vented", "kg", 1e-2),
+    ("h_vented", "J", 1e4),
+    ("w_friction", "J", 1e3),
+    ("w_damper", "J", 1e3),
+    ("w_drag", "J", 1e3),
+    ("w_ambient", "J", 1e3),
+    ("p_gg", "Pa", 1e7),
+    ("t_gg", "K", 1e3),
+    ("p_pl", "Pa", 1e6),
+    ("t_pl", "K", 1e3),
+];
+
+/// Absolute tolerances: `atol_scale` times each state's typical magnitude, so one number sets
+/// tolerances that span 1e-12 m to 1e-2 J consistently.
+pub fn abs_tolerances(atol_scale: f64, n: usize) -> Vec<f64> {
+    STATES.iter().take(n).map(|s| atol_scale * s.2).collect()
+}
+
+/// The pressures and temperatures of the two gas volumes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Algebraic {
+    pub p_gg_pa: f64,
+    pub t_gg_k: f64,
+    pub p_pl_pa: f64,
+    pub t_pl_k: f64,
+}
+
+impl Algebraic {
+    pub fn from_dae(y: &[f64]) -> Self {
+        Algebraic { p_gg_pa: y[P_GG], t_gg_k: y[T_GG], p_pl_pa: y[P_PL], t_pl_k: y[T_PL] }
+    }
+    pub fn write_dae(&self, y: &mut [f64]) {
+        y[P_GG] = self.p_gg_pa;
+        y[T_GG] = self.t_gg_k;
+        y[P_PL] = self.p_pl_pa;
+        y[T_PL] = self.t_pl_k;
+    }
+}
