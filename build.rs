@@ -52,6 +52,19 @@ fn main() {
     require(&hdf5_dir.join("include/hdf5.h"), "serial HDF5 header", "libhdf5-dev");
 
     println!("cargo:rustc-link-search=native={}", lib.display());
+    // The archive's provenance names the commit the binary was built from.
+    let commit = std::process::Command::new("git")
+        .args(["rev-parse", "HEAD"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .and_then(|o| String::from_utf8(o.stdout).ok())
+        .map(|s| s.trim().to_string())
+        .unwrap_or_else(|| "unknown".into());
+    println!("cargo:rustc-env=PDD_GIT_COMMIT={commit}");
+    if Path::new(".git/HEAD").exists() {
+        println!("cargo:rerun-if-changed=.git/HEAD");
+    }
     let bindings = bindgen::Builder::default()
         .header("wrappers/pdd_sundials.h")
         .clang_arg(format!("-I{}", inc.display()))

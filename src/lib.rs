@@ -12,3 +12,4 @@ pub mod solver;
 pub mod io;
 pub mod model;
 pub mod physics;
+pub mod workflows;

@@ -4,4 +4,5 @@
 pub mod archive;
 pub mod config;
 pub mod measured;
+pub mod run_archive;
 pub mod units;

@@ -47,11 +47,14 @@ pub struct RunOptions {
     /// End of the run, s (default: the device's numerics.t_max).
     pub t_end_s: Option<f64>,
     pub max_steps: i64,
+    /// End the run at E4 vent complete (the thesis' terminal event); false follows the pack's
+    /// flight to E5 / E6 or the end time.
+    pub stop_at_e4: bool,
 }
 
 impl RunOptions {
     pub fn new(formulation: Formulation, rtol: f64) -> Self {
-        RunOptions { formulation, rtol, atol_scale: rtol, dt_output_s: 1e-5, t_end_s: None, max_steps: 200_000 }
+        RunOptions { formulation, rtol, atol_scale: rtol, dt_output_s: 1e-5, t_end_s: None, max_steps: 200_000, stop_at_e4: true }
     }
 }
 
@@ -450,6 +453,8 @@ pub fn simulate(device: &Device, options: &RunOptions) -> Result<RunResult, SimE
     let mut tracker = PeakTracker { peaks: [Peak { value: f64::NEG_INFINITY, time_s: 0.0 }; 3] };
     let mass0 = p.initial_total_mass_kg();
     let mut reinits = 0usize;
+    // IDAReInit and CVodeReInit reset SUNDIALS' counters: sum them over the segments.
+    let mut stats = Stats::default();
     let mut next_grid = 0usize;
     let n_grid = (t_end / options.dt_output_s).floor() as usize;
 
@@ -459,10 +464,10 @@ pub fn simulate(device: &Device, options: &RunOptions) -> Result<RunResult, SimE
     steps.push(0.0, &ev0, &y);
     update_peaks(&mut tracker, 0.0, &ev0);
     let mut y_now = y;
-    if settle(p, &mut phase, 0.0, &mut y_now, &mut events, &mut summary)? {
-        // A terminal event at the start cannot happen with a validated device.
-    }
+    // A terminal event at the start cannot happen with a validated device.
+    settle(p, &mut phase, 0.0, &mut y_now, &mut events, &mut summary, &mut Vec::new())?;
     if phase != engine.phase() {
+        stats.accumulate(&engine.stats());
         engine.restart(p, phase, 0.0, &y_now, t_first)?;
         reinits += 1;
     }
@@ -491,15 +496,19 @@ pub fn simulate(device: &Device, options: &RunOptions) -> Result<RunResult, SimE
                 let mut ph = engine.phase();
                 let mut y_ev = y.clone();
                 let mut terminal = false;
+                let mut fired = Vec::new();
                 for (slot, flag) in info.iter().enumerate() {
                     if *flag != 0 {
                         terminal |= fire(p, &mut ph, EVENTS[slot], t, &mut y_ev, &ev, &mut events, &mut summary);
+                        fired.push(EVENTS[slot]);
                     }
                 }
-                terminal |= settle(p, &mut ph, t, &mut y_ev, &mut events, &mut summary)?;
+                terminal |= settle(p, &mut ph, t, &mut y_ev, &mut events, &mut summary, &mut fired)?;
+                terminal |= options.stop_at_e4 && ph.vent_complete;
                 if terminal || t >= t_end {
                     break;
                 }
+                stats.accumulate(&engine.stats());
                 engine.restart(p, ph, t, &y_ev, (t + options.dt_output_s).min(t_end))?;
                 reinits += 1;
             }
@@ -511,8 +520,9 @@ pub fn simulate(device: &Device, options: &RunOptions) -> Result<RunResult, SimE
         }
     }
     let t_final = engine.t();
+    stats.accumulate(&engine.stats());
     [summary.p_gg_max, summary.p_pl_max, summary.force_max] = tracker.peaks;
-    Ok(RunResult { options: options.clone(), grid, steps, events, summary, stats: engine.stats(), reinits, t_final_s: t_final, params })
+    Ok(RunResult { options: options.clone(), grid, steps, events, summary, stats, reinits, t_final_s: t_final, params })
 }
 
 /// Applies one event and records it; returns true when the run ends.
@@ -531,22 +541,27 @@ fn fire(p: &ModelParams, ph: &mut Phase, event: Event, t: f64, y: &mut [f64], ev
 }
 
 /// Fires every event whose threshold is already past after the events just applied (several
-/// thresholds crossed at the same instant fire together instead of one being missed).
-fn settle(p: &ModelParams, ph: &mut Phase, t: f64, y: &mut [f64], events: &mut Vec<EventRecord>, summary: &mut Summary) -> Result<bool, SimError> {
+/// thresholds crossed at the same instant fire together instead of one being missed). An event
+/// fires at most once per instant, so toggles (contact, ignition) cannot chatter on round-off.
+fn settle(p: &ModelParams, ph: &mut Phase, t: f64, y: &mut [f64], events: &mut Vec<EventRecord>, summary: &mut Summary, fired: &mut Vec<Event>) -> Result<bool, SimError> {
     let mut terminal = false;
     for _ in 0..4 * EVENTS.len() {
         let z = algebraic_from_state(p, ph, t, &y[..N_DIFF]).map_err(|e| SimError::InitialState(e.0))?;
         let ev = super::assembly::evaluate(p, ph, t, &y[..N_DIFF], &z).map_err(|e| SimError::InitialState(e.0))?;
         let g = root_values(p, ph, t, &y[..N_DIFF], &ev);
         let due = EVENTS.iter().enumerate().find(|(slot, event)| {
-            root(p, ph, **event, t, &y[..N_DIFF], &ev).is_some()
+            !fired.contains(event)
+                && root(p, ph, **event, t, &y[..N_DIFF], &ev).is_some()
                 && match event.direction() {
                     crate::solver::RootDirection::Falling => g[*slot] < 0.0,
                     _ => g[*slot] > 0.0,
                 }
         });
         match due {
-            Some((_, event)) => terminal |= fire(p, ph, *event, t, y, &ev, events, summary),
+            Some((_, event)) => {
+                terminal |= fire(p, ph, *event, t, y, &ev, events, summary);
+                fired.push(*event);
+            }
             None => return Ok(terminal),
         }
     }

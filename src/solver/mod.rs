@@ -179,6 +179,9 @@ impl Stats {
         self.nonlin_conv_fails += other.nonlin_conv_fails;
         self.jac_evals += other.jac_evals;
         self.root_fn_evals += other.root_fn_evals;
+        if self.init_step_s == 0.0 {
+            self.init_step_s = other.init_step_s;
+        }
         self.last_order = other.last_order;
         self.last_step_s = other.last_step_s;
         self.current_time_s = other.current_time_s;

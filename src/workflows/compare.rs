@@ -452,8 +452,15 @@ impl fmt::Display for Comparison {
         )?;
         writeln!(
             f,
-            "{:<22} {:>6} {:>11} {:>11} {:>11} {:>10} {:>10} {:>11} {:>11}  result",
-            "channel", "unit", "peak ref", "max |diff|", "rms diff", "max rel", "rms rel", "atol",
+            "{:<22} {:>6} {:>11} {:>11} {:>11} {:>12} {:>12} {:>11} {:>11}  result",
+            "channel",
+            "unit",
+            "peak ref",
+            "max |diff|",
+            "rms diff",
+            "max rel",
+            "rms rel",
+            "atol",
             "bound"
         )?;
         for c in &self.channels {
@@ -468,7 +475,7 @@ impl fmt::Display for Comparison {
             }
             writeln!(
                 f,
-                "{:<22} {:>6} {:>11} {:>11} {:>11} {:>10} {:>10} {:>11} {:>11}  {result}",
+                "{:<22} {:>6} {:>11} {:>11} {:>11} {:>12} {:>12} {:>11} {:>11}  {result}",
                 name,
                 c.units,
                 g(c.peak_ref),
@@ -595,10 +602,14 @@ fn is_hdf5(path: &Path) -> Result<bool, CompareError> {
     Ok(n == 8 && &magic == b"\x89HDF\r\n\x1a\n")
 }
 
-/// Curves of OTHER by archive channel name, and its events.
-fn other_curves(
-    other: &Path,
-) -> Result<(OtherKind, Vec<Curve>, Vec<(String, f64)>), CompareError> {
+/// OTHER's curves by archive channel name, and its events (none for a CSV).
+struct OtherData {
+    kind: OtherKind,
+    curves: Vec<Curve>,
+    events: Vec<(String, f64)>,
+}
+
+fn other_curves(other: &Path) -> Result<OtherData, CompareError> {
     if is_hdf5(other)? {
         let run = RunData::load(other)?;
         check_time(other, "/timeseries/time", &run.time)?;
@@ -613,7 +624,11 @@ fn other_curves(
                 values: ch.series.values.clone(),
             })
             .collect();
-        return Ok((OtherKind::Archive, curves, run.events));
+        return Ok(OtherData {
+            kind: OtherKind::Archive,
+            curves,
+            events: run.events,
+        });
     }
     let m: MeasuredRun = measured::read(other)?;
     let mut curves = Vec::new();
@@ -630,7 +645,11 @@ fn other_curves(
             values: ch.values.clone(),
         });
     }
-    Ok((OtherKind::Measured, curves, Vec::new()))
+    Ok(OtherData {
+        kind: OtherKind::Measured,
+        curves,
+        events: Vec::new(),
+    })
 }
 
 fn span(t: &[f64]) -> (f64, f64) {
@@ -650,7 +669,11 @@ pub fn compare(
     opts.check()?;
     let run = RunData::load(reference)?;
     check_time(reference, "/timeseries/time", &run.time)?;
-    let (other_kind, curves, other_events) = other_curves(other)?;
+    let OtherData {
+        kind: other_kind,
+        curves,
+        events: other_events,
+    } = other_curves(other)?;
 
     let ref_span = span(&run.time);
     let mut channels = Vec::new();
@@ -704,17 +727,42 @@ pub fn compare(
             Some((a, b)) => (a.min(lo), b.max(hi)),
         });
         let atol = opts.atol_for(name, &rc.series.units);
-        let d = channel_diff(name, other_name, &rc.series.units, &common_t, &ref_v, &oth_v, atol, opts.rtol);
+        let d = channel_diff(
+            name,
+            other_name,
+            &rc.series.units,
+            &common_t,
+            &ref_v,
+            &oth_v,
+            atol,
+            opts.rtol,
+        );
         if let Some(dir) = &opts.out_dir {
-            let fig = overlay_figure(&d, &run.label, &file_label(other), &common_t, &ref_v, &oth_v);
+            let mut fig = overlay_figure(
+                &d,
+                &run.label,
+                &file_label(other),
+                &common_t,
+                &ref_v,
+                &oth_v,
+            );
+            let marks: Vec<Mark> = run
+                .events
+                .iter()
+                .map(|(n, t)| Mark {
+                    at: t * 1e3,
+                    label: plot::event_code(n).to_string(),
+                })
+                .collect();
+            for panel in &mut fig.panels {
+                panel.markers = marks.clone();
+            }
             figures.extend(plot::write_figure(&fig, dir, &format!("compare_{name}"))?);
         }
         channels.push(d);
     }
     if !any_overlap {
-        let compared_any = curves
-            .iter()
-            .any(|c| run.channel(&c.name).is_some());
+        let compared_any = curves.iter().any(|c| run.channel(&c.name).is_some());
         if compared_any {
             return Err(CompareError::NoOverlap {
                 reference: reference.to_path_buf(),
@@ -804,7 +852,13 @@ fn channel_diff(
     if n_finite == 0 {
         max_abs = f64::NAN;
     }
-    let rel = |v: f64| if peak_ref > 0.0 { v / peak_ref } else { f64::NAN };
+    let rel = |v: f64| {
+        if peak_ref > 0.0 {
+            v / peak_ref
+        } else {
+            f64::NAN
+        }
+    };
     let bound = atol + rtol * peak_ref;
     ChannelDiff {
         name: name.to_string(),
@@ -874,9 +928,8 @@ fn overlay_figure(
     o: &[f64],
 ) -> Figure {
     let (k, unit) = display_unit(&d.units);
-    let pts = |v: &[f64]| -> Vec<(f64, f64)> {
-        t.iter().zip(v).map(|(t, v)| (t * 1e3, v * k)).collect()
-    };
+    let pts =
+        |v: &[f64]| -> Vec<(f64, f64)> { t.iter().zip(v).map(|(t, v)| (t * 1e3, v * k)).collect() };
     let diff: Vec<f64> = o.iter().zip(r).map(|(o, r)| o - r).collect();
     let x_label = "time since firing (ms)".to_string();
     let top = Panel {
@@ -984,7 +1037,8 @@ mod tests {
         };
         let c = compare(&a, &b, &tight).unwrap();
         assert!(!c.passed(), "{c}");
-        assert_eq!(c.overlap_s, (0.0, 0.015));
+        assert_eq!(c.overlap_s.0, 0.0);
+        assert!((c.overlap_s.1 - 0.015).abs() < 1e-12, "{:?}", c.overlap_s);
         let p = c.channels.iter().find(|c| c.name == "p_gg").unwrap();
         // 1 % of a 32 MPa pulse, plus a little interpolation error on the coarse grid.
         let peak = 3.2e7 + 101_325.0;
@@ -1000,7 +1054,7 @@ mod tests {
         assert!(c.to_string().contains("FAIL"));
         let j = c.to_json();
         assert_eq!(j["passed"], false);
-        assert_eq!(j["channels"][0]["units"].as_str().unwrap().is_empty(), false);
+        assert!(!j["channels"][0]["units"].as_str().unwrap().is_empty());
         // Figures: PNG + SVG per channel.
         assert_eq!(c.figures.len(), 2 * c.channels.len());
         let png = std::fs::read(dir.join("fig/compare_p_gg.png")).unwrap();
@@ -1029,7 +1083,9 @@ mod tests {
         // Deterministic pseudo-noise of +-0.5 % of each channel's scale.
         let mut seed = 12345u64;
         let mut noise = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
         };
         let mut m = MeasuredRun {
@@ -1122,7 +1178,10 @@ mod tests {
         assert_eq!(c.events_only_in_other, ["E4 pack stops"]);
         assert!(!c.passed());
         let text = c.to_string();
-        assert!(text.contains("E1 burst disk") && text.contains("0.03000"), "{text}");
+        assert!(
+            text.contains("E1 burst disk") && text.contains("0.03000"),
+            "{text}"
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 
@@ -1141,8 +1200,10 @@ mod tests {
         let bare = dir.join("bare.h5");
         {
             let mut w = crate::io::archive::ArchiveWriter::create(&bare).unwrap();
-            w.write_f64_1d("/timeseries/time", &[0.0, 1.0], "s", "t").unwrap();
-            w.write_f64_1d("/timeseries/other", &[0.0, f64::NAN], "1", "x").unwrap();
+            w.write_f64_1d("/timeseries/time", &[0.0, 1.0], "s", "t")
+                .unwrap();
+            w.write_f64_1d("/timeseries/other", &[0.0, f64::NAN], "1", "x")
+                .unwrap();
             w.finish().unwrap();
         }
         let e = compare(&a, &bare, &CompareOptions::default()).unwrap_err();
@@ -1167,20 +1228,28 @@ mod tests {
         let nan = dir.join("nan.h5");
         {
             let mut w = crate::io::archive::ArchiveWriter::create(&nan).unwrap();
-            w.write_f64_1d("/timeseries/time", &[0.0, 0.01], "s", "t").unwrap();
-            w.write_f64_1d("/timeseries/p_gg", &[1e5, f64::NAN], "Pa", "p").unwrap();
-            w.write_f64_1d("/timeseries/t_gg", &[300.0, 300.0], "degC", "t").unwrap();
+            w.write_f64_1d("/timeseries/time", &[0.0, 0.01], "s", "t")
+                .unwrap();
+            w.write_f64_1d("/timeseries/p_gg", &[1e5, f64::NAN], "Pa", "p")
+                .unwrap();
+            w.write_f64_1d("/timeseries/t_gg", &[300.0, 300.0], "degC", "t")
+                .unwrap();
             w.finish().unwrap();
         }
         let e = compare(&a, &nan, &CompareOptions::default()).unwrap_err();
-        assert!(matches!(e, CompareError::UnitMismatch { ref channel, .. } if channel == "t_gg"), "{e}");
+        assert!(
+            matches!(e, CompareError::UnitMismatch { ref channel, .. } if channel == "t_gg"),
+            "{e}"
+        );
         let e = compare(&nan, &a, &CompareOptions::default()).unwrap_err();
         assert!(e.to_string().contains("t_gg"), "{e}");
         let nan2 = dir.join("nan2.h5");
         {
             let mut w = crate::io::archive::ArchiveWriter::create(&nan2).unwrap();
-            w.write_f64_1d("/timeseries/time", &[0.0, 0.005, 0.01], "s", "t").unwrap();
-            w.write_f64_1d("/timeseries/p_gg", &[1e5, f64::NAN, 2e5], "Pa", "p").unwrap();
+            w.write_f64_1d("/timeseries/time", &[0.0, 0.005, 0.01], "s", "t")
+                .unwrap();
+            w.write_f64_1d("/timeseries/p_gg", &[1e5, f64::NAN, 2e5], "Pa", "p")
+                .unwrap();
             w.finish().unwrap();
         }
         let c = compare(&a, &nan2, &CompareOptions::default()).unwrap();

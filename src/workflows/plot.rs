@@ -66,7 +66,10 @@ pub enum PlotError {
         available: Vec<String>,
     },
     /// plotters failed to draw or encode a figure.
-    Render { file: PathBuf, message: String },
+    Render {
+        file: PathBuf,
+        message: String,
+    },
     Io {
         file: PathBuf,
         action: &'static str,
@@ -495,11 +498,7 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) 
                     .draw_series(LineSeries::new(finite.iter().copied(), color.mix(0.5)))
                     .map_err(|e| err(&e))?;
                 let anno = chart
-                    .draw_series(
-                        finite
-                            .iter()
-                            .map(|&p| Circle::new(p, 2, color.filled())),
-                    )
+                    .draw_series(finite.iter().map(|&p| Circle::new(p, 2, color.filled())))
                     .map_err(|e| err(&e))?;
                 if !s.label.is_empty() {
                     anno.label(s.label.clone())
@@ -629,12 +628,12 @@ pub fn write_figure(fig: &Figure, dir: &Path, stem: &str) -> Result<Vec<PathBuf>
             message,
         },
     )?;
-    draw_figure(SVGBackend::new(&svg, fig.size).into_drawing_area(), fig).map_err(
-        |message| PlotError::Render {
+    draw_figure(SVGBackend::new(&svg, fig.size).into_drawing_area(), fig).map_err(|message| {
+        PlotError::Render {
             file: svg.clone(),
             message,
-        },
-    )?;
+        }
+    })?;
     Ok(vec![png, svg])
 }
 
@@ -961,10 +960,8 @@ pub(crate) mod test_support {
     pub fn tmp_dir(tag: &str) -> PathBuf {
         static N: AtomicU64 = AtomicU64::new(0);
         let n = N.fetch_add(1, Ordering::Relaxed);
-        let dir = std::env::temp_dir().join(format!(
-            "pddsim-workflows-{tag}-{}-{n}",
-            std::process::id()
-        ));
+        let dir =
+            std::env::temp_dir().join(format!("pddsim-workflows-{tag}-{}-{n}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         dir
@@ -1048,7 +1045,8 @@ pub(crate) mod test_support {
     pub fn write_run(path: &Path, spec: &FakeRun) -> PathBuf {
         let mut w = ArchiveWriter::create(path).unwrap();
         w.set_attr_str("/", "format", "pddsim-archive/1").unwrap();
-        w.set_attr_str("/", "title", "reference (deployment)").unwrap();
+        w.set_attr_str("/", "title", "reference (deployment)")
+            .unwrap();
         w.set_attr_str("/", "created_utc", "2024-01-01T00:00:00Z")
             .unwrap();
         let n = (spec.t_end / spec.dt).round() as usize;
@@ -1095,8 +1093,13 @@ pub(crate) mod test_support {
             ("energy_residual", 2e-10, "1"),
         ];
         for (name, v, unit) in summary {
-            w.write_scalar_f64(&format!("/summary/{name}"), v, unit, &format!("metric {name}"))
-                .unwrap();
+            w.write_scalar_f64(
+                &format!("/summary/{name}"),
+                v,
+                unit,
+                &format!("metric {name}"),
+            )
+            .unwrap();
         }
         let params: [(&str, f64, &str); 6] = [
             ("gas_generator.chamber.P_burst", 3.0e7, "Pa"),
@@ -1133,8 +1136,13 @@ pub(crate) mod test_support {
         .unwrap();
         w.write_scalar_str("/config/input_json", "{}", "-", "input")
             .unwrap();
-        w.write_scalar_str("/config/input_source", "<embedded reference>", "-", "source")
-            .unwrap();
+        w.write_scalar_str(
+            "/config/input_source",
+            "<embedded reference>",
+            "-",
+            "source",
+        )
+        .unwrap();
         w.write_scalar_str("/solver/name", "ida", "-", "integrator")
             .unwrap();
         w.write_scalar_str("/solver/sundials_version", "6.4.1", "-", "version")
@@ -1162,14 +1170,28 @@ mod tests {
 
     fn assert_png(path: &Path) {
         let bytes = std::fs::read(path).unwrap();
-        assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n"), "{}", path.display());
-        assert!(bytes.len() > 20_000, "{}: {} bytes", path.display(), bytes.len());
+        assert!(
+            bytes.starts_with(b"\x89PNG\r\n\x1a\n"),
+            "{}",
+            path.display()
+        );
+        assert!(
+            bytes.len() > 20_000,
+            "{}: {} bytes",
+            path.display(),
+            bytes.len()
+        );
     }
 
     fn assert_svg(path: &Path) {
         let text = std::fs::read_to_string(path).unwrap();
         assert!(text.contains("<svg"), "{}", path.display());
-        assert!(text.len() > 20_000, "{}: {} bytes", path.display(), text.len());
+        assert!(
+            text.len() > 20_000,
+            "{}: {} bytes",
+            path.display(),
+            text.len()
+        );
     }
 
     #[test]
@@ -1225,7 +1247,14 @@ mod tests {
             }
         }
         let svg = std::fs::read_to_string(out.join("overview.svg")).unwrap();
-        for needle in ["E1", "E2", "E3", "pressure (MPa)", "time since firing (ms)", "a.h5"] {
+        for needle in [
+            "E1",
+            "E2",
+            "E3",
+            "pressure (MPa)",
+            "time since firing (ms)",
+            "a.h5",
+        ] {
             assert!(svg.contains(needle), "{needle}");
         }
         assert!(svg.contains("P_burst 30.000 MPa"));

@@ -1,1 +1,883 @@
+//! Qualification summary of one run (`pdd report`): `index.html`, one self-contained file
+//! with the figures as inline SVG, and `report.md` beside it, which links the figure files
+//! `overview.svg` / `overview.png` written into the same directory.
+//!
+//! Everything shown comes from the archive, so a reviewer needs neither the input file nor
+//! pddsim. With measured data the thesis' percent-difference table is added per CSV, with
+//! difference = (simulated - measured) / measured * 100 %.
 
+use std::fmt;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use crate::io::archive::{ArchiveError, ArchiveReader};
+use crate::io::measured::{interpolate, MeasuredError};
+use crate::workflows::plot::{
+    self, display_unit, event_code, figure_svg, overview_figure, MeasuredData, PlotError, RunData,
+};
+
+/// Options of `pdd report`.
+#[derive(Debug, Clone, Default)]
+pub struct ReportOptions {
+    pub measured: Vec<PathBuf>,
+    pub out_dir: PathBuf,
+}
+
+/// The files `pdd report` wrote.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReportOutput {
+    pub html: PathBuf,
+    pub markdown: PathBuf,
+    /// Figure files referenced by the Markdown version.
+    pub figures: Vec<PathBuf>,
+}
+
+/// An error of `pdd report`; names the file.
+#[derive(Debug)]
+pub enum ReportError {
+    Archive(ArchiveError),
+    Measured(MeasuredError),
+    Plot(PlotError),
+    Io {
+        file: PathBuf,
+        action: &'static str,
+        source: std::io::Error,
+    },
+}
+
+impl fmt::Display for ReportError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Archive(e) => write!(f, "{e}"),
+            Self::Measured(e) => write!(f, "{e}"),
+            Self::Plot(e) => write!(f, "{e}"),
+            Self::Io {
+                file,
+                action,
+                source,
+            } => write!(f, "{}: cannot {action}: {source}", file.display()),
+        }
+    }
+}
+
+impl std::error::Error for ReportError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Archive(e) => Some(e),
+            Self::Measured(e) => Some(e),
+            Self::Plot(e) => Some(e),
+            Self::Io { source, .. } => Some(source),
+        }
+    }
+}
+
+impl From<ArchiveError> for ReportError {
+    fn from(e: ArchiveError) -> Self {
+        Self::Archive(e)
+    }
+}
+
+impl From<MeasuredError> for ReportError {
+    fn from(e: MeasuredError) -> Self {
+        Self::Measured(e)
+    }
+}
+
+impl From<PlotError> for ReportError {
+    fn from(e: PlotError) -> Self {
+        Self::Plot(e)
+    }
+}
+
+/// A scalar of `/summary`, `/solver` or `/provenance`, as text for the tables.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Entry {
+    pub name: String,
+    /// Number in SI, if the dataset is numeric.
+    pub number: Option<f64>,
+    /// Shown value: SI number, with a readable conversion (MPa, ms) in parentheses.
+    pub text: String,
+    pub units: String,
+    pub description: String,
+}
+
+/// One row of the percent-difference table; values in SI units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PercentRow {
+    pub quantity: &'static str,
+    /// SI unit of `simulated` and `measured`.
+    pub unit: &'static str,
+    pub simulated: Option<f64>,
+    pub measured: Option<f64>,
+    /// (simulated - measured) / measured * 100.
+    pub diff_percent: Option<f64>,
+    /// How the values were obtained, or why a value is n/a.
+    pub note: String,
+}
+
+/// A number with 5 significant digits; exponent form outside 1e-3..1e6.
+pub fn fmt_num(v: f64) -> String {
+    if !v.is_finite() {
+        return format!("{v}");
+    }
+    if v == 0.0 {
+        return "0".into();
+    }
+    let a = v.abs();
+    if (1e-3..1e6).contains(&a) {
+        let decimals = (4 - a.log10().floor() as i32).max(0) as usize;
+        let s = format!("{v:.decimals$}");
+        // Trailing zeros after the point say nothing here.
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
+    } else {
+        format!("{v:.4e}")
+    }
+}
+
+fn with_display(v: f64, units: &str) -> String {
+    let (k, shown) = display_unit(units);
+    if k == 1.0 {
+        fmt_num(v)
+    } else {
+        format!("{} ({} {shown})", fmt_num(v), fmt_num(v * k))
+    }
+}
+
+/// Every scalar dataset of `group`, numeric or text, in name order.
+fn read_scalars(r: &ArchiveReader, group: &str) -> Result<Vec<Entry>, ArchiveError> {
+    if !r.exists(group)? {
+        return Ok(Vec::new());
+    }
+    let mut out = Vec::new();
+    for name in r.list_datasets(group)? {
+        let path = format!("{group}/{name}");
+        let units = r.attr_str(&path, "units").unwrap_or_else(|_| "-".into());
+        let description = r.attr_str(&path, "description").unwrap_or_default();
+        // Floats first: the float reader refuses integers, and the integer reader would
+        // truncate floats.
+        let (number, text) = match r.read_scalar_f64(&path) {
+            Ok(v) => (Some(v), with_display(v, &units)),
+            Err(_) => match r.read_scalar_str(&path) {
+                Ok(s) => (None, s),
+                Err(_) => match r.read_scalar_i64(&path) {
+                    Ok(v) => (Some(v as f64), v.to_string()),
+                    Err(_) => (None, "(not a scalar)".into()),
+                },
+            },
+        };
+        out.push(Entry {
+            name,
+            number,
+            text,
+            units,
+            description,
+        });
+    }
+    Ok(out)
+}
+
+fn max_of(values: &[f64]) -> Option<f64> {
+    values
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite())
+        .fold(None, |m, v| Some(m.map_or(v, |m: f64| m.max(v))))
+}
+
+fn summary_value(summary: &[Entry], name: &str) -> Option<f64> {
+    summary
+        .iter()
+        .find(|e| e.name == name)
+        .and_then(|e| e.number)
+        .filter(|v| v.is_finite())
+}
+
+fn percent(sim: Option<f64>, meas: Option<f64>) -> Option<f64> {
+    match (sim, meas) {
+        (Some(s), Some(m)) if m != 0.0 => Some((s - m) / m * 100.0),
+        _ => None,
+    }
+}
+
+/// The thesis' comparison of a run with one measured test.
+///
+/// - Peak pressures and force: `/summary` (`p_gg_max`, `p_pl_max`, `force_max`), else the
+///   curve maximum, vs the maximum of the measured column.
+/// - Ejection velocity: peak of `/timeseries/v_pack` (else `/summary/v_exit`) vs the
+///   maximum of `v_pack_m_s`.
+/// - Compressibility: `/summary/compression_at_break` vs the measured pack compression at
+///   the simulated pin-break time E2 (a CSV has no events): x_piston_m(t_E2), minus
+///   x_pack_m(t_E2) if that column exists (until E2 the pins hold the pack, so the piston's
+///   travel is compression).
+pub fn percent_table(run: &RunData, summary: &[Entry], m: &MeasuredData) -> Vec<PercentRow> {
+    let meas_max = |col: &str| m.run.channel(col).and_then(|c| max_of(&c.values));
+    let sim_peak = |summary_name: &str, channel: &str| {
+        summary_value(summary, summary_name)
+            .or_else(|| run.channel(channel).and_then(|c| max_of(&c.series.values)))
+    };
+    let row = |quantity, unit, sim: Option<f64>, col: &str, how: &str| {
+        let meas = meas_max(col);
+        let mut note = how.to_string();
+        if meas.is_none() {
+            note = format!("n/a: {} has no `{col}` column", m.label);
+        } else if sim.is_none() {
+            note = "n/a: the archive has no such value".into();
+        }
+        PercentRow {
+            quantity,
+            unit,
+            simulated: sim,
+            measured: meas,
+            diff_percent: percent(sim, meas),
+            note,
+        }
+    };
+    let mut rows = vec![
+        row(
+            "GG peak pressure",
+            "Pa",
+            sim_peak("p_gg_max", "p_gg"),
+            "p_gg_pa",
+            "maximum of p_gg / p_gg_pa",
+        ),
+        row(
+            "Plenum peak pressure",
+            "Pa",
+            sim_peak("p_pl_max", "p_pl"),
+            "p_pl_pa",
+            "maximum of p_pl / p_pl_pa",
+        ),
+        row(
+            "Maximum reaction force",
+            "N",
+            sim_peak("force_max", "reaction_force"),
+            "force_n",
+            "maximum of reaction_force / force_n",
+        ),
+    ];
+
+    let sim_c = summary_value(summary, "compression_at_break");
+    let t_break = run.event_time("E2");
+    let (meas_c, note) = match (t_break, m.run.channel("x_piston_m")) {
+        (None, _) => (None, "n/a: the run has no pin-break event E2".to_string()),
+        (_, None) => (
+            None,
+            format!(
+                "n/a: {} has no `x_piston_m` column to estimate it from",
+                m.label
+            ),
+        ),
+        (Some(t), Some(xp)) => match interpolate(xp, t) {
+            None => (
+                None,
+                format!(
+                    "n/a: x_piston_m does not cover the pin-break time {} ms",
+                    fmt_num(t * 1e3)
+                ),
+            ),
+            Some(x) => match m.run.channel("x_pack_m") {
+                Some(xk) => match interpolate(xk, t) {
+                    Some(y) => (
+                        Some(x - y),
+                        format!(
+                            "x_piston_m - x_pack_m at the simulated E2, {} ms",
+                            fmt_num(t * 1e3)
+                        ),
+                    ),
+                    None => (
+                        None,
+                        format!(
+                            "n/a: x_pack_m does not cover the pin-break time {} ms",
+                            fmt_num(t * 1e3)
+                        ),
+                    ),
+                },
+                None => (
+                    Some(x),
+                    format!(
+                        "x_piston_m at the simulated E2, {} ms (pack held by the pins until then)",
+                        fmt_num(t * 1e3)
+                    ),
+                ),
+            },
+        },
+    };
+    rows.push(PercentRow {
+        quantity: "Compressibility (pack compression at pin break)",
+        unit: "m",
+        simulated: sim_c,
+        measured: meas_c,
+        diff_percent: percent(sim_c, meas_c),
+        note: if sim_c.is_none() {
+            "n/a: the archive has no /summary/compression_at_break".into()
+        } else {
+            note
+        },
+    });
+
+    let sim_v = run
+        .channel("v_pack")
+        .and_then(|c| max_of(&c.series.values))
+        .or_else(|| summary_value(summary, "v_exit"));
+    rows.push(row(
+        "Ejection velocity (peak v_pack)",
+        "m/s",
+        sim_v,
+        "v_pack_m_s",
+        "maximum of v_pack / v_pack_m_s",
+    ));
+    rows
+}
+
+/// Unit and factor the percent table shows a quantity in.
+fn table_unit(si: &str) -> (f64, &'static str) {
+    match si {
+        "Pa" => (1e-6, "MPa"),
+        "m" => (1e3, "mm"),
+        "N" => (1.0, "N"),
+        "m/s" => (1.0, "m/s"),
+        _ => (1.0, ""),
+    }
+}
+
+fn opt_num(v: Option<f64>, k: f64) -> String {
+    v.map_or("n/a".into(), |v| fmt_num(v * k))
+}
+
+fn opt_pct(v: Option<f64>) -> String {
+    v.map_or("n/a".into(), |v| format!("{v:+.2} %"))
+}
+
+/// Everything the report shows, read once.
+struct Contents {
+    run: RunData,
+    title: String,
+    device_name: String,
+    device_description: String,
+    test_kind: String,
+    created: String,
+    format: String,
+    input_json: String,
+    input_source: String,
+    options: Vec<(String, String)>,
+    summary: Vec<Entry>,
+    solver: Vec<Entry>,
+    provenance: Vec<Entry>,
+    measured: Vec<(MeasuredData, Vec<PercentRow>)>,
+}
+
+fn read_contents(path: &Path, measured: &[PathBuf]) -> Result<Contents, ReportError> {
+    let run = RunData::load(path)?;
+    let r = ArchiveReader::open(path)?;
+    let opt_str = |p: &str| -> String {
+        if r.exists(p).unwrap_or(false) {
+            r.read_scalar_str(p).unwrap_or_default()
+        } else {
+            String::new()
+        }
+    };
+    let input_json = opt_str("/config/input_json");
+    let input_source = opt_str("/config/input_source");
+    let input: serde_json::Value = serde_json::from_str(&input_json).unwrap_or_default();
+    let text = |v: &serde_json::Value| v.as_str().unwrap_or_default().to_string();
+    let mut options = Vec::new();
+    if r.exists("/config/options/name")? && r.exists("/config/options/value")? {
+        let names = r.read_str_1d("/config/options/name")?;
+        let values = r.read_str_1d("/config/options/value")?;
+        options = names.into_iter().zip(values).collect();
+    }
+    let test_kind = match text(&input["test"]["kind"]) {
+        s if !s.is_empty() => s,
+        _ => options
+            .iter()
+            .find(|(n, _)| n == "test.kind" || n == "kind")
+            .map(|(_, v)| v.clone())
+            .unwrap_or_default(),
+    };
+    let summary = read_scalars(&r, "/summary")?;
+    let measured = measured
+        .iter()
+        .map(|p| {
+            let m = MeasuredData::load(p)?;
+            let rows = percent_table(&run, &summary, &m);
+            Ok((m, rows))
+        })
+        .collect::<Result<Vec<_>, MeasuredError>>()?;
+    Ok(Contents {
+        title: r.attr_str("/", "title").unwrap_or_default(),
+        device_name: text(&input["name"]),
+        device_description: text(&input["description"]),
+        test_kind,
+        created: r.attr_str("/", "created_utc").unwrap_or_default(),
+        format: r.attr_str("/", "format").unwrap_or_default(),
+        input_json,
+        input_source,
+        options,
+        summary,
+        solver: read_scalars(&r, "/solver")?,
+        provenance: read_scalars(&r, "/provenance")?,
+        measured,
+        run,
+    })
+}
+
+fn esc(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&#39;"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+/// Markdown table cells: pipes and line breaks would break the row.
+fn md(s: &str) -> String {
+    s.replace('|', "\\|").replace(['\n', '\r'], " ")
+}
+
+/// A table in both formats from one description.
+struct Table {
+    head: Vec<&'static str>,
+    rows: Vec<Vec<String>>,
+}
+
+impl Table {
+    fn html(&self) -> String {
+        let mut s = String::from("<table>\n<thead><tr>");
+        for h in &self.head {
+            let _ = write!(s, "<th>{}</th>", esc(h));
+        }
+        s.push_str("</tr></thead>\n<tbody>\n");
+        for row in &self.rows {
+            s.push_str("<tr>");
+            for cell in row {
+                let _ = write!(s, "<td>{}</td>", esc(cell));
+            }
+            s.push_str("</tr>\n");
+        }
+        s.push_str("</tbody>\n</table>\n");
+        s
+    }
+
+    fn markdown(&self) -> String {
+        let mut s = format!("| {} |\n", self.head.join(" | "));
+        let _ = writeln!(s, "|{}", "---|".repeat(self.head.len()));
+        for row in &self.rows {
+            let cells: Vec<String> = row.iter().map(|c| md(c)).collect();
+            let _ = writeln!(s, "| {} |", cells.join(" | "));
+        }
+        s
+    }
+}
+
+fn entries_table(entries: &[Entry]) -> Table {
+    Table {
+        head: vec!["name", "value", "unit", "description"],
+        rows: entries
+            .iter()
+            .map(|e| {
+                vec![
+                    e.name.clone(),
+                    e.text.clone(),
+                    e.units.clone(),
+                    e.description.clone(),
+                ]
+            })
+            .collect(),
+    }
+}
+
+fn sections(c: &Contents) -> Vec<(String, String, Table)> {
+    let mut out = Vec::new();
+    let mut info = vec![
+        vec!["device".into(), c.device_name.clone()],
+        vec!["description".into(), c.device_description.clone()],
+        vec!["test kind".into(), c.test_kind.clone()],
+        vec!["archive".into(), c.run.path.display().to_string()],
+        vec!["archive title".into(), c.title.clone()],
+        vec!["archive format".into(), c.format.clone()],
+        vec!["created (UTC)".into(), c.created.clone()],
+        vec!["input source".into(), c.input_source.clone()],
+    ];
+    info.retain(|r| !r[1].is_empty());
+    out.push((
+        "Run".into(),
+        String::new(),
+        Table {
+            head: vec!["item", "value"],
+            rows: info,
+        },
+    ));
+    out.push((
+        "Key metrics".into(),
+        "From /summary; values in SI, with MPa and ms in parentheses.".into(),
+        entries_table(&c.summary),
+    ));
+    out.push((
+        "Events".into(),
+        "From /events; the vertical dashed lines in the figure.".into(),
+        Table {
+            head: vec!["code", "event", "time (ms)", "time (s)"],
+            rows: c
+                .run
+                .events
+                .iter()
+                .map(|(n, t)| {
+                    vec![
+                        event_code(n).to_string(),
+                        n.clone(),
+                        fmt_num(t * 1e3),
+                        fmt_num(*t),
+                    ]
+                })
+                .collect(),
+        },
+    ));
+    for (m, rows) in &c.measured {
+        out.push((
+            format!("Simulation vs measurement: {}", m.label),
+            "Difference = (simulated - measured) / measured * 100 %.".into(),
+            Table {
+                head: vec![
+                    "quantity",
+                    "unit",
+                    "simulated",
+                    "measured",
+                    "difference",
+                    "how",
+                ],
+                rows: rows
+                    .iter()
+                    .map(|r| {
+                        let (k, unit) = table_unit(r.unit);
+                        vec![
+                            r.quantity.to_string(),
+                            unit.to_string(),
+                            opt_num(r.simulated, k),
+                            opt_num(r.measured, k),
+                            opt_pct(r.diff_percent),
+                            r.note.clone(),
+                        ]
+                    })
+                    .collect(),
+            },
+        ));
+    }
+    out.push((
+        "Resolved parameters".into(),
+        "Every parameter of the run as resolved (SI), from /config/parameters.".into(),
+        Table {
+            head: vec!["path", "value", "unit", "description", "source"],
+            rows: c
+                .run
+                .parameters
+                .iter()
+                .map(|p| {
+                    vec![
+                        p.path.clone(),
+                        fmt_num(p.value),
+                        p.unit.clone(),
+                        p.description.clone(),
+                        p.source.clone(),
+                    ]
+                })
+                .collect(),
+        },
+    ));
+    if !c.options.is_empty() {
+        out.push((
+            "Model and test switches".into(),
+            "From /config/options.".into(),
+            Table {
+                head: vec!["switch", "value"],
+                rows: c
+                    .options
+                    .iter()
+                    .map(|(n, v)| vec![n.clone(), v.clone()])
+                    .collect(),
+            },
+        ));
+    }
+    out.push((
+        "Solver settings and statistics".into(),
+        "From /solver.".into(),
+        entries_table(&c.solver),
+    ));
+    out.push((
+        "Provenance".into(),
+        "From /provenance.".into(),
+        entries_table(&c.provenance),
+    ));
+    out
+}
+
+const CSS: &str = "body{font-family:sans-serif;max-width:1700px;margin:1em auto;padding:0 1em;color:#222}\
+table{border-collapse:collapse;margin:0.5em 0 1.5em}th,td{border:1px solid #bbb;padding:3px 8px;\
+text-align:left;vertical-align:top;font-size:14px}th{background:#eee}figure{margin:0}\
+figure svg{max-width:100%;height:auto}pre{background:#f6f6f6;padding:0.5em;overflow-x:auto;font-size:12px}";
+
+fn figure_caption(c: &Contents) -> String {
+    let mut s = String::from(
+        "Time in ms since the firing command, pressures in MPa. Dashed vertical lines: events. \
+         Dashed horizontal lines in the pressure panel: the burst pressure \
+         gas_generator.chamber.P_burst, and the quasi-static pin-break level \
+         p_op + (N_pins F_pin - F_preload) / A_bore (seal friction and piston inertia left out).",
+    );
+    if !c.measured.is_empty() {
+        s.push_str(" Points: measured data.");
+    }
+    s
+}
+
+fn html(c: &Contents, svg: &str) -> String {
+    let title = if c.title.is_empty() {
+        format!("pddsim report: {}", c.run.label)
+    } else {
+        format!("pddsim report: {}", c.title)
+    };
+    let mut s = String::new();
+    let _ = write!(
+        s,
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>{}</title>\n\
+         <style>{CSS}</style>\n</head>\n<body>\n<h1>{}</h1>\n",
+        esc(&title),
+        esc(&title)
+    );
+    let secs = sections(c);
+    for (i, (heading, note, table)) in secs.iter().enumerate() {
+        let _ = writeln!(s, "<h2>{}</h2>", esc(heading));
+        if !note.is_empty() {
+            let _ = writeln!(s, "<p>{}</p>", esc(note));
+        }
+        s.push_str(&table.html());
+        // The figure right after the events, where a reader looks for the curves.
+        if i == 2 {
+            let _ = write!(
+                s,
+                "<h2>Figures</h2>\n<figure>\n{svg}\n<figcaption>{}</figcaption>\n</figure>\n",
+                esc(&figure_caption(c))
+            );
+        }
+    }
+    if !c.input_json.is_empty() {
+        let _ = write!(
+            s,
+            "<h2>Input file as given</h2>\n<details><summary>{}</summary>\n<pre>{}</pre>\n</details>\n",
+            esc(&c.input_source),
+            esc(&c.input_json)
+        );
+    }
+    s.push_str("</body>\n</html>\n");
+    s
+}
+
+fn markdown(c: &Contents) -> String {
+    let title = if c.title.is_empty() {
+        c.run.label.clone()
+    } else {
+        c.title.clone()
+    };
+    let mut s = format!("# pddsim report: {}\n\n", md(&title));
+    for (i, (heading, note, table)) in sections(c).iter().enumerate() {
+        let _ = writeln!(s, "## {heading}\n");
+        if !note.is_empty() {
+            let _ = writeln!(s, "{note}\n");
+        }
+        s.push_str(&table.markdown());
+        s.push('\n');
+        if i == 2 {
+            let _ = writeln!(
+                s,
+                "## Figures\n\n![overview](overview.svg)\n\n{} (PNG: [overview.png](overview.png))\n",
+                figure_caption(c)
+            );
+        }
+    }
+    if !c.input_json.is_empty() {
+        let _ = writeln!(
+            s,
+            "## Input file as given\n\n```json\n{}\n```",
+            c.input_json
+        );
+    }
+    s
+}
+
+/// `pdd report RUN -o DIR`: writes `DIR/index.html`, `DIR/report.md` and the figure files.
+pub fn report(run: &Path, opts: &ReportOptions) -> Result<ReportOutput, ReportError> {
+    let c = read_contents(run, &opts.measured)?;
+    let measured: Vec<MeasuredData> = c.measured.iter().map(|(m, _)| m.clone()).collect();
+    let fig = overview_figure(std::slice::from_ref(&c.run), &measured);
+    let svg = figure_svg(&fig)?;
+    let figures = plot::write_figure(&fig, &opts.out_dir, "overview")?;
+    let html_path = opts.out_dir.join("index.html");
+    let md_path = opts.out_dir.join("report.md");
+    let write = |path: &Path, text: String| {
+        std::fs::write(path, text).map_err(|source| ReportError::Io {
+            file: path.to_path_buf(),
+            action: "write report",
+            source,
+        })
+    };
+    write(&html_path, html(&c, &svg))?;
+    write(&md_path, markdown(&c))?;
+    Ok(ReportOutput {
+        html: html_path,
+        markdown: md_path,
+        figures,
+    })
+}
+
+/// Convenience for callers that want the table without writing a report.
+pub fn percent_table_for(run: &Path, measured: &Path) -> Result<Vec<PercentRow>, ReportError> {
+    let c = read_contents(run, &[measured.to_path_buf()])?;
+    Ok(c.measured
+        .into_iter()
+        .next()
+        .map(|(_, rows)| rows)
+        .unwrap_or_default())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::workflows::plot::test_support::*;
+
+    fn shot_csv(dir: &Path) -> PathBuf {
+        // Peaks: p_gg 30 MPa, force 20 kN, v_pack 50 m/s; x_piston 2.5 mm at 4 ms (E2).
+        let csv = dir.join("shot.csv");
+        std::fs::write(
+            &csv,
+            "# test: deployment\n\
+             time_s,p_gg_pa,force_n,v_pack_m_s,x_piston_m\n\
+             0.000,101325,0,0,0\n\
+             0.002,2.0e7,5000,0,0.00125\n\
+             0.003,3.0e7,12000,,\n\
+             0.004,2.5e7,15000,1,0.0025\n\
+             0.006,1.5e7,20000,20,0.01\n\
+             0.016,2.0e6,3000,50,0.3\n",
+        )
+        .unwrap();
+        csv
+    }
+
+    #[test]
+    fn html_has_metrics_events_parameters_and_percent_table() {
+        let dir = tmp_dir("report");
+        let run = write_run(&dir.join("run.h5"), &FakeRun::default());
+        let csv = shot_csv(&dir);
+        let out_dir = dir.join("out");
+        let out = report(
+            &run,
+            &ReportOptions {
+                measured: vec![csv.clone()],
+                out_dir: out_dir.clone(),
+            },
+        )
+        .unwrap();
+        assert_eq!(out.html, out_dir.join("index.html"));
+        let html = std::fs::read_to_string(&out.html).unwrap();
+        assert!(html.starts_with("<!DOCTYPE html>"));
+        assert!(html.contains("<svg"), "inline figure");
+        for needle in [
+            "p_gg_max",
+            "3.2101e7 (32.101 MPa)",
+            "compression_at_break",
+            "E1 burst disk",
+            "E2 pin break",
+            "E3 piston exit",
+            "mortar.shear_pins.F_preload",
+            "description of mortar.tube.D_bore &lt;&amp;&gt;",
+            "thesis",
+            "ida",
+            "4321",
+            "abc1234",
+            "Simulation vs measurement: shot.csv",
+        ] {
+            assert!(html.contains(needle), "missing {needle}");
+        }
+        // (32.101325 - 30) / 30 * 100 = +7.00 %; force (25000 - 20000) / 20000 = +25 %;
+        // compression (2 mm - 2.5 mm) / 2.5 mm = -20 %; v_pack peak 4000 m/s2 * 16 ms =
+        // 64 m/s vs 50 m/s = +28 %; no plenum column.
+        for needle in ["+7.00 %", "+25.00 %", "-20.00 %", "+28.00 %"] {
+            assert!(html.contains(needle), "missing {needle}");
+        }
+        assert!(html.contains("has no `p_pl_pa` column"));
+        let md = std::fs::read_to_string(&out.markdown).unwrap();
+        assert!(
+            md.contains("| GG peak pressure | MPa | 32.101 | 30 | +7.00 % |"),
+            "{md}"
+        );
+        assert!(md.contains("![overview](overview.svg)"));
+        for f in &out.figures {
+            assert!(f.exists() && f.starts_with(&out_dir));
+        }
+
+        let rows = percent_table_for(&run, &csv).unwrap();
+        let by = |q: &str| rows.iter().find(|r| r.quantity.starts_with(q)).unwrap();
+        let close = |a: Option<f64>, b: f64| (a.unwrap() - b).abs() < 1e-9 * b.abs().max(1.0);
+        assert!(close(by("GG peak").diff_percent, 7.004416666666667));
+        assert!(close(by("Maximum reaction").diff_percent, 25.0));
+        assert!(close(by("Compressibility").measured, 0.0025));
+        assert!(close(by("Compressibility").diff_percent, -20.0));
+        assert!(close(by("Ejection").simulated, 64.0));
+        assert!(close(by("Ejection").diff_percent, 28.0));
+        assert_eq!(by("Plenum").diff_percent, None);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn report_without_measured_data_and_errors() {
+        let dir = tmp_dir("report-plain");
+        let run = write_run(&dir.join("run.h5"), &FakeRun::default());
+        let out = report(
+            &run,
+            &ReportOptions {
+                measured: vec![],
+                out_dir: dir.join("out"),
+            },
+        )
+        .unwrap();
+        let html = std::fs::read_to_string(&out.html).unwrap();
+        assert!(!html.contains("Simulation vs measurement"));
+        assert!(html.contains("Resolved parameters"));
+        // Compression n/a without an x_piston_m column.
+        let csv = dir.join("p.csv");
+        std::fs::write(&csv, "time_s,p_gg_pa\n0,1e5\n0.003,3e7\n").unwrap();
+        let rows = percent_table_for(&run, &csv).unwrap();
+        let c = rows
+            .iter()
+            .find(|r| r.quantity.starts_with("Compress"))
+            .unwrap();
+        assert!(
+            c.diff_percent.is_none() && c.note.contains("x_piston_m"),
+            "{c:?}"
+        );
+        let e = report(&dir.join("none.h5"), &ReportOptions::default()).unwrap_err();
+        assert!(e.to_string().contains("none.h5"), "{e}");
+        let e = percent_table_for(&run, &dir.join("none.csv")).unwrap_err();
+        assert!(e.to_string().contains("none.csv"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn numbers_are_formatted_readably() {
+        assert_eq!(fmt_num(32_101_325.0), "3.2101e7");
+        assert_eq!(fmt_num(0.0025), "0.0025");
+        assert_eq!(fmt_num(25_000.0), "25000");
+        assert_eq!(fmt_num(1.23456), "1.2346");
+        assert_eq!(fmt_num(1e-9), "1.0000e-9");
+        assert_eq!(fmt_num(0.0), "0");
+        assert_eq!(with_display(3.0e7, "Pa"), "3.0000e7 (30 MPa)");
+    }
+}

@@ -1,0 +1,4 @@
+//! Workflows on top of the model, apart from the physics: a single run with its summary
+//! ([`run`]).
+
+pub mod run;

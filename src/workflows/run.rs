@@ -1,0 +1,75 @@
+//! `pdd run`: one firing, its summary as a table or as JSON, and its archive.
+
+use std::fmt::Write as _;
+
+use serde_json::{json, Value};
+
+use crate::model::simulate::{RunResult, CHANNELS};
+
+/// The summary of `pdd run --json` (keys as documented in the README).
+pub fn summary_json(run: &RunResult) -> Value {
+    let s = &run.summary;
+    let st = &run.stats;
+    json!({
+        "device": run.params.device.name,
+        "test": run.params.device.test.kind.name(),
+        "events": run.events.iter().map(|e| json!({"name": e.name, "time_s": e.time_s})).collect::<Vec<_>>(),
+        "p_gg_max_pa": s.p_gg_max.value,
+        "t_p_gg_max_s": s.p_gg_max.time_s,
+        "p_pl_max_pa": s.p_pl_max.value,
+        "t_p_pl_max_s": s.p_pl_max.time_s,
+        "v_exit_m_s": s.v_exit_m_s,
+        "force_max_n": s.force_max.value,
+        "t_force_max_s": s.force_max.time_s,
+        "compression_at_break_m": s.compression_at_break_m,
+        "mass_residual": s.mass_residual,
+        "energy_residual": s.energy_residual,
+        "solver": {
+            "name": run.options.formulation.name(),
+            "sundials_version": crate::solver::sundials_version(),
+            "rtol": run.options.rtol,
+            "atol_scale": run.options.atol_scale,
+            "steps": st.steps,
+            "fn_evals": st.fn_evals,
+            "jac_evals": st.jac_evals,
+            "err_test_fails": st.err_test_fails,
+            "nonlin_iters": st.nonlin_iters,
+            "nonlin_conv_fails": st.nonlin_conv_fails,
+            "root_fn_evals": st.root_fn_evals,
+            "reinits": run.reinits,
+            "t_final_s": run.t_final_s,
+        }
+    })
+}
+
+fn opt(v: Option<f64>, scale: f64, prec: usize) -> String {
+    v.map(|x| format!("{:.*}", prec, x * scale)).unwrap_or_else(|| "not reached".into())
+}
+
+/// The summary as the table `pdd run` prints.
+pub fn summary_text(run: &RunResult) -> String {
+    let s = &run.summary;
+    let st = &run.stats;
+    let dev = &run.params.device;
+    let mut out = String::new();
+    let _ = writeln!(out, "pddsim run: {} ({}), solver {} rtol {:.0e}", dev.name, dev.test.kind.name(), run.options.formulation.name(), run.options.rtol);
+    let _ = writeln!(out, "\nEvents                                          time [ms]");
+    for e in &run.events {
+        let _ = writeln!(out, "  {:<44} {:>10.6}", e.name, e.time_s * 1e3);
+    }
+    let _ = writeln!(out, "\nKey metrics");
+    let _ = writeln!(out, "  peak gas-generator pressure   {:>12.4} MPa  at {:.6} ms", s.p_gg_max.value * 1e-6, s.p_gg_max.time_s * 1e3);
+    let _ = writeln!(out, "  peak plenum pressure          {:>12.5} MPa  at {:.6} ms", s.p_pl_max.value * 1e-6, s.p_pl_max.time_s * 1e3);
+    let _ = writeln!(out, "  pack exit velocity            {:>12} m/s", opt(s.v_exit_m_s, 1.0, 4));
+    let _ = writeln!(out, "  peak reaction force           {:>12.4} kN   at {:.6} ms", s.force_max.value * 1e-3, s.force_max.time_s * 1e3);
+    let _ = writeln!(out, "  pack compression at pin break {:>12} mm", opt(s.compression_at_break_m, 1e3, 4));
+    let _ = writeln!(out, "  mass residual (relative)      {:>12.3e}", s.mass_residual);
+    let _ = writeln!(out, "  energy residual (relative)    {:>12.3e}", s.energy_residual);
+    let _ = writeln!(
+        out,
+        "\nSolver: {} steps, {} function evaluations, {} Jacobians, {} error-test and {} Newton failures, {} root-function evaluations, {} restarts after events; ended at {:.6} ms\n",
+        st.steps, st.fn_evals, st.jac_evals, st.err_test_fails, st.nonlin_conv_fails, st.root_fn_evals, run.reinits, run.t_final_s * 1e3
+    );
+    let _ = CHANNELS;
+    out
+}
