@@ -69,6 +69,27 @@ enum Command {
         /// Print the summary as JSON instead of a table
         #[arg(long)]
         json: bool,
+        /// Follow the pack's flight past E4 vent complete (to E5, E6 or the end time)
+        #[arg(long)]
+        flight: bool,
+    },
+    /// Prove the digits: a ladder of tolerances (1e-4 to 1e-12) with both IDA and CVODE.
+    ///
+    /// For every event time and key metric it prints the value at each rung and the number of
+    /// correct significant digits against the tightest rung, the work done, how far the two
+    /// formulations agree at their tightest rungs, and flags any metric that does not converge.
+    Converge {
+        /// Device input file; default: the embedded reference device
+        config: Option<PathBuf>,
+        /// HDF5 file for the ladder
+        #[arg(short, long, value_name = "OUT.h5")]
+        output: Option<PathBuf>,
+        /// Tightest rung (rtol); the ladder runs from 1e-4 down to it
+        #[arg(long, default_value_t = 1e-12)]
+        tightest: f64,
+        /// Print the ladder as JSON instead of a table
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -91,10 +112,65 @@ fn check_positive(name: &str, v: Option<f64>) -> Result<(), String> {
     }
 }
 
+fn input_error(e: impl std::fmt::Display) -> ExitCode {
+    eprintln!("error: {e}");
+    ExitCode::from(EXIT_INPUT)
+}
+
+fn load_device(config: &Option<PathBuf>) -> Result<(String, String, DeviceConfig, Device), ExitCode> {
+    let (text, source, cfg) = load(config).map_err(input_error)?;
+    let device = Device::from_config(&cfg).map_err(input_error)?;
+    Ok((text, source, cfg, device))
+}
+
+fn converge(config: &Option<PathBuf>, output: Option<PathBuf>, tightest: f64, json: bool) -> ExitCode {
+    let device = match load_device(config) {
+        Ok(d) => d.3,
+        Err(code) => return code,
+    };
+    if !(tightest > 0.0 && tightest <= 1e-4) {
+        return input_error(format!("--tightest {tightest}: must be in (0, 1e-4]"));
+    }
+    let mut rungs: Vec<f64> = pddsim::workflows::converge::DEFAULT_RUNGS.iter().copied().filter(|r| *r >= tightest * 0.999).collect();
+    if rungs.last().is_none_or(|r| (r / tightest - 1.0).abs() > 1e-9) {
+        rungs.push(tightest);
+    }
+    let total = 2 * rungs.len();
+    let mut done = 0;
+    let ladder = pddsim::workflows::converge::run_ladder(&device, &rungs, |f, rtol| {
+        done += 1;
+        eprint!("\r[{done:>2}/{total}] {} rtol {rtol:.0e}   ", f.name());
+    });
+    eprintln!();
+    let ladder = match ladder {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("error: a rung failed: {e}");
+            return ExitCode::from(EXIT_RUN);
+        }
+    };
+    if json {
+        println!("{}", serde_json::to_string_pretty(&ladder.to_json()).unwrap_or_default());
+    } else {
+        print!("{}", ladder.table());
+    }
+    if let Some(out) = output {
+        match ladder.write_archive(&out) {
+            Ok(p) => eprintln!("wrote {}", p.display()),
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(EXIT_RUN);
+            }
+        }
+    }
+    ExitCode::SUCCESS
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Run { config, output, rtol, atol, solver, dt, t_end, json } => {
+        Command::Converge { config, output, tightest, json } => converge(&config, output, tightest, json),
+        Command::Run { config, output, rtol, atol, solver, dt, t_end, json, flight } => {
             let (text, source, cfg) = match load(&config) {
                 Ok(x) => x,
                 Err(e) => {
@@ -124,6 +200,7 @@ fn main() -> ExitCode {
             options.atol_scale = atol.unwrap_or(rtol);
             options.dt_output_s = dt;
             options.t_end_s = t_end;
+            options.stop_at_e4 = !flight;
             let run = match simulate(&device, &options) {
                 Ok(r) => r,
                 Err(e) => {

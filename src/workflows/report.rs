@@ -134,7 +134,14 @@ pub fn fmt_num(v: f64) -> String {
             s
         }
     } else {
-        format!("{v:.4e}")
+        let s = format!("{v:.4e}");
+        match s.split_once('e') {
+            Some((mantissa, exp)) if mantissa.contains('.') => {
+                let m = mantissa.trim_end_matches('0').trim_end_matches('.');
+                format!("{m}e{exp}")
+            }
+            _ => s,
+        }
     }
 }
 
@@ -876,8 +883,9 @@ mod tests {
         assert_eq!(fmt_num(0.0025), "0.0025");
         assert_eq!(fmt_num(25_000.0), "25000");
         assert_eq!(fmt_num(1.23456), "1.2346");
-        assert_eq!(fmt_num(1e-9), "1.0000e-9");
+        assert_eq!(fmt_num(1e-9), "1e-9");
+        assert_eq!(fmt_num(-1.5e-7), "-1.5e-7");
         assert_eq!(fmt_num(0.0), "0");
-        assert_eq!(with_display(3.0e7, "Pa"), "3.0000e7 (30 MPa)");
+        assert_eq!(with_display(3.0e7, "Pa"), "3e7 (30 MPa)");
     }
 }
