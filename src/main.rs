@@ -1,5 +1,6 @@
 //! `pdd`: the command-line front end of pddsim. It parses, validates into typed options and
 //! calls the library; all work happens there.
+#![forbid(unsafe_code)]
 
 use std::path::PathBuf;
 use std::process::ExitCode;
