@@ -125,6 +125,7 @@ fn cv_roberts_dns_matches_published_output() {
 }
 
 #[test]
+#[allow(clippy::excessive_precision)] // the oracle's digits, as printed
 fn cv_roberts_root_times_full_precision() {
     // Full-precision root times Debian's 6.4.1 gives for the example (oracle README).
     let opts = SolverOptions::new(1.0e-4, AbsTol::Vector(vec![1.0e-8, 1.0e-14, 1.0e-6]));
@@ -195,6 +196,7 @@ fn ida_roberts_dns_matches_published_output() {
 }
 
 #[test]
+#[allow(clippy::excessive_precision)] // the oracle's digits, as printed
 fn ida_roberts_root_times_full_precision() {
     let opts = SolverOptions::new(1.0e-4, AbsTol::Vector(vec![1.0e-8, 1.0e-6, 1.0e-6]));
     let mut ida = Ida::new(RobertsDae, 0.0, &[1.0, 0.0, 0.0], &[-0.04, 0.04, 0.0], &opts).unwrap();

@@ -7,7 +7,6 @@ use std::fmt;
 use std::sync::Arc;
 
 use crate::io::config::Device;
-use crate::physics::initiators::InitiatorPhase;
 use crate::solver::{AbsTol, Cvode, Ida, Outcome, SolverError, SolverOptions, Stats, VariableKind};
 
 use super::assembly::{algebraic_from_state, Evaluation, OutOfDomain};
@@ -396,7 +395,7 @@ fn peak_metrics(ev: &Evaluation) -> [f64; 3] {
 
 /// Runs a firing of `device`.
 pub fn simulate(device: &Device, options: &RunOptions) -> Result<RunResult, SimError> {
-    if !(options.rtol > 0.0 && options.rtol < 1.0) || !(options.atol_scale > 0.0) {
+    if !(options.rtol > 0.0 && options.rtol < 1.0 && options.atol_scale > 0.0) {
         return Err(SimError::Options(format!("rtol = {} and atol = {} must be in (0, 1) and > 0", options.rtol, options.atol_scale)));
     }
     if !(options.dt_output_s > 0.0 && options.dt_output_s.is_finite()) {
@@ -408,11 +407,7 @@ pub fn simulate(device: &Device, options: &RunOptions) -> Result<RunResult, SimE
     if !(t_end > 0.0 && t_end.is_finite()) {
         return Err(SimError::Options(format!("end time {t_end} s must be > 0")));
     }
-    let init_phase = match p.initiators.phase_at(0.0) {
-        InitiatorPhase::Done => InitiatorPhase::Done,
-        other => other,
-    };
-    let mut phase = Phase::initial(p.closed_bomb, init_phase);
+    let mut phase = Phase::initial(p.closed_bomb, p.initiators.phase_at(0.0));
     let x0 = initial_state(p);
     let y_start = full_from_diff(p, &phase, 0.0, &x0).map_err(|e| SimError::InitialState(e.0))?;
 

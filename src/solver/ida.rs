@@ -447,7 +447,9 @@ impl<S: DaeSystem> Ida<S> {
         &mut self.ud.system
     }
 
-    /// Work counters since creation.
+    /// Work counters since creation (or the last re-initialisation, which resets them).
+    // c_long is i64 on LP64 Debian but not everywhere: keep the conversions.
+    #[allow(clippy::useless_conversion)]
     pub fn stats(&self) -> Stats {
         let mut s = Stats::default();
         let (mut nst, mut nre, mut nsetups, mut netf) = (0 as c_long, 0 as c_long, 0 as c_long, 0 as c_long);
@@ -461,14 +463,14 @@ impl<S: DaeSystem> Ida<S> {
             sys::IDAGetNumJacEvals(self.mem, &mut nje);
             sys::IDAGetNumGEvals(self.mem, &mut nge);
         }
-        s.steps = nst as i64;
-        s.fn_evals = nre as i64;
-        s.lin_setups = nsetups as i64;
-        s.err_test_fails = netf as i64;
-        s.nonlin_iters = nni as i64;
-        s.nonlin_conv_fails = nncf as i64;
-        s.jac_evals = nje as i64;
-        s.root_fn_evals = nge as i64;
+        s.steps = i64::from(nst);
+        s.fn_evals = i64::from(nre);
+        s.lin_setups = i64::from(nsetups);
+        s.err_test_fails = i64::from(netf);
+        s.nonlin_iters = i64::from(nni);
+        s.nonlin_conv_fails = i64::from(nncf);
+        s.jac_evals = i64::from(nje);
+        s.root_fn_evals = i64::from(nge);
         s.last_order = qlast;
         s.init_step_s = h0;
         s.last_step_s = hlast;

@@ -123,7 +123,7 @@ impl Ladder {
                 }
                 let loose = self.digits(own[0])[k];
                 let tight = self.digits(own[own.len() - 2])[k];
-                if !(tight >= loose + 2.0) && !flagged.contains(name) {
+                if (tight.is_nan() || tight < loose + 2.0) && !flagged.contains(name) {
                     flagged.push(name.clone());
                 }
             }
