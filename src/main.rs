@@ -55,7 +55,7 @@ enum Command {
         /// Relative tolerance of the integrator (default: the file's numerics.rtol)
         #[arg(long)]
         rtol: Option<f64>,
-        /// Absolute-tolerance scale: each state's tolerance is this times its typical size (default: rtol)
+        /// Absolute-tolerance scale: each state's tolerance is this times its typical size (default: --rtol if given, else the file's numerics.atol)
         #[arg(long)]
         atol: Option<f64>,
         /// Formulation and integrator
@@ -196,9 +196,10 @@ fn main() -> ExitCode {
                 SolverChoice::Ida => Formulation::Ida,
                 SolverChoice::Cvode => Formulation::Cvode,
             };
+            let atol = atol.unwrap_or(if rtol.is_some() { rtol.unwrap_or_default() } else { device.numerics.atol });
             let rtol = rtol.unwrap_or(device.numerics.rtol);
             let mut options = RunOptions::new(formulation, rtol);
-            options.atol_scale = atol.unwrap_or(rtol);
+            options.atol_scale = atol;
             options.dt_output_s = dt;
             options.t_end_s = t_end;
             options.stop_at_e4 = !flight;

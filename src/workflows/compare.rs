@@ -28,8 +28,7 @@ use serde_json::{json, Value};
 use crate::io::archive::ArchiveError;
 use crate::io::measured::{self, MeasuredError, MeasuredRun};
 use crate::workflows::plot::{
-    self, archive_channel_for, display_unit, Figure, Mark, Panel, PlotError, RunData, Series,
-    SeriesKind,
+    self, archive_channel_for, display_unit, Figure, Mark, Panel, PlotError, RunData, Series, SeriesKind,
 };
 
 /// Default absolute tolerance, in the SI unit given, for channels the user set none for:
@@ -85,15 +84,13 @@ impl CompareOptions {
     /// `CHANNEL=VALUE[,CHANNEL=VALUE...]`; measured column names (`p_gg_pa`) are accepted.
     pub fn add_atol_arg(&mut self, arg: &str) -> Result<(), CompareError> {
         let parse = |text: &str| -> Result<f64, CompareError> {
-            text.trim()
-                .parse::<f64>()
-                .ok()
-                .filter(|v| v.is_finite() && *v >= 0.0)
-                .ok_or_else(|| CompareError::BadOption {
+            text.trim().parse::<f64>().ok().filter(|v| v.is_finite() && *v >= 0.0).ok_or_else(|| {
+                CompareError::BadOption {
                     option: "--atol",
                     value: arg.to_string(),
                     reason: "expected a finite number >= 0, or CHANNEL=VALUE".into(),
-                })
+                }
+            })
         };
         if !arg.contains('=') {
             self.atol_all = Some(parse(arg)?);
@@ -115,11 +112,7 @@ impl CompareOptions {
     }
 
     fn atol_for(&self, channel: &str, unit: &str) -> f64 {
-        self.atol
-            .get(channel)
-            .copied()
-            .or(self.atol_all)
-            .unwrap_or_else(|| default_atol(unit))
+        self.atol.get(channel).copied().or(self.atol_all).unwrap_or_else(|| default_atol(unit))
     }
 
     fn check(&self) -> Result<(), CompareError> {
@@ -192,43 +185,22 @@ impl fmt::Display for CompareError {
             Self::Archive(e) => write!(f, "{e}"),
             Self::Measured(e) => write!(f, "{e}"),
             Self::Io { file, source } => write!(f, "{}: cannot read: {source}", file.display()),
-            Self::BadTime {
-                file,
-                channel,
-                reason,
-            } => write!(f, "{}: {channel}: {reason}", file.display()),
-            Self::NoOverlap {
-                reference,
-                other,
-                reference_range_s: (a0, a1),
-                other_range_s: (b0, b1),
-            } => write!(
+            Self::BadTime { file, channel, reason } => write!(f, "{}: {channel}: {reason}", file.display()),
+            Self::NoOverlap { reference, other, reference_range_s: (a0, a1), other_range_s: (b0, b1) } => write!(
                 f,
                 "{} ({a0} s to {a1} s) and {} ({b0} s to {b1} s): time ranges do not overlap",
                 reference.display(),
                 other.display()
             ),
-            Self::NoCommonChannel { reference, other } => write!(
-                f,
-                "{} and {}: no channel in common",
-                reference.display(),
-                other.display()
-            ),
-            Self::UnitMismatch {
-                file,
-                channel,
-                reference_unit,
-                other_unit,
-            } => write!(
+            Self::NoCommonChannel { reference, other } => {
+                write!(f, "{} and {}: no channel in common", reference.display(), other.display())
+            }
+            Self::UnitMismatch { file, channel, reference_unit, other_unit } => write!(
                 f,
                 "{}: {channel}: unit `{other_unit}` differs from the reference's `{reference_unit}`",
                 file.display()
             ),
-            Self::BadOption {
-                option,
-                value,
-                reason,
-            } => write!(f, "{option} {value}: {reason}"),
+            Self::BadOption { option, value, reason } => write!(f, "{option} {value}: {reason}"),
             Self::Plot(e) => write!(f, "{e}"),
         }
     }
@@ -450,32 +422,28 @@ impl fmt::Display for Comparison {
             g(self.overlap_s.1 * 1e3),
             g(self.rtol)
         )?;
-        writeln!(
-            f,
-            "{:<22} {:>6} {:>11} {:>11} {:>11} {:>12} {:>12} {:>11} {:>11}  result",
-            "channel",
-            "unit",
-            "peak ref",
-            "max |diff|",
-            "rms diff",
-            "max rel",
-            "rms rel",
-            "atol",
-            "bound"
-        )?;
-        for c in &self.channels {
-            let name = if c.name == c.other_name {
+        let display_name = |c: &ChannelDiff| {
+            if c.name == c.other_name {
                 c.name.clone()
             } else {
                 format!("{} ({})", c.name, c.other_name)
-            };
+            }
+        };
+        let w = self.channels.iter().map(|c| display_name(c).chars().count()).max().unwrap_or(0).max(7);
+        writeln!(
+            f,
+            "{:<w$} {:>6} {:>11} {:>11} {:>11} {:>12} {:>12} {:>11} {:>11}  result",
+            "channel", "unit", "peak ref", "max |diff|", "rms diff", "max rel", "rms rel", "atol", "bound"
+        )?;
+        for c in &self.channels {
+            let name = display_name(c);
             let mut result = if c.passed { "ok" } else { "FAIL" }.to_string();
             if c.non_finite > 0 {
                 result.push_str(&format!(" ({} non-finite samples)", c.non_finite));
             }
             writeln!(
                 f,
-                "{:<22} {:>6} {:>11} {:>11} {:>11} {:>12} {:>12} {:>11} {:>11}  {result}",
+                "{:<w$} {:>6} {:>11} {:>11} {:>11} {:>12} {:>12} {:>11} {:>11}  {result}",
                 name,
                 c.units,
                 g(c.peak_ref),
@@ -488,15 +456,16 @@ impl fmt::Display for Comparison {
             )?;
         }
         if !self.events.is_empty() {
+            let w = self.events.iter().map(|e| e.name.chars().count()).max().unwrap_or(0).max(5);
             writeln!(
                 f,
-                "\n{:<28} {:>12} {:>12} {:>12} {:>10}  result",
+                "\n{:<w$} {:>12} {:>12} {:>12} {:>10}  result",
                 "event", "t ref (ms)", "t other (ms)", "diff (ms)", "tol (ms)"
             )?;
             for e in &self.events {
                 writeln!(
                     f,
-                    "{:<28} {:>12} {:>12} {:>12} {:>10}  {}",
+                    "{:<w$} {:>12} {:>12} {:>12} {:>10}  {}",
                     e.name,
                     g(e.t_ref_s * 1e3),
                     g(e.t_other_s * 1e3),
@@ -508,28 +477,16 @@ impl fmt::Display for Comparison {
         }
         let list = |v: &[String]| v.join(", ");
         if !self.only_in_reference.is_empty() {
-            writeln!(
-                f,
-                "channels only in the reference: {}",
-                list(&self.only_in_reference)
-            )?;
+            writeln!(f, "channels only in the reference: {}", list(&self.only_in_reference))?;
         }
         if !self.only_in_other.is_empty() {
             writeln!(f, "channels only in other: {}", list(&self.only_in_other))?;
         }
         if !self.events_only_in_reference.is_empty() {
-            writeln!(
-                f,
-                "events only in the reference (not judged): {}",
-                list(&self.events_only_in_reference)
-            )?;
+            writeln!(f, "events only in the reference (not judged): {}", list(&self.events_only_in_reference))?;
         }
         if !self.events_only_in_other.is_empty() {
-            writeln!(
-                f,
-                "events only in other (not judged): {}",
-                list(&self.events_only_in_other)
-            )?;
+            writeln!(f, "events only in other (not judged): {}", list(&self.events_only_in_other))?;
         }
         write!(f, "{}", if self.passed() { "PASSED" } else { "FAILED" })
     }
@@ -558,12 +515,7 @@ fn check_time(file: &Path, channel: &str, t: &[f64]) -> Result<(), CompareError>
         return Err(CompareError::BadTime {
             file: file.to_path_buf(),
             channel: channel.to_string(),
-            reason: format!(
-                "time decreases at sample {}: {} s after {} s",
-                i + 1,
-                t[i + 1],
-                t[i]
-            ),
+            reason: format!("time decreases at sample {}: {} s after {} s", i + 1, t[i + 1], t[i]),
         });
     }
     Ok(())
@@ -590,15 +542,9 @@ fn interp(times: &[f64], values: &[f64], t: f64) -> Option<f64> {
 }
 
 fn is_hdf5(path: &Path) -> Result<bool, CompareError> {
-    let mut f = std::fs::File::open(path).map_err(|source| CompareError::Io {
-        file: path.to_path_buf(),
-        source,
-    })?;
+    let mut f = std::fs::File::open(path).map_err(|source| CompareError::Io { file: path.to_path_buf(), source })?;
     let mut magic = [0u8; 8];
-    let n = f.read(&mut magic).map_err(|source| CompareError::Io {
-        file: path.to_path_buf(),
-        source,
-    })?;
+    let n = f.read(&mut magic).map_err(|source| CompareError::Io { file: path.to_path_buf(), source })?;
     Ok(n == 8 && &magic == b"\x89HDF\r\n\x1a\n")
 }
 
@@ -624,11 +570,7 @@ fn other_curves(other: &Path) -> Result<OtherData, CompareError> {
                 values: ch.series.values.clone(),
             })
             .collect();
-        return Ok(OtherData {
-            kind: OtherKind::Archive,
-            curves,
-            events: run.events,
-        });
+        return Ok(OtherData { kind: OtherKind::Archive, curves, events: run.events });
     }
     let m: MeasuredRun = measured::read(other)?;
     let mut curves = Vec::new();
@@ -645,35 +587,20 @@ fn other_curves(other: &Path) -> Result<OtherData, CompareError> {
             values: ch.values.clone(),
         });
     }
-    Ok(OtherData {
-        kind: OtherKind::Measured,
-        curves,
-        events: Vec::new(),
-    })
+    Ok(OtherData { kind: OtherKind::Measured, curves, events: Vec::new() })
 }
 
 fn span(t: &[f64]) -> (f64, f64) {
-    (
-        t.first().copied().unwrap_or(f64::NAN),
-        t.last().copied().unwrap_or(f64::NAN),
-    )
+    (t.first().copied().unwrap_or(f64::NAN), t.last().copied().unwrap_or(f64::NAN))
 }
 
 /// `pdd compare REF OTHER`: OTHER is a run archive (recognised by the HDF5 signature) or a
 /// measured-format CSV.
-pub fn compare(
-    reference: &Path,
-    other: &Path,
-    opts: &CompareOptions,
-) -> Result<Comparison, CompareError> {
+pub fn compare(reference: &Path, other: &Path, opts: &CompareOptions) -> Result<Comparison, CompareError> {
     opts.check()?;
     let run = RunData::load(reference)?;
     check_time(reference, "/timeseries/time", &run.time)?;
-    let OtherData {
-        kind: other_kind,
-        curves,
-        events: other_events,
-    } = other_curves(other)?;
+    let OtherData { kind: other_kind, curves, events: other_events } = other_curves(other)?;
 
     let ref_span = span(&run.time);
     let mut channels = Vec::new();
@@ -707,11 +634,7 @@ pub fn compare(
             if !(lo..=hi).contains(&t) {
                 continue;
             }
-            let o = if same_grid {
-                Some(curve.values[i])
-            } else {
-                interp(&curve.times, &curve.values, t)
-            };
+            let o = if same_grid { Some(curve.values[i]) } else { interp(&curve.times, &curve.values, t) };
             if let Some(o) = o {
                 common_t.push(t);
                 ref_v.push(r);
@@ -727,33 +650,10 @@ pub fn compare(
             Some((a, b)) => (a.min(lo), b.max(hi)),
         });
         let atol = opts.atol_for(name, &rc.series.units);
-        let d = channel_diff(
-            name,
-            other_name,
-            &rc.series.units,
-            &common_t,
-            &ref_v,
-            &oth_v,
-            atol,
-            opts.rtol,
-        );
+        let d = channel_diff(name, other_name, &rc.series.units, &common_t, &ref_v, &oth_v, atol, opts.rtol);
         if let Some(dir) = &opts.out_dir {
-            let mut fig = overlay_figure(
-                &d,
-                &run.label,
-                &file_label(other),
-                &common_t,
-                &ref_v,
-                &oth_v,
-            );
-            let marks: Vec<Mark> = run
-                .events
-                .iter()
-                .map(|(n, t)| Mark {
-                    at: t * 1e3,
-                    label: plot::event_code(n).to_string(),
-                })
-                .collect();
+            let mut fig = overlay_figure(&d, &run.label, &file_label(other), &common_t, &ref_v, &oth_v);
+            let marks = plot::event_marks(&run);
             for panel in &mut fig.panels {
                 panel.markers = marks.clone();
             }
@@ -771,10 +671,7 @@ pub fn compare(
                 other_range_s: other_span_all,
             });
         }
-        return Err(CompareError::NoCommonChannel {
-            reference: reference.to_path_buf(),
-            other: other.to_path_buf(),
-        });
+        return Err(CompareError::NoCommonChannel { reference: reference.to_path_buf(), other: other.to_path_buf() });
     }
     let compared: Vec<&str> = curves.iter().map(|c| c.name.as_str()).collect();
     let only_in_reference: Vec<String> = run
@@ -806,9 +703,7 @@ pub fn compare(
 }
 
 fn file_label(p: &Path) -> String {
-    p.file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| p.display().to_string())
+    p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| p.display().to_string())
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -822,10 +717,7 @@ fn channel_diff(
     atol: f64,
     rtol: f64,
 ) -> ChannelDiff {
-    let peak_ref = r
-        .iter()
-        .filter(|v| v.is_finite())
-        .fold(0.0_f64, |m, v| m.max(v.abs()));
+    let peak_ref = r.iter().filter(|v| v.is_finite()).fold(0.0_f64, |m, v| m.max(v.abs()));
     let mut non_finite = 0;
     let mut max_abs = 0.0_f64;
     let mut t_max = t.first().copied().unwrap_or(f64::NAN);
@@ -844,11 +736,7 @@ fn channel_diff(
             t_max = t[i];
         }
     }
-    let rms_abs = if n_finite > 0 {
-        (sum_sq / n_finite as f64).sqrt()
-    } else {
-        f64::NAN
-    };
+    let rms_abs = if n_finite > 0 { (sum_sq / n_finite as f64).sqrt() } else { f64::NAN };
     if n_finite == 0 {
         max_abs = f64::NAN;
     }
@@ -889,10 +777,7 @@ fn match_events(
     let mut matched = Vec::new();
     let mut only_ref = Vec::new();
     for (name, t_ref) in reference {
-        let hit = other
-            .iter()
-            .enumerate()
-            .find(|(j, (n, _))| !used[*j] && n == name);
+        let hit = other.iter().enumerate().find(|(j, (n, _))| !used[*j] && n == name);
         match hit {
             Some((j, (_, t_other))) => {
                 used[j] = true;
@@ -910,26 +795,13 @@ fn match_events(
             None => only_ref.push(name.clone()),
         }
     }
-    let only_other = other
-        .iter()
-        .zip(&used)
-        .filter(|(_, u)| !**u)
-        .map(|((n, _), _)| n.clone())
-        .collect();
+    let only_other = other.iter().zip(&used).filter(|(_, u)| !**u).map(|((n, _), _)| n.clone()).collect();
     (matched, only_ref, only_other)
 }
 
-fn overlay_figure(
-    d: &ChannelDiff,
-    ref_label: &str,
-    other_label: &str,
-    t: &[f64],
-    r: &[f64],
-    o: &[f64],
-) -> Figure {
+fn overlay_figure(d: &ChannelDiff, ref_label: &str, other_label: &str, t: &[f64], r: &[f64], o: &[f64]) -> Figure {
     let (k, unit) = display_unit(&d.units);
-    let pts =
-        |v: &[f64]| -> Vec<(f64, f64)> { t.iter().zip(v).map(|(t, v)| (t * 1e3, v * k)).collect() };
+    let pts = |v: &[f64]| -> Vec<(f64, f64)> { t.iter().zip(v).map(|(t, v)| (t * 1e3, v * k)).collect() };
     let diff: Vec<f64> = o.iter().zip(r).map(|(o, r)| o - r).collect();
     let x_label = "time since firing (ms)".to_string();
     let top = Panel {
@@ -937,18 +809,8 @@ fn overlay_figure(
         x_label: x_label.clone(),
         y_label: format!("{} ({unit})", d.name),
         series: vec![
-            Series {
-                label: format!("reference ({ref_label})"),
-                points: pts(r),
-                color: 0,
-                kind: SeriesKind::Line,
-            },
-            Series {
-                label: format!("other ({other_label})"),
-                points: pts(o),
-                color: 1,
-                kind: SeriesKind::Line,
-            },
+            Series { label: format!("reference ({ref_label})"), points: pts(r), color: 0, kind: SeriesKind::Line },
+            Series { label: format!("other ({other_label})"), points: pts(o), color: 1, kind: SeriesKind::Line },
         ],
         ..Default::default()
     };
@@ -960,31 +822,14 @@ fn overlay_figure(
         ),
         x_label,
         y_label: format!("diff ({unit})"),
-        series: vec![Series {
-            label: String::new(),
-            points: pts(&diff),
-            color: 2,
-            kind: SeriesKind::Line,
-        }],
+        series: vec![Series { label: String::new(), points: pts(&diff), color: 2, kind: SeriesKind::Line }],
         levels: vec![
-            Mark {
-                at: d.bound * k,
-                label: "+bound".into(),
-            },
-            Mark {
-                at: -d.bound * k,
-                label: "-bound".into(),
-            },
+            Mark { at: d.bound * k, label: "+bound".into() },
+            Mark { at: -d.bound * k, label: "-bound".into() },
         ],
         markers: Vec::new(),
     };
-    Figure {
-        title: String::new(),
-        rows: 2,
-        cols: 1,
-        size: (1100, 900),
-        panels: vec![top, bottom],
-    }
+    Figure { title: String::new(), rows: 2, cols: 1, size: (1100, 900), panels: vec![top, bottom] }
 }
 
 #[cfg(test)]
@@ -1021,20 +866,10 @@ mod tests {
         let a = write_run(&dir.join("a.h5"), &FakeRun::default());
         let b = write_run(
             &dir.join("b.h5"),
-            &FakeRun {
-                dt: 5e-5,
-                p_scale: 1.01,
-                event_shift: 2e-5,
-                t_end: 0.015,
-                ..Default::default()
-            },
+            &FakeRun { dt: 5e-5, p_scale: 1.01, event_shift: 2e-5, t_end: 0.015, ..Default::default() },
         );
-        let tight = CompareOptions {
-            rtol: 1e-4,
-            event_tol_s: 1e-6,
-            out_dir: Some(dir.join("fig")),
-            ..Default::default()
-        };
+        let tight =
+            CompareOptions { rtol: 1e-4, event_tol_s: 1e-6, out_dir: Some(dir.join("fig")), ..Default::default() };
         let c = compare(&a, &b, &tight).unwrap();
         assert!(!c.passed(), "{c}");
         assert_eq!(c.overlap_s.0, 0.0);
@@ -1059,15 +894,9 @@ mod tests {
         assert_eq!(c.figures.len(), 2 * c.channels.len());
         let png = std::fs::read(dir.join("fig/compare_p_gg.png")).unwrap();
         assert!(png.starts_with(b"\x89PNG"));
-        assert!(std::fs::read_to_string(dir.join("fig/compare_p_gg.svg"))
-            .unwrap()
-            .contains("<svg"));
+        assert!(std::fs::read_to_string(dir.join("fig/compare_p_gg.svg")).unwrap().contains("<svg"));
 
-        let mut loose = CompareOptions {
-            rtol: 0.02,
-            event_tol_s: 5e-5,
-            ..Default::default()
-        };
+        let mut loose = CompareOptions { rtol: 0.02, event_tol_s: 5e-5, ..Default::default() };
         // Coarse grid on the displacement ramp: a few µm of interpolation error.
         loose.add_atol_arg("x_piston=1e-4,x_pack_m=1e-4").unwrap();
         let c = compare(&a, &b, &loose).unwrap();
@@ -1083,15 +912,10 @@ mod tests {
         // Deterministic pseudo-noise of +-0.5 % of each channel's scale.
         let mut seed = 12345u64;
         let mut noise = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
         };
-        let mut m = MeasuredRun {
-            source: "synthetic".into(),
-            ..Default::default()
-        };
+        let mut m = MeasuredRun { source: "synthetic".into(), ..Default::default() };
         for (col, ch, unit, scale) in [
             ("p_gg_pa", "p_gg", "Pa", 3.2e7),
             ("force_n", "reaction_force", "N", 25_000.0),
@@ -1099,28 +923,12 @@ mod tests {
         ] {
             // 20 kHz recorder starting before the firing command and ending early.
             let times: Vec<f64> = (0..300).map(|i| -1e-3 + i as f64 * 5e-5).collect();
-            let values = times
-                .iter()
-                .map(|&t| curve(ch, t.max(0.0)) + 0.01 * scale * noise())
-                .collect();
-            m.channels.push(Channel {
-                name: col.into(),
-                unit: unit.into(),
-                times_s: times,
-                values,
-            });
+            let values = times.iter().map(|&t| curve(ch, t.max(0.0)) + 0.01 * scale * noise()).collect();
+            m.channels.push(Channel { name: col.into(), unit: unit.into(), times_s: times, values });
         }
         let csv = dir.join("shot.csv");
         std::fs::write(&csv, m.to_csv().unwrap()).unwrap();
-        let c = compare(
-            &a,
-            &csv,
-            &CompareOptions {
-                rtol: 0.01,
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        let c = compare(&a, &csv, &CompareOptions { rtol: 0.01, ..Default::default() }).unwrap();
         assert_eq!(c.other_kind, OtherKind::Measured);
         let names: Vec<&str> = c.channels.iter().map(|c| c.name.as_str()).collect();
         assert_eq!(names, ["p_gg", "reaction_force", "v_pack"]);
@@ -1135,15 +943,7 @@ mod tests {
         assert_eq!(c.events_only_in_reference.len(), 3);
         assert!(c.only_in_reference.contains(&"p_pl".to_string()));
         assert!(c.to_string().contains("p_gg (p_gg_pa)"));
-        let strict = compare(
-            &a,
-            &csv,
-            &CompareOptions {
-                rtol: 1e-3,
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        let strict = compare(&a, &csv, &CompareOptions { rtol: 1e-3, ..Default::default() }).unwrap();
         assert!(!strict.passed());
         let _ = std::fs::remove_dir_all(&dir);
     }
@@ -1155,19 +955,11 @@ mod tests {
         let b = write_run(
             &dir.join("b.h5"),
             &FakeRun {
-                events: vec![
-                    ("E1 burst disk", 0.00203),
-                    ("E2 pin break", 0.00399),
-                    ("E4 pack stops", 0.015),
-                ],
+                events: vec![("E1 burst disk", 0.00203), ("E2 pin break", 0.00399), ("E4 pack stops", 0.015)],
                 ..Default::default()
             },
         );
-        let opts = CompareOptions {
-            rtol: 1.0,
-            event_tol_s: 2e-5,
-            ..Default::default()
-        };
+        let opts = CompareOptions { rtol: 1.0, event_tol_s: 2e-5, ..Default::default() };
         let c = compare(&a, &b, &opts).unwrap();
         let e1 = &c.events[0];
         assert_eq!(e1.name, "E1 burst disk");
@@ -1178,10 +970,7 @@ mod tests {
         assert_eq!(c.events_only_in_other, ["E4 pack stops"]);
         assert!(!c.passed());
         let text = c.to_string();
-        assert!(
-            text.contains("E1 burst disk") && text.contains("0.03000"),
-            "{text}"
-        );
+        assert!(text.contains("E1 burst disk") && text.contains("0.03000"), "{text}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 
@@ -1200,10 +989,8 @@ mod tests {
         let bare = dir.join("bare.h5");
         {
             let mut w = crate::io::archive::ArchiveWriter::create(&bare).unwrap();
-            w.write_f64_1d("/timeseries/time", &[0.0, 1.0], "s", "t")
-                .unwrap();
-            w.write_f64_1d("/timeseries/other", &[0.0, f64::NAN], "1", "x")
-                .unwrap();
+            w.write_f64_1d("/timeseries/time", &[0.0, 1.0], "s", "t").unwrap();
+            w.write_f64_1d("/timeseries/other", &[0.0, f64::NAN], "1", "x").unwrap();
             w.finish().unwrap();
         }
         let e = compare(&a, &bare, &CompareOptions::default()).unwrap_err();
@@ -1228,28 +1015,20 @@ mod tests {
         let nan = dir.join("nan.h5");
         {
             let mut w = crate::io::archive::ArchiveWriter::create(&nan).unwrap();
-            w.write_f64_1d("/timeseries/time", &[0.0, 0.01], "s", "t")
-                .unwrap();
-            w.write_f64_1d("/timeseries/p_gg", &[1e5, f64::NAN], "Pa", "p")
-                .unwrap();
-            w.write_f64_1d("/timeseries/t_gg", &[300.0, 300.0], "degC", "t")
-                .unwrap();
+            w.write_f64_1d("/timeseries/time", &[0.0, 0.01], "s", "t").unwrap();
+            w.write_f64_1d("/timeseries/p_gg", &[1e5, f64::NAN], "Pa", "p").unwrap();
+            w.write_f64_1d("/timeseries/t_gg", &[300.0, 300.0], "degC", "t").unwrap();
             w.finish().unwrap();
         }
         let e = compare(&a, &nan, &CompareOptions::default()).unwrap_err();
-        assert!(
-            matches!(e, CompareError::UnitMismatch { ref channel, .. } if channel == "t_gg"),
-            "{e}"
-        );
+        assert!(matches!(e, CompareError::UnitMismatch { ref channel, .. } if channel == "t_gg"), "{e}");
         let e = compare(&nan, &a, &CompareOptions::default()).unwrap_err();
         assert!(e.to_string().contains("t_gg"), "{e}");
         let nan2 = dir.join("nan2.h5");
         {
             let mut w = crate::io::archive::ArchiveWriter::create(&nan2).unwrap();
-            w.write_f64_1d("/timeseries/time", &[0.0, 0.005, 0.01], "s", "t")
-                .unwrap();
-            w.write_f64_1d("/timeseries/p_gg", &[1e5, f64::NAN, 2e5], "Pa", "p")
-                .unwrap();
+            w.write_f64_1d("/timeseries/time", &[0.0, 0.005, 0.01], "s", "t").unwrap();
+            w.write_f64_1d("/timeseries/p_gg", &[1e5, f64::NAN, 2e5], "Pa", "p").unwrap();
             w.finish().unwrap();
         }
         let c = compare(&a, &nan2, &CompareOptions::default()).unwrap();

@@ -38,18 +38,12 @@ pub const MEASURED_TO_ARCHIVE: [(&str, &str); 8] = [
 
 /// The archive channel a measured column corresponds to.
 pub fn archive_channel_for(measured_name: &str) -> Option<&'static str> {
-    MEASURED_TO_ARCHIVE
-        .iter()
-        .find(|(m, _)| *m == measured_name)
-        .map(|(_, a)| *a)
+    MEASURED_TO_ARCHIVE.iter().find(|(m, _)| *m == measured_name).map(|(_, a)| *a)
 }
 
 /// The measured column that corresponds to an archive channel.
 pub fn measured_channel_for(archive_name: &str) -> Option<&'static str> {
-    MEASURED_TO_ARCHIVE
-        .iter()
-        .find(|(_, a)| *a == archive_name)
-        .map(|(m, _)| *m)
+    MEASURED_TO_ARCHIVE.iter().find(|(_, a)| *a == archive_name).map(|(m, _)| *m)
 }
 
 /// An error while loading inputs or drawing figures; names the file and the channel.
@@ -85,11 +79,7 @@ impl fmt::Display for PlotError {
             Self::Archive(e) => write!(f, "{e}"),
             Self::Measured(e) => write!(f, "{e}"),
             Self::NoRuns => write!(f, "no run archive given"),
-            Self::UnknownChannel {
-                channel,
-                file,
-                available,
-            } => write!(
+            Self::UnknownChannel { channel, file, available } => write!(
                 f,
                 "{}: unknown channel `{channel}` (not in /timeseries or /derived); available: {}",
                 file.display(),
@@ -98,11 +88,7 @@ impl fmt::Display for PlotError {
             Self::Render { file, message } => {
                 write!(f, "{}: cannot draw figure: {message}", file.display())
             }
-            Self::Io {
-                file,
-                action,
-                source,
-            } => write!(f, "{}: cannot {action}: {source}", file.display()),
+            Self::Io { file, action, source } => write!(f, "{}: cannot {action}: {source}", file.display()),
             Self::Font => write!(f, "the embedded DejaVu Sans font cannot be registered"),
         }
     }
@@ -207,19 +193,9 @@ impl RunData {
         let events = read_events(&r)?;
         let parameters = read_parameters(&r)?;
         let title = r.attr_str("/", "title").unwrap_or_default();
-        let label = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_else(|| path.display().to_string());
-        Ok(Self {
-            path,
-            label,
-            title,
-            time,
-            channels,
-            events,
-            parameters,
-        })
+        let label =
+            path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| path.display().to_string());
+        Ok(Self { path, label, title, time, channels, events, parameters })
     }
 
     /// A channel by bare name (`p_gg`) or group path (`/derived/heat_gg`, `timeseries/p_gg`).
@@ -233,18 +209,12 @@ impl RunData {
 
     /// SI value of a resolved parameter by dotted path.
     pub fn parameter(&self, path: &str) -> Option<f64> {
-        self.parameters
-            .iter()
-            .find(|p| p.path == path)
-            .map(|p| p.value)
+        self.parameters.iter().find(|p| p.path == path).map(|p| p.value)
     }
 
     /// Time of the first event whose code (first word of its name) is `code`, e.g. `E2`.
     pub fn event_time(&self, code: &str) -> Option<f64> {
-        self.events
-            .iter()
-            .find(|(n, _)| event_code(n) == code)
-            .map(|(_, t)| *t)
+        self.events.iter().find(|(n, _)| event_code(n) == code).map(|(_, t)| *t)
     }
 }
 
@@ -289,8 +259,7 @@ fn read_parameters(r: &ArchiveReader) -> Result<Vec<Parameter>, ArchiveError> {
             Ok(vec![String::new(); paths.len()])
         }
     };
-    let (units, descriptions, sources) =
-        (column("unit")?, column("description")?, column("source")?);
+    let (units, descriptions, sources) = (column("unit")?, column("description")?, column("source")?);
     if values.len() != paths.len() {
         return Err(ArchiveError::Shape {
             file: r.path().to_path_buf(),
@@ -310,9 +279,17 @@ fn read_parameters(r: &ArchiveReader) -> Result<Vec<Parameter>, ArchiveError> {
         .collect())
 }
 
-/// The thesis code of an event name: its first word (`E1 burst disk` -> `E1`).
+/// The thesis code of an event name (`E1 burst disk` -> `E1`), or `""` for the events
+/// without one (`web burnthrough`); only coded events are marked on figures, because a run
+/// has many minor events and their lines would hide the curves.
 pub fn event_code(name: &str) -> &str {
-    name.split_whitespace().next().unwrap_or(name)
+    let first = name.split_whitespace().next().unwrap_or("");
+    let coded = first.len() > 1 && first.starts_with('E') && first[1..].chars().all(|c| c.is_ascii_digit());
+    if coded {
+        first
+    } else {
+        ""
+    }
 }
 
 /// Factor and unit to show an SI channel with: Pa as MPa, s as ms, others unchanged.
@@ -393,9 +370,7 @@ const PALETTE: [RGBColor; 10] = [
 
 fn ensure_font() -> Result<(), PlotError> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
-    let ok = *REGISTERED.get_or_init(|| {
-        plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES).is_ok()
-    });
+    let ok = *REGISTERED.get_or_init(|| plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES).is_ok());
     if ok {
         Ok(())
     } else {
@@ -404,12 +379,10 @@ fn ensure_font() -> Result<(), PlotError> {
 }
 
 fn finite_range(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
-    values
-        .filter(|v| v.is_finite())
-        .fold(None, |acc, v| match acc {
-            None => Some((v, v)),
-            Some((lo, hi)) => Some((lo.min(v), hi.max(v))),
-        })
+    values.filter(|v| v.is_finite()).fold(None, |acc, v| match acc {
+        None => Some((v, v)),
+        Some((lo, hi)) => Some((lo.min(v), hi.max(v))),
+    })
 }
 
 /// Widens a degenerate range and adds a margin so curves do not touch the frame.
@@ -427,10 +400,7 @@ type DrawResult = Result<(), String>;
 
 fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) -> DrawResult {
     let err = |e: &dyn fmt::Display| e.to_string();
-    let xs = panel
-        .series
-        .iter()
-        .flat_map(|s| s.points.iter().filter(|p| p.1.is_finite()).map(|p| p.0));
+    let xs = panel.series.iter().flat_map(|s| s.points.iter().filter(|p| p.1.is_finite()).map(|p| p.0));
     let x_range = finite_range(xs);
     let (x0, x1) = padded(x_range, 0.0);
     let ys = panel
@@ -460,12 +430,7 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) 
     let mut labelled = 0;
     for s in &panel.series {
         let color = PALETTE[s.color % PALETTE.len()];
-        let finite: Vec<(f64, f64)> = s
-            .points
-            .iter()
-            .copied()
-            .filter(|p| p.0.is_finite() && p.1.is_finite())
-            .collect();
+        let finite: Vec<(f64, f64)> = s.points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite()).collect();
         if finite.is_empty() {
             continue;
         }
@@ -473,36 +438,25 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) 
             SeriesKind::Line => {
                 // Break the line at non-finite samples rather than bridging the gap.
                 let mut first = true;
-                for segment in s
-                    .points
-                    .split(|p| !(p.0.is_finite() && p.1.is_finite()))
-                    .filter(|seg| !seg.is_empty())
-                {
+                for segment in s.points.split(|p| !(p.0.is_finite() && p.1.is_finite())).filter(|seg| !seg.is_empty()) {
                     let anno = chart
-                        .draw_series(LineSeries::new(
-                            segment.iter().copied(),
-                            color.stroke_width(2),
-                        ))
+                        .draw_series(LineSeries::new(segment.iter().copied(), color.stroke_width(2)))
                         .map_err(|e| err(&e))?;
                     if first && !s.label.is_empty() {
-                        anno.label(s.label.clone()).legend(move |(x, y)| {
-                            PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                        });
+                        anno.label(s.label.clone())
+                            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
                         labelled += 1;
                     }
                     first = false;
                 }
             }
             SeriesKind::Points => {
-                chart
-                    .draw_series(LineSeries::new(finite.iter().copied(), color.mix(0.5)))
-                    .map_err(|e| err(&e))?;
+                chart.draw_series(LineSeries::new(finite.iter().copied(), color.mix(0.5))).map_err(|e| err(&e))?;
                 let anno = chart
                     .draw_series(finite.iter().map(|&p| Circle::new(p, 2, color.filled())))
                     .map_err(|e| err(&e))?;
                 if !s.label.is_empty() {
-                    anno.label(s.label.clone())
-                        .legend(move |(x, y)| Circle::new((x + 10, y), 3, color.filled()));
+                    anno.label(s.label.clone()).legend(move |(x, y)| Circle::new((x + 10, y), 3, color.filled()));
                     labelled += 1;
                 }
             }
@@ -512,31 +466,18 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) 
     let grey = RGBColor(90, 90, 90);
     for level in panel.levels.iter().filter(|l| l.at.is_finite()) {
         chart
-            .draw_series(DashedLineSeries::new(
-                vec![(x0, level.at), (x1, level.at)],
-                8,
-                5,
-                grey.stroke_width(1),
-            ))
+            .draw_series(DashedLineSeries::new(vec![(x0, level.at), (x1, level.at)], 8, 5, grey.stroke_width(1)))
             .map_err(|e| err(&e))?;
         chart
             .draw_series(std::iter::once(Text::new(
                 level.label.clone(),
                 (x0 + 0.01 * (x1 - x0), level.at),
-                (FONT, 12)
-                    .into_font()
-                    .color(&grey)
-                    .pos(Pos::new(HPos::Left, VPos::Bottom)),
+                (FONT, 12).into_font().color(&grey).pos(Pos::new(HPos::Left, VPos::Bottom)),
             )))
             .map_err(|e| err(&e))?;
     }
     let marker_color = RGBColor(60, 60, 60);
-    for (k, m) in panel
-        .markers
-        .iter()
-        .filter(|m| m.at.is_finite() && (x0..=x1).contains(&m.at))
-        .enumerate()
-    {
+    for (k, m) in panel.markers.iter().filter(|m| m.at.is_finite() && (x0..=x1).contains(&m.at)).enumerate() {
         chart
             .draw_series(DashedLineSeries::new(
                 vec![(m.at, y0), (m.at, y1)],
@@ -551,10 +492,7 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) 
             .draw_series(std::iter::once(Text::new(
                 m.label.clone(),
                 (m.at, y),
-                (FONT, 12)
-                    .into_font()
-                    .color(&marker_color)
-                    .pos(Pos::new(HPos::Left, VPos::Top)),
+                (FONT, 12).into_font().color(&marker_color).pos(Pos::new(HPos::Left, VPos::Top)),
             )))
             .map_err(|e| err(&e))?;
     }
@@ -563,10 +501,7 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) 
             .draw_series(std::iter::once(Text::new(
                 "no data".to_string(),
                 ((x0 + x1) / 2.0, (y0 + y1) / 2.0),
-                (FONT, 16)
-                    .into_font()
-                    .color(&BLACK)
-                    .pos(Pos::new(HPos::Center, VPos::Center)),
+                (FONT, 16).into_font().color(&BLACK).pos(Pos::new(HPos::Center, VPos::Center)),
             )))
             .map_err(|e| err(&e))?;
     }
@@ -586,11 +521,8 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) 
 fn draw_figure<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, fig: &Figure) -> DrawResult {
     let err = |e: &dyn fmt::Display| e.to_string();
     root.fill(&WHITE).map_err(|e| err(&e))?;
-    let body = if fig.title.is_empty() {
-        root.clone()
-    } else {
-        root.titled(&fig.title, (FONT, 22)).map_err(|e| err(&e))?
-    };
+    let body =
+        if fig.title.is_empty() { root.clone() } else { root.titled(&fig.title, (FONT, 22)).map_err(|e| err(&e))? };
     let areas = body.split_evenly((fig.rows.max(1), fig.cols.max(1)));
     for (area, panel) in areas.iter().zip(&fig.panels) {
         draw_panel(area, panel)?;
@@ -604,10 +536,7 @@ pub fn figure_svg(fig: &Figure) -> Result<String, PlotError> {
     let mut out = String::new();
     {
         let root = SVGBackend::with_string(&mut out, fig.size).into_drawing_area();
-        draw_figure(root, fig).map_err(|message| PlotError::Render {
-            file: PathBuf::from("<inline svg>"),
-            message,
-        })?;
+        draw_figure(root, fig).map_err(|message| PlotError::Render { file: PathBuf::from("<inline svg>"), message })?;
     }
     Ok(out)
 }
@@ -622,18 +551,10 @@ pub fn write_figure(fig: &Figure, dir: &Path, stem: &str) -> Result<Vec<PathBuf>
     })?;
     let png = dir.join(format!("{stem}.png"));
     let svg = dir.join(format!("{stem}.svg"));
-    draw_figure(BitMapBackend::new(&png, fig.size).into_drawing_area(), fig).map_err(
-        |message| PlotError::Render {
-            file: png.clone(),
-            message,
-        },
-    )?;
-    draw_figure(SVGBackend::new(&svg, fig.size).into_drawing_area(), fig).map_err(|message| {
-        PlotError::Render {
-            file: svg.clone(),
-            message,
-        }
-    })?;
+    draw_figure(BitMapBackend::new(&png, fig.size).into_drawing_area(), fig)
+        .map_err(|message| PlotError::Render { file: png.clone(), message })?;
+    draw_figure(SVGBackend::new(&svg, fig.size).into_drawing_area(), fig)
+        .map_err(|message| PlotError::Render { file: svg.clone(), message })?;
     Ok(vec![png, svg])
 }
 
@@ -664,10 +585,8 @@ impl MeasuredData {
     pub fn load(path: impl AsRef<Path>) -> Result<Self, MeasuredError> {
         let path = path.as_ref();
         let run = MeasuredRun::read(path)?;
-        let label = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_else(|| path.display().to_string());
+        let label =
+            path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| path.display().to_string());
         Ok(Self { label, run })
     }
 }
@@ -687,13 +606,12 @@ pub fn pin_break_pressure(run: &RunData) -> Option<f64> {
     (area > 0.0 && p.is_finite()).then_some(p)
 }
 
-fn event_marks(run: &RunData) -> Vec<Mark> {
+/// Dashed markers for the coded events (E1, E2, ...) of a run, at times in ms.
+pub fn event_marks(run: &RunData) -> Vec<Mark> {
     run.events
         .iter()
-        .map(|(name, t)| Mark {
-            at: t * 1e3,
-            label: event_code(name).to_string(),
-        })
+        .filter(|(name, _)| !event_code(name).is_empty())
+        .map(|(name, t)| Mark { at: t * 1e3, label: event_code(name).to_string() })
         .collect()
 }
 
@@ -702,12 +620,7 @@ fn run_series(run: &RunData, channel: &str, label: String, color: usize) -> Opti
     let (k, _) = display_unit(&ch.series.units);
     Some(Series {
         label,
-        points: run
-            .time
-            .iter()
-            .zip(&ch.series.values)
-            .map(|(t, v)| (t * 1e3, v * k))
-            .collect(),
+        points: run.time.iter().zip(&ch.series.values).map(|(t, v)| (t * 1e3, v * k)).collect(),
         color,
         kind: SeriesKind::Line,
     })
@@ -719,25 +632,14 @@ fn measured_series(m: &MeasuredData, archive_channel: &str, color: usize) -> Opt
     let (k, _) = display_unit(&ch.unit);
     Some(Series {
         label: format!("{archive_channel} measured ({})", m.label),
-        points: ch
-            .times_s
-            .iter()
-            .zip(&ch.values)
-            .map(|(t, v)| (t * 1e3, v * k))
-            .collect(),
+        points: ch.times_s.iter().zip(&ch.values).map(|(t, v)| (t * 1e3, v * k)).collect(),
         color,
         kind: SeriesKind::Points,
     })
 }
 
 /// A panel of `channels` (same unit) from every run and matching measured column.
-fn channel_panel(
-    title: &str,
-    y_label: &str,
-    channels: &[&str],
-    runs: &[RunData],
-    measured: &[MeasuredData],
-) -> Panel {
+fn channel_panel(title: &str, y_label: &str, channels: &[&str], runs: &[RunData], measured: &[MeasuredData]) -> Panel {
     let several = runs.len() > 1;
     let mut panel = Panel {
         title: title.into(),
@@ -748,23 +650,20 @@ fn channel_panel(
     let mut color = 0;
     for run in runs {
         for ch in channels {
-            let label = if several {
-                format!("{ch} ({})", run.label)
-            } else {
-                (*ch).to_string()
-            };
+            let label = if several { format!("{ch} ({})", run.label) } else { (*ch).to_string() };
             if let Some(s) = run_series(run, ch, label, color) {
                 panel.series.push(s);
             }
             color += 1;
         }
     }
+    // Measured points take the colour of the simulated channel they measure (of the first
+    // run), so that the eye pairs them; the legend tells the files apart.
     for m in measured {
-        for ch in channels {
-            if let Some(s) = measured_series(m, ch, color) {
+        for (i, ch) in channels.iter().enumerate() {
+            if let Some(s) = measured_series(m, ch, i) {
                 panel.series.push(s);
             }
-            color += 1;
         }
     }
     if let Some(first) = runs.first() {
@@ -777,85 +676,29 @@ fn channel_panel(
 /// temperatures, velocities, displacements, reaction force. Events of the first run are
 /// marked on every panel.
 pub fn overview_figure(runs: &[RunData], measured: &[MeasuredData]) -> Figure {
-    let mut pressures = channel_panel(
-        "Pressures",
-        "pressure (MPa)",
-        &["p_gg", "p_pl"],
-        runs,
-        measured,
-    );
+    let mut pressures = channel_panel("Pressures", "pressure (MPa)", &["p_gg", "p_pl"], runs, measured);
     if let Some(first) = runs.first() {
         if let Some(p) = first.parameter("gas_generator.chamber.P_burst") {
-            pressures.levels.push(Mark {
-                at: p * 1e-6,
-                label: format!("P_burst {:.3} MPa", p * 1e-6),
-            });
+            pressures.levels.push(Mark { at: p * 1e-6, label: format!("P_burst {:.3} MPa", p * 1e-6) });
         }
         if let Some(p) = pin_break_pressure(first) {
             pressures.levels.push(Mark {
                 at: p * 1e-6,
-                label: format!(
-                    "pin break p_op + (N F_pin - F_preload)/A_bore {:.3} MPa",
-                    p * 1e-6
-                ),
+                label: format!("pin break p_op + (N F_pin - F_preload)/A_bore {:.3} MPa", p * 1e-6),
             });
         }
     }
     let panels = vec![
-        channel_panel(
-            "Gas densities",
-            "density (kg/m3)",
-            &["rho_gg", "rho_pl"],
-            runs,
-            measured,
-        ),
+        channel_panel("Gas densities", "density (kg/m3)", &["rho_gg", "rho_pl"], runs, measured),
         pressures,
-        channel_panel(
-            "Temperatures",
-            "temperature (K)",
-            &["t_gg", "t_pl", "t_wall_gg", "t_wall_pl"],
-            runs,
-            measured,
-        ),
-        channel_panel(
-            "Velocities",
-            "velocity (m/s)",
-            &["v_piston", "v_pack"],
-            runs,
-            measured,
-        ),
-        channel_panel(
-            "Displacements",
-            "displacement (m)",
-            &["x_piston", "x_pack"],
-            runs,
-            measured,
-        ),
-        channel_panel(
-            "Reaction force",
-            "force (N)",
-            &["reaction_force"],
-            runs,
-            measured,
-        ),
+        channel_panel("Temperatures", "temperature (K)", &["t_gg", "t_pl", "t_wall_gg", "t_wall_pl"], runs, measured),
+        channel_panel("Velocities", "velocity (m/s)", &["v_piston", "v_pack"], runs, measured),
+        channel_panel("Displacements", "displacement (m)", &["x_piston", "x_pack"], runs, measured),
+        channel_panel("Reaction force", "force (N)", &["reaction_force"], runs, measured),
     ];
-    let title = runs
-        .first()
-        .map(|r| {
-            if r.title.is_empty() {
-                r.label.clone()
-            } else {
-                r.title.clone()
-            }
-        })
-        .unwrap_or_default();
-    Figure {
-        title,
-        rows: 3,
-        cols: 2,
-        size: (1600, 1500),
-        panels,
-    }
+    let title =
+        runs.first().map(|r| if r.title.is_empty() { r.label.clone() } else { r.title.clone() }).unwrap_or_default();
+    Figure { title, rows: 3, cols: 2, size: (1600, 1500), panels }
 }
 
 /// Resolves a `--channel` argument to an archive channel name, accepting measured column
@@ -870,45 +713,22 @@ fn resolve_channel(runs: &[RunData], name: &str) -> Result<String, PlotError> {
     Err(PlotError::UnknownChannel {
         channel: name.to_string(),
         file: first.path.clone(),
-        available: first
-            .channels
-            .iter()
-            .map(|(n, c)| format!("{}/{n}", c.group))
-            .collect(),
+        available: first.channels.iter().map(|(n, c)| format!("{}/{n}", c.group)).collect(),
     })
 }
 
 /// One figure of one channel from every run that has it, with the measured column if any.
-pub fn channel_figure(
-    runs: &[RunData],
-    measured: &[MeasuredData],
-    name: &str,
-) -> Result<Figure, PlotError> {
+pub fn channel_figure(runs: &[RunData], measured: &[MeasuredData], name: &str) -> Result<Figure, PlotError> {
     let channel = resolve_channel(runs, name)?;
-    let ch = runs
-        .iter()
-        .find_map(|r| r.channel(&channel))
-        .ok_or_else(|| PlotError::UnknownChannel {
-            channel: name.to_string(),
-            file: runs.first().map(|r| r.path.clone()).unwrap_or_default(),
-            available: Vec::new(),
-        })?;
+    let ch = runs.iter().find_map(|r| r.channel(&channel)).ok_or_else(|| PlotError::UnknownChannel {
+        channel: name.to_string(),
+        file: runs.first().map(|r| r.path.clone()).unwrap_or_default(),
+        available: Vec::new(),
+    })?;
     let (_, unit) = display_unit(&ch.series.units);
     let title = format!("{}/{channel}: {}", ch.group, ch.series.description);
-    let panel = channel_panel(
-        &title,
-        &format!("{channel} ({unit})"),
-        &[channel.as_str()],
-        runs,
-        measured,
-    );
-    Ok(Figure {
-        title: String::new(),
-        rows: 1,
-        cols: 1,
-        size: (1200, 700),
-        panels: vec![panel],
-    })
+    let panel = channel_panel(&title, &format!("{channel} ({unit})"), &[channel.as_str()], runs, measured);
+    Ok(Figure { title: String::new(), rows: 1, cols: 1, size: (1200, 700), panels: vec![panel] })
 }
 
 /// `pdd plot`: writes `overview.png/.svg` and `channel_NAME.png/.svg` per `--channel` into
@@ -917,15 +737,8 @@ pub fn plot(runs: &[PathBuf], opts: &PlotOptions) -> Result<Vec<PathBuf>, PlotEr
     if runs.is_empty() {
         return Err(PlotError::NoRuns);
     }
-    let runs = runs
-        .iter()
-        .map(RunData::load)
-        .collect::<Result<Vec<_>, _>>()?;
-    let measured = opts
-        .measured
-        .iter()
-        .map(MeasuredData::load)
-        .collect::<Result<Vec<_>, _>>()?;
+    let runs = runs.iter().map(RunData::load).collect::<Result<Vec<_>, _>>()?;
+    let measured = opts.measured.iter().map(MeasuredData::load).collect::<Result<Vec<_>, _>>()?;
     // Check every channel name before drawing anything, so a typo costs no waiting.
     let figures = opts
         .channels
@@ -936,11 +749,7 @@ pub fn plot(runs: &[PathBuf], opts: &PlotOptions) -> Result<Vec<PathBuf>, PlotEr
             Ok((stem, fig))
         })
         .collect::<Result<Vec<_>, PlotError>>()?;
-    let mut written = write_figure(
-        &overview_figure(&runs, &measured),
-        &opts.out_dir,
-        "overview",
-    )?;
+    let mut written = write_figure(&overview_figure(&runs, &measured), &opts.out_dir, "overview")?;
     for (stem, fig) in figures {
         written.extend(write_figure(&fig, &opts.out_dir, &stem)?);
     }
@@ -960,8 +769,7 @@ pub(crate) mod test_support {
     pub fn tmp_dir(tag: &str) -> PathBuf {
         static N: AtomicU64 = AtomicU64::new(0);
         let n = N.fetch_add(1, Ordering::Relaxed);
-        let dir =
-            std::env::temp_dir().join(format!("pddsim-workflows-{tag}-{}-{n}", std::process::id()));
+        let dir = std::env::temp_dir().join(format!("pddsim-workflows-{tag}-{}-{n}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         dir
@@ -988,11 +796,7 @@ pub(crate) mod test_support {
                 t_end: 0.02,
                 p_scale: 1.0,
                 event_shift: 0.0,
-                events: vec![
-                    ("E1 burst disk", 0.002),
-                    ("E2 pin break", 0.004),
-                    ("E3 piston exit", 0.012),
-                ],
+                events: vec![("E1 burst disk", 0.002), ("E2 pin break", 0.004), ("E3 piston exit", 0.012)],
             }
         }
     }
@@ -1045,10 +849,8 @@ pub(crate) mod test_support {
     pub fn write_run(path: &Path, spec: &FakeRun) -> PathBuf {
         let mut w = ArchiveWriter::create(path).unwrap();
         w.set_attr_str("/", "format", "pddsim-archive/1").unwrap();
-        w.set_attr_str("/", "title", "reference (deployment)")
-            .unwrap();
-        w.set_attr_str("/", "created_utc", "2024-01-01T00:00:00Z")
-            .unwrap();
+        w.set_attr_str("/", "title", "reference (deployment)").unwrap();
+        w.set_attr_str("/", "created_utc", "2024-01-01T00:00:00Z").unwrap();
         let n = (spec.t_end / spec.dt).round() as usize;
         let mut t: Vec<f64> = (0..=n).map(|i| i as f64 * spec.dt).collect();
         // Event times are on the grid too, as in real archives.
@@ -1056,30 +858,21 @@ pub(crate) mod test_support {
             t.push(te + spec.event_shift);
         }
         t.sort_by(f64::total_cmp);
-        w.write_f64_1d("/timeseries/time", &t, "s", "time since the firing command")
-            .unwrap();
+        w.write_f64_1d("/timeseries/time", &t, "s", "time since the firing command").unwrap();
         let mut write = |group: &str, name: &str, unit: &str, desc: &str| {
             let scale = if unit == "Pa" { spec.p_scale } else { 1.0 };
             let v: Vec<f64> = t.iter().map(|&t| curve(name, t) * scale).collect();
-            w.write_f64_1d(&format!("/{group}/{name}"), &v, unit, desc)
-                .unwrap();
+            w.write_f64_1d(&format!("/{group}/{name}"), &v, unit, desc).unwrap();
         };
         for (name, unit, desc) in CHANNELS {
             write("timeseries", name, unit, desc);
         }
-        write(
-            "timeseries",
-            "reaction_force",
-            "N",
-            "force on the mortar mount",
-        );
+        write("timeseries", "reaction_force", "N", "force on the mortar mount");
         write("derived", "force_gas", "N", "gas force on the piston");
         let names: Vec<&str> = spec.events.iter().map(|e| e.0).collect();
         let times: Vec<f64> = spec.events.iter().map(|e| e.1 + spec.event_shift).collect();
-        w.write_str_1d("/events/name", &names, "-", "event names")
-            .unwrap();
-        w.write_f64_1d("/events/time", &times, "s", "event times")
-            .unwrap();
+        w.write_str_1d("/events/name", &names, "-", "event names").unwrap();
+        w.write_f64_1d("/events/time", &times, "s", "event times").unwrap();
         let summary = [
             ("p_gg_max", 3.2e7 * spec.p_scale + 101_325.0, "Pa"),
             ("t_p_gg_max", 0.003, "s"),
@@ -1093,13 +886,7 @@ pub(crate) mod test_support {
             ("energy_residual", 2e-10, "1"),
         ];
         for (name, v, unit) in summary {
-            w.write_scalar_f64(
-                &format!("/summary/{name}"),
-                v,
-                unit,
-                &format!("metric {name}"),
-            )
-            .unwrap();
+            w.write_scalar_f64(&format!("/summary/{name}"), v, unit, &format!("metric {name}")).unwrap();
         }
         let params: [(&str, f64, &str); 6] = [
             ("gas_generator.chamber.P_burst", 3.0e7, "Pa"),
@@ -1110,16 +897,11 @@ pub(crate) mod test_support {
             ("environment.operation.P_op", 101_325.0, "Pa"),
         ];
         let base = "/config/parameters";
-        let col = |f: &dyn Fn(&(&str, f64, &str)) -> String| -> Vec<String> {
-            params.iter().map(f).collect()
-        };
-        w.write_str_1d(&format!("{base}/path"), &col(&|p| p.0.into()), "-", "paths")
-            .unwrap();
+        let col = |f: &dyn Fn(&(&str, f64, &str)) -> String| -> Vec<String> { params.iter().map(f).collect() };
+        w.write_str_1d(&format!("{base}/path"), &col(&|p| p.0.into()), "-", "paths").unwrap();
         let values: Vec<f64> = params.iter().map(|p| p.1).collect();
-        w.write_f64_1d(&format!("{base}/value"), &values, "(per row)", "values")
-            .unwrap();
-        w.write_str_1d(&format!("{base}/unit"), &col(&|p| p.2.into()), "-", "units")
-            .unwrap();
+        w.write_f64_1d(&format!("{base}/value"), &values, "(per row)", "values").unwrap();
+        w.write_str_1d(&format!("{base}/unit"), &col(&|p| p.2.into()), "-", "units").unwrap();
         w.write_str_1d(
             &format!("{base}/description"),
             &col(&|p| format!("description of {} <&>", p.0)),
@@ -1127,38 +909,17 @@ pub(crate) mod test_support {
             "descriptions",
         )
         .unwrap();
-        w.write_str_1d(
-            &format!("{base}/source"),
-            &col(&|_| "thesis".into()),
-            "-",
-            "sources",
-        )
-        .unwrap();
-        w.write_scalar_str("/config/input_json", "{}", "-", "input")
-            .unwrap();
-        w.write_scalar_str(
-            "/config/input_source",
-            "<embedded reference>",
-            "-",
-            "source",
-        )
-        .unwrap();
-        w.write_scalar_str("/solver/name", "ida", "-", "integrator")
-            .unwrap();
-        w.write_scalar_str("/solver/sundials_version", "6.4.1", "-", "version")
-            .unwrap();
-        w.write_scalar_f64("/solver/rtol", 1e-8, "1", "relative tolerance")
-            .unwrap();
-        w.write_scalar_i64("/solver/steps", 4321, "1", "accepted steps")
-            .unwrap();
-        w.write_scalar_str("/provenance/tool", "pddsim", "-", "tool")
-            .unwrap();
-        w.write_scalar_str("/provenance/tool_version", "0.1.0", "-", "version")
-            .unwrap();
-        w.write_scalar_str("/provenance/git_commit", "abc1234", "-", "commit")
-            .unwrap();
-        w.write_scalar_str("/provenance/command_line", "pdd run", "-", "command")
-            .unwrap();
+        w.write_str_1d(&format!("{base}/source"), &col(&|_| "thesis".into()), "-", "sources").unwrap();
+        w.write_scalar_str("/config/input_json", "{}", "-", "input").unwrap();
+        w.write_scalar_str("/config/input_source", "<embedded reference>", "-", "source").unwrap();
+        w.write_scalar_str("/solver/name", "ida", "-", "integrator").unwrap();
+        w.write_scalar_str("/solver/sundials_version", "6.4.1", "-", "version").unwrap();
+        w.write_scalar_f64("/solver/rtol", 1e-8, "1", "relative tolerance").unwrap();
+        w.write_scalar_i64("/solver/steps", 4321, "1", "accepted steps").unwrap();
+        w.write_scalar_str("/provenance/tool", "pddsim", "-", "tool").unwrap();
+        w.write_scalar_str("/provenance/tool_version", "0.1.0", "-", "version").unwrap();
+        w.write_scalar_str("/provenance/git_commit", "abc1234", "-", "commit").unwrap();
+        w.write_scalar_str("/provenance/command_line", "pdd run", "-", "command").unwrap();
         w.finish().unwrap()
     }
 }
@@ -1170,41 +931,21 @@ mod tests {
 
     fn assert_png(path: &Path) {
         let bytes = std::fs::read(path).unwrap();
-        assert!(
-            bytes.starts_with(b"\x89PNG\r\n\x1a\n"),
-            "{}",
-            path.display()
-        );
-        assert!(
-            bytes.len() > 20_000,
-            "{}: {} bytes",
-            path.display(),
-            bytes.len()
-        );
+        assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n"), "{}", path.display());
+        assert!(bytes.len() > 20_000, "{}: {} bytes", path.display(), bytes.len());
     }
 
     fn assert_svg(path: &Path) {
         let text = std::fs::read_to_string(path).unwrap();
         assert!(text.contains("<svg"), "{}", path.display());
-        assert!(
-            text.len() > 20_000,
-            "{}: {} bytes",
-            path.display(),
-            text.len()
-        );
+        assert!(text.len() > 20_000, "{}: {} bytes", path.display(), text.len());
     }
 
     #[test]
     fn overview_and_channel_figures_are_written() {
         let dir = tmp_dir("plot");
         let a = write_run(&dir.join("a.h5"), &FakeRun::default());
-        let b = write_run(
-            &dir.join("b.h5"),
-            &FakeRun {
-                p_scale: 1.1,
-                ..Default::default()
-            },
-        );
+        let b = write_run(&dir.join("b.h5"), &FakeRun { p_scale: 1.1, ..Default::default() });
         let csv = dir.join("shot.csv");
         std::fs::write(
             &csv,
@@ -1221,10 +962,7 @@ mod tests {
             },
         )
         .unwrap();
-        let names: Vec<String> = files
-            .iter()
-            .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
-            .collect();
+        let names: Vec<String> = files.iter().map(|p| p.file_name().unwrap().to_string_lossy().into_owned()).collect();
         assert_eq!(
             names,
             [
@@ -1247,14 +985,7 @@ mod tests {
             }
         }
         let svg = std::fs::read_to_string(out.join("overview.svg")).unwrap();
-        for needle in [
-            "E1",
-            "E2",
-            "E3",
-            "pressure (MPa)",
-            "time since firing (ms)",
-            "a.h5",
-        ] {
+        for needle in ["E1", "E2", "E3", "pressure (MPa)", "time since firing (ms)", "a.h5"] {
             assert!(svg.contains(needle), "{needle}");
         }
         assert!(svg.contains("P_burst 30.000 MPa"));
@@ -1271,11 +1002,7 @@ mod tests {
         let a = write_run(&dir.join("a.h5"), &FakeRun::default());
         let e = plot(
             &[a],
-            &PlotOptions {
-                channels: vec!["p_nope".into()],
-                out_dir: dir.join("fig"),
-                ..Default::default()
-            },
+            &PlotOptions { channels: vec!["p_nope".into()], out_dir: dir.join("fig"), ..Default::default() },
         )
         .unwrap_err();
         assert!(matches!(e, PlotError::UnknownChannel { .. }), "{e}");
@@ -1289,6 +1016,15 @@ mod tests {
         let e = plot(&[dir.join("absent.h5")], &PlotOptions::default()).unwrap_err();
         assert!(e.to_string().contains("absent.h5"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn event_codes() {
+        assert_eq!(event_code("E1 burst disk"), "E1");
+        assert_eq!(event_code("E12"), "E12");
+        assert_eq!(event_code("web burnthrough"), "");
+        assert_eq!(event_code("Early start"), "");
+        assert_eq!(event_code(""), "");
     }
 
     #[test]
@@ -1306,11 +1042,7 @@ mod tests {
             "p_gg".into(),
             RunChannel {
                 group: "timeseries",
-                series: SeriesF64 {
-                    values: vec![1e5, f64::NAN, 2e5],
-                    units: "Pa".into(),
-                    description: "p".into(),
-                },
+                series: SeriesF64 { values: vec![1e5, f64::NAN, 2e5], units: "Pa".into(), description: "p".into() },
             },
         );
         let svg = figure_svg(&overview_figure(&[run], &[])).unwrap();

@@ -38,11 +38,7 @@ pub enum ReportError {
     Archive(ArchiveError),
     Measured(MeasuredError),
     Plot(PlotError),
-    Io {
-        file: PathBuf,
-        action: &'static str,
-        source: std::io::Error,
-    },
+    Io { file: PathBuf, action: &'static str, source: std::io::Error },
 }
 
 impl fmt::Display for ReportError {
@@ -51,11 +47,7 @@ impl fmt::Display for ReportError {
             Self::Archive(e) => write!(f, "{e}"),
             Self::Measured(e) => write!(f, "{e}"),
             Self::Plot(e) => write!(f, "{e}"),
-            Self::Io {
-                file,
-                action,
-                source,
-            } => write!(f, "{}: cannot {action}: {source}", file.display()),
+            Self::Io { file, action, source } => write!(f, "{}: cannot {action}: {source}", file.display()),
         }
     }
 }
@@ -176,31 +168,17 @@ fn read_scalars(r: &ArchiveReader, group: &str) -> Result<Vec<Entry>, ArchiveErr
                 },
             },
         };
-        out.push(Entry {
-            name,
-            number,
-            text,
-            units,
-            description,
-        });
+        out.push(Entry { name, number, text, units, description });
     }
     Ok(out)
 }
 
 fn max_of(values: &[f64]) -> Option<f64> {
-    values
-        .iter()
-        .copied()
-        .filter(|v| v.is_finite())
-        .fold(None, |m, v| Some(m.map_or(v, |m: f64| m.max(v))))
+    values.iter().copied().filter(|v| v.is_finite()).fold(None, |m, v| Some(m.map_or(v, |m: f64| m.max(v))))
 }
 
 fn summary_value(summary: &[Entry], name: &str) -> Option<f64> {
-    summary
-        .iter()
-        .find(|e| e.name == name)
-        .and_then(|e| e.number)
-        .filter(|v| v.is_finite())
+    summary.iter().find(|e| e.name == name).and_then(|e| e.number).filter(|v| v.is_finite())
 }
 
 fn percent(sim: Option<f64>, meas: Option<f64>) -> Option<f64> {
@@ -223,8 +201,7 @@ fn percent(sim: Option<f64>, meas: Option<f64>) -> Option<f64> {
 pub fn percent_table(run: &RunData, summary: &[Entry], m: &MeasuredData) -> Vec<PercentRow> {
     let meas_max = |col: &str| m.run.channel(col).and_then(|c| max_of(&c.values));
     let sim_peak = |summary_name: &str, channel: &str| {
-        summary_value(summary, summary_name)
-            .or_else(|| run.channel(channel).and_then(|c| max_of(&c.series.values)))
+        summary_value(summary, summary_name).or_else(|| run.channel(channel).and_then(|c| max_of(&c.series.values)))
     };
     let row = |quantity, unit, sim: Option<f64>, col: &str, how: &str| {
         let meas = meas_max(col);
@@ -234,30 +211,11 @@ pub fn percent_table(run: &RunData, summary: &[Entry], m: &MeasuredData) -> Vec<
         } else if sim.is_none() {
             note = "n/a: the archive has no such value".into();
         }
-        PercentRow {
-            quantity,
-            unit,
-            simulated: sim,
-            measured: meas,
-            diff_percent: percent(sim, meas),
-            note,
-        }
+        PercentRow { quantity, unit, simulated: sim, measured: meas, diff_percent: percent(sim, meas), note }
     };
     let mut rows = vec![
-        row(
-            "GG peak pressure",
-            "Pa",
-            sim_peak("p_gg_max", "p_gg"),
-            "p_gg_pa",
-            "maximum of p_gg / p_gg_pa",
-        ),
-        row(
-            "Plenum peak pressure",
-            "Pa",
-            sim_peak("p_pl_max", "p_pl"),
-            "p_pl_pa",
-            "maximum of p_pl / p_pl_pa",
-        ),
+        row("GG peak pressure", "Pa", sim_peak("p_gg_max", "p_gg"), "p_gg_pa", "maximum of p_gg / p_gg_pa"),
+        row("Plenum peak pressure", "Pa", sim_peak("p_pl_max", "p_pl"), "p_pl_pa", "maximum of p_pl / p_pl_pa"),
         row(
             "Maximum reaction force",
             "N",
@@ -271,37 +229,15 @@ pub fn percent_table(run: &RunData, summary: &[Entry], m: &MeasuredData) -> Vec<
     let t_break = run.event_time("E2");
     let (meas_c, note) = match (t_break, m.run.channel("x_piston_m")) {
         (None, _) => (None, "n/a: the run has no pin-break event E2".to_string()),
-        (_, None) => (
-            None,
-            format!(
-                "n/a: {} has no `x_piston_m` column to estimate it from",
-                m.label
-            ),
-        ),
+        (_, None) => (None, format!("n/a: {} has no `x_piston_m` column to estimate it from", m.label)),
         (Some(t), Some(xp)) => match interpolate(xp, t) {
-            None => (
-                None,
-                format!(
-                    "n/a: x_piston_m does not cover the pin-break time {} ms",
-                    fmt_num(t * 1e3)
-                ),
-            ),
+            None => (None, format!("n/a: x_piston_m does not cover the pin-break time {} ms", fmt_num(t * 1e3))),
             Some(x) => match m.run.channel("x_pack_m") {
                 Some(xk) => match interpolate(xk, t) {
-                    Some(y) => (
-                        Some(x - y),
-                        format!(
-                            "x_piston_m - x_pack_m at the simulated E2, {} ms",
-                            fmt_num(t * 1e3)
-                        ),
-                    ),
-                    None => (
-                        None,
-                        format!(
-                            "n/a: x_pack_m does not cover the pin-break time {} ms",
-                            fmt_num(t * 1e3)
-                        ),
-                    ),
+                    Some(y) => {
+                        (Some(x - y), format!("x_piston_m - x_pack_m at the simulated E2, {} ms", fmt_num(t * 1e3)))
+                    }
+                    None => (None, format!("n/a: x_pack_m does not cover the pin-break time {} ms", fmt_num(t * 1e3))),
                 },
                 None => (
                     Some(x),
@@ -319,24 +255,12 @@ pub fn percent_table(run: &RunData, summary: &[Entry], m: &MeasuredData) -> Vec<
         simulated: sim_c,
         measured: meas_c,
         diff_percent: percent(sim_c, meas_c),
-        note: if sim_c.is_none() {
-            "n/a: the archive has no /summary/compression_at_break".into()
-        } else {
-            note
-        },
+        note: if sim_c.is_none() { "n/a: the archive has no /summary/compression_at_break".into() } else { note },
     });
 
-    let sim_v = run
-        .channel("v_pack")
-        .and_then(|c| max_of(&c.series.values))
-        .or_else(|| summary_value(summary, "v_exit"));
-    rows.push(row(
-        "Ejection velocity (peak v_pack)",
-        "m/s",
-        sim_v,
-        "v_pack_m_s",
-        "maximum of v_pack / v_pack_m_s",
-    ));
+    let sim_v =
+        run.channel("v_pack").and_then(|c| max_of(&c.series.values)).or_else(|| summary_value(summary, "v_exit"));
+    rows.push(row("Ejection velocity (peak v_pack)", "m/s", sim_v, "v_pack_m_s", "maximum of v_pack / v_pack_m_s"));
     rows
 }
 
@@ -399,11 +323,7 @@ fn read_contents(path: &Path, measured: &[PathBuf]) -> Result<Contents, ReportEr
     }
     let test_kind = match text(&input["test"]["kind"]) {
         s if !s.is_empty() => s,
-        _ => options
-            .iter()
-            .find(|(n, _)| n == "test.kind" || n == "kind")
-            .map(|(_, v)| v.clone())
-            .unwrap_or_default(),
+        _ => options.iter().find(|(n, _)| n == "test.kind" || n == "kind").map(|(_, v)| v.clone()).unwrap_or_default(),
     };
     let summary = read_scalars(&r, "/summary")?;
     let measured = measured
@@ -492,14 +412,7 @@ fn entries_table(entries: &[Entry]) -> Table {
         head: vec!["name", "value", "unit", "description"],
         rows: entries
             .iter()
-            .map(|e| {
-                vec![
-                    e.name.clone(),
-                    e.text.clone(),
-                    e.units.clone(),
-                    e.description.clone(),
-                ]
-            })
+            .map(|e| vec![e.name.clone(), e.text.clone(), e.units.clone(), e.description.clone()])
             .collect(),
     }
 }
@@ -517,14 +430,7 @@ fn sections(c: &Contents) -> Vec<(String, String, Table)> {
         vec!["input source".into(), c.input_source.clone()],
     ];
     info.retain(|r| !r[1].is_empty());
-    out.push((
-        "Run".into(),
-        String::new(),
-        Table {
-            head: vec!["item", "value"],
-            rows: info,
-        },
-    ));
+    out.push(("Run".into(), String::new(), Table { head: vec!["item", "value"], rows: info }));
     out.push((
         "Key metrics".into(),
         "From /summary; values in SI, with MPa and ms in parentheses.".into(),
@@ -539,14 +445,7 @@ fn sections(c: &Contents) -> Vec<(String, String, Table)> {
                 .run
                 .events
                 .iter()
-                .map(|(n, t)| {
-                    vec![
-                        event_code(n).to_string(),
-                        n.clone(),
-                        fmt_num(t * 1e3),
-                        fmt_num(*t),
-                    ]
-                })
+                .map(|(n, t)| vec![event_code(n).to_string(), n.clone(), fmt_num(t * 1e3), fmt_num(*t)])
                 .collect(),
         },
     ));
@@ -555,14 +454,7 @@ fn sections(c: &Contents) -> Vec<(String, String, Table)> {
             format!("Simulation vs measurement: {}", m.label),
             "Difference = (simulated - measured) / measured * 100 %.".into(),
             Table {
-                head: vec![
-                    "quantity",
-                    "unit",
-                    "simulated",
-                    "measured",
-                    "difference",
-                    "how",
-                ],
+                head: vec!["quantity", "unit", "simulated", "measured", "difference", "how"],
                 rows: rows
                     .iter()
                     .map(|r| {
@@ -590,13 +482,7 @@ fn sections(c: &Contents) -> Vec<(String, String, Table)> {
                 .parameters
                 .iter()
                 .map(|p| {
-                    vec![
-                        p.path.clone(),
-                        fmt_num(p.value),
-                        p.unit.clone(),
-                        p.description.clone(),
-                        p.source.clone(),
-                    ]
+                    vec![p.path.clone(), fmt_num(p.value), p.unit.clone(), p.description.clone(), p.source.clone()]
                 })
                 .collect(),
         },
@@ -607,24 +493,12 @@ fn sections(c: &Contents) -> Vec<(String, String, Table)> {
             "From /config/options.".into(),
             Table {
                 head: vec!["switch", "value"],
-                rows: c
-                    .options
-                    .iter()
-                    .map(|(n, v)| vec![n.clone(), v.clone()])
-                    .collect(),
+                rows: c.options.iter().map(|(n, v)| vec![n.clone(), v.clone()]).collect(),
             },
         ));
     }
-    out.push((
-        "Solver settings and statistics".into(),
-        "From /solver.".into(),
-        entries_table(&c.solver),
-    ));
-    out.push((
-        "Provenance".into(),
-        "From /provenance.".into(),
-        entries_table(&c.provenance),
-    ));
+    out.push(("Solver settings and statistics".into(), "From /solver.".into(), entries_table(&c.solver)));
+    out.push(("Provenance".into(), "From /provenance.".into(), entries_table(&c.provenance)));
     out
 }
 
@@ -689,11 +563,7 @@ fn html(c: &Contents, svg: &str) -> String {
 }
 
 fn markdown(c: &Contents) -> String {
-    let title = if c.title.is_empty() {
-        c.run.label.clone()
-    } else {
-        c.title.clone()
-    };
+    let title = if c.title.is_empty() { c.run.label.clone() } else { c.title.clone() };
     let mut s = format!("# pddsim report: {}\n\n", md(&title));
     for (i, (heading, note, table)) in sections(c).iter().enumerate() {
         let _ = writeln!(s, "## {heading}\n");
@@ -711,11 +581,7 @@ fn markdown(c: &Contents) -> String {
         }
     }
     if !c.input_json.is_empty() {
-        let _ = writeln!(
-            s,
-            "## Input file as given\n\n```json\n{}\n```",
-            c.input_json
-        );
+        let _ = writeln!(s, "## Input file as given\n\n```json\n{}\n```", c.input_json);
     }
     s
 }
@@ -738,21 +604,13 @@ pub fn report(run: &Path, opts: &ReportOptions) -> Result<ReportOutput, ReportEr
     };
     write(&html_path, html(&c, &svg))?;
     write(&md_path, markdown(&c))?;
-    Ok(ReportOutput {
-        html: html_path,
-        markdown: md_path,
-        figures,
-    })
+    Ok(ReportOutput { html: html_path, markdown: md_path, figures })
 }
 
 /// Convenience for callers that want the table without writing a report.
 pub fn percent_table_for(run: &Path, measured: &Path) -> Result<Vec<PercentRow>, ReportError> {
     let c = read_contents(run, &[measured.to_path_buf()])?;
-    Ok(c.measured
-        .into_iter()
-        .next()
-        .map(|(_, rows)| rows)
-        .unwrap_or_default())
+    Ok(c.measured.into_iter().next().map(|(_, rows)| rows).unwrap_or_default())
 }
 
 #[cfg(test)]
@@ -784,14 +642,7 @@ mod tests {
         let run = write_run(&dir.join("run.h5"), &FakeRun::default());
         let csv = shot_csv(&dir);
         let out_dir = dir.join("out");
-        let out = report(
-            &run,
-            &ReportOptions {
-                measured: vec![csv.clone()],
-                out_dir: out_dir.clone(),
-            },
-        )
-        .unwrap();
+        let out = report(&run, &ReportOptions { measured: vec![csv.clone()], out_dir: out_dir.clone() }).unwrap();
         assert_eq!(out.html, out_dir.join("index.html"));
         let html = std::fs::read_to_string(&out.html).unwrap();
         assert!(html.starts_with("<!DOCTYPE html>"));
@@ -821,10 +672,7 @@ mod tests {
         }
         assert!(html.contains("has no `p_pl_pa` column"));
         let md = std::fs::read_to_string(&out.markdown).unwrap();
-        assert!(
-            md.contains("| GG peak pressure | MPa | 32.101 | 30 | +7.00 % |"),
-            "{md}"
-        );
+        assert!(md.contains("| GG peak pressure | MPa | 32.101 | 30 | +7.00 % |"), "{md}");
         assert!(md.contains("![overview](overview.svg)"));
         for f in &out.figures {
             assert!(f.exists() && f.starts_with(&out_dir));
@@ -847,14 +695,7 @@ mod tests {
     fn report_without_measured_data_and_errors() {
         let dir = tmp_dir("report-plain");
         let run = write_run(&dir.join("run.h5"), &FakeRun::default());
-        let out = report(
-            &run,
-            &ReportOptions {
-                measured: vec![],
-                out_dir: dir.join("out"),
-            },
-        )
-        .unwrap();
+        let out = report(&run, &ReportOptions { measured: vec![], out_dir: dir.join("out") }).unwrap();
         let html = std::fs::read_to_string(&out.html).unwrap();
         assert!(!html.contains("Simulation vs measurement"));
         assert!(html.contains("Resolved parameters"));
@@ -862,14 +703,8 @@ mod tests {
         let csv = dir.join("p.csv");
         std::fs::write(&csv, "time_s,p_gg_pa\n0,1e5\n0.003,3e7\n").unwrap();
         let rows = percent_table_for(&run, &csv).unwrap();
-        let c = rows
-            .iter()
-            .find(|r| r.quantity.starts_with("Compress"))
-            .unwrap();
-        assert!(
-            c.diff_percent.is_none() && c.note.contains("x_piston_m"),
-            "{c:?}"
-        );
+        let c = rows.iter().find(|r| r.quantity.starts_with("Compress")).unwrap();
+        assert!(c.diff_percent.is_none() && c.note.contains("x_piston_m"), "{c:?}");
         let e = report(&dir.join("none.h5"), &ReportOptions::default()).unwrap_err();
         assert!(e.to_string().contains("none.h5"), "{e}");
         let e = percent_table_for(&run, &dir.join("none.csv")).unwrap_err();
