@@ -13,6 +13,7 @@ use pddsim::model::{simulate, Formulation, RunOptions};
 use pddsim::workflows::run::{summary_json, summary_text};
 
 /// Exit codes (also in the README).
+const EXIT_DISCREPANCY: u8 = 1;
 const EXIT_INPUT: u8 = 2;
 const EXIT_RUN: u8 = 3;
 
@@ -92,6 +93,66 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Hold another run or measured data against a reference archive, channel by channel.
+    ///
+    /// OTHER is a run archive (HDF5) or a CSV in the measured-data format (a faster solver's
+    /// output, or a firing). Both are interpolated onto the reference grid where their times
+    /// overlap. A channel passes when |other - ref| <= atol + rtol * peak|ref| at every common
+    /// time; an event present in both passes when the times differ by at most --event-tol.
+    /// Exit code 1 when anything fails.
+    ///
+    /// Example: pdd compare out/ref.h5 out/coarse.h5 --rtol 1e-6 -o out/compare
+    Compare {
+        /// Reference run archive
+        reference: PathBuf,
+        /// Run archive or measured-format CSV to compare
+        other: PathBuf,
+        /// Relative tolerance, a fraction of the reference channel's peak
+        #[arg(long, default_value_t = 1e-3)]
+        rtol: f64,
+        /// Absolute tolerance in each channel's SI unit: VALUE for all, or CHANNEL=VALUE[,...] (repeatable)
+        #[arg(long)]
+        atol: Vec<String>,
+        /// Allowed difference of event times, s
+        #[arg(long, default_value_t = 1e-5)]
+        event_tol: f64,
+        /// Folder for one overlay figure (PNG and SVG) per channel
+        #[arg(short, long, value_name = "DIR")]
+        output: Option<PathBuf>,
+        /// Print the comparison as JSON
+        #[arg(long)]
+        json: bool,
+    },
+    /// Figures: the thesis' six panels (densities, pressures, temperatures, velocities,
+    /// displacements, reaction force) with event markers, as PNG and SVG; overlays several
+    /// runs and measured CSV data; one more figure per --channel.
+    Plot {
+        /// Run archives to plot (overlaid)
+        #[arg(required = true)]
+        runs: Vec<PathBuf>,
+        /// Measured CSV files to overlay
+        #[arg(long)]
+        measured: Vec<PathBuf>,
+        /// Extra channel to plot on its own (any /timeseries or /derived dataset), repeatable
+        #[arg(long)]
+        channel: Vec<String>,
+        /// Output folder
+        #[arg(short, long, value_name = "DIR", default_value = "out/plots")]
+        output: PathBuf,
+    },
+    /// A self-contained qualification summary (HTML and Markdown) a reviewer can read without
+    /// the input file: device, metrics, events, figures, every parameter, solver, provenance;
+    /// with measured data, the thesis' percent-difference table.
+    Report {
+        /// Run archive
+        run: PathBuf,
+        /// Measured CSV files of the same test
+        #[arg(long)]
+        measured: Vec<PathBuf>,
+        /// Output folder
+        #[arg(short, long, value_name = "DIR")]
+        output: PathBuf,
+    },
 }
 
 fn load(config: &Option<PathBuf>) -> Result<(String, String, DeviceConfig), String> {
@@ -167,10 +228,64 @@ fn converge(config: &Option<PathBuf>, output: Option<PathBuf>, tightest: f64, js
     ExitCode::SUCCESS
 }
 
+fn compare(reference: &std::path::Path, other: &std::path::Path, rtol: f64, atol: &[String], event_tol: f64, output: Option<PathBuf>, json: bool) -> ExitCode {
+    use pddsim::workflows::compare::{compare, CompareOptions};
+    if !(rtol >= 0.0 && rtol.is_finite()) || !(event_tol >= 0.0 && event_tol.is_finite()) {
+        return input_error(format!("--rtol {rtol} and --event-tol {event_tol} must be finite and >= 0"));
+    }
+    let mut opts = CompareOptions { rtol, event_tol_s: event_tol, out_dir: output, ..CompareOptions::default() };
+    for a in atol {
+        if let Err(e) = opts.add_atol_arg(a) {
+            return input_error(e);
+        }
+    }
+    match compare(reference, other, &opts) {
+        Ok(c) => {
+            if json {
+                println!("{}", serde_json::to_string_pretty(&c.to_json()).unwrap_or_default());
+            } else {
+                print!("{c}");
+            }
+            if c.passed() {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(EXIT_DISCREPANCY)
+            }
+        }
+        Err(e) => input_error(e),
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Command::Converge { config, output, tightest, json } => converge(&config, output, tightest, json),
+        Command::Compare { reference, other, rtol, atol, event_tol, output, json } => {
+            compare(&reference, &other, rtol, &atol, event_tol, output, json)
+        }
+        Command::Plot { runs, measured, channel, output } => {
+            let opts = pddsim::workflows::plot::PlotOptions { measured, channels: channel, out_dir: output };
+            match pddsim::workflows::plot::plot(&runs, &opts) {
+                Ok(files) => {
+                    for f in files {
+                        println!("{}", f.display());
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => input_error(e),
+            }
+        }
+        Command::Report { run, measured, output } => {
+            let opts = pddsim::workflows::report::ReportOptions { measured, out_dir: output };
+            match pddsim::workflows::report::report(&run, &opts) {
+                Ok(out) => {
+                    println!("{}", out.html.display());
+                    println!("{}", out.markdown.display());
+                    ExitCode::SUCCESS
+                }
+                Err(e) => input_error(e),
+            }
+        }
         Command::Run { config, output, rtol, atol, solver, dt, t_end, json, flight } => {
             let (text, source, cfg) = match load(&config) {
                 Ok(x) => x,

@@ -234,6 +234,7 @@ fn check1_mass_conservation() {
     let res = ((m_load - prop_left) + m_init - (gas - (m_cc + m_pcc + m_pl))).abs() / (m_load + m_init);
     assert!(res <= 1e-9, "mass closure from the final step's channels: {res:e} > 1e-9");
     assert!(short.summary.mass_residual <= 1e-9);
+    eprintln!("check 1: summary {:e}, final-step closure {res:e}, E4 closure {:e}", r.summary.mass_residual, mass_closure(&dev, &e4.state, 1.0));
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -305,6 +306,7 @@ fn check2_energy_closure() {
     let (f, c) = (fine.summary.energy_residual, coarse.summary.energy_residual);
     assert!(c > f, "coarse residual {c:e} not above the fine one {f:e}");
     assert!(c <= 1e-4, "energy residual {c:e} at rtol 1e-6 > 1e-4");
+    eprintln!("check 2: residual {f:e} at rtol 1e-10, {c:e} at rtol 1e-6; by hand at E4 {res:e}");
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -359,6 +361,12 @@ fn check3_closed_vessel_limit() {
     // integrator's tolerance, and by IDA's algebraic (Newton) solve of the pressure.
     assert!(rel(p_model, p) <= 1e-8, "closed-vessel pressure {p_model:.10e} Pa vs {p:.10e} Pa by hand (rel {:e})", rel(p_model, p));
     assert!(rel(t_model, t) <= 1e-8, "closed-vessel temperature {t_model:.10e} K vs {t:.10e} K by hand (rel {:e})", rel(t_model, t));
+    eprintln!(
+        "check 3: p {p_model:.12e} vs {p:.12e} Pa (rel {:e}), T rel {:e}, propellant left {:e} kg",
+        rel(p_model, p),
+        rel(t_model, t),
+        channel(&r.steps, "propellant_mass")[last]
+    );
     // Sanity of the by-hand value: impetus * loading density / (1 - b * loading density) class.
     assert!(p > 5e8 && p < 1e9, "p = {p:e}");
 }
@@ -408,7 +416,7 @@ fn check4_grain_surface_and_burnout() {
     let gaps: Vec<f64> = [1e-10, 1e-12, 1e-14, 1e-16].iter().map(|&dl| gap(dl)).collect();
     for w in gaps.windows(2) {
         // delta / 100 -> gap / 10
-        assert!(w[0] < 0.0 && (w[1] / w[0] - 0.1).abs() <= 0.01, "S not continuous at burnthrough: gaps {gaps:e?}");
+        assert!(w[0] < 0.0 && (w[1] / w[0] - 0.1).abs() <= 0.01, "S not continuous at burnthrough: gaps {gaps:?}");
     }
 
     // Burnout: the whole load burned, then no surface and no burning.
@@ -427,17 +435,23 @@ fn check4_grain_surface_and_burnout() {
         }
     }
     assert!(after > 10);
+    eprintln!(
+        "check 4: S(0) rel {:e}, web at burnthrough rel {:e}, gap at w/2 {:e}, propellant left {:e} kg",
+        rel(s_model, n_grains * s0),
+        rel(bt.state[WEB], e_bt),
+        gap(0.0),
+        m_left[times.len() - 1]
+    );
 }
 
 // ---------------------------------------------------------------------------------------------
 // Check 5: orifice flow at the model level
 // ---------------------------------------------------------------------------------------------
 
-/// Choked flow through the orifices by hand (eq 2.74 with the Noble-Abel upstream density
-/// rho = p / (R T + b p), which is also m / V of the GG gas), from a full state: the GG
-/// mixture from its component masses, T = U / sum m_i cv_i, p = sum m_i R_i T / (V - sum b_i m_i).
-/// Returns (mdot, p_gg, T_gg, gamma).
-fn choked_flow_by_hand(dev: &Device, y: &[f64], phi: f64) -> (f64, f64, f64, f64) {
+/// The GG gas by hand from a full state: the mixture from its component masses,
+/// T = U / sum m_i cv_i, p = sum m_i R_i T / (V - sum b_i m_i) with V = V_cc - m_p / rho_p +
+/// phi V_pcc. Returns (p, T, R, b, gamma) of the mixture.
+fn gg_gas_by_hand(dev: &Device, y: &[f64], phi: f64) -> (f64, f64, f64, f64, f64) {
     let sp = all_species(dev);
     let gg = &dev.gas_generator;
     let m: Vec<f64> = M_GG.iter().map(|&i| y[i]).collect();
@@ -448,13 +462,17 @@ fn choked_flow_by_hand(dev: &Device, y: &[f64], phi: f64) -> (f64, f64, f64, f64
     let t = y[U_GG] / mcv;
     let v = gg.chamber.combustion_volume_m3 - y[M_PROP] / gg.propellant.solid_density_kg_m3 + phi * gg.chamber.post_volume_m3;
     let p = mr * t / (v - mb);
-    let (r, b) = (mr / mass, mb / mass);
-    let gamma = (mcv + mr) / mcv;
-    let rho = p / (r * t + b * p);
-    let o = &gg.orifices;
+    (p, t, mr / mass, mb / mass, (mcv + mr) / mcv)
+}
+
+/// Choked flow through the orifices by hand, eq 2.74 with the Noble-Abel upstream density
+/// rho = p / (R T + b p) (the code's choice, eq 3.78 corrected; it equals m / V of the GG gas):
+/// mdot = Cd n pi d^2/4 sqrt(gamma p rho (2/(gamma+1))^((gamma+1)/(gamma-1))).
+fn choked_flow_by_hand(dev: &Device, p: f64, t: f64, r: f64, b: f64, gamma: f64) -> f64 {
+    let o = &dev.gas_generator.orifices;
     let area = o.cd * f64::from(o.n_orifices) * 0.25 * PI * o.orifice_diameter_m.powi(2);
-    let mdot = area * (gamma * p * rho * (2.0 / (gamma + 1.0)).powf((gamma + 1.0) / (gamma - 1.0))).sqrt();
-    (mdot, p, t, gamma)
+    let rho = p / (r * t + b * p);
+    area * (gamma * p * rho * (2.0 / (gamma + 1.0)).powf((gamma + 1.0) / (gamma - 1.0))).sqrt()
 }
 
 #[test]
@@ -471,22 +489,41 @@ fn check5_orifice_flow() {
             }
         }
     }
-    // Just after E1 (disk fully open) and at E2: the flow is choked; the recorded rate at the
-    // step that ends on the event against eq 2.74 from the event's full state.
+    // Just after E1 (disk fully open) and at E2 the flow is choked. At the solver step that
+    // ends on each event the recorded rate must be eq 2.74 evaluated by hand with the recorded
+    // p_gg and T_gg and the GG mixture of the event's full state (the orifice law alone:
+    // round-off, 1e-9 asserted).
     for name in ["burst disk fully open", "E2 shear pins"] {
         let e = event(r, name);
         let k = step_at(r, e.time_s);
         let phi = burst_fraction(&dev, Some(t_e1), e.time_s);
-        let (mdot, p, t, gamma) = choked_flow_by_hand(&dev, &e.state, phi);
-        let p_pl = channel(&r.steps, "p_pl")[k];
-        let pr_cr = (2.0 / (gamma + 1.0)).powf(gamma / (gamma - 1.0));
-        assert!(p_pl / p < pr_cr, "not choked at {name}: p_pl/p_gg = {}", p_pl / p);
+        let (p, t, r_mix, b_mix, gamma) = gg_gas_by_hand(&dev, &e.state, phi);
         let p_model = channel(&r.steps, "p_gg")[k];
         let t_model = channel(&r.steps, "t_gg")[k];
-        assert!(rel(p_model, p) <= 1e-9, "{name}: p_gg {p_model:e} vs {p:e} by hand");
-        assert!(rel(t_model, t) <= 1e-9, "{name}: T_gg {t_model:e} vs {t:e} by hand");
+        let p_pl = channel(&r.steps, "p_pl")[k];
+        let pr_cr = (2.0 / (gamma + 1.0)).powf(gamma / (gamma - 1.0));
+        assert!(p_pl / p_model < pr_cr, "not choked at {name}: p_pl/p_gg = {}", p_pl / p_model);
+        let mdot = choked_flow_by_hand(&dev, p_model, t_model, r_mix, b_mix, gamma);
         let mdot_model = channel(&r.steps, "mdot_orifices")[k];
         assert!(rel(mdot_model, mdot) <= 1e-9, "{name}: orifice flow {mdot_model:.12e} kg/s vs {mdot:.12e} by hand (rel {:e})", rel(mdot_model, mdot));
+        // IDA's pressure and temperature are algebraic states; at a root they come from the
+        // interpolating polynomial, so they satisfy the equation of state only to the solver's
+        // tolerance (1e-8 asserted). CVODE computes them from the conserved states: round-off.
+        assert!(rel(p_model, p) <= 1e-8, "{name}: IDA p_gg {p_model:e} vs {p:e} by hand");
+        assert!(rel(t_model, t) <= 1e-8, "{name}: IDA T_gg {t_model:e} vs {t:e} by hand");
+        let c = reference_cvode();
+        let ec = event(c, name);
+        let kc = step_at(c, ec.time_s);
+        let (pc, tc, ..) = gg_gas_by_hand(&dev, &ec.state, burst_fraction(&dev, c.event_time("E1"), ec.time_s));
+        let (pc_model, tc_model) = (channel(&c.steps, "p_gg")[kc], channel(&c.steps, "t_gg")[kc]);
+        assert!(rel(pc_model, pc) <= 1e-12, "{name}: CVODE p_gg {pc_model:e} vs {pc:e} by hand");
+        assert!(rel(tc_model, tc) <= 1e-12, "{name}: CVODE T_gg {tc_model:e} vs {tc:e} by hand");
+        eprintln!(
+            "check 5 at {name}: mdot {mdot_model:.12e} kg/s, rel {:e}; EOS rel IDA {:e}, CVODE {:e}",
+            rel(mdot_model, mdot),
+            rel(p_model, p),
+            rel(pc_model, pc)
+        );
     }
 }
 
@@ -535,6 +572,7 @@ fn constant_pressure_piston(dev: &Device, phase: Phase, stack: bool, p_pl: f64, 
         let y = cv.y();
         assert!(rel(y[0], x_an) <= 1e-8, "x({t:e}) = {:e} m vs {x_an:e} m analytic (rel {:e})", y[0], rel(y[0], x_an));
         assert!(rel(y[1], v_an) <= 1e-8, "v({t:e}) = {:e} m/s vs {v_an:e} m/s analytic", y[1]);
+        eprintln!("check 6: x({t:e}) rel {:e}, v rel {:e}", rel(y[0], x_an), rel(y[1], v_an));
     }
 }
 
@@ -589,6 +627,7 @@ fn check6_spring_energy_is_integral_of_force() {
         let model = p.spring.energy_j(x);
         assert!(rel(model, quad) <= 1e-12, "spring energy at {x} m: {model:e} J vs quadrature {quad:e}");
         assert!(rel(model, closed) <= 1e-12, "spring energy at {x} m: {model:e} J vs C/k (exp(kx) - 1) = {closed:e}");
+        eprintln!("check 6: spring energy at {x} m: {model:e} J, rel {:e} / {:e}", rel(model, quad), rel(model, closed));
     }
 }
 
@@ -618,6 +657,7 @@ fn reference_event_order_and_ranges() {
     ];
     for (what, v, lo, hi) in checks {
         assert!((lo..=hi).contains(&v), "{what} = {v} outside [{lo}, {hi}]");
+        eprintln!("reference: {what} = {v}");
     }
 }
 
@@ -636,6 +676,7 @@ fn check8_ida_and_cvode_agree() {
         paired += 1;
         let dt = (ea.time_s - eb.time_s).abs();
         assert!(dt <= 1e-8, "{}: IDA {:.12e} s, CVODE {:.12e} s (diff {dt:e} s)", ea.name, ea.time_s, eb.time_s);
+        eprintln!("check 8: {} diff {dt:e} s", ea.name);
     }
     for code in ["E1 ", "E2 ", "E3 ", "E4 "] {
         assert!(b.events.iter().any(|e| e.name.starts_with(code)), "CVODE run lacks {code}");
@@ -650,6 +691,7 @@ fn check8_ida_and_cvode_agree() {
     ];
     for (what, va, vb) in pairs {
         assert!(rel(vb, va) <= 1e-6, "{what}: IDA {va:.12e}, CVODE {vb:.12e} (rel {:e})", rel(vb, va));
+        eprintln!("check 8: {what} rel {:e}", rel(vb, va));
     }
 }
 
@@ -665,6 +707,7 @@ fn one_initiator_bursts_later() {
     assert!(t1 > t2, "E1 with 1 initiator at {t1:e} s, with 2 at {t2:e} s");
     assert!(one.event_time("E4").is_some(), "one initiator: no E4 by {T_END} s");
     assert!(one.summary.mass_residual <= 1e-9);
+    eprintln!("options: E1 with 1 initiator {t1:e} s, with 2 {t2:e} s");
 }
 
 #[test]
@@ -675,5 +718,6 @@ fn conditioning_temperature_orders_gg_peaks() {
         r.summary.p_gg_max.value
     };
     let (cold, hot) = (peak(253.15), peak(323.15));
+    eprintln!("options: GG peaks cold {cold:e}, ambient {ambient:e}, hot {hot:e} Pa");
     assert!(cold < ambient && ambient < hot, "GG peaks cold {cold:e}, ambient {ambient:e}, hot {hot:e} Pa");
 }

@@ -109,7 +109,8 @@ pub fn algebraic_residuals(p: &ModelParams, ph: &Phase, t: f64, x: &[f64], z: &A
     let gg = Mixture::new(&p.species, &masses(x, M_GG));
     let pl = Mixture::new(&p.species, &masses(x, M_PL));
     // Written as T - U/(m cv) and p - m R T/(V - b m) so that the Jacobian block of the
-    // algebraic states is the identity: the DAE is index 1 by construction.
+    // algebraic states (T, p) is unit upper-triangular, hence nonsingular: the DAE is index 1
+    // by construction.
     let eos = |mix: &Mixture, p_pa: f64, t_k: f64, v: f64| p_pa - mix.mass_kg * mix.r_j_kg_k * t_k / (v - mix.covolume_m3_kg * mix.mass_kg);
     [
         z.t_gg_k - gg.temperature_k(x[U_GG]),

@@ -488,7 +488,7 @@ impl fmt::Display for Comparison {
         if !self.events_only_in_other.is_empty() {
             writeln!(f, "events only in other (not judged): {}", list(&self.events_only_in_other))?;
         }
-        write!(f, "{}", if self.passed() { "PASSED" } else { "FAILED" })
+        writeln!(f, "{}", if self.passed() { "PASSED" } else { "FAILED" })
     }
 }
 
@@ -855,7 +855,7 @@ mod tests {
         assert!(c.passed());
         assert!(c.only_in_reference.is_empty() && c.only_in_other.is_empty());
         let text = c.to_string();
-        assert!(text.contains("p_gg") && text.contains("Pa") && text.ends_with("PASSED"));
+        assert!(text.contains("p_gg") && text.contains("Pa") && text.trim_end().ends_with("PASSED"));
         assert_eq!(c.to_json()["passed"], true);
         let _ = std::fs::remove_dir_all(&dir);
     }

@@ -1,5 +1,9 @@
 //! Workflows on top of the model, apart from the physics: a single run with its summary
-//! ([`run`]).
+//! ([`run`]), the tolerance ladder ([`converge`]), comparison with another run or with measured
+//! data ([`compare`]), figures ([`plot`]) and the qualification report ([`report`]).
 
+pub mod compare;
 pub mod converge;
+pub mod plot;
+pub mod report;
 pub mod run;
