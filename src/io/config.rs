@@ -810,13 +810,6 @@ pub static SCHEMA: &[ParamSpec] = &[
         description: "E4 fires when p_PL falls below P_op (1 + E4_tol)",
     },
     ParamSpec {
-        path: "numerics.v_eps",
-        unit: "m/s",
-        range: POSITIVE,
-        when: When::Always,
-        description: "Velocity threshold of the stick/slip stop events",
-    },
-    ParamSpec {
         path: "numerics.rtol",
         unit: "-",
         range: RTOL,
@@ -1991,7 +1984,6 @@ pub struct TestSetup {
 pub struct Numerics {
     pub t_max_s: f64,
     pub e4_tol: f64,
-    pub v_eps_m_s: f64,
     pub rtol: f64,
     pub atol: f64,
 }
@@ -2194,7 +2186,6 @@ impl Device {
             numerics: Numerics {
                 t_max_s: p("numerics.t_max")?,
                 e4_tol: p("numerics.E4_tol")?,
-                v_eps_m_s: p("numerics.v_eps")?,
                 rtol: p("numerics.rtol")?,
                 atol: p("numerics.atol")?,
             },
