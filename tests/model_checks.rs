@@ -54,10 +54,9 @@ fn reference_cvode() -> &'static RunResult {
 }
 
 fn event<'a>(r: &'a RunResult, name: &str) -> &'a pddsim::model::simulate::EventRecord {
-    r.events
-        .iter()
-        .find(|e| e.name == name)
-        .unwrap_or_else(|| panic!("no event {name:?}; events: {:?}", r.events.iter().map(|e| &e.name).collect::<Vec<_>>()))
+    r.events.iter().find(|e| e.name == name).unwrap_or_else(|| {
+        panic!("no event {name:?}; events: {:?}", r.events.iter().map(|e| &e.name).collect::<Vec<_>>())
+    })
 }
 
 fn channel<'a>(rec: &'a pddsim::model::simulate::Recording, name: &str) -> &'a [f64] {
@@ -66,11 +65,7 @@ fn channel<'a>(rec: &'a pddsim::model::simulate::Recording, name: &str) -> &'a [
 
 /// Index of the last solver-step record at exactly time `t` (the step that ended on an event).
 fn step_at(r: &RunResult, t: f64) -> usize {
-    r.steps
-        .time_s
-        .iter()
-        .rposition(|&ts| ts == t)
-        .unwrap_or_else(|| panic!("no step record at t = {t:e}"))
+    r.steps.time_s.iter().rposition(|&ts| ts == t).unwrap_or_else(|| panic!("no step record at t = {t:e}"))
 }
 
 /// A gas species from its molar mass, gamma and covolume: R = Ru/M, cv = R/(gamma - 1).
@@ -131,8 +126,15 @@ fn burst_fraction(dev: &Device, t_e1: Option<f64>, t: f64) -> f64 {
 
 /// Integral of f over [a, b]: composite 5-point Gauss-Legendre on `panels` panels.
 fn gauss_legendre(f: impl Fn(f64) -> f64, a: f64, b: f64, panels: usize) -> f64 {
-    const X: [f64; 5] = [0.0, -0.538_469_310_105_683_1, 0.538_469_310_105_683_1, -0.906_179_845_938_664, 0.906_179_845_938_664];
-    const W: [f64; 5] = [0.568_888_888_888_888_9, 0.478_628_670_499_366_5, 0.478_628_670_499_366_5, 0.236_926_885_056_189_1, 0.236_926_885_056_189_1];
+    const X: [f64; 5] =
+        [0.0, -0.538_469_310_105_683_1, 0.538_469_310_105_683_1, -0.906_179_845_938_664, 0.906_179_845_938_664];
+    const W: [f64; 5] = [
+        0.568_888_888_888_888_9,
+        0.478_628_670_499_366_5,
+        0.478_628_670_499_366_5,
+        0.236_926_885_056_189_1,
+        0.236_926_885_056_189_1,
+    ];
     let h = (b - a) / panels as f64;
     let mut sum = 0.0;
     for k in 0..panels {
@@ -234,7 +236,11 @@ fn check1_mass_conservation() {
     let res = ((m_load - prop_left) + m_init - (gas - (m_cc + m_pcc + m_pl))).abs() / (m_load + m_init);
     assert!(res <= 1e-9, "mass closure from the final step's channels: {res:e} > 1e-9");
     assert!(short.summary.mass_residual <= 1e-9);
-    eprintln!("check 1: summary {:e}, final-step closure {res:e}, E4 closure {:e}", r.summary.mass_residual, mass_closure(&dev, &e4.state, 1.0));
+    eprintln!(
+        "check 1: summary {:e}, final-step closure {res:e}, E4 closure {:e}",
+        r.summary.mass_residual,
+        mass_closure(&dev, &e4.state, 1.0)
+    );
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -283,7 +289,11 @@ fn energy_closure_after_e2(dev: &Device, y: &[f64], phi: f64, x_break: f64, cont
 fn check2_energy_closure() {
     let dev = Device::reference();
     let fine = reference_ida();
-    assert!(fine.summary.energy_residual <= 1e-6, "energy residual {:e} > 1e-6 at rtol 1e-10", fine.summary.energy_residual);
+    assert!(
+        fine.summary.energy_residual <= 1e-6,
+        "energy residual {:e} > 1e-6 at rtol 1e-10",
+        fine.summary.energy_residual
+    );
 
     // By hand at E4 (after venting, pins broken, pack compressed by the piston).
     let e4 = event(fine, "E4 vent complete");
@@ -359,8 +369,16 @@ fn check3_closed_vessel_limit() {
     // Limited by the propellant left at the burnout event: the web and the unburnt mass are
     // separate states whose consistency (integral of rho n S de = m_load) holds to the
     // integrator's tolerance, and by IDA's algebraic (Newton) solve of the pressure.
-    assert!(rel(p_model, p) <= 1e-8, "closed-vessel pressure {p_model:.10e} Pa vs {p:.10e} Pa by hand (rel {:e})", rel(p_model, p));
-    assert!(rel(t_model, t) <= 1e-8, "closed-vessel temperature {t_model:.10e} K vs {t:.10e} K by hand (rel {:e})", rel(t_model, t));
+    assert!(
+        rel(p_model, p) <= 1e-8,
+        "closed-vessel pressure {p_model:.10e} Pa vs {p:.10e} Pa by hand (rel {:e})",
+        rel(p_model, p)
+    );
+    assert!(
+        rel(t_model, t) <= 1e-8,
+        "closed-vessel temperature {t_model:.10e} K vs {t:.10e} K by hand (rel {:e})",
+        rel(t_model, t)
+    );
     eprintln!(
         "check 3: p {p_model:.12e} vs {p:.12e} Pa (rel {:e}), T rel {:e}, propellant left {:e} kg",
         rel(p_model, p),
@@ -410,7 +428,11 @@ fn check4_grain_surface_and_burnout() {
     let gap = |delta: f64| (p.grain.surface_m2(e_bt + delta) - s_bt) / s_bt;
     for delta in [1e-12, 1e-9, 1e-6] {
         let left = p.grain.surface_m2(e_bt - delta);
-        assert!(rel(left, s_pre(e_bt - delta)) <= 1e-14, "S before burnthrough {left:e} vs eq 2.13 {:e}", s_pre(e_bt - delta));
+        assert!(
+            rel(left, s_pre(e_bt - delta)) <= 1e-14,
+            "S before burnthrough {left:e} vs eq 2.13 {:e}",
+            s_pre(e_bt - delta)
+        );
     }
     assert!(gap(0.0).abs() <= 1e-7, "S at burnthrough: relative gap {:e}", gap(0.0));
     let gaps: Vec<f64> = [1e-10, 1e-12, 1e-14, 1e-16].iter().map(|&dl| gap(dl)).collect();
@@ -419,7 +441,10 @@ fn check4_grain_surface_and_burnout() {
         assert!(w[0] < 0.0 && (w[1] / w[0] - 0.1).abs() <= 0.01, "S not continuous at burnthrough: gaps {gaps:?}");
     }
 
-    // Burnout: the whole load burned, then no surface and no burning.
+    // Burnout: the whole load burned, then no surface and no burning. The web and the unburnt
+    // mass are separate states; m_p = rho n V(e) is a nonlinear invariant that BDF keeps only to
+    // its global error, so what is left at burnout measures that error (7e-10 of the load at
+    // rtol 1e-10 when written; 1e-9 asserted).
     let t_out = event(r, "grain burnout").time_s;
     let times = &r.steps.time_s;
     let m_left = channel(&r.steps, "propellant_mass");
@@ -429,7 +454,12 @@ fn check4_grain_surface_and_burnout() {
     for k in 0..times.len() {
         if times[k] > t_out {
             after += 1;
-            assert!(m_left[k].abs() <= 1e-9 * prop.load_mass_kg, "propellant left {:e} kg at t = {:e}", m_left[k], times[k]);
+            assert!(
+                m_left[k].abs() <= 1e-9 * prop.load_mass_kg,
+                "propellant left {:e} kg at t = {:e}",
+                m_left[k],
+                times[k]
+            );
             assert_eq!(surface[k], 0.0, "burning surface after burnout at t = {:e}", times[k]);
             assert_eq!(mdot[k], 0.0);
         }
@@ -460,7 +490,8 @@ fn gg_gas_by_hand(dev: &Device, y: &[f64], phi: f64) -> (f64, f64, f64, f64, f64
     let mr: f64 = m.iter().zip(&sp).map(|(mi, s)| mi * s.r).sum();
     let mb: f64 = m.iter().zip(&sp).map(|(mi, s)| mi * s.b).sum();
     let t = y[U_GG] / mcv;
-    let v = gg.chamber.combustion_volume_m3 - y[M_PROP] / gg.propellant.solid_density_kg_m3 + phi * gg.chamber.post_volume_m3;
+    let v = gg.chamber.combustion_volume_m3 - y[M_PROP] / gg.propellant.solid_density_kg_m3
+        + phi * gg.chamber.post_volume_m3;
     let p = mr * t / (v - mb);
     (p, t, mr / mass, mb / mass, (mcv + mr) / mcv)
 }
@@ -505,7 +536,11 @@ fn check5_orifice_flow() {
         assert!(p_pl / p_model < pr_cr, "not choked at {name}: p_pl/p_gg = {}", p_pl / p_model);
         let mdot = choked_flow_by_hand(&dev, p_model, t_model, r_mix, b_mix, gamma);
         let mdot_model = channel(&r.steps, "mdot_orifices")[k];
-        assert!(rel(mdot_model, mdot) <= 1e-9, "{name}: orifice flow {mdot_model:.12e} kg/s vs {mdot:.12e} by hand (rel {:e})", rel(mdot_model, mdot));
+        assert!(
+            rel(mdot_model, mdot) <= 1e-9,
+            "{name}: orifice flow {mdot_model:.12e} kg/s vs {mdot:.12e} by hand (rel {:e})",
+            rel(mdot_model, mdot)
+        );
         // IDA's pressure and temperature are algebraic states; at a root they come from the
         // interpolating polynomial, so they satisfy the equation of state only to the solver's
         // tolerance (1e-8 asserted). CVODE computes them from the conserved states: round-off.
@@ -605,7 +640,8 @@ fn check6_constant_pressure_piston() {
     let m = &dev.mortar;
     let s = &m.seals;
     let friction = 2.0 * s.mu * s.modulus_pa * s.squeeze_m / s.cross_section_m * s.contact_area_m2;
-    let weight = m.piston.mass_kg * dev.environment.gravity.g_m_s2 * dev.environment.gravity.flight_path_angle_rad.cos();
+    let weight =
+        m.piston.mass_kg * dev.environment.gravity.g_m_s2 * dev.environment.gravity.flight_path_angle_rad.cos();
     let force = (p_pl - dev.environment.operation.pressure_pa) * area - weight - friction;
     let mut ph = Phase::initial(false, InitiatorPhase::Done);
     ph.pins_broken = true;
@@ -627,7 +663,11 @@ fn check6_spring_energy_is_integral_of_force() {
         let model = p.spring.energy_j(x);
         assert!(rel(model, quad) <= 1e-12, "spring energy at {x} m: {model:e} J vs quadrature {quad:e}");
         assert!(rel(model, closed) <= 1e-12, "spring energy at {x} m: {model:e} J vs C/k (exp(kx) - 1) = {closed:e}");
-        eprintln!("check 6: spring energy at {x} m: {model:e} J, rel {:e} / {:e}", rel(model, quad), rel(model, closed));
+        eprintln!(
+            "check 6: spring energy at {x} m: {model:e} J, rel {:e} / {:e}",
+            rel(model, quad),
+            rel(model, closed)
+        );
     }
 }
 

@@ -4,7 +4,7 @@
 
 use crate::physics::gas::{Mixture, N_COMPONENTS};
 use crate::physics::grain::GrainPhase;
-use crate::physics::initiators::legacy_pressure_pa;
+use crate::physics::initiators::{legacy_pressure_pa, InitiatorPhase};
 use crate::physics::mechanics::{drag_force_n, pack_wall_friction_n, SlideState};
 use crate::physics::orifice::{mass_flow_kg_s, FlowState};
 
@@ -66,6 +66,18 @@ fn masses(x: &[f64], idx: [usize; 3]) -> [f64; N_COMPONENTS] {
     [x[idx[0]], x[idx[1]], x[idx[2]]]
 }
 
+/// The thesis' ad-hoc initiator pressure (eq 3.33), added to the gas-generator pressure in the
+/// legacy initiator mode. It follows the initiator phase, switched by the initiator events, so
+/// no step sees it drop inside the residual.
+pub fn legacy_offset_pa(p: &ModelParams, ph: &Phase, t: f64) -> f64 {
+    if !p.legacy_initiator_pressure || ph.initiator != InitiatorPhase::Burning {
+        return 0.0;
+    }
+    let ini = &p.initiators;
+    let t_burning = t.clamp(ini.t_start_s(), ini.t_end_s());
+    legacy_pressure_pa(ini, p.device.gas_generator.initiators.legacy_pressure_pa, t_burning.min(ini.t_end_s() * (1.0 - f64::EPSILON)))
+}
+
 /// Gas-generator and plenum volumes at (t, x), m3 (eq 3.4 with the solid density, eq 3.10).
 pub fn volumes(p: &ModelParams, ph: &Phase, t: f64, x: &[f64]) -> (f64, f64) {
     let ch = &p.device.gas_generator.chamber;
@@ -89,8 +101,8 @@ fn plenum_travel(p: &ModelParams, ph: &Phase, x: &[f64]) -> f64 {
 /// explicitly: U = sum m_i cv_i T, eq 2.58 Noble-Abel p (V - b m) = m R T).
 pub fn algebraic_from_state(p: &ModelParams, ph: &Phase, t: f64, x: &[f64]) -> Result<Algebraic, OutOfDomain> {
     let (v_gg, v_pl) = volumes(p, ph, t, x);
-    let gg = Mixture::new(&p.species, &masses(x, M_GG));
-    let pl = Mixture::new(&p.species, &masses(x, M_PL));
+    let gg = mixture(p, &masses(x, M_GG));
+    let pl = mixture(p, &masses(x, M_PL));
     let t_gg = gg.temperature_k(x[U_GG]);
     let t_pl = pl.temperature_k(x[U_PL]);
     let p_gg = gg.pressure_pa(t_gg, v_gg);
@@ -106,8 +118,8 @@ pub fn algebraic_from_state(p: &ModelParams, ph: &Phase, t: f64, x: &[f64]) -> R
 /// Residuals of the algebraic equations for the DAE form, in K and Pa.
 pub fn algebraic_residuals(p: &ModelParams, ph: &Phase, t: f64, x: &[f64], z: &Algebraic) -> [f64; 4] {
     let (v_gg, v_pl) = volumes(p, ph, t, x);
-    let gg = Mixture::new(&p.species, &masses(x, M_GG));
-    let pl = Mixture::new(&p.species, &masses(x, M_PL));
+    let gg = mixture(p, &masses(x, M_GG));
+    let pl = mixture(p, &masses(x, M_PL));
     // Written as T - U/(m cv) and p - m R T/(V - b m) so that the Jacobian block of the
     // algebraic states (T, p) is unit upper-triangular, hence nonsingular: the DAE is index 1
     // by construction.
@@ -131,16 +143,21 @@ pub fn evaluate(p: &ModelParams, ph: &Phase, t: f64, x: &[f64], z: &Algebraic) -
     let ch = &dev.gas_generator.chamber;
     let (phi, phi_rate) = ph.burst_fraction(t, ch.burst_open_time_s);
     let (v_gg, v_pl) = volumes(p, ph, t, x);
-    let gg = Mixture::new(&p.species, &masses(x, M_GG));
-    let pl = Mixture::new(&p.species, &masses(x, M_PL));
-    if M_GG.iter().chain(M_PL.iter()).any(|&i| x[i] < -1e-12) || v_gg <= gg.covolume_m3_kg * gg.mass_kg {
-        return Err(OutOfDomain(format!("negative gas mass or no free volume at t = {t:e} s")));
+    let gg = mixture(p, &masses(x, M_GG));
+    let pl = mixture(p, &masses(x, M_PL));
+    // A component that is absent (no initiator gas in the legacy mode, no products in the plenum
+    // before E1) sits at zero, and Newton corrections of the size of its tolerance move it to
+    // either side. The unclamped mixture stays smooth there, so only a volume whose total mass,
+    // mixture properties or free volume leave the physical range is out of domain.
+    let bad = |m: &Mixture| !(m.mass_kg > 0.0 && m.r_j_kg_k > 0.0 && m.cv_j_kg_k > 0.0);
+    if bad(&gg) || bad(&pl) || v_gg <= gg.covolume_m3_kg * gg.mass_kg || v_pl <= pl.covolume_m3_kg * pl.mass_kg {
+        return Err(OutOfDomain(format!("gas mass, mixture or free volume outside the physical range at t = {t:e} s")));
     }
     if !(z.t_gg_k > 0.0 && z.t_pl_k > 0.0 && z.p_gg_pa > 0.0 && z.p_pl_pa > 0.0) {
         return Err(OutOfDomain(format!("non-positive pressure or temperature at t = {t:e} s")));
     }
     // Legacy mode adds the thesis' ad-hoc initiator pressure (eq 3.33) to the GG pressure.
-    let p_gg = z.p_gg_pa + if p.legacy_initiator_pressure { legacy_pressure_pa(&p.initiators, dev.gas_generator.initiators.legacy_pressure_pa, t) } else { 0.0 };
+    let p_gg = z.p_gg_pa + legacy_offset_pa(p, ph, t);
     let p_pl = z.p_pl_pa;
     ev.p_gg_pa = p_gg;
     ev.p_pl_pa = p_pl;
@@ -234,8 +251,25 @@ pub fn evaluate(p: &ModelParams, ph: &Phase, t: f64, x: &[f64], z: &Algebraic) -
     Ok(ev)
 }
 
+/// Mixture of a volume's components, mixed by mass without clamping: a component that is
+/// absent sits at zero and Newton iterates move it by round-off to either side, where a clamp
+/// would put a kink into the Jacobian (docs/model.md, gas).
+fn mixture(p: &ModelParams, m: &[f64; N_COMPONENTS]) -> Mixture {
+    let total: f64 = m.iter().sum();
+    if total <= 0.0 {
+        return Mixture::new(&p.species, m);
+    }
+    let mix = |f: &dyn Fn(&crate::physics::gas::GasSpecies) -> f64| m.iter().zip(&p.species).map(|(mi, s)| mi * f(s)).sum::<f64>() / total;
+    Mixture {
+        mass_kg: total,
+        r_j_kg_k: mix(&|s| s.r_j_kg_k),
+        cv_j_kg_k: mix(&|s| s.cv_j_kg_k),
+        covolume_m3_kg: mix(&|s| s.covolume_m3_kg),
+    }
+}
+
 fn fractions(x: &[f64], idx: [usize; 3]) -> [f64; N_COMPONENTS] {
-    let m = masses(x, idx).map(|v| v.max(0.0));
+    let m = masses(x, idx);
     let total: f64 = m.iter().sum();
     if total > 0.0 {
         m.map(|v| v / total)
