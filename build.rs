@@ -34,18 +34,15 @@ fn main() {
     println!("cargo:rerun-if-env-changed=SUNDIALS_INCLUDE_DIR");
     println!("cargo:rerun-if-env-changed=SUNDIALS_LIBRARY_DIR");
     let inc = PathBuf::from(env::var("SUNDIALS_INCLUDE_DIR").unwrap_or_else(|_| "/usr/include".into()));
-    let lib = PathBuf::from(
-        env::var("SUNDIALS_LIBRARY_DIR").unwrap_or_else(|_| "/usr/lib/x86_64-linux-gnu".into()),
-    );
+    let lib = PathBuf::from(env::var("SUNDIALS_LIBRARY_DIR").unwrap_or_else(|_| "/usr/lib/x86_64-linux-gnu".into()));
     for h in SUNDIALS_HEADERS {
         require(&inc.join(h), "SUNDIALS header", "libsundials-dev");
     }
     for l in SUNDIALS_LIBS {
         require(&lib.join(l), "SUNDIALS library", "libsundials-dev");
     }
-    let hdf5_dir = PathBuf::from(
-        env::var("HDF5_DIR").unwrap_or_else(|_| "/usr/lib/x86_64-linux-gnu/hdf5/serial".into()),
-    );
+    let hdf5_dir =
+        PathBuf::from(env::var("HDF5_DIR").unwrap_or_else(|_| "/usr/lib/x86_64-linux-gnu/hdf5/serial".into()));
     if hdf5_dir.to_string_lossy().contains("mpi") {
         panic!("\n\nerror: HDF5_DIR={} is an MPI flavour; pddsim links the serial HDF5 (/usr/lib/x86_64-linux-gnu/hdf5/serial)\n\n", hdf5_dir.display());
     }
@@ -73,7 +70,5 @@ fn main() {
         .generate()
         .unwrap_or_else(|e| panic!("bindgen over wrappers/pdd_sundials.h failed: {e}"));
     let out = PathBuf::from(env::var("OUT_DIR").expect("cargo sets OUT_DIR"));
-    bindings
-        .write_to_file(out.join("pdd_sundials.rs"))
-        .expect("cannot write bindgen output to OUT_DIR");
+    bindings.write_to_file(out.join("pdd_sundials.rs")).expect("cannot write bindgen output to OUT_DIR");
 }

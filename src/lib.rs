@@ -4,6 +4,21 @@
 //! [`physics`] (one module per physical part, no I/O), [`model`] (the device assembled from
 //! the parts, as an index-1 DAE and as an explicit ODE), [`io`] (input files, HDF5 archives,
 //! CSV), [`workflows`] (runs, convergence ladders, comparisons), and the `pdd` CLI on top.
+//!
+//! Run the embedded reference device with IDA and read the key metrics:
+//!
+//! ```
+//! use pddsim::io::config::Device;
+//! use pddsim::model::{simulate, Formulation, RunOptions};
+//!
+//! let device = Device::reference();
+//! let run = simulate(&device, &RunOptions::new(Formulation::Ida, 1e-8)).unwrap();
+//! let e1 = run.event_time("E1").unwrap();
+//! let e2 = run.event_time("E2").unwrap();
+//! assert!(e1 < e2);
+//! assert!(run.summary.mass_residual < 1e-12);
+//! println!("GG peak {:.2} MPa at {:.3} ms", run.summary.p_gg_max.value * 1e-6, run.summary.p_gg_max.time_s * 1e3);
+//! ```
 #![deny(unsafe_code)]
 
 #[allow(unsafe_code)]

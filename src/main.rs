@@ -193,7 +193,8 @@ fn converge(config: &Option<PathBuf>, output: Option<PathBuf>, tightest: f64, js
     if !(tightest > 0.0 && tightest <= 1e-4) {
         return input_error(format!("--tightest {tightest}: must be in (0, 1e-4]"));
     }
-    let mut rungs: Vec<f64> = pddsim::workflows::converge::DEFAULT_RUNGS.iter().copied().filter(|r| *r >= tightest * 0.999).collect();
+    let mut rungs: Vec<f64> =
+        pddsim::workflows::converge::DEFAULT_RUNGS.iter().copied().filter(|r| *r >= tightest * 0.999).collect();
     if rungs.last().is_none_or(|r| (r / tightest - 1.0).abs() > 1e-9) {
         rungs.push(tightest);
     }
@@ -228,7 +229,15 @@ fn converge(config: &Option<PathBuf>, output: Option<PathBuf>, tightest: f64, js
     ExitCode::SUCCESS
 }
 
-fn compare(reference: &std::path::Path, other: &std::path::Path, rtol: f64, atol: &[String], event_tol: f64, output: Option<PathBuf>, json: bool) -> ExitCode {
+fn compare(
+    reference: &std::path::Path,
+    other: &std::path::Path,
+    rtol: f64,
+    atol: &[String],
+    event_tol: f64,
+    output: Option<PathBuf>,
+    json: bool,
+) -> ExitCode {
     use pddsim::workflows::compare::{compare, CompareOptions};
     if !(rtol >= 0.0 && rtol.is_finite()) || !(event_tol >= 0.0 && event_tol.is_finite()) {
         return input_error(format!("--rtol {rtol} and --event-tol {event_tol} must be finite and >= 0"));
@@ -339,7 +348,13 @@ fn main() -> ExitCode {
                     }
                 };
                 let command_line = std::env::args().collect::<Vec<_>>().join(" ");
-                let input = RunInput { input_json: &text, input_source: &source, config: &cfg, parameters, command_line: &command_line };
+                let input = RunInput {
+                    input_json: &text,
+                    input_source: &source,
+                    config: &cfg,
+                    parameters,
+                    command_line: &command_line,
+                };
                 match write_run_archive(&out, &run, &input) {
                     Ok(p) => eprintln!("wrote {}", p.display()),
                     Err(e) => {

@@ -23,12 +23,26 @@ fn run_json_reports_every_documented_key_and_the_events_in_order() {
     let o = pdd(&["run", "--json", "--rtol", "1e-10"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("stdout is JSON");
-    for key in ["events", "p_gg_max_pa", "p_pl_max_pa", "v_exit_m_s", "force_max_n", "compression_at_break_m", "mass_residual", "energy_residual", "solver"] {
+    for key in [
+        "events",
+        "p_gg_max_pa",
+        "p_pl_max_pa",
+        "v_exit_m_s",
+        "force_max_n",
+        "compression_at_break_m",
+        "mass_residual",
+        "energy_residual",
+        "solver",
+    ] {
         assert!(v.get(key).is_some(), "missing key {key}");
     }
     let events = v["events"].as_array().expect("events is a list");
     let time_of = |code: &str| {
-        events.iter().find(|e| e["name"].as_str().is_some_and(|n| n.starts_with(code))).and_then(|e| e["time_s"].as_f64()).unwrap_or_else(|| panic!("{code} missing"))
+        events
+            .iter()
+            .find(|e| e["name"].as_str().is_some_and(|n| n.starts_with(code)))
+            .and_then(|e| e["time_s"].as_f64())
+            .unwrap_or_else(|| panic!("{code} missing"))
     };
     let (e1, e2, e3, e4) = (time_of("E1"), time_of("E2"), time_of("E3"), time_of("E4"));
     assert!(e1 < e2 && e2 < e3 && e3 < e4, "{e1} {e2} {e3} {e4}");
@@ -48,7 +62,11 @@ fn archive_is_complete_reproducible_and_readable_by_h5dump() {
         assert!(out.exists());
     }
     // No temporary file is left behind.
-    let leftovers: Vec<_> = std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().contains(".tmp")).collect();
+    let leftovers: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp"))
+        .collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
 
     let reader = pddsim::io::archive::ArchiveReader::open(&a).expect("archive opens");
@@ -134,7 +152,8 @@ fn converge_shows_eight_digits_at_the_tightest_rungs() {
     let o = pdd(&["converge", "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let names: Vec<String> = v["metrics"].as_array().unwrap().iter().map(|m| m["name"].as_str().unwrap().to_string()).collect();
+    let names: Vec<String> =
+        v["metrics"].as_array().unwrap().iter().map(|m| m["name"].as_str().unwrap().to_string()).collect();
     for code in ["E1", "E2", "E3", "E4"] {
         assert!(names.iter().any(|n| n.starts_with(code)), "{code} missing from {names:?}");
     }

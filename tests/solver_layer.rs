@@ -2,7 +2,10 @@
 //! failures and panics, re-initialisation after a root, consistent initial conditions,
 //! constraints, and forward sensitivities against analytic ones.
 
-use pddsim::solver::{AbsTol, CallbackError, Constraint, Cvode, DaeSystem, Ida, OdeSystem, Outcome, RootDirection, SolverError, SolverOptions, VariableKind};
+use pddsim::solver::{
+    AbsTol, CallbackError, Constraint, Cvode, DaeSystem, Ida, OdeSystem, Outcome, RootDirection, SolverError,
+    SolverOptions, VariableKind,
+};
 
 /// y' = -p y with a root at y = level.
 struct Decay {
@@ -85,7 +88,9 @@ fn panic_in_callback_does_not_cross_ffi_and_is_reported() {
     let mut cv = Cvode::new(Panics, 0.0, &[0.0], &opts(1e-6, 1e-9)).unwrap();
     let err = cv.solve_to(1.0).unwrap_err();
     match &err {
-        SolverError::Callback { message, .. } => assert!(message.contains("panicked") && message.contains("model bug"), "{message}"),
+        SolverError::Callback { message, .. } => {
+            assert!(message.contains("panicked") && message.contains("model bug"), "{message}")
+        }
         other => panic!("unexpected {other:?}"),
     }
     // The integrator is still usable for queries and drops cleanly.
@@ -107,7 +112,10 @@ impl OdeSystem for FatalAt {
 fn fatal_callback_error_is_returned_with_its_message() {
     let mut cv = Cvode::new(FatalAt(0.25), 0.0, &[0.0], &opts(1e-6, 1e-9)).unwrap();
     let err = cv.solve_to(1.0).unwrap_err();
-    assert!(matches!(&err, SolverError::Callback { message, .. } if message.contains("gas mass became negative")), "{err:?}");
+    assert!(
+        matches!(&err, SolverError::Callback { message, .. } if message.contains("gas mass became negative")),
+        "{err:?}"
+    );
 }
 
 /// Recoverable errors make SUNDIALS retry with smaller steps: y' = 1 rejected for large steps.

@@ -7,7 +7,9 @@
 mod common;
 
 use common::{c_exp, fixture};
-use pddsim::solver::{AbsTol, CallbackError, Cvode, DaeSystem, DenseMatrixView, Ida, OdeSystem, Outcome, RootDirection, SolverOptions};
+use pddsim::solver::{
+    AbsTol, CallbackError, Cvode, DaeSystem, DenseMatrixView, Ida, OdeSystem, Outcome, RootDirection, SolverOptions,
+};
 
 /// Robertson kinetics as an ODE, with the example's analytic Jacobian and root functions.
 struct RobertsOde;
@@ -54,7 +56,15 @@ impl DaeSystem for RobertsDae {
     fn has_jacobian(&self) -> bool {
         true
     }
-    fn jacobian(&mut self, _t: f64, cj: f64, y: &[f64], _yp: &[f64], _r: &[f64], j: &mut DenseMatrixView<'_>) -> Result<(), CallbackError> {
+    fn jacobian(
+        &mut self,
+        _t: f64,
+        cj: f64,
+        y: &[f64],
+        _yp: &[f64],
+        _r: &[f64],
+        j: &mut DenseMatrixView<'_>,
+    ) -> Result<(), CallbackError> {
         j.set(0, 0, -0.04 - cj);
         j.set(1, 0, 0.04);
         j.set(2, 0, 1.0);
@@ -76,7 +86,9 @@ impl DaeSystem for RobertsDae {
 /// The oracle's value after `key =` on the "Final Statistics" block.
 fn final_stat(out: &str, key: &str) -> String {
     out.lines()
-        .find_map(|l| l.strip_prefix(key).and_then(|rest| rest.trim_start().strip_prefix('=')).map(|v| v.trim().to_string()))
+        .find_map(|l| {
+            l.strip_prefix(key).and_then(|rest| rest.trim_start().strip_prefix('=')).map(|v| v.trim().to_string())
+        })
         .unwrap_or_else(|| panic!("oracle has no '{key}'"))
 }
 

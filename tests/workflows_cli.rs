@@ -34,7 +34,18 @@ fn runs() -> &'static (PathBuf, PathBuf) {
 #[test]
 fn a_run_compared_with_itself_has_zero_difference() {
     let (reference, _) = runs();
-    let o = pdd(&["compare", reference.to_str().unwrap(), reference.to_str().unwrap(), "--rtol", "0", "--atol", "0", "--event-tol", "0", "--json"]);
+    let o = pdd(&[
+        "compare",
+        reference.to_str().unwrap(),
+        reference.to_str().unwrap(),
+        "--rtol",
+        "0",
+        "--atol",
+        "0",
+        "--event-tol",
+        "0",
+        "--json",
+    ]);
     assert_eq!(o.status.code(), Some(0), "{}", text(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let channels = v["channels"].as_array().expect("channels");
@@ -48,13 +59,36 @@ fn a_run_compared_with_itself_has_zero_difference() {
 fn a_coarse_run_is_caught_and_a_loose_tolerance_accepts_it() {
     let (reference, coarse) = runs();
     let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("workflows/overlay");
-    let o = pdd(&["compare", reference.to_str().unwrap(), coarse.to_str().unwrap(), "--rtol", "1e-6", "-o", out.to_str().unwrap()]);
+    let o = pdd(&[
+        "compare",
+        reference.to_str().unwrap(),
+        coarse.to_str().unwrap(),
+        "--rtol",
+        "1e-6",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
     assert_eq!(o.status.code(), Some(1), "the coarse run must fail at rtol 1e-6:\n{}", text(&o));
     assert!(text(&o).contains("FAIL"));
-    assert!(out.join("p_gg.png").exists() || std::fs::read_dir(&out).map(|d| d.count() > 0).unwrap_or(false), "overlay figures written");
+    assert!(
+        out.join("p_gg.png").exists() || std::fs::read_dir(&out).map(|d| d.count() > 0).unwrap_or(false),
+        "overlay figures written"
+    );
     // At a loose tolerance only the seal friction still differs: it steps from two rings to
     // one at l2, and a grid point between the two runs' l2 times sees the whole step.
-    let o = pdd(&["compare", reference.to_str().unwrap(), coarse.to_str().unwrap(), "--rtol", "0.05", "--atol", "1", "--atol", "friction_seals=30", "--event-tol", "1e-3"]);
+    let o = pdd(&[
+        "compare",
+        reference.to_str().unwrap(),
+        coarse.to_str().unwrap(),
+        "--rtol",
+        "0.05",
+        "--atol",
+        "1",
+        "--atol",
+        "friction_seals=30",
+        "--event-tol",
+        "1e-3",
+    ]);
     assert_eq!(o.status.code(), Some(0), "a 5 % tolerance accepts the coarse run:\n{}", text(&o));
 }
 
@@ -90,7 +124,15 @@ fn a_faster_solver_output_in_csv_is_compared() {
 fn plot_writes_the_six_panels_and_report_stands_alone() {
     let (reference, coarse) = runs();
     let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("workflows/figures");
-    let o = pdd(&["plot", reference.to_str().unwrap(), coarse.to_str().unwrap(), "--channel", "mdot_orifices", "-o", dir.to_str().unwrap()]);
+    let o = pdd(&[
+        "plot",
+        reference.to_str().unwrap(),
+        coarse.to_str().unwrap(),
+        "--channel",
+        "mdot_orifices",
+        "-o",
+        dir.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", text(&o));
     for f in ["overview.png", "overview.svg", "channel_mdot_orifices.png", "channel_mdot_orifices.svg"] {
         let bytes = std::fs::read(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
@@ -103,10 +145,19 @@ fn plot_writes_the_six_panels_and_report_stands_alone() {
 
     let rep = Path::new(env!("CARGO_TARGET_TMPDIR")).join("workflows/report");
     let measured = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/measured_example.csv");
-    let o = pdd(&["report", reference.to_str().unwrap(), "--measured", measured.to_str().unwrap(), "-o", rep.to_str().unwrap()]);
+    let o = pdd(&[
+        "report",
+        reference.to_str().unwrap(),
+        "--measured",
+        measured.to_str().unwrap(),
+        "-o",
+        rep.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", text(&o));
     let html = std::fs::read_to_string(rep.join("index.html")).unwrap();
-    for needle in ["E1 burst disk", "E4 vent complete", "gas_generator.orifices.D_orifice", "<svg", "sundials", "input_sha256"] {
+    for needle in
+        ["E1 burst disk", "E4 vent complete", "gas_generator.orifices.D_orifice", "<svg", "sundials", "input_sha256"]
+    {
         assert!(html.to_lowercase().contains(&needle.to_lowercase()), "report lacks {needle}");
     }
 }

@@ -35,123 +35,51 @@ const MAX_FIXED_STRING: usize = 4096;
 #[derive(Debug)]
 pub enum ArchiveError {
     /// A file-system operation (create, sync, rename, remove) failed.
-    Io {
-        file: PathBuf,
-        action: &'static str,
-        source: std::io::Error,
-    },
+    Io { file: PathBuf, action: &'static str, source: std::io::Error },
     /// The HDF5 library reported an error.
-    Hdf5 {
-        file: PathBuf,
-        object: String,
-        action: &'static str,
-        message: String,
-    },
+    Hdf5 { file: PathBuf, object: String, action: &'static str, message: String },
     /// The object path is malformed (empty component, `.`/`..`, not under the root).
-    InvalidPath {
-        file: PathBuf,
-        object: String,
-        reason: &'static str,
-    },
+    InvalidPath { file: PathBuf, object: String, reason: &'static str },
     /// A required attribute or parameter (`units`, `description`) is missing or empty.
-    MissingMetadata {
-        file: PathBuf,
-        object: String,
-        field: String,
-    },
+    MissingMetadata { file: PathBuf, object: String, field: String },
     /// The object or attribute already exists; archives are written once, never patched.
     AlreadyExists { file: PathBuf, object: String },
     /// The object or attribute does not exist.
     NotFound { file: PathBuf, object: String },
     /// The object exists but has another kind, type or shape than asked for.
-    WrongKind {
-        file: PathBuf,
-        object: String,
-        expected: String,
-        found: String,
-    },
+    WrongKind { file: PathBuf, object: String, expected: String, found: String },
     /// Data whose size does not match the declared shape.
-    Shape {
-        file: PathBuf,
-        object: String,
-        expected: usize,
-        found: usize,
-    },
+    Shape { file: PathBuf, object: String, expected: usize, found: usize },
     /// A string cannot be stored (interior NUL byte) or read.
-    InvalidString {
-        file: PathBuf,
-        object: String,
-        reason: String,
-    },
+    InvalidString { file: PathBuf, object: String, reason: String },
 }
 
 impl fmt::Display for ArchiveError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Self::Io {
-                file,
-                action,
-                source,
-            } => write!(f, "{}: cannot {action}: {source}", file.display()),
-            Self::Hdf5 {
-                file,
-                object,
-                action,
-                message,
-            } => write!(
-                f,
-                "{}: {object}: cannot {action}: HDF5: {message}",
-                file.display()
-            ),
-            Self::InvalidPath {
-                file,
-                object,
-                reason,
-            } => write!(
-                f,
-                "{}: invalid object path {object:?}: {reason}",
-                file.display()
-            ),
-            Self::MissingMetadata {
-                file,
-                object,
-                field,
-            } => write!(
-                f,
-                "{}: {object}: required `{field}` is missing or empty",
-                file.display()
-            ),
+            Self::Io { file, action, source } => write!(f, "{}: cannot {action}: {source}", file.display()),
+            Self::Hdf5 { file, object, action, message } => {
+                write!(f, "{}: {object}: cannot {action}: HDF5: {message}", file.display())
+            }
+            Self::InvalidPath { file, object, reason } => {
+                write!(f, "{}: invalid object path {object:?}: {reason}", file.display())
+            }
+            Self::MissingMetadata { file, object, field } => {
+                write!(f, "{}: {object}: required `{field}` is missing or empty", file.display())
+            }
             Self::AlreadyExists { file, object } => {
                 write!(f, "{}: {object}: already exists", file.display())
             }
             Self::NotFound { file, object } => {
                 write!(f, "{}: {object}: not found", file.display())
             }
-            Self::WrongKind {
-                file,
-                object,
-                expected,
-                found,
-            } => write!(
-                f,
-                "{}: {object}: expected {expected}, found {found}",
-                file.display()
-            ),
-            Self::Shape {
-                file,
-                object,
-                expected,
-                found,
-            } => write!(
-                f,
-                "{}: {object}: shape needs {expected} values, got {found}",
-                file.display()
-            ),
-            Self::InvalidString {
-                file,
-                object,
-                reason,
-            } => write!(f, "{}: {object}: {reason}", file.display()),
+            Self::WrongKind { file, object, expected, found } => {
+                write!(f, "{}: {object}: expected {expected}, found {found}", file.display())
+            }
+            Self::Shape { file, object, expected, found } => {
+                write!(f, "{}: {object}: shape needs {expected} values, got {found}", file.display())
+            }
+            Self::InvalidString { file, object, reason } => write!(f, "{}: {object}: {reason}", file.display()),
         }
     }
 }
@@ -169,11 +97,7 @@ pub type Result<T> = std::result::Result<T, ArchiveError>;
 
 /// Splits `/a/b/c` (or `a/b/c`, taken from the root) into checked components.
 fn components<'p>(file: &Path, path: &'p str) -> Result<Vec<&'p str>> {
-    let invalid = |reason| ArchiveError::InvalidPath {
-        file: file.to_path_buf(),
-        object: path.to_string(),
-        reason,
-    };
+    let invalid = |reason| ArchiveError::InvalidPath { file: file.to_path_buf(), object: path.to_string(), reason };
     let trimmed = path.strip_prefix('/').unwrap_or(path);
     if trimmed.is_empty() {
         return Ok(Vec::new());
@@ -194,19 +118,10 @@ fn join(parts: &[&str]) -> String {
     format!("/{}", parts.join("/"))
 }
 
-fn hdf5_err(
-    file: &Path,
-    object: &str,
-    action: &'static str,
-) -> impl Fn(hdf5::Error) -> ArchiveError {
+fn hdf5_err(file: &Path, object: &str, action: &'static str) -> impl Fn(hdf5::Error) -> ArchiveError {
     let file = file.to_path_buf();
     let object = object.to_string();
-    move |e| ArchiveError::Hdf5 {
-        file: file.clone(),
-        object: object.clone(),
-        action,
-        message: e.to_string(),
-    }
+    move |e| ArchiveError::Hdf5 { file: file.clone(), object: object.clone(), action, message: e.to_string() }
 }
 
 fn to_vlu(file: &Path, object: &str, s: &str) -> Result<VarLenUnicode> {
@@ -229,9 +144,7 @@ fn object_kind(file: &Path, root: &Group, parts: &[&str]) -> Result<Option<Locat
         if !root.link_exists(&prefix) {
             return Ok(None);
         }
-        let kind =
-            root.loc_type_by_name(&prefix)
-                .map_err(hdf5_err(file, &prefix, "inspect object"))?;
+        let kind = root.loc_type_by_name(&prefix).map_err(hdf5_err(file, &prefix, "inspect object"))?;
         if i < parts.len() && kind != LocationType::Group {
             return Ok(None);
         }
@@ -281,15 +194,12 @@ impl ArchiveWriter {
         // Same directory as the final file, so that the rename stays on one file system and
         // is atomic.
         let tmp_path = final_path.with_file_name(format!("{name}.tmp-{}-{n}", std::process::id()));
-        let file = File::with_options()
-            .with_fcpl(|p| p.obj_track_times(false))
-            .create(&tmp_path)
-            .map_err(hdf5_err(&tmp_path, "/", "create archive file"))?;
-        Ok(Self {
-            file: Some(file),
-            final_path,
-            tmp_path,
-        })
+        let file = File::with_options().with_fcpl(|p| p.obj_track_times(false)).create(&tmp_path).map_err(hdf5_err(
+            &tmp_path,
+            "/",
+            "create archive file",
+        ))?;
+        Ok(Self { file: Some(file), final_path, tmp_path })
     }
 
     /// The name the archive will have after [`finish`](Self::finish).
@@ -315,17 +225,11 @@ impl ArchiveWriter {
 
     fn ensure_group(&self, parts: &[&str]) -> Result<Group> {
         let file = self.file()?;
-        let mut group: Group =
-            file.group("/")
-                .map_err(hdf5_err(&self.tmp_path, "/", "open root group"))?;
+        let mut group: Group = file.group("/").map_err(hdf5_err(&self.tmp_path, "/", "open root group"))?;
         for (i, part) in parts.iter().enumerate() {
             let path = join(&parts[..=i]);
             if group.link_exists(part) {
-                let kind = group.loc_type_by_name(part).map_err(hdf5_err(
-                    &self.tmp_path,
-                    &path,
-                    "inspect object",
-                ))?;
+                let kind = group.loc_type_by_name(part).map_err(hdf5_err(&self.tmp_path, &path, "inspect object"))?;
                 if kind != LocationType::Group {
                     return Err(ArchiveError::WrongKind {
                         file: self.tmp_path.clone(),
@@ -334,9 +238,7 @@ impl ArchiveWriter {
                         found: kind_name(kind).into(),
                     });
                 }
-                group = group
-                    .group(part)
-                    .map_err(hdf5_err(&self.tmp_path, &path, "open group"))?;
+                group = group.group(part).map_err(hdf5_err(&self.tmp_path, &path, "open group"))?;
             } else {
                 // One level at a time so that every group gets our property list (no
                 // modification times); HDF5's automatic intermediate groups get defaults.
@@ -358,12 +260,7 @@ impl ArchiveWriter {
     }
 
     /// Checks the metadata and the target name, and returns the parent group and leaf name.
-    fn prepare_dataset<'p>(
-        &self,
-        path: &'p str,
-        units: &str,
-        description: &str,
-    ) -> Result<(Group, &'p str, String)> {
+    fn prepare_dataset<'p>(&self, path: &'p str, units: &str, description: &str) -> Result<(Group, &'p str, String)> {
         let parts = components(&self.tmp_path, path)?;
         let Some((leaf, parents)) = parts.split_last() else {
             return Err(ArchiveError::InvalidPath {
@@ -384,33 +281,18 @@ impl ArchiveWriter {
         }
         let group = self.ensure_group(parents)?;
         if group.link_exists(leaf) {
-            return Err(ArchiveError::AlreadyExists {
-                file: self.tmp_path.clone(),
-                object: full,
-            });
+            return Err(ArchiveError::AlreadyExists { file: self.tmp_path.clone(), object: full });
         }
         Ok((group, leaf, full))
     }
 
-    fn finish_dataset(
-        &self,
-        ds: &hdf5::Dataset,
-        full: &str,
-        units: &str,
-        description: &str,
-    ) -> Result<()> {
+    fn finish_dataset(&self, ds: &hdf5::Dataset, full: &str, units: &str, description: &str) -> Result<()> {
         write_str_attr(&self.tmp_path, ds, full, "units", units)?;
         write_str_attr(&self.tmp_path, ds, full, "description", description)
     }
 
     /// Writes a 1-D `f64` dataset.
-    pub fn write_f64_1d(
-        &mut self,
-        path: &str,
-        data: &[f64],
-        units: &str,
-        description: &str,
-    ) -> Result<()> {
+    pub fn write_f64_1d(&mut self, path: &str, data: &[f64], units: &str, description: &str) -> Result<()> {
         let (group, leaf, full) = self.prepare_dataset(path, units, description)?;
         let ds = group
             .new_dataset::<f64>()
@@ -419,9 +301,7 @@ impl ArchiveWriter {
             .shape([data.len()])
             .create(leaf)
             .map_err(hdf5_err(&self.tmp_path, &full, "create dataset"))?;
-        ds.as_writer()
-            .write_raw(data)
-            .map_err(hdf5_err(&self.tmp_path, &full, "write dataset"))?;
+        ds.as_writer().write_raw(data).map_err(hdf5_err(&self.tmp_path, &full, "write dataset"))?;
         self.finish_dataset(&ds, &full, units, description)
     }
 
@@ -452,9 +332,7 @@ impl ArchiveWriter {
             .shape([rows, cols])
             .create(leaf)
             .map_err(hdf5_err(&self.tmp_path, &full, "create dataset"))?;
-        ds.as_writer()
-            .write_raw(data)
-            .map_err(hdf5_err(&self.tmp_path, &full, "write dataset"))?;
+        ds.as_writer().write_raw(data).map_err(hdf5_err(&self.tmp_path, &full, "write dataset"))?;
         self.finish_dataset(&ds, &full, units, description)
     }
 
@@ -467,10 +345,7 @@ impl ArchiveWriter {
         description: &str,
     ) -> Result<()> {
         let (group, leaf, full) = self.prepare_dataset(path, units, description)?;
-        let values = data
-            .iter()
-            .map(|s| to_vlu(&self.tmp_path, &full, s.as_ref()))
-            .collect::<Result<Vec<_>>>()?;
+        let values = data.iter().map(|s| to_vlu(&self.tmp_path, &full, s.as_ref())).collect::<Result<Vec<_>>>()?;
         let ds = group
             .new_dataset::<VarLenUnicode>()
             .obj_track_times(false)
@@ -478,21 +353,11 @@ impl ArchiveWriter {
             .shape([values.len()])
             .create(leaf)
             .map_err(hdf5_err(&self.tmp_path, &full, "create dataset"))?;
-        ds.as_writer().write_raw(&values).map_err(hdf5_err(
-            &self.tmp_path,
-            &full,
-            "write dataset",
-        ))?;
+        ds.as_writer().write_raw(&values).map_err(hdf5_err(&self.tmp_path, &full, "write dataset"))?;
         self.finish_dataset(&ds, &full, units, description)
     }
 
-    fn write_scalar<T: hdf5::H5Type>(
-        &mut self,
-        path: &str,
-        value: &T,
-        units: &str,
-        description: &str,
-    ) -> Result<()> {
+    fn write_scalar<T: hdf5::H5Type>(&mut self, path: &str, value: &T, units: &str, description: &str) -> Result<()> {
         let (group, leaf, full) = self.prepare_dataset(path, units, description)?;
         let ds = group
             .new_dataset::<T>()
@@ -501,75 +366,39 @@ impl ArchiveWriter {
             .shape(())
             .create(leaf)
             .map_err(hdf5_err(&self.tmp_path, &full, "create dataset"))?;
-        ds.as_writer().write_scalar(value).map_err(hdf5_err(
-            &self.tmp_path,
-            &full,
-            "write dataset",
-        ))?;
+        ds.as_writer().write_scalar(value).map_err(hdf5_err(&self.tmp_path, &full, "write dataset"))?;
         self.finish_dataset(&ds, &full, units, description)
     }
 
     /// Writes a scalar `f64` dataset.
-    pub fn write_scalar_f64(
-        &mut self,
-        path: &str,
-        value: f64,
-        units: &str,
-        description: &str,
-    ) -> Result<()> {
+    pub fn write_scalar_f64(&mut self, path: &str, value: f64, units: &str, description: &str) -> Result<()> {
         self.write_scalar(path, &value, units, description)
     }
 
     /// Writes a scalar `i64` dataset.
-    pub fn write_scalar_i64(
-        &mut self,
-        path: &str,
-        value: i64,
-        units: &str,
-        description: &str,
-    ) -> Result<()> {
+    pub fn write_scalar_i64(&mut self, path: &str, value: i64, units: &str, description: &str) -> Result<()> {
         self.write_scalar(path, &value, units, description)
     }
 
     /// Writes a scalar variable-length UTF-8 string dataset.
-    pub fn write_scalar_str(
-        &mut self,
-        path: &str,
-        value: &str,
-        units: &str,
-        description: &str,
-    ) -> Result<()> {
+    pub fn write_scalar_str(&mut self, path: &str, value: &str, units: &str, description: &str) -> Result<()> {
         let v = to_vlu(&self.tmp_path, path, value)?;
         self.write_scalar(path, &v, units, description)
     }
 
     /// Opens an existing group or dataset for attaching an attribute.
-    fn with_object<R>(
-        &self,
-        path: &str,
-        f: impl FnOnce(&Location, &str) -> Result<R>,
-    ) -> Result<R> {
+    fn with_object<R>(&self, path: &str, f: impl FnOnce(&Location, &str) -> Result<R>) -> Result<R> {
         let parts = components(&self.tmp_path, path)?;
         let full = join(&parts);
-        let root =
-            self.file()?
-                .group("/")
-                .map_err(hdf5_err(&self.tmp_path, "/", "open root group"))?;
+        let root = self.file()?.group("/").map_err(hdf5_err(&self.tmp_path, "/", "open root group"))?;
         match object_kind(&self.tmp_path, &root, &parts)? {
-            None => Err(ArchiveError::NotFound {
-                file: self.tmp_path.clone(),
-                object: full,
-            }),
+            None => Err(ArchiveError::NotFound { file: self.tmp_path.clone(), object: full }),
             Some(LocationType::Group) => {
-                let g = root
-                    .group(&full)
-                    .map_err(hdf5_err(&self.tmp_path, &full, "open group"))?;
+                let g = root.group(&full).map_err(hdf5_err(&self.tmp_path, &full, "open group"))?;
                 f(&g, &full)
             }
             Some(LocationType::Dataset) => {
-                let d =
-                    root.dataset(&full)
-                        .map_err(hdf5_err(&self.tmp_path, &full, "open dataset"))?;
+                let d = root.dataset(&full).map_err(hdf5_err(&self.tmp_path, &full, "open dataset"))?;
                 f(&d, &full)
             }
             Some(other) => Err(ArchiveError::WrongKind {
@@ -584,25 +413,19 @@ impl ArchiveWriter {
     /// Sets a string attribute (variable-length UTF-8) on the group or dataset at `object`.
     pub fn set_attr_str(&mut self, object: &str, name: &str, value: &str) -> Result<()> {
         let file = self.tmp_path.clone();
-        self.with_object(object, |loc, full| {
-            write_str_attr(&file, loc, full, name, value)
-        })
+        self.with_object(object, |loc, full| write_str_attr(&file, loc, full, name, value))
     }
 
     /// Sets a scalar `f64` attribute on the group or dataset at `object`.
     pub fn set_attr_f64(&mut self, object: &str, name: &str, value: f64) -> Result<()> {
         let file = self.tmp_path.clone();
-        self.with_object(object, |loc, full| {
-            write_attr(&file, loc, full, name, &value)
-        })
+        self.with_object(object, |loc, full| write_attr(&file, loc, full, name, &value))
     }
 
     /// Sets a scalar `i64` attribute on the group or dataset at `object`.
     pub fn set_attr_i64(&mut self, object: &str, name: &str, value: i64) -> Result<()> {
         let file = self.tmp_path.clone();
-        self.with_object(object, |loc, full| {
-            write_attr(&file, loc, full, name, &value)
-        })
+        self.with_object(object, |loc, full| write_attr(&file, loc, full, name, &value))
     }
 
     /// Closes the file, flushes it to disk and renames it to the final name, replacing any
@@ -612,35 +435,23 @@ impl ArchiveWriter {
         let Some(file) = self.file.take() else {
             return Ok(self.final_path.clone());
         };
-        let closed = file
-            .close()
-            .map_err(hdf5_err(&self.tmp_path, "/", "close archive file"));
+        let closed = file.close().map_err(hdf5_err(&self.tmp_path, "/", "close archive file"));
         // On error `self` drops here and removes the temporary file.
         closed?;
         let io = |action| {
             let file = self.tmp_path.clone();
-            move |source| ArchiveError::Io {
-                file,
-                action,
-                source,
-            }
+            move |source| ArchiveError::Io { file, action, source }
         };
         // Data must be on disk before the rename makes it visible under the final name,
         // otherwise a crash could leave a good name pointing at a partial file.
-        std::fs::File::open(&self.tmp_path)
-            .and_then(|f| f.sync_all())
-            .map_err(io("sync archive to disk"))?;
+        std::fs::File::open(&self.tmp_path).and_then(|f| f.sync_all()).map_err(io("sync archive to disk"))?;
         std::fs::rename(&self.tmp_path, &self.final_path).map_err(|source| ArchiveError::Io {
             file: self.final_path.clone(),
             action: "rename temporary archive to final name",
             source,
         })?;
         if let Some(dir) = self.final_path.parent() {
-            let dir = if dir.as_os_str().is_empty() {
-                Path::new(".")
-            } else {
-                dir
-            };
+            let dir = if dir.as_os_str().is_empty() { Path::new(".") } else { dir };
             // Best effort: persists the rename itself; some file systems refuse fsync on a
             // directory, and the archive is complete either way.
             let _ = std::fs::File::open(dir).and_then(|d| d.sync_all());
@@ -660,44 +471,21 @@ impl Drop for ArchiveWriter {
 }
 
 fn check_new_attr(file: &Path, loc: &Location, object: &str, name: &str) -> Result<()> {
-    let names = loc
-        .attr_names()
-        .map_err(hdf5_err(file, object, "list attributes"))?;
+    let names = loc.attr_names().map_err(hdf5_err(file, object, "list attributes"))?;
     if names.iter().any(|n| n == name) {
-        return Err(ArchiveError::AlreadyExists {
-            file: file.to_path_buf(),
-            object: format!("{object}@{name}"),
-        });
+        return Err(ArchiveError::AlreadyExists { file: file.to_path_buf(), object: format!("{object}@{name}") });
     }
     Ok(())
 }
 
-fn write_attr<T: hdf5::H5Type>(
-    file: &Path,
-    loc: &Location,
-    object: &str,
-    name: &str,
-    value: &T,
-) -> Result<()> {
+fn write_attr<T: hdf5::H5Type>(file: &Path, loc: &Location, object: &str, name: &str, value: &T) -> Result<()> {
     check_new_attr(file, loc, object, name)?;
     let what = format!("{object}@{name}");
-    let attr = loc
-        .new_attr::<T>()
-        .shape(())
-        .create(name)
-        .map_err(hdf5_err(file, &what, "create attribute"))?;
-    attr.as_writer()
-        .write_scalar(value)
-        .map_err(hdf5_err(file, &what, "write attribute"))
+    let attr = loc.new_attr::<T>().shape(()).create(name).map_err(hdf5_err(file, &what, "create attribute"))?;
+    attr.as_writer().write_scalar(value).map_err(hdf5_err(file, &what, "write attribute"))
 }
 
-fn write_str_attr(
-    file: &Path,
-    loc: &Location,
-    object: &str,
-    name: &str,
-    value: &str,
-) -> Result<()> {
+fn write_str_attr(file: &Path, loc: &Location, object: &str, name: &str, value: &str) -> Result<()> {
     let v = to_vlu(file, &format!("{object}@{name}"), value)?;
     write_attr(file, loc, object, name, &v)
 }
@@ -709,42 +497,26 @@ fn read_strings(file: &Path, c: &Container, object: &str) -> Result<Vec<String>>
     let too_long = |n: usize| ArchiveError::InvalidString {
         file: file.to_path_buf(),
         object: object.to_string(),
-        reason: format!(
-            "fixed-length strings of {n} bytes exceed the {MAX_FIXED_STRING}-byte limit"
-        ),
+        reason: format!("fixed-length strings of {n} bytes exceed the {MAX_FIXED_STRING}-byte limit"),
     };
     let out = match desc {
-        TypeDescriptor::VarLenUnicode => c
-            .read_raw::<VarLenUnicode>()
-            .map_err(&e)?
-            .iter()
-            .map(|s| s.as_str().to_string())
-            .collect(),
-        TypeDescriptor::VarLenAscii => c
-            .read_raw::<VarLenAscii>()
-            .map_err(&e)?
-            .iter()
-            .map(|s| s.as_str().to_string())
-            .collect(),
+        TypeDescriptor::VarLenUnicode => {
+            c.read_raw::<VarLenUnicode>().map_err(&e)?.iter().map(|s| s.as_str().to_string()).collect()
+        }
+        TypeDescriptor::VarLenAscii => {
+            c.read_raw::<VarLenAscii>().map_err(&e)?.iter().map(|s| s.as_str().to_string()).collect()
+        }
         TypeDescriptor::FixedAscii(n) => {
             if n > MAX_FIXED_STRING {
                 return Err(too_long(n));
             }
-            c.read_raw::<FixedAscii<MAX_FIXED_STRING>>()
-                .map_err(&e)?
-                .iter()
-                .map(|s| s.as_str().to_string())
-                .collect()
+            c.read_raw::<FixedAscii<MAX_FIXED_STRING>>().map_err(&e)?.iter().map(|s| s.as_str().to_string()).collect()
         }
         TypeDescriptor::FixedUnicode(n) => {
             if n > MAX_FIXED_STRING {
                 return Err(too_long(n));
             }
-            c.read_raw::<FixedUnicode<MAX_FIXED_STRING>>()
-                .map_err(&e)?
-                .iter()
-                .map(|s| s.as_str().to_string())
-                .collect()
+            c.read_raw::<FixedUnicode<MAX_FIXED_STRING>>().map_err(&e)?.iter().map(|s| s.as_str().to_string()).collect()
         }
         other => {
             return Err(ArchiveError::WrongKind {
@@ -778,19 +550,17 @@ impl ArchiveReader {
     pub fn open(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref().to_path_buf();
         if !path.exists() {
-            return Err(ArchiveError::NotFound {
-                file: path,
-                object: "/".into(),
-            });
+            return Err(ArchiveError::NotFound { file: path, object: "/".into() });
         }
         // Read-only access needs no lock, and HDF5's flock fails on some archive media
         // (read-only or network file systems); it also fails when a child process
         // inherited a descriptor of a file this process wrote (HDF5 opens without
         // O_CLOEXEC), which the writer-then-reader sequence in one process can hit.
-        let file = File::with_options()
-            .with_fapl(|p| p.file_locking(false))
-            .open(&path)
-            .map_err(hdf5_err(&path, "/", "open archive"))?;
+        let file = File::with_options().with_fapl(|p| p.file_locking(false)).open(&path).map_err(hdf5_err(
+            &path,
+            "/",
+            "open archive",
+        ))?;
         Ok(Self { file, path })
     }
 
@@ -800,19 +570,14 @@ impl ArchiveReader {
     }
 
     fn root(&self) -> Result<Group> {
-        self.file
-            .group("/")
-            .map_err(hdf5_err(&self.path, "/", "open root group"))
+        self.file.group("/").map_err(hdf5_err(&self.path, "/", "open root group"))
     }
 
     fn expect_kind(&self, path: &str, want: LocationType) -> Result<String> {
         let parts = components(&self.path, path)?;
         let full = join(&parts);
         match object_kind(&self.path, &self.root()?, &parts)? {
-            None => Err(ArchiveError::NotFound {
-                file: self.path.clone(),
-                object: full,
-            }),
+            None => Err(ArchiveError::NotFound { file: self.path.clone(), object: full }),
             Some(k) if k == want => Ok(full),
             Some(k) => Err(ArchiveError::WrongKind {
                 file: self.path.clone(),
@@ -825,27 +590,17 @@ impl ArchiveReader {
 
     fn dataset(&self, path: &str) -> Result<(hdf5::Dataset, String)> {
         let full = self.expect_kind(path, LocationType::Dataset)?;
-        let ds = self
-            .file
-            .dataset(&full)
-            .map_err(hdf5_err(&self.path, &full, "open dataset"))?;
+        let ds = self.file.dataset(&full).map_err(hdf5_err(&self.path, &full, "open dataset"))?;
         Ok((ds, full))
     }
 
     fn members(&self, group: &str, want: LocationType) -> Result<Vec<String>> {
         let full = self.expect_kind(group, LocationType::Group)?;
-        let g = self
-            .file
-            .group(&full)
-            .map_err(hdf5_err(&self.path, &full, "open group"))?;
-        let names = g
-            .member_names()
-            .map_err(hdf5_err(&self.path, &full, "list group"))?;
+        let g = self.file.group(&full).map_err(hdf5_err(&self.path, &full, "open group"))?;
+        let names = g.member_names().map_err(hdf5_err(&self.path, &full, "list group"))?;
         let mut out = Vec::new();
         for n in names {
-            let kind =
-                g.loc_type_by_name(&n)
-                    .map_err(hdf5_err(&self.path, &full, "inspect member"))?;
+            let kind = g.loc_type_by_name(&n).map_err(hdf5_err(&self.path, &full, "inspect member"))?;
             if kind == want {
                 out.push(n);
             }
@@ -883,10 +638,7 @@ impl ArchiveReader {
     }
 
     fn check_float(&self, ds: &hdf5::Dataset, full: &str) -> Result<()> {
-        let desc = ds
-            .dtype()
-            .and_then(|t| t.to_descriptor())
-            .map_err(hdf5_err(&self.path, full, "read datatype"))?;
+        let desc = ds.dtype().and_then(|t| t.to_descriptor()).map_err(hdf5_err(&self.path, full, "read datatype"))?;
         // Integers would convert silently; an archive channel stored as integers is a
         // different thing than we wrote, so say so.
         match desc {
@@ -906,16 +658,10 @@ impl ArchiveReader {
         let (ds, full) = self.dataset(path)?;
         self.check_shape(&ds, &full, 1)?;
         self.check_float(&ds, &full)?;
-        let values = ds
-            .read_raw::<f64>()
-            .map_err(hdf5_err(&self.path, &full, "read dataset"))?;
+        let values = ds.read_raw::<f64>().map_err(hdf5_err(&self.path, &full, "read dataset"))?;
         let units = self.required_attr(&full, "units")?;
         let description = self.required_attr(&full, "description")?;
-        Ok(SeriesF64 {
-            values,
-            units,
-            description,
-        })
+        Ok(SeriesF64 { values, units, description })
     }
 
     /// Reads a 2-D floating-point dataset as row-major values with `(rows, cols)`.
@@ -923,9 +669,7 @@ impl ArchiveReader {
         let (ds, full) = self.dataset(path)?;
         let shape = self.check_shape(&ds, &full, 2)?;
         self.check_float(&ds, &full)?;
-        let values = ds
-            .read_raw::<f64>()
-            .map_err(hdf5_err(&self.path, &full, "read dataset"))?;
+        let values = ds.read_raw::<f64>().map_err(hdf5_err(&self.path, &full, "read dataset"))?;
         Ok((values, shape[0], shape[1]))
     }
 
@@ -934,16 +678,14 @@ impl ArchiveReader {
         let (ds, full) = self.dataset(path)?;
         self.check_shape(&ds, &full, 0)?;
         self.check_float(&ds, &full)?;
-        ds.read_scalar::<f64>()
-            .map_err(hdf5_err(&self.path, &full, "read dataset"))
+        ds.read_scalar::<f64>().map_err(hdf5_err(&self.path, &full, "read dataset"))
     }
 
     /// Reads a scalar integer dataset.
     pub fn read_scalar_i64(&self, path: &str) -> Result<i64> {
         let (ds, full) = self.dataset(path)?;
         self.check_shape(&ds, &full, 0)?;
-        ds.read_scalar::<i64>()
-            .map_err(hdf5_err(&self.path, &full, "read dataset"))
+        ds.read_scalar::<i64>().map_err(hdf5_err(&self.path, &full, "read dataset"))
     }
 
     /// Reads a 1-D string dataset (variable- or fixed-length, ASCII or UTF-8).
@@ -961,48 +703,27 @@ impl ArchiveReader {
         Ok(v.pop().unwrap_or_default())
     }
 
-    fn with_attr<R>(
-        &self,
-        object: &str,
-        name: &str,
-        f: impl FnOnce(&hdf5::Attribute, &str) -> Result<R>,
-    ) -> Result<R> {
+    fn with_attr<R>(&self, object: &str, name: &str, f: impl FnOnce(&hdf5::Attribute, &str) -> Result<R>) -> Result<R> {
         let parts = components(&self.path, object)?;
         let full = join(&parts);
         let root = self.root()?;
         let loc: Location = match object_kind(&self.path, &root, &parts)? {
             Some(LocationType::Group) => {
-                let g = root
-                    .group(&full)
-                    .map_err(hdf5_err(&self.path, &full, "open group"))?;
+                let g = root.group(&full).map_err(hdf5_err(&self.path, &full, "open group"))?;
                 (*g).clone()
             }
             Some(LocationType::Dataset) => {
-                let d = root
-                    .dataset(&full)
-                    .map_err(hdf5_err(&self.path, &full, "open dataset"))?;
+                let d = root.dataset(&full).map_err(hdf5_err(&self.path, &full, "open dataset"))?;
                 (**d).clone()
             }
-            _ => {
-                return Err(ArchiveError::NotFound {
-                    file: self.path.clone(),
-                    object: full,
-                })
-            }
+            _ => return Err(ArchiveError::NotFound { file: self.path.clone(), object: full }),
         };
         let what = format!("{full}@{name}");
-        let names = loc
-            .attr_names()
-            .map_err(hdf5_err(&self.path, &full, "list attributes"))?;
+        let names = loc.attr_names().map_err(hdf5_err(&self.path, &full, "list attributes"))?;
         if !names.iter().any(|n| n == name) {
-            return Err(ArchiveError::NotFound {
-                file: self.path.clone(),
-                object: what,
-            });
+            return Err(ArchiveError::NotFound { file: self.path.clone(), object: what });
         }
-        let attr = loc
-            .attr(name)
-            .map_err(hdf5_err(&self.path, &what, "open attribute"))?;
+        let attr = loc.attr(name).map_err(hdf5_err(&self.path, &what, "open attribute"))?;
         f(&attr, &what)
     }
 
@@ -1014,12 +735,7 @@ impl ArchiveReader {
         let names = match object_kind(&self.path, &root, &parts)? {
             Some(LocationType::Group) => root.group(&full).and_then(|g| g.attr_names()),
             Some(LocationType::Dataset) => root.dataset(&full).and_then(|d| d.attr_names()),
-            _ => {
-                return Err(ArchiveError::NotFound {
-                    file: self.path.clone(),
-                    object: full,
-                })
-            }
+            _ => return Err(ArchiveError::NotFound { file: self.path.clone(), object: full }),
         };
         names.map_err(hdf5_err(&self.path, &full, "list attributes"))
     }
@@ -1043,16 +759,14 @@ impl ArchiveReader {
     /// Reads a scalar `f64` attribute.
     pub fn attr_f64(&self, object: &str, name: &str) -> Result<f64> {
         self.with_attr(object, name, |a, what| {
-            a.read_scalar::<f64>()
-                .map_err(hdf5_err(&self.path, what, "read attribute"))
+            a.read_scalar::<f64>().map_err(hdf5_err(&self.path, what, "read attribute"))
         })
     }
 
     /// Reads a scalar `i64` attribute.
     pub fn attr_i64(&self, object: &str, name: &str) -> Result<i64> {
         self.with_attr(object, name, |a, what| {
-            a.read_scalar::<i64>()
-                .map_err(hdf5_err(&self.path, what, "read attribute"))
+            a.read_scalar::<i64>().map_err(hdf5_err(&self.path, what, "read attribute"))
         })
     }
 
@@ -1075,8 +789,7 @@ mod tests {
 
     fn tmp_dir(tag: &str) -> PathBuf {
         let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
-        let dir =
-            std::env::temp_dir().join(format!("pddsim-archive-{tag}-{}-{n}", std::process::id()));
+        let dir = std::env::temp_dir().join(format!("pddsim-archive-{tag}-{}-{n}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         dir
@@ -1089,21 +802,11 @@ mod tests {
         w.set_attr_i64("/", "format_version", 1)?;
         w.create_group("/timeseries")?;
         let t: Vec<f64> = (0..200).map(|i| i as f64 * 1e-4).collect();
-        let p: Vec<f64> = t
-            .iter()
-            .map(|t| 1e5 + 3e7 * (t * 400.0).sin().abs())
-            .collect();
+        let p: Vec<f64> = t.iter().map(|t| 1e5 + 3e7 * (t * 400.0).sin().abs()).collect();
         w.write_f64_1d("/timeseries/time", &t, "s", "time since firing command")?;
         w.write_f64_1d("/timeseries/p_gg", &p, "Pa", "gas-generator pressure")?;
         w.set_attr_f64("/timeseries/p_gg", "peak", 3.0e7)?;
-        w.write_f64_2d(
-            "/model/jacobian",
-            &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
-            2,
-            3,
-            "1",
-            "example matrix",
-        )?;
+        w.write_f64_2d("/model/jacobian", &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0], 2, 3, "1", "example matrix")?;
         w.write_str_1d(
             "/model/state_names",
             &["p_gg", "p_pl", "x_piston", "température"],
@@ -1124,10 +827,7 @@ mod tests {
         assert_eq!(write_sample(&path).unwrap(), path);
         let r = ArchiveReader::open(&path).unwrap();
         assert_eq!(r.list_datasets("/timeseries").unwrap(), ["p_gg", "time"]);
-        assert_eq!(
-            r.list_groups("/").unwrap(),
-            ["config", "model", "timeseries"]
-        );
+        assert_eq!(r.list_groups("/").unwrap(), ["config", "model", "timeseries"]);
         let p = r.read_f64_1d("/timeseries/p_gg").unwrap();
         assert_eq!(p.units, "Pa");
         assert_eq!(p.description, "gas-generator pressure");
@@ -1136,10 +836,7 @@ mod tests {
         let (m, rows, cols) = r.read_f64_2d("/model/jacobian").unwrap();
         assert_eq!((rows, cols), (2, 3));
         assert_eq!(m, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
-        assert_eq!(
-            r.read_str_1d("/model/state_names").unwrap(),
-            ["p_gg", "p_pl", "x_piston", "température"]
-        );
+        assert_eq!(r.read_str_1d("/model/state_names").unwrap(), ["p_gg", "p_pl", "x_piston", "température"]);
         assert_eq!(r.read_scalar_f64("/config/t_end").unwrap(), 0.02);
         assert_eq!(r.read_scalar_i64("/config/steps").unwrap(), 1234);
         assert_eq!(r.read_scalar_str("/config/solver").unwrap(), "IDA");
@@ -1163,10 +860,7 @@ mod tests {
         let e = r.read_f64_1d("/timeseries/nope").unwrap_err();
         assert!(matches!(e, ArchiveError::NotFound { .. }), "{e}");
         let msg = e.to_string();
-        assert!(
-            msg.contains("run.h5") && msg.contains("/timeseries/nope"),
-            "{msg}"
-        );
+        assert!(msg.contains("run.h5") && msg.contains("/timeseries/nope"), "{msg}");
         let e = r.read_f64_1d("/model/jacobian").unwrap_err();
         assert!(matches!(e, ArchiveError::WrongKind { .. }), "{e}");
         let e = r.read_f64_1d("/model/state_names").unwrap_err();
@@ -1189,27 +883,13 @@ mod tests {
         let e = w.write_f64_1d("/a/b", &[1.0], "", "d").unwrap_err();
         assert!(matches!(e, ArchiveError::MissingMetadata { ref field, .. } if field == "units"));
         let e = w.write_f64_1d("/a/b", &[1.0], "m", " ").unwrap_err();
-        assert!(
-            matches!(e, ArchiveError::MissingMetadata { ref field, .. } if field == "description")
-        );
+        assert!(matches!(e, ArchiveError::MissingMetadata { ref field, .. } if field == "description"));
         let e = w.write_f64_1d("/a//b", &[1.0], "m", "d").unwrap_err();
         assert!(matches!(e, ArchiveError::InvalidPath { .. }), "{e}");
         let e = w.write_f64_1d("/", &[1.0], "m", "d").unwrap_err();
         assert!(matches!(e, ArchiveError::InvalidPath { .. }), "{e}");
-        let e = w
-            .write_f64_2d("/a/m", &[1.0; 5], 2, 3, "m", "d")
-            .unwrap_err();
-        assert!(
-            matches!(
-                e,
-                ArchiveError::Shape {
-                    expected: 6,
-                    found: 5,
-                    ..
-                }
-            ),
-            "{e}"
-        );
+        let e = w.write_f64_2d("/a/m", &[1.0; 5], 2, 3, "m", "d").unwrap_err();
+        assert!(matches!(e, ArchiveError::Shape { expected: 6, found: 5, .. }), "{e}");
         w.write_f64_1d("/a/b", &[1.0], "m", "d").unwrap();
         let e = w.write_f64_1d("/a/b", &[2.0], "m", "d").unwrap_err();
         assert!(matches!(e, ArchiveError::AlreadyExists { .. }), "{e}");
@@ -1268,10 +948,7 @@ mod tests {
         write_sample(&b).unwrap();
         // Compare the stored bytes of each dataset, taken from the files themselves.
         let (ba, bb) = (std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
-        let (ra, rb) = (
-            ArchiveReader::open(&a).unwrap(),
-            ArchiveReader::open(&b).unwrap(),
-        );
+        let (ra, rb) = (ArchiveReader::open(&a).unwrap(), ArchiveReader::open(&b).unwrap());
         for path in ["/timeseries/time", "/timeseries/p_gg", "/model/jacobian"] {
             let raw = |r: &ArchiveReader, bytes: &[u8]| {
                 let ds = r.file.dataset(path).unwrap();
@@ -1296,24 +973,11 @@ mod tests {
         let path = dir.join("f.h5");
         {
             let f = File::create(&path).unwrap();
-            let v = [
-                FixedAscii::<8>::from_ascii("abc").unwrap(),
-                FixedAscii::<8>::from_ascii("p_gg_pa").unwrap(),
-            ];
-            let ds = f
-                .new_dataset::<FixedAscii<8>>()
-                .shape([2])
-                .create("names")
-                .unwrap();
+            let v = [FixedAscii::<8>::from_ascii("abc").unwrap(), FixedAscii::<8>::from_ascii("p_gg_pa").unwrap()];
+            let ds = f.new_dataset::<FixedAscii<8>>().shape([2]).create("names").unwrap();
             ds.as_writer().write_raw(&v).unwrap();
-            let a = ds
-                .new_attr::<FixedAscii<8>>()
-                .shape(())
-                .create("units")
-                .unwrap();
-            a.as_writer()
-                .write_scalar(&FixedAscii::<8>::from_ascii("-").unwrap())
-                .unwrap();
+            let a = ds.new_attr::<FixedAscii<8>>().shape(()).create("units").unwrap();
+            a.as_writer().write_scalar(&FixedAscii::<8>::from_ascii("-").unwrap()).unwrap();
         }
         let r = ArchiveReader::open(&path).unwrap();
         assert_eq!(r.read_str_1d("/names").unwrap(), ["abc", "p_gg_pa"]);
@@ -1326,26 +990,16 @@ mod tests {
         let dir = tmp_dir("h5dump");
         let path = dir.join("run.h5");
         write_sample(&path).unwrap();
-        let out = match std::process::Command::new("h5dump")
-            .arg("-A")
-            .arg(&path)
-            .output()
-        {
+        let out = match std::process::Command::new("h5dump").arg("-A").arg(&path).output() {
             Ok(o) => o,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                eprintln!(
-                    "SKIPPED h5dump_shows_units: h5dump not installed (apt-get install hdf5-tools)"
-                );
+                eprintln!("SKIPPED h5dump_shows_units: h5dump not installed (apt-get install hdf5-tools)");
                 return;
             }
             Err(e) => panic!("cannot run h5dump: {e}"),
         };
         let text = String::from_utf8_lossy(&out.stdout);
-        assert!(
-            out.status.success(),
-            "h5dump failed: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        assert!(out.status.success(), "h5dump failed: {}", String::from_utf8_lossy(&out.stderr));
         assert!(text.contains("DATASET \"p_gg\""), "{text}");
         assert!(text.contains("ATTRIBUTE \"units\""), "{text}");
         assert!(text.contains("\"Pa\""), "{text}");

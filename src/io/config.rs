@@ -50,36 +50,16 @@ pub struct Range {
 impl Range {
     /// Whole numbers from `min` to `max`, both included.
     pub const fn int(min: f64, max: f64) -> Range {
-        Range {
-            min,
-            min_open: false,
-            max,
-            max_open: false,
-            integer: true,
-        }
+        Range { min, min_open: false, max, max_open: false, integer: true }
     }
 
     const fn real(min: f64, min_open: bool, max: f64, max_open: bool) -> Range {
-        Range {
-            min,
-            min_open,
-            max,
-            max_open,
-            integer: false,
-        }
+        Range { min, min_open, max, max_open, integer: false }
     }
 
     pub fn contains(&self, v: f64) -> bool {
-        let above = if self.min_open {
-            v > self.min
-        } else {
-            v >= self.min
-        };
-        let below = if self.max_open {
-            v < self.max
-        } else {
-            v <= self.max
-        };
+        let above = if self.min_open { v > self.min } else { v >= self.min };
+        let below = if self.max_open { v < self.max } else { v <= self.max };
         above && below && (!self.integer || v.fract() == 0.0)
     }
 
@@ -856,18 +836,9 @@ pub fn schema_markdown() -> String {
     for o in OPTIONS {
         let values = match o.kind {
             OptionKind::Bool => "`true`, `false`".to_string(),
-            OptionKind::Choice(c) => c
-                .iter()
-                .map(|v| format!("`\"{v}\"`"))
-                .collect::<Vec<_>>()
-                .join(", "),
+            OptionKind::Choice(c) => c.iter().map(|v| format!("`\"{v}\"`")).collect::<Vec<_>>().join(", "),
         };
-        s.push_str(&format!(
-            "| `{}` | {} | {} |\n",
-            o.path,
-            values,
-            o.description.replace('|', "/")
-        ));
+        s.push_str(&format!("| `{}` | {} | {} |\n", o.path, values, o.description.replace('|', "/")));
     }
     s
 }
@@ -876,11 +847,7 @@ pub fn schema_markdown() -> String {
 pub fn units_markdown() -> String {
     let mut s = String::from("| SI unit | also accepted |\n|---|---|\n");
     for si in units::SI_UNITS {
-        let others: Vec<String> = units::accepted(si)
-            .iter()
-            .skip(1)
-            .map(|u| format!("`{u}`"))
-            .collect();
+        let others: Vec<String> = units::accepted(si).iter().skip(1).map(|u| format!("`{u}`")).collect();
         s.push_str(&format!("| `{si}` | {} |\n", others.join(", ")));
     }
     s
@@ -1003,81 +970,36 @@ impl fmt::Display for ConfigError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             ConfigError::Io { file, message } => write!(f, "{file}: cannot read: {message}"),
-            ConfigError::Syntax {
-                file,
-                line,
-                column,
-                message,
-            } => write!(
-                f,
-                "{file}:{line}:{column}: JSON syntax error at line {line}, column {column}: {message}"
-            ),
+            ConfigError::Syntax { file, line, column, message } => {
+                write!(f, "{file}:{line}:{column}: JSON syntax error at line {line}, column {column}: {message}")
+            }
             ConfigError::Missing { file, path } => write!(f, "{file}: missing field `{path}`"),
-            ConfigError::Unknown {
-                file,
-                path,
-                suggestion,
-            } => {
+            ConfigError::Unknown { file, path, suggestion } => {
                 write!(f, "{file}: unknown field `{path}`")?;
                 did_you_mean(f, suggestion)
             }
-            ConfigError::WrongType {
-                file,
-                path,
-                expected,
-                found,
-            } => write!(f, "{file}: field `{path}`: expected {expected}, found {found}"),
+            ConfigError::WrongType { file, path, expected, found } => {
+                write!(f, "{file}: field `{path}`: expected {expected}, found {found}")
+            }
             ConfigError::NonFinite { file, path } => {
                 write!(f, "{file}: field `{path}`: value is not finite")
             }
-            ConfigError::OutOfRange {
-                file,
-                path,
-                value,
-                unit,
-                allowed,
-                description,
-            } => write!(
+            ConfigError::OutOfRange { file, path, value, unit, allowed, description } => write!(
                 f,
                 "{file}: field `{path}`: {value} {unit} is out of range (allowed: {allowed} {unit}); {description}"
             ),
-            ConfigError::BadUnit {
-                file,
-                path,
-                unit,
-                expected,
-            } => write!(
+            ConfigError::BadUnit { file, path, unit, expected } => write!(
                 f,
                 "{file}: field `{path}.unit`: `{unit}` cannot be converted to `{expected}` (accepted: {})",
-                units::accepted(expected)
-                    .iter()
-                    .map(|u| format!("`{u}`"))
-                    .collect::<Vec<_>>()
-                    .join(", ")
+                units::accepted(expected).iter().map(|u| format!("`{u}`")).collect::<Vec<_>>().join(", ")
             ),
-            ConfigError::BadValue {
-                file,
-                path,
-                message,
-            } => write!(f, "{file}: field `{path}`: {message}"),
-            ConfigError::Inconsistent {
-                file,
-                paths,
-                message,
-            } => write!(
+            ConfigError::BadValue { file, path, message } => write!(f, "{file}: field `{path}`: {message}"),
+            ConfigError::Inconsistent { file, paths, message } => write!(
                 f,
                 "{file}: inconsistent fields {}: {message}",
-                paths
-                    .iter()
-                    .map(|p| format!("`{p}`"))
-                    .collect::<Vec<_>>()
-                    .join(", ")
+                paths.iter().map(|p| format!("`{p}`")).collect::<Vec<_>>().join(", ")
             ),
-            ConfigError::UnknownParameter {
-                file,
-                path,
-                suggestion,
-            } => {
+            ConfigError::UnknownParameter { file, path, suggestion } => {
                 write!(f, "{file}: `{path}` is not a parameter of the device format")?;
                 did_you_mean(f, suggestion)
             }
@@ -1108,18 +1030,11 @@ fn suggest<'a>(word: &str, candidates: impl IntoIterator<Item = &'a str>) -> Opt
     let lower = word.to_lowercase();
     let candidates: Vec<&str> = candidates.into_iter().collect();
     // An abbreviation (`legacy` for `legacy_pressure`) is a plausible slip when unambiguous.
-    let prefixed: Vec<&str> = candidates
-        .iter()
-        .copied()
-        .filter(|c| word.len() >= 3 && c.to_lowercase().starts_with(&lower))
-        .collect();
+    let prefixed: Vec<&str> =
+        candidates.iter().copied().filter(|c| word.len() >= 3 && c.to_lowercase().starts_with(&lower)).collect();
     let mut best: Option<(usize, &str)> = None;
     for c in candidates {
-        let d = if c.to_lowercase() == lower {
-            0
-        } else {
-            levenshtein(word, c)
-        };
+        let d = if c.to_lowercase() == lower { 0 } else { levenshtein(word, c) };
         if best.is_none_or(|(bd, _)| d < bd) {
             best = Some((d, c));
         }
@@ -1132,15 +1047,9 @@ fn suggest<'a>(word: &str, candidates: impl IntoIterator<Item = &'a str>) -> Opt
 
 /// Suggestion for a mistyped full path: a unique parameter with the same last segment, else the
 /// closest full path.
-fn suggest_path<'a>(
-    path: &str,
-    candidates: impl Iterator<Item = &'a str> + Clone,
-) -> Option<String> {
+fn suggest_path<'a>(path: &str, candidates: impl Iterator<Item = &'a str> + Clone) -> Option<String> {
     let leaf = path.rsplit('.').next().unwrap_or(path);
-    let same_leaf: Vec<&str> = candidates
-        .clone()
-        .filter(|c| c.rsplit('.').next() == Some(leaf))
-        .collect();
+    let same_leaf: Vec<&str> = candidates.clone().filter(|c| c.rsplit('.').next() == Some(leaf)).collect();
     if same_leaf.len() == 1 {
         return Some(same_leaf[0].to_string());
     }
@@ -1168,10 +1077,7 @@ fn lookup<'a>(root: &'a Value, path: &str) -> Result<&'a Value, String> {
     let mut end = 0;
     for seg in path.split('.') {
         end += seg.len();
-        node = node
-            .as_object()
-            .and_then(|m| m.get(seg))
-            .ok_or_else(|| path[..end].to_string())?;
+        node = node.as_object().and_then(|m| m.get(seg)).ok_or_else(|| path[..end].to_string())?;
         end += 1;
     }
     Ok(node)
@@ -1199,16 +1105,9 @@ fn children(prefix: &str) -> Vec<&'static str> {
     if prefix.is_empty() {
         out.extend_from_slice(META_KEYS);
     }
-    let all = SCHEMA
-        .iter()
-        .map(|s| s.path)
-        .chain(OPTIONS.iter().map(|o| o.path));
+    let all = SCHEMA.iter().map(|s| s.path).chain(OPTIONS.iter().map(|o| o.path));
     for p in all {
-        let rest = if prefix.is_empty() {
-            Some(p)
-        } else {
-            p.strip_prefix(prefix).and_then(|r| r.strip_prefix('.'))
-        };
+        let rest = if prefix.is_empty() { Some(p) } else { p.strip_prefix(prefix).and_then(|r| r.strip_prefix('.')) };
         if let Some(rest) = rest {
             let seg = rest.split('.').next().unwrap_or(rest);
             if !out.contains(&seg) {
@@ -1278,10 +1177,7 @@ impl DeviceConfig {
     /// Validates a document already in memory (e.g. the reference edited into another test
     /// configuration).
     pub fn from_value(root: Value, source: &str) -> Result<DeviceConfig, ConfigError> {
-        let cfg = DeviceConfig {
-            source: source.to_string(),
-            root,
-        };
+        let cfg = DeviceConfig { source: source.to_string(), root };
         cfg.validate()?;
         Ok(cfg)
     }
@@ -1290,10 +1186,8 @@ impl DeviceConfig {
     pub fn from_file(path: impl AsRef<Path>) -> Result<DeviceConfig, ConfigError> {
         let path = path.as_ref();
         let name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
-            file: name.clone(),
-            message: e.to_string(),
-        })?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ConfigError::Io { file: name.clone(), message: e.to_string() })?;
         DeviceConfig::from_json_str(&text, &name)
     }
 
@@ -1314,10 +1208,7 @@ impl DeviceConfig {
     }
 
     pub fn description(&self) -> &str {
-        self.root
-            .get("description")
-            .and_then(Value::as_str)
-            .unwrap_or("")
+        self.root.get("description").and_then(Value::as_str).unwrap_or("")
     }
 
     /// The document as written (kept in sync by `set`).
@@ -1335,10 +1226,7 @@ impl DeviceConfig {
 
     /// The test configuration.
     pub fn test_kind(&self) -> TestKind {
-        let kind = lookup(&self.root, "test.kind")
-            .ok()
-            .and_then(Value::as_str)
-            .unwrap_or("");
+        let kind = lookup(&self.root, "test.kind").ok().and_then(Value::as_str).unwrap_or("");
         TestKind::from_name(kind).unwrap_or(TestKind::Deployment)
     }
 
@@ -1377,10 +1265,7 @@ impl DeviceConfig {
         let s = spec(path).ok_or_else(|| self.unknown_parameter(path))?;
         self.check_value(s, value_si)?;
         if !self.applies(s) {
-            return Err(ConfigError::Missing {
-                file: self.source.clone(),
-                path: path.to_string(),
-            });
+            return Err(ConfigError::Missing { file: self.source.clone(), path: path.to_string() });
         }
         let number = if s.range.integer {
             // In range, so a small whole number: exact as an integer.
@@ -1391,10 +1276,7 @@ impl DeviceConfig {
         let file = self.source.clone();
         let node = lookup_mut(&mut self.root, path).and_then(Value::as_object_mut);
         let Some(obj) = node else {
-            return Err(ConfigError::Missing {
-                file,
-                path: path.to_string(),
-            });
+            return Err(ConfigError::Missing { file, path: path.to_string() });
         };
         obj.insert("value".to_string(), number);
         obj.insert("unit".to_string(), Value::from(s.unit));
@@ -1429,10 +1311,7 @@ impl DeviceConfig {
         let (group, key) = path.rsplit_once('.').unwrap_or(("", path));
         let mut root = self.root.clone();
         let Some(m) = lookup_mut(&mut root, group).and_then(Value::as_object_mut) else {
-            return Err(ConfigError::Missing {
-                file: self.source.clone(),
-                path: group.to_string(),
-            });
+            return Err(ConfigError::Missing { file: self.source.clone(), path: group.to_string() });
         };
         m.insert(key.to_string(), v);
         *self = DeviceConfig::from_value(root, &self.source)?;
@@ -1446,11 +1325,7 @@ impl DeviceConfig {
             .map(|s| {
                 let pv = self.read_param(s)?;
                 let text = |key: &str| {
-                    lookup(&self.root, s.path)
-                        .ok()
-                        .and_then(|n| n.get(key))
-                        .and_then(Value::as_str)
-                        .map(str::to_string)
+                    lookup(&self.root, s.path).ok().and_then(|n| n.get(key)).and_then(Value::as_str).map(str::to_string)
                 };
                 Ok(ResolvedParam {
                     path: s.path,
@@ -1481,12 +1356,7 @@ impl DeviceConfig {
         // carries the suggestion.
         self.check_unknown(&self.root, "")?;
         match self.root.get("format") {
-            None => {
-                return Err(ConfigError::Missing {
-                    file: file(),
-                    path: "format".to_string(),
-                })
-            }
+            None => return Err(ConfigError::Missing { file: file(), path: "format".to_string() }),
             Some(Value::String(s)) if s == FORMAT => {}
             Some(Value::String(s)) => {
                 return Err(ConfigError::BadValue {
@@ -1506,12 +1376,7 @@ impl DeviceConfig {
         }
         for (key, required) in [("name", true), ("description", false)] {
             match self.root.get(key) {
-                None if required => {
-                    return Err(ConfigError::Missing {
-                        file: file(),
-                        path: key.to_string(),
-                    })
-                }
+                None if required => return Err(ConfigError::Missing { file: file(), path: key.to_string() }),
                 None | Some(Value::String(_)) => {}
                 Some(v) => {
                     return Err(ConfigError::WrongType {
@@ -1531,8 +1396,7 @@ impl DeviceConfig {
             return Err(ConfigError::BadValue {
                 file: file(),
                 path: "test.closed_bomb".to_string(),
-                message: "the tank group is allowed only when `test.kind` is \"closed_bomb\""
-                    .to_string(),
+                message: "the tank group is allowed only when `test.kind` is \"closed_bomb\"".to_string(),
             });
         }
         for s in self.paths() {
@@ -1560,9 +1424,7 @@ impl DeviceConfig {
             }
             if spec(&path).is_some() {
                 self.check_param_keys(value, &path)?;
-            } else if option_spec(&path).is_none()
-                && !(prefix.is_empty() && META_KEYS.contains(&key.as_str()))
-            {
+            } else if option_spec(&path).is_none() && !(prefix.is_empty() && META_KEYS.contains(&key.as_str())) {
                 if !value.is_object() {
                     return Err(ConfigError::WrongType {
                         file: self.source.clone(),
@@ -1600,10 +1462,7 @@ impl DeviceConfig {
 
     fn check_value(&self, s: &'static ParamSpec, si: f64) -> Result<(), ConfigError> {
         if !si.is_finite() {
-            return Err(ConfigError::NonFinite {
-                file: self.source.clone(),
-                path: s.path,
-            });
+            return Err(ConfigError::NonFinite { file: self.source.clone(), path: s.path });
         }
         if !s.range.contains(si) {
             return Err(ConfigError::OutOfRange {
@@ -1620,20 +1479,15 @@ impl DeviceConfig {
 
     fn read_param(&self, s: &'static ParamSpec) -> Result<ParamValue, ConfigError> {
         let file = || self.source.clone();
-        let node = lookup(&self.root, s.path)
-            .map_err(|path| ConfigError::Missing { file: file(), path })?;
+        let node = lookup(&self.root, s.path).map_err(|path| ConfigError::Missing { file: file(), path })?;
         let map: &Map<String, Value> = node.as_object().ok_or_else(|| ConfigError::WrongType {
             file: file(),
             path: s.path.to_string(),
             expected: "an object {\"value\": number, \"unit\": string}",
             found: type_name(node),
         })?;
-        let field = |key: &str| {
-            map.get(key).ok_or_else(|| ConfigError::Missing {
-                file: file(),
-                path: join(s.path, key),
-            })
-        };
+        let field =
+            |key: &str| map.get(key).ok_or_else(|| ConfigError::Missing { file: file(), path: join(s.path, key) });
         let wrong = |key: &str, expected: &'static str, v: &Value| ConfigError::WrongType {
             file: file(),
             path: join(s.path, key),
@@ -1651,20 +1505,14 @@ impl DeviceConfig {
                 }
             }
         }
-        let si = units::to_si(written_value, written_unit, s.unit).ok_or_else(|| {
-            ConfigError::BadUnit {
-                file: file(),
-                path: s.path,
-                unit: written_unit.to_string(),
-                expected: s.unit,
-            }
+        let si = units::to_si(written_value, written_unit, s.unit).ok_or_else(|| ConfigError::BadUnit {
+            file: file(),
+            path: s.path,
+            unit: written_unit.to_string(),
+            expected: s.unit,
         })?;
         self.check_value(s, si)?;
-        Ok(ParamValue {
-            written_value,
-            written_unit: written_unit.to_string(),
-            si,
-        })
+        Ok(ParamValue { written_value, written_unit: written_unit.to_string(), si })
     }
 
     fn check_option(&self, o: &OptionSpec, v: &Value) -> Result<(), ConfigError> {
@@ -1683,29 +1531,18 @@ impl DeviceConfig {
                 }
                 let mut message = format!(
                     "`{s}` is not one of {}",
-                    allowed
-                        .iter()
-                        .map(|a| format!("\"{a}\""))
-                        .collect::<Vec<_>>()
-                        .join(", ")
+                    allowed.iter().map(|a| format!("\"{a}\"")).collect::<Vec<_>>().join(", ")
                 );
                 if let Some(sug) = suggest(s, allowed.iter().copied()) {
                     message.push_str(&format!("; did you mean \"{sug}\"?"));
                 }
-                Err(ConfigError::BadValue {
-                    file: self.source.clone(),
-                    path: o.path.to_string(),
-                    message,
-                })
+                Err(ConfigError::BadValue { file: self.source.clone(), path: o.path.to_string(), message })
             }
         }
     }
 
     fn read_option(&self, o: &OptionSpec) -> Result<OptionValue, ConfigError> {
-        let v = lookup(&self.root, o.path).map_err(|path| ConfigError::Missing {
-            file: self.source.clone(),
-            path,
-        })?;
+        let v = lookup(&self.root, o.path).map_err(|path| ConfigError::Missing { file: self.source.clone(), path })?;
         self.check_option(o, v)?;
         Ok(match v {
             Value::Bool(b) => OptionValue::Bool(*b),
@@ -2057,10 +1894,7 @@ impl Device {
             InitiatorModel::Source
         };
         let tank = if kind == TestKind::ClosedBomb {
-            Some(Tank {
-                volume_m3: p("test.closed_bomb.V_tank")?,
-                wall_area_m2: p("test.closed_bomb.A_tank")?,
-            })
+            Some(Tank { volume_m3: p("test.closed_bomb.V_tank")?, wall_area_m2: p("test.closed_bomb.A_tank")? })
         } else {
             None
         };
@@ -2121,10 +1955,7 @@ impl Device {
                     plenum_length0_m: p("mortar.tube.L_PL0")?,
                     stroke_m: p("mortar.tube.Sm")?,
                 },
-                piston: Piston {
-                    mass_kg: p("mortar.piston.m_piston")?,
-                    skirt_m: p("mortar.piston.skirt")?,
-                },
+                piston: Piston { mass_kg: p("mortar.piston.m_piston")?, skirt_m: p("mortar.piston.skirt")? },
                 seals: Seals {
                     modulus_pa: p("mortar.seals.E_seal")?,
                     squeeze_m: p("mortar.seals.delta_seal")?,
@@ -2154,10 +1985,7 @@ impl Device {
                     f_preload_n: p("mortar.shear_pins.F_preload")?,
                 },
                 heat: wall("mortar", "PL")?,
-                vent: Vent {
-                    skirt_gap_m: p("mortar.vent.skirt_gap")?,
-                    cd: p("mortar.vent.Cd_vent")?,
-                },
+                vent: Vent { skirt_gap_m: p("mortar.vent.skirt_gap")?, cd: p("mortar.vent.Cd_vent")? },
             },
             environment: Environment {
                 operation: Ambient {
@@ -2178,11 +2006,7 @@ impl Device {
                     flight_path_angle_rad: p("environment.gravity.flight_path_angle")?,
                 },
             },
-            test: TestSetup {
-                kind,
-                ground: flag("test.ground")?,
-                tank,
-            },
+            test: TestSetup { kind, ground: flag("test.ground")?, tank },
             numerics: Numerics {
                 t_max_s: p("numerics.t_max")?,
                 e4_tol: p("numerics.E4_tol")?,
@@ -2202,11 +2026,7 @@ impl Device {
 
     fn check_consistency(&self, file: &str) -> Result<(), ConfigError> {
         let fail = |paths: &[&'static str], message: String| {
-            Err(ConfigError::Inconsistent {
-                file: file.to_string(),
-                paths: paths.to_vec(),
-                message,
-            })
+            Err(ConfigError::Inconsistent { file: file.to_string(), paths: paths.to_vec(), message })
         };
         let gg = &self.gas_generator;
         let g = &gg.grain;
@@ -2224,26 +2044,17 @@ impl Device {
         let solid = pr.load_mass_kg / pr.solid_density_kg_m3;
         if solid >= gg.chamber.combustion_volume_m3 {
             return fail(
-                &[
-                    "gas_generator.propellant.m_load",
-                    "gas_generator.propellant.rho_prop",
-                    "gas_generator.chamber.V_cc",
-                ],
+                &["gas_generator.propellant.m_load", "gas_generator.propellant.rho_prop", "gas_generator.chamber.V_cc"],
                 format!(
                     "the propellant ({solid} m3) fills the combustion chamber ({} m3): no free gas volume",
                     gg.chamber.combustion_volume_m3
                 ),
             );
         }
-        let beta_factor =
-            1.0 + pr.sigma_t_per_k * (self.environment.operation.temperature_k - pr.t0_burn_k);
+        let beta_factor = 1.0 + pr.sigma_t_per_k * (self.environment.operation.temperature_k - pr.t0_burn_k);
         if beta_factor <= 0.0 {
             return fail(
-                &[
-                    "gas_generator.propellant.sigma_T",
-                    "environment.operation.T_op",
-                    "gas_generator.propellant.T0_burn",
-                ],
+                &["gas_generator.propellant.sigma_T", "environment.operation.T_op", "gas_generator.propellant.T0_burn"],
                 format!("beta = beta0 (1 + sigma_T (T_op - T0_burn)) must be positive (factor {beta_factor})"),
             );
         }
@@ -2267,13 +2078,8 @@ impl Device {
         let pins = &m.shear_pins;
         if f64::from(pins.n_pins) * pins.f_pin_n <= pins.f_preload_n {
             return fail(
-                &[
-                    "mortar.shear_pins.N_pins",
-                    "mortar.shear_pins.F_pin",
-                    "mortar.shear_pins.F_preload",
-                ],
-                "the preload breaks the pins at assembly: need N_pins F_pin > F_preload"
-                    .to_string(),
+                &["mortar.shear_pins.N_pins", "mortar.shear_pins.F_pin", "mortar.shear_pins.F_preload"],
+                "the preload breaks the pins at assembly: need N_pins F_pin > F_preload".to_string(),
             );
         }
         if 2.0 * m.vent.skirt_gap_m >= m.tube.bore_diameter_m {
@@ -2283,10 +2089,7 @@ impl Device {
             );
         }
         if self.test.kind == TestKind::Flight && self.test.ground {
-            return fail(
-                &["test.kind", "test.ground"],
-                "a flight has no ground: set test.ground to false".to_string(),
-            );
+            return fail(&["test.kind", "test.ground"], "a flight has no ground: set test.ground to false".to_string());
         }
         Ok(())
     }
@@ -2381,10 +2184,7 @@ mod tests {
             p["value"] = Value::from(-40.0);
             p["unit"] = Value::from("degC");
         });
-        let t = parse(&v)
-            .unwrap()
-            .get("environment.operation.T_op")
-            .unwrap();
+        let t = parse(&v).unwrap().get("environment.operation.T_op").unwrap();
         assert!((t - 233.15).abs() < 1e-12);
         let v = edit("gas_generator.chamber.P_burst", |p| {
             p["value"] = Value::from(30);
@@ -2392,12 +2192,7 @@ mod tests {
         });
         let cfg = parse(&v).unwrap();
         assert_eq!(cfg.get("gas_generator.chamber.P_burst").unwrap(), 30e6);
-        let r = cfg
-            .resolved()
-            .unwrap()
-            .into_iter()
-            .find(|r| r.path == "gas_generator.chamber.P_burst")
-            .unwrap();
+        let r = cfg.resolved().unwrap().into_iter().find(|r| r.path == "gas_generator.chamber.P_burst").unwrap();
         assert_eq!((r.value, r.unit, r.written_value), (30e6, "Pa", 30.0));
         assert_eq!(r.written_unit, "MPa");
     }
@@ -2408,18 +2203,9 @@ mod tests {
             p["unit"] = Value::from("mm");
         });
         let e = parse(&v).unwrap_err();
-        assert!(matches!(
-            e,
-            ConfigError::BadUnit {
-                path: "gas_generator.propellant.m_load",
-                ..
-            }
-        ));
+        assert!(matches!(e, ConfigError::BadUnit { path: "gas_generator.propellant.m_load", .. }));
         let msg = e.to_string();
-        assert!(
-            msg.contains("test.json") && msg.contains("`mm`") && msg.contains("`g`"),
-            "{msg}"
-        );
+        assert!(msg.contains("test.json") && msg.contains("`mm`") && msg.contains("`g`"), "{msg}");
     }
 
     #[test]
@@ -2427,9 +2213,7 @@ mod tests {
         let e = parse(&remove("gas_generator.chamber.V_cc")).unwrap_err();
         assert_eq!(e.path(), Some("gas_generator.chamber.V_cc"));
         assert!(matches!(e, ConfigError::Missing { .. }));
-        assert!(e
-            .to_string()
-            .contains("test.json: missing field `gas_generator.chamber.V_cc`"));
+        assert!(e.to_string().contains("test.json: missing field `gas_generator.chamber.V_cc`"));
         let e = parse(&remove("mortar.lid")).unwrap_err();
         assert_eq!(e.path(), Some("mortar.lid"));
         let e = parse(&remove("mortar.lid.m_lid.unit")).unwrap_err();
@@ -2466,13 +2250,7 @@ mod tests {
         assert_eq!(e.path(), Some("mortar.lid.m_lid.valeu"));
         assert!(e.to_string().contains("did you mean `value`?"));
         let v = edit("mortar", |p| p["zzzzzz"] = Value::from(1.0));
-        assert!(matches!(
-            parse(&v),
-            Err(ConfigError::Unknown {
-                suggestion: None,
-                ..
-            })
-        ));
+        assert!(matches!(parse(&v), Err(ConfigError::Unknown { suggestion: None, .. })));
     }
 
     #[test]
@@ -2492,14 +2270,9 @@ mod tests {
             assert!(matches!(e, ConfigError::OutOfRange { .. }), "{path}: {e}");
             assert_eq!(e.path(), Some(path));
         }
-        let v = edit("gas_generator.grain.N_perf", |p| {
-            p["value"] = Value::from(19)
-        });
+        let v = edit("gas_generator.grain.N_perf", |p| p["value"] = Value::from(19));
         let msg = parse(&v).unwrap_err().to_string();
-        assert!(
-            msg.contains("integer 7") && msg.contains("7-perforation"),
-            "{msg}"
-        );
+        assert!(msg.contains("integer 7") && msg.contains("7-perforation"), "{msg}");
     }
 
     #[test]
@@ -2514,10 +2287,7 @@ mod tests {
         assert_eq!(parse(&v).unwrap_err().path(), Some("mortar.lid"));
         let v = edit("test", |p| p["ground"] = Value::from("yes"));
         assert_eq!(parse(&v).unwrap_err().path(), Some("test.ground"));
-        assert!(matches!(
-            DeviceConfig::from_json_str("[1, 2]", "a.json"),
-            Err(ConfigError::WrongType { .. })
-        ));
+        assert!(matches!(DeviceConfig::from_json_str("[1, 2]", "a.json"), Err(ConfigError::WrongType { .. })));
     }
 
     #[test]
@@ -2525,10 +2295,7 @@ mod tests {
         let v = edit("model", |m| m["initiator_model"] = Value::from("legacy"));
         let e = parse(&v).unwrap_err();
         assert_eq!(e.path(), Some("model.initiator_model"));
-        assert!(
-            e.to_string().contains("did you mean \"legacy_pressure\"?"),
-            "{e}"
-        );
+        assert!(e.to_string().contains("did you mean \"legacy_pressure\"?"), "{e}");
         let mut v = reference_value();
         v["format"] = Value::from("pddsim-device/2");
         assert!(matches!(parse(&v), Err(ConfigError::BadValue { .. })));
@@ -2538,9 +2305,7 @@ mod tests {
     fn syntax_error_reports_line_and_column() {
         let text = "{\n  \"format\": \"pddsim-device/1\",\n  \"name\": oops\n}";
         match DeviceConfig::from_json_str(text, "bad.json").unwrap_err() {
-            ConfigError::Syntax {
-                file, line, column, ..
-            } => {
+            ConfigError::Syntax { file, line, column, .. } => {
                 assert_eq!((file.as_str(), line), ("bad.json", 3));
                 assert!((11..=13).contains(&column), "{column}");
             }
@@ -2554,19 +2319,10 @@ mod tests {
     fn no_input_panics() {
         // Every prefix of a valid file is an invalid one.
         let text = REFERENCE_JSON;
-        for end in (0..text.len())
-            .step_by(37)
-            .filter(|i| text.is_char_boundary(*i))
-        {
+        for end in (0..text.len()).step_by(37).filter(|i| text.is_char_boundary(*i)) {
             assert!(DeviceConfig::from_json_str(&text[..end], "cut.json").is_err());
         }
-        for doc in [
-            "",
-            "null",
-            "1e999",
-            "{\"format\": 1}",
-            "{\"format\": \"pddsim-device/1\"}",
-        ] {
+        for doc in ["", "null", "1e999", "{\"format\": 1}", "{\"format\": \"pddsim-device/1\"}"] {
             assert!(DeviceConfig::from_json_str(doc, "x.json").is_err(), "{doc}");
         }
         let v = edit("mortar.lid.m_lid", |p| {
@@ -2590,23 +2346,11 @@ mod tests {
         cfg.set("gas_generator.orifices.n_orifices", 10.0).unwrap();
         assert!(cfg.to_json().contains("\"value\": 10,"));
         let d = Device::from_config(&cfg).unwrap();
-        assert_eq!(
-            (
-                d.gas_generator.orifices.cd,
-                d.gas_generator.orifices.n_orifices
-            ),
-            (0.7, 10)
-        );
+        assert_eq!((d.gas_generator.orifices.cd, d.gas_generator.orifices.n_orifices), (0.7, 10));
         let again = DeviceConfig::from_json_str(&cfg.to_json(), "x").unwrap();
         assert_eq!(again.get("gas_generator.orifices.Cd").unwrap(), 0.7);
-        assert!(matches!(
-            cfg.set("gas_generator.orifices.Cd", 1.5),
-            Err(ConfigError::OutOfRange { .. })
-        ));
-        assert!(matches!(
-            cfg.set("gas_generator.orifices.Cd", f64::NAN),
-            Err(ConfigError::NonFinite { .. })
-        ));
+        assert!(matches!(cfg.set("gas_generator.orifices.Cd", 1.5), Err(ConfigError::OutOfRange { .. })));
+        assert!(matches!(cfg.set("gas_generator.orifices.Cd", f64::NAN), Err(ConfigError::NonFinite { .. })));
         assert_eq!(cfg.get("gas_generator.orifices.Cd").unwrap(), 0.7);
         match cfg.get("gas_generator.Cd").unwrap_err() {
             ConfigError::UnknownParameter { suggestion, .. } => {
@@ -2620,26 +2364,15 @@ mod tests {
             let v = cfg.get(s.path).unwrap();
             cfg.set(s.path, v).unwrap();
         }
-        assert_eq!(
-            Device::from_config(&cfg).unwrap().gas_generator.orifices.cd,
-            0.7
-        );
-        cfg.set_option("model.piston_capture", OptionValue::Bool(true))
-            .unwrap();
+        assert_eq!(Device::from_config(&cfg).unwrap().gas_generator.orifices.cd, 0.7);
+        cfg.set_option("model.piston_capture", OptionValue::Bool(true)).unwrap();
         assert!(Device::from_config(&cfg).unwrap().model.piston_capture);
-        assert!(cfg
-            .set_option("model.initiator_model", OptionValue::Choice("x".into()))
-            .is_err());
+        assert!(cfg.set_option("model.initiator_model", OptionValue::Choice("x".into())).is_err());
         let before = cfg.clone();
-        let e = cfg
-            .set_option("test.kind", OptionValue::Choice("closed_bomb".into()))
-            .unwrap_err();
+        let e = cfg.set_option("test.kind", OptionValue::Choice("closed_bomb".into())).unwrap_err();
         assert_eq!(e.path(), Some("test.closed_bomb"));
         assert_eq!(cfg, before);
-        assert!(matches!(
-            DeviceConfig::from_file("/nonexistent/device.json"),
-            Err(ConfigError::Io { .. })
-        ));
+        assert!(matches!(DeviceConfig::from_file("/nonexistent/device.json"), Err(ConfigError::Io { .. })));
     }
 
     #[test]
@@ -2660,15 +2393,11 @@ mod tests {
 
     #[test]
     fn inconsistent_values_are_rejected() {
-        let v = edit("gas_generator.grain.d_perf", |p| {
-            p["value"] = Value::from(0.0011)
-        });
+        let v = edit("gas_generator.grain.d_perf", |p| p["value"] = Value::from(0.0011));
         let e = parse(&v).unwrap_err();
         assert!(matches!(e, ConfigError::Inconsistent { .. }), "{e}");
         assert_eq!(e.path(), Some("gas_generator.grain.D_grain"));
-        let v = edit("gas_generator.propellant.m_load", |p| {
-            p["value"] = Value::from(0.031)
-        });
+        let v = edit("gas_generator.propellant.m_load", |p| p["value"] = Value::from(0.031));
         assert!(matches!(parse(&v), Err(ConfigError::Inconsistent { .. })));
         let v = edit("test.kind", |k| *k = Value::from("flight"));
         assert!(matches!(parse(&v), Err(ConfigError::Inconsistent { .. })));
@@ -2683,31 +2412,21 @@ mod tests {
         for s in SCHEMA.iter().filter(|s| s.when == When::Always) {
             let p = lookup(&v, s.path).unwrap_or_else(|m| panic!("reference lacks {m}"));
             assert_eq!(p["unit"], Value::from(s.unit), "{}", s.path);
-            assert!(
-                p["description"].is_string() && p["source"].is_string(),
-                "{}",
-                s.path
-            );
+            assert!(p["description"].is_string() && p["source"].is_string(), "{}", s.path);
         }
         for o in OPTIONS {
             assert!(lookup(&v, o.path).is_ok(), "{}", o.path);
         }
         let r = DeviceConfig::reference().resolved().unwrap();
         assert_eq!(r.len(), SCHEMA.len() - 2);
-        assert!(r
-            .iter()
-            .all(|p| !p.source.is_empty() && !p.description.is_empty()));
+        assert!(r.iter().all(|p| !p.source.is_empty() && !p.description.is_empty()));
     }
 
     #[test]
     fn schema_is_well_formed() {
         for (i, s) in SCHEMA.iter().enumerate() {
             assert!(units::SI_UNITS.contains(&s.unit), "{}: {}", s.path, s.unit);
-            assert!(
-                SCHEMA[..i].iter().all(|o| o.path != s.path),
-                "duplicate {}",
-                s.path
-            );
+            assert!(SCHEMA[..i].iter().all(|o| o.path != s.path), "duplicate {}", s.path);
             assert!(OPTIONS.iter().all(|o| !o.path.starts_with(s.path)));
         }
     }

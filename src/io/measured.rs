@@ -136,12 +136,7 @@ pub enum TestKind {
 }
 
 impl TestKind {
-    pub const ALL: [TestKind; 4] = [
-        TestKind::ClosedBomb,
-        TestKind::Deployment,
-        TestKind::Ejection,
-        TestKind::Flight,
-    ];
+    pub const ALL: [TestKind; 4] = [TestKind::ClosedBomb, TestKind::Deployment, TestKind::Ejection, TestKind::Flight];
 
     pub fn as_str(self) -> &'static str {
         match self {
@@ -268,59 +263,37 @@ impl fmt::Display for MeasuredError {
             ErrorKind::Io(e) => write!(f, "cannot read: {e}"),
             ErrorKind::NoHeader => write!(f, "no header row (expected `{TIME_COLUMN},...`)"),
             ErrorKind::MissingTime { found } => {
-                let hint = if found.contains(';') || found.contains('\t') {
-                    " (the delimiter must be a comma)"
-                } else {
-                    ""
-                };
-                write!(
-                    f,
-                    "first column must be `{TIME_COLUMN}`, found `{found}`{hint}"
-                )
+                let hint =
+                    if found.contains(';') || found.contains('\t') { " (the delimiter must be a comma)" } else { "" };
+                write!(f, "first column must be `{TIME_COLUMN}`, found `{found}`{hint}")
             }
-            ErrorKind::UnknownColumn { name } => write!(
-                f,
-                "unknown column `{name}`; allowed: {}",
-                CHANNELS.map(|c| c.name).join(", ")
-            ),
+            ErrorKind::UnknownColumn { name } => {
+                write!(f, "unknown column `{name}`; allowed: {}", CHANNELS.map(|c| c.name).join(", "))
+            }
             ErrorKind::DuplicateColumn { first_column } => {
                 write!(f, "duplicate column (first given as column {first_column})")
             }
             ErrorKind::NoChannels => write!(f, "header has no channel besides `{TIME_COLUMN}`"),
             ErrorKind::NoRows => write!(f, "no sample rows after the header"),
-            ErrorKind::FieldCount { expected, found } => write!(
-                f,
-                "row has {found} fields, the header has {expected} (blank cells still need their commas)"
-            ),
+            ErrorKind::FieldCount { expected, found } => {
+                write!(f, "row has {found} fields, the header has {expected} (blank cells still need their commas)")
+            }
             ErrorKind::NonNumeric { text } => write!(f, "not a number: `{text}`"),
             ErrorKind::NonFinite { text } => write!(f, "not a finite number: `{text}`"),
             ErrorKind::MissingTimeValue => write!(f, "`{TIME_COLUMN}` is blank"),
-            ErrorKind::TimeBackwards {
-                previous,
-                previous_line,
-                now,
-            } => write!(
-                f,
-                "time goes backwards: {now} s after {previous} s at line {previous_line}"
-            ),
-            ErrorKind::DuplicateSample {
-                time,
-                previous_line,
-            } => write!(
-                f,
-                "second sample at time {time} s (first at line {previous_line})"
-            ),
+            ErrorKind::TimeBackwards { previous, previous_line, now } => {
+                write!(f, "time goes backwards: {now} s after {previous} s at line {previous_line}")
+            }
+            ErrorKind::DuplicateSample { time, previous_line } => {
+                write!(f, "second sample at time {time} s (first at line {previous_line})")
+            }
             ErrorKind::CommentAfterHeader => {
                 write!(f, "comment lines must come before the header row")
             }
             ErrorKind::BlankLineInData => {
                 write!(f, "blank line between sample rows (allowed only at the end)")
             }
-            ErrorKind::BadMeta {
-                key,
-                value,
-                expected,
-            } => write!(f, "`# {key}: {value}`: expected {expected}"),
+            ErrorKind::BadMeta { key, value, expected } => write!(f, "`# {key}: {value}`: expected {expected}"),
             ErrorKind::DuplicateMeta { key, first_line } => {
                 write!(f, "`# {key}:` given twice (first at line {first_line})")
             }
@@ -343,11 +316,7 @@ pub type Result<T> = std::result::Result<T, MeasuredError>;
 /// Checks a known meta key's value; unknown keys pass unchecked.
 fn check_meta(key: &str, value: &str) -> std::result::Result<(), String> {
     let number = || -> std::result::Result<f64, String> {
-        value
-            .parse::<f64>()
-            .ok()
-            .filter(|v| v.is_finite())
-            .ok_or_else(|| "a number".to_string())
+        value.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| "a number".to_string())
     };
     match key {
         "test" => TestKind::parse(value)
@@ -363,10 +332,7 @@ fn check_meta(key: &str, value: &str) -> std::result::Result<(), String> {
                 Ok(())
             }
         }
-        "initiators" => value
-            .parse::<u32>()
-            .map(|_| ())
-            .map_err(|_| "a whole number of initiators".into()),
+        "initiators" => value.parse::<u32>().map(|_| ()).map_err(|_| "a whole number of initiators".into()),
         "propellant_g" | "tank_cm3" => {
             let v = number()?;
             if v > 0.0 {
@@ -381,15 +347,7 @@ fn check_meta(key: &str, value: &str) -> std::result::Result<(), String> {
 
 /// Keys whose lines are joined rather than refused when repeated.
 fn is_multiline_key(key: &str) -> bool {
-    !matches!(
-        key,
-        "test"
-            | "temperature_c"
-            | "assembly_temperature_c"
-            | "initiators"
-            | "propellant_g"
-            | "tank_cm3"
-    )
+    !matches!(key, "test" | "temperature_c" | "assembly_temperature_c" | "initiators" | "propellant_g" | "tank_cm3")
 }
 
 fn is_key(s: &str) -> bool {
@@ -426,11 +384,8 @@ impl MeasuredRun {
         let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let mut meta: BTreeMap<String, String> = BTreeMap::new();
         let mut meta_line: BTreeMap<String, usize> = BTreeMap::new();
-        let mut lines = text
-            .split('\n')
-            .map(|l| l.strip_suffix('\r').unwrap_or(l))
-            .enumerate()
-            .map(|(i, l)| (i + 1, l));
+        let mut lines =
+            text.split('\n').map(|l| l.strip_suffix('\r').unwrap_or(l)).enumerate().map(|(i, l)| (i + 1, l));
 
         // Comments and the header.
         let (header_line, header) = loop {
@@ -456,15 +411,7 @@ impl MeasuredRun {
                 _ => ("note", comment),
             };
             if let Err(expected) = check_meta(key, value) {
-                return Err(p.err(
-                    n,
-                    None,
-                    ErrorKind::BadMeta {
-                        key: key.into(),
-                        value: value.into(),
-                        expected,
-                    },
-                ));
+                return Err(p.err(n, None, ErrorKind::BadMeta { key: key.into(), value: value.into(), expected }));
             }
             match meta.get_mut(key) {
                 Some(old) if is_multiline_key(key) => {
@@ -475,10 +422,7 @@ impl MeasuredRun {
                     return Err(p.err(
                         n,
                         None,
-                        ErrorKind::DuplicateMeta {
-                            key: key.into(),
-                            first_line: meta_line[key],
-                        },
+                        ErrorKind::DuplicateMeta { key: key.into(), first_line: meta_line[key] },
                     ))
                 }
                 None => {
@@ -490,40 +434,16 @@ impl MeasuredRun {
 
         let names: Vec<&str> = header.split(',').map(str::trim).collect();
         if names[0] != TIME_COLUMN {
-            return Err(p.err(
-                header_line,
-                Some(names[0]),
-                ErrorKind::MissingTime {
-                    found: names[0].into(),
-                },
-            ));
+            return Err(p.err(header_line, Some(names[0]), ErrorKind::MissingTime { found: names[0].into() }));
         }
         let mut pending: Vec<Pending> = Vec::new();
         for (i, name) in names.iter().enumerate().skip(1) {
             if let Some(first) = names[..i].iter().position(|n| n == name) {
-                return Err(p.err(
-                    header_line,
-                    Some(name),
-                    ErrorKind::DuplicateColumn {
-                        first_column: first + 1,
-                    },
-                ));
+                return Err(p.err(header_line, Some(name), ErrorKind::DuplicateColumn { first_column: first + 1 }));
             }
-            let info = channel_info(name).ok_or_else(|| {
-                p.err(
-                    header_line,
-                    Some(name),
-                    ErrorKind::UnknownColumn {
-                        name: (*name).into(),
-                    },
-                )
-            })?;
-            pending.push(Pending {
-                info,
-                times: Vec::new(),
-                values: Vec::new(),
-                lines: Vec::new(),
-            });
+            let info = channel_info(name)
+                .ok_or_else(|| p.err(header_line, Some(name), ErrorKind::UnknownColumn { name: (*name).into() }))?;
+            pending.push(Pending { info, times: Vec::new(), values: Vec::new(), lines: Vec::new() });
         }
         if pending.is_empty() {
             return Err(p.err(header_line, None, ErrorKind::NoChannels));
@@ -534,9 +454,7 @@ impl MeasuredRun {
         let mut last_time: Option<(f64, usize)> = None;
         let mut blank_at: Option<usize> = None;
         let parse_num = |n: usize, col: &str, cell: &str| -> Result<f64> {
-            let v: f64 = cell
-                .parse()
-                .map_err(|_| p.err(n, Some(col), ErrorKind::NonNumeric { text: cell.into() }))?;
+            let v: f64 = cell.parse().map_err(|_| p.err(n, Some(col), ErrorKind::NonNumeric { text: cell.into() }))?;
             if v.is_finite() {
                 Ok(v)
             } else {
@@ -556,14 +474,7 @@ impl MeasuredRun {
             }
             let cells: Vec<&str> = line.split(',').map(str::trim).collect();
             if cells.len() != names.len() {
-                return Err(p.err(
-                    n,
-                    None,
-                    ErrorKind::FieldCount {
-                        expected: names.len(),
-                        found: cells.len(),
-                    },
-                ));
+                return Err(p.err(n, None, ErrorKind::FieldCount { expected: names.len(), found: cells.len() }));
             }
             if cells[0].is_empty() {
                 return Err(p.err(n, Some(TIME_COLUMN), ErrorKind::MissingTimeValue));
@@ -574,11 +485,7 @@ impl MeasuredRun {
                     return Err(p.err(
                         n,
                         Some(TIME_COLUMN),
-                        ErrorKind::TimeBackwards {
-                            previous: prev,
-                            previous_line: prev_line,
-                            now: t,
-                        },
+                        ErrorKind::TimeBackwards { previous: prev, previous_line: prev_line, now: t },
                     ));
                 }
             }
@@ -593,10 +500,7 @@ impl MeasuredRun {
                     return Err(p.err(
                         n,
                         Some(ch.info.name),
-                        ErrorKind::DuplicateSample {
-                            time: t,
-                            previous_line: *ch.lines.last().unwrap_or(&0),
-                        },
+                        ErrorKind::DuplicateSample { time: t, previous_line: *ch.lines.last().unwrap_or(&0) },
                     ));
                 }
                 ch.times.push(t);
@@ -697,11 +601,7 @@ impl MeasuredRun {
             write!(out, ",{}", ch.name)?;
         }
         writeln!(out)?;
-        let mut times: Vec<f64> = self
-            .channels
-            .iter()
-            .flat_map(|c| c.times_s.iter().copied())
-            .collect();
+        let mut times: Vec<f64> = self.channels.iter().flat_map(|c| c.times_s.iter().copied()).collect();
         times.sort_by(f64::total_cmp);
         times.dedup();
         let mut next = vec![0usize; self.channels.len()];
@@ -729,12 +629,8 @@ impl MeasuredRun {
     }
 
     fn check_writable(&self) -> std::io::Result<()> {
-        let bad = |msg: String| {
-            Err(std::io::Error::new(
-                std::io::ErrorKind::InvalidInput,
-                format!("{}: {msg}", self.source),
-            ))
-        };
+        let bad =
+            |msg: String| Err(std::io::Error::new(std::io::ErrorKind::InvalidInput, format!("{}: {msg}", self.source)));
         for (key, value) in &self.meta {
             if !is_key(key) {
                 return bad(format!("meta key {key:?} is not [A-Za-z0-9_]+"));
@@ -762,10 +658,7 @@ impl MeasuredRun {
                 return bad(format!("channel `{}` has non-finite numbers", ch.name));
             }
             if ch.times_s.windows(2).any(|w| w[1] <= w[0]) {
-                return bad(format!(
-                    "channel `{}` times are not strictly increasing",
-                    ch.name
-                ));
+                return bad(format!("channel `{}` times are not strictly increasing", ch.name));
             }
         }
         Ok(())
@@ -800,39 +693,19 @@ fn format_f64(v: f64) -> String {
 
 fn check_unit(p: &Parser<'_>, ch: &Pending) -> Result<()> {
     let info = ch.info;
-    let Some((i_peak, peak)) = ch
-        .values
-        .iter()
-        .map(|v| v.abs())
-        .enumerate()
-        .max_by(|a, b| a.1.total_cmp(&b.1))
-    else {
+    let Some((i_peak, peak)) = ch.values.iter().map(|v| v.abs()).enumerate().max_by(|a, b| a.1.total_cmp(&b.1)) else {
         // A column that was never sampled: nothing to judge.
         return Ok(());
     };
     let (lo, hi) = info.peak_range;
     let err = |i: usize, value: f64, message: String| {
-        Err(p.err(
-            ch.lines[i],
-            Some(info.name),
-            ErrorKind::Unit { value, message },
-        ))
+        Err(p.err(ch.lines[i], Some(info.name), ErrorKind::Unit { value, message }))
     };
     let peak_value = ch.values[i_peak];
     if info.quantity == Quantity::Temperature {
-        let (i_min, min) = ch
-            .values
-            .iter()
-            .copied()
-            .enumerate()
-            .min_by(|a, b| a.1.total_cmp(&b.1))
-            .unwrap_or((0, 0.0));
+        let (i_min, min) = ch.values.iter().copied().enumerate().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap_or((0, 0.0));
         if min < MIN_TEMPERATURE_K {
-            return err(
-                i_min,
-                min,
-                format!("value {min} is below {MIN_TEMPERATURE_K} K: looks like °C, expected K"),
-            );
+            return err(i_min, min, format!("value {min} is below {MIN_TEMPERATURE_K} K: looks like °C, expected K"));
         }
     }
     if peak < lo {
@@ -846,10 +719,7 @@ fn check_unit(p: &Parser<'_>, ch: &Pending) -> Result<()> {
         return err(
             i_peak,
             peak_value,
-            format!(
-                "peak |value| {peak} {}: {guess} (plausible peak {lo:e} to {hi:e})",
-                info.unit
-            ),
+            format!("peak |value| {peak} {}: {guess} (plausible peak {lo:e} to {hi:e})", info.unit),
         );
     }
     if peak > hi {
@@ -863,10 +733,7 @@ fn check_unit(p: &Parser<'_>, ch: &Pending) -> Result<()> {
         return err(
             i_peak,
             peak_value,
-            format!(
-                "peak |value| {peak} {}: {guess} (plausible peak {lo:e} to {hi:e})",
-                info.unit
-            ),
+            format!("peak |value| {peak} {}: {guess} (plausible peak {lo:e} to {hi:e})", info.unit),
         );
     }
     Ok(())
@@ -970,10 +837,7 @@ mod tests {
 
         let e = err("\n\ntime_s,force_n,force_n\n0,1e3,1e3\n");
         assert_at(&e, 3, Some("force_n"));
-        assert!(matches!(
-            *e.kind,
-            ErrorKind::DuplicateColumn { first_column: 2 }
-        ));
+        assert!(matches!(*e.kind, ErrorKind::DuplicateColumn { first_column: 2 }));
 
         let e = err("time_s\n0\n");
         assert!(matches!(*e.kind, ErrorKind::NoChannels), "{e}");
@@ -994,43 +858,20 @@ mod tests {
         assert_at(&e, 4, Some("p_pl_pa"));
         assert!(matches!(*e.kind, ErrorKind::NonFinite { .. }));
 
-        let e = err(&format!(
-            "{head}0,1e6,2000\n0.002,1e6,2000\n0.001,1e6,2000\n"
-        ));
+        let e = err(&format!("{head}0,1e6,2000\n0.002,1e6,2000\n0.001,1e6,2000\n"));
         assert_at(&e, 5, Some("time_s"));
-        assert!(
-            matches!(
-                *e.kind,
-                ErrorKind::TimeBackwards {
-                    previous_line: 4,
-                    ..
-                }
-            ),
-            "{e}"
-        );
+        assert!(matches!(*e.kind, ErrorKind::TimeBackwards { previous_line: 4, .. }), "{e}");
 
         let e = err(&format!("{head}0,1e6,2000\n0,1.1e6,\n"));
         assert_at(&e, 4, Some("p_pl_pa"));
-        assert!(matches!(
-            *e.kind,
-            ErrorKind::DuplicateSample {
-                previous_line: 3,
-                ..
-            }
-        ));
+        assert!(matches!(*e.kind, ErrorKind::DuplicateSample { previous_line: 3, .. }));
 
         let e = err(&format!("{head}0,1e6,2000\n,1e6,2000\n"));
         assert_at(&e, 4, Some("time_s"));
 
         let e = err(&format!("{head}0,1e6,2000\n0.001,1e6\n"));
         assert_at(&e, 4, None);
-        assert!(matches!(
-            *e.kind,
-            ErrorKind::FieldCount {
-                expected: 3,
-                found: 2
-            }
-        ));
+        assert!(matches!(*e.kind, ErrorKind::FieldCount { expected: 3, found: 2 }));
 
         let e = err(&format!("{head}0,1e6,2000\n\n0.001,1e6,2000\n"));
         assert_at(&e, 4, None);
@@ -1055,16 +896,11 @@ mod tests {
         assert_at(&e, 1, None);
         let e = err("# test: flight\n# test: ejection\ntime_s,force_n\n0,1e3\n");
         assert_at(&e, 2, None);
-        assert!(matches!(
-            *e.kind,
-            ErrorKind::DuplicateMeta { first_line: 1, .. }
-        ));
+        assert!(matches!(*e.kind, ErrorKind::DuplicateMeta { first_line: 1, .. }));
         // Unknown keys and free text are kept, not refused.
-        let run = MeasuredRun::parse(
-            "# operator: J. Doe\n# Shot fired after a hold: 3 min\n#\ntime_s,force_n\n0,1e3\n",
-            "x",
-        )
-        .unwrap();
+        let run =
+            MeasuredRun::parse("# operator: J. Doe\n# Shot fired after a hold: 3 min\n#\ntime_s,force_n\n0,1e3\n", "x")
+                .unwrap();
         assert_eq!(run.meta["operator"], "J. Doe");
         assert_eq!(run.note(), Some("Shot fired after a hold: 3 min"));
     }
@@ -1072,8 +908,7 @@ mod tests {
     #[test]
     fn wrong_units_are_caught_at_the_peak() {
         // Gas-generator pressure in MPa: peak 25 at line 4.
-        let e =
-            err("time_s,p_gg_pa,force_n\n0,0.1,2000\n0.001,3,2500\n0.002,25,1000\n0.003,10,900\n");
+        let e = err("time_s,p_gg_pa,force_n\n0,0.1,2000\n0.001,3,2500\n0.002,25,1000\n0.003,10,900\n");
         assert_at(&e, 4, Some("p_gg_pa"));
         assert!(e.to_string().contains("looks like MPa"), "{e}");
         // kPa.
@@ -1112,10 +947,7 @@ mod tests {
         assert_eq!(back, run, "{text}");
 
         // Awkward floats survive exactly.
-        let mut run = MeasuredRun {
-            source: "sim".into(),
-            ..Default::default()
-        };
+        let mut run = MeasuredRun { source: "sim".into(), ..Default::default() };
         run.meta.insert("test".into(), "closed_bomb".into());
         run.meta.insert("tank_cm3".into(), "100".into());
         run.channels.push(Channel {
@@ -1156,20 +988,13 @@ mod tests {
         assert_eq!(interpolate(&ch, -0.1), None);
         assert_eq!(interpolate(&ch, 3.1), None);
         assert_eq!(interpolate(&ch, f64::NAN), None);
-        let empty = Channel {
-            times_s: vec![],
-            values: vec![],
-            ..ch.clone()
-        };
+        let empty = Channel { times_s: vec![], values: vec![], ..ch.clone() };
         assert_eq!(interpolate(&empty, 0.0), None);
     }
 
     #[test]
     fn sample_file_reads() {
-        let path = concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/tests/data/measured_example.csv"
-        );
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/measured_example.csv");
         let run = MeasuredRun::read(path).unwrap();
         assert_eq!(run.meta["source"], "synthetic example");
         assert_eq!(run.test_kind(), Some(TestKind::Deployment));
@@ -1181,11 +1006,8 @@ mod tests {
         let peak = p.values.iter().cloned().fold(f64::MIN, f64::max);
         assert!((1e6..1e9).contains(&peak), "{peak}");
 
-        let e = MeasuredRun::read(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/tests/data/measured_bad_units.csv"
-        ))
-        .unwrap_err();
+        let e =
+            MeasuredRun::read(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/measured_bad_units.csv")).unwrap_err();
         assert!(e.to_string().contains("measured_bad_units.csv:"), "{e}");
         // Both pressures are in MPa; the first column is reported, at its peak (last row).
         assert_eq!(e.column.as_deref(), Some("p_pl_pa"), "{e}");

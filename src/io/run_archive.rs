@@ -31,7 +31,8 @@ pub fn sha256_hex(text: &str) -> String {
 
 /// The current time as ISO 8601 UTC (civil date from the Unix day count).
 pub fn utc_now() -> String {
-    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs() as i64).unwrap_or(0);
+    let secs =
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs() as i64).unwrap_or(0);
     let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
     // Howard Hinnant's days-to-civil algorithm.
     let z = days + 719_468;
@@ -46,7 +47,12 @@ pub fn utc_now() -> String {
     format!("{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z", rem / 3600, rem % 3600 / 60, rem % 60)
 }
 
-fn write_recording(w: &mut ArchiveWriter, rec: &Recording, time_group: &str, derived_group: &str) -> Result<(), ArchiveError> {
+fn write_recording(
+    w: &mut ArchiveWriter,
+    rec: &Recording,
+    time_group: &str,
+    derived_group: &str,
+) -> Result<(), ArchiveError> {
     w.write_f64_1d(&format!("{time_group}/time"), &rec.time_s, "s", "time since the firing command")?;
     for (spec, col) in CHANNELS.iter().zip(&rec.columns) {
         let group = if spec.group == "derived" { derived_group } else { time_group };
@@ -68,9 +74,19 @@ pub fn write_run_archive(path: &Path, run: &RunResult, input: &RunInput<'_>) -> 
     w.write_scalar_str("/config/input_source", input.input_source, "-", "where the input came from")?;
     let resolved = &input.parameters;
     let col = |f: &dyn Fn(&ResolvedParam) -> String| resolved.iter().map(f).collect::<Vec<_>>();
-    w.write_str_1d("/config/parameters/path", &col(&|r| r.path.to_string()), "-", "dotted path of every resolved parameter")?;
+    w.write_str_1d(
+        "/config/parameters/path",
+        &col(&|r| r.path.to_string()),
+        "-",
+        "dotted path of every resolved parameter",
+    )?;
     let values: Vec<f64> = resolved.iter().map(|r| r.value).collect();
-    w.write_f64_1d("/config/parameters/value", &values, "see /config/parameters/unit", "SI value of each parameter, aligned with path")?;
+    w.write_f64_1d(
+        "/config/parameters/value",
+        &values,
+        "see /config/parameters/unit",
+        "SI value of each parameter, aligned with path",
+    )?;
     w.write_str_1d("/config/parameters/unit", &col(&|r| r.unit.to_string()), "-", "SI unit of each parameter")?;
     w.write_str_1d("/config/parameters/description", &col(&|r| r.description.clone()), "-", "what each parameter is")?;
     w.write_str_1d("/config/parameters/source", &col(&|r| r.source.clone()), "-", "where each value comes from")?;
@@ -98,10 +114,28 @@ pub fn write_run_archive(path: &Path, run: &RunResult, input: &RunInput<'_>) -> 
     w.write_str_1d("/events/name", &ev_names, "-", "event names, thesis code first")?;
     w.write_f64_1d("/events/time", &ev_times, "s", "event times")?;
     let cols = STATES.len();
-    let flat: Vec<f64> = run.events.iter().flat_map(|e| e.state.iter().copied().chain(std::iter::repeat(f64::NAN)).take(cols)).collect();
-    w.write_f64_2d("/events/state", &flat, run.events.len(), cols, "see /events/state_units", "full state at each event (one row per event)")?;
-    w.write_str_1d("/events/state_names", &STATES.iter().map(|s| s.0).collect::<Vec<_>>(), "-", "name of each state column")?;
-    w.write_str_1d("/events/state_units", &STATES.iter().map(|s| s.1).collect::<Vec<_>>(), "-", "unit of each state column")?;
+    let flat: Vec<f64> =
+        run.events.iter().flat_map(|e| e.state.iter().copied().chain(std::iter::repeat(f64::NAN)).take(cols)).collect();
+    w.write_f64_2d(
+        "/events/state",
+        &flat,
+        run.events.len(),
+        cols,
+        "see /events/state_units",
+        "full state at each event (one row per event)",
+    )?;
+    w.write_str_1d(
+        "/events/state_names",
+        &STATES.iter().map(|s| s.0).collect::<Vec<_>>(),
+        "-",
+        "name of each state column",
+    )?;
+    w.write_str_1d(
+        "/events/state_units",
+        &STATES.iter().map(|s| s.1).collect::<Vec<_>>(),
+        "-",
+        "unit of each state column",
+    )?;
 
     // /summary
     let s = &run.summary;
@@ -113,7 +147,12 @@ pub fn write_run_archive(path: &Path, run: &RunResult, input: &RunInput<'_>) -> 
         ("v_exit", s.v_exit_m_s.unwrap_or(f64::NAN), "m/s", "pack velocity as it leaves the tube (NaN: it did not)"),
         ("force_max", s.force_max.value, "N", "peak reaction force (kinematic form)"),
         ("t_force_max", s.force_max.time_s, "s", "time of the peak reaction force"),
-        ("compression_at_break", s.compression_at_break_m.unwrap_or(f64::NAN), "m", "pack compression when the shear pins break (NaN: they did not)"),
+        (
+            "compression_at_break",
+            s.compression_at_break_m.unwrap_or(f64::NAN),
+            "m",
+            "pack compression when the shear pins break (NaN: they did not)",
+        ),
         ("mass_residual", s.mass_residual, "1", "largest relative mass-balance residual over the run"),
         ("energy_residual", s.energy_residual, "1", "largest relative energy-balance residual over the run"),
     ];
@@ -122,10 +161,25 @@ pub fn write_run_archive(path: &Path, run: &RunResult, input: &RunInput<'_>) -> 
     }
 
     // /solver
-    w.write_scalar_str("/solver/name", run.options.formulation.name(), "-", "ida: index-1 DAE on IDAS; cvode: explicit ODE on CVODES")?;
-    w.write_scalar_str("/solver/sundials_version", &crate::solver::sundials_version(), "-", "version of the SUNDIALS library loaded")?;
+    w.write_scalar_str(
+        "/solver/name",
+        run.options.formulation.name(),
+        "-",
+        "ida: index-1 DAE on IDAS; cvode: explicit ODE on CVODES",
+    )?;
+    w.write_scalar_str(
+        "/solver/sundials_version",
+        &crate::solver::sundials_version(),
+        "-",
+        "version of the SUNDIALS library loaded",
+    )?;
     w.write_scalar_f64("/solver/rtol", run.options.rtol, "1", "relative tolerance")?;
-    w.write_scalar_f64("/solver/atol_scale", run.options.atol_scale, "1", "absolute tolerances are this times each state's typical magnitude")?;
+    w.write_scalar_f64(
+        "/solver/atol_scale",
+        run.options.atol_scale,
+        "1",
+        "absolute tolerances are this times each state's typical magnitude",
+    )?;
     w.write_scalar_f64("/solver/dt_output", run.options.dt_output_s, "s", "spacing of the uniform output grid")?;
     let st = &run.stats;
     let counters: [(&str, i64, &str); 8] = [
@@ -146,7 +200,12 @@ pub fn write_run_archive(path: &Path, run: &RunResult, input: &RunInput<'_>) -> 
     w.write_scalar_str("/provenance/tool", "pddsim", "-", "the program that wrote this file")?;
     w.write_scalar_str("/provenance/tool_version", env!("CARGO_PKG_VERSION"), "-", "its version")?;
     w.write_scalar_str("/provenance/git_commit", env!("PDD_GIT_COMMIT"), "-", "commit the binary was built from")?;
-    w.write_scalar_str("/provenance/input_sha256", &sha256_hex(input.input_json), "-", "SHA-256 of /config/input_json")?;
+    w.write_scalar_str(
+        "/provenance/input_sha256",
+        &sha256_hex(input.input_json),
+        "-",
+        "SHA-256 of /config/input_json",
+    )?;
     w.write_scalar_str("/provenance/command_line", input.command_line, "-", "the command that made this file")?;
     w.finish()
 }

@@ -14,18 +14,13 @@ pub struct UnitDef {
 }
 
 const fn u(name: &'static str, si: &'static str, factor: f64) -> UnitDef {
-    UnitDef {
-        name,
-        si,
-        factor,
-        offset: 0.0,
-    }
+    UnitDef { name, si, factor, offset: 0.0 }
 }
 
 /// The SI units used by the schema; each converts to itself.
 pub const SI_UNITS: &[&str] = &[
-    "-", "kg", "m", "m2", "m3", "s", "K", "Pa", "N", "rad", "m/s", "m/s2", "1/m", "1/K", "kg/m3",
-    "m3/kg", "kg/mol", "J/mol", "W/m2K", "J/kgK", "N s/m",
+    "-", "kg", "m", "m2", "m3", "s", "K", "Pa", "N", "rad", "m/s", "m/s2", "1/m", "1/K", "kg/m3", "m3/kg", "kg/mol",
+    "J/mol", "W/m2K", "J/kgK", "N s/m",
 ];
 
 /// Engineering units and their conversion to SI (exact factors where a definition exists).
@@ -48,18 +43,8 @@ pub const UNITS: &[UnitDef] = &[
     u("ms", "s", 1e-3),
     u("us", "s", 1e-6),
     u("µs", "s", 1e-6),
-    UnitDef {
-        name: "degC",
-        si: "K",
-        factor: 1.0,
-        offset: 273.15,
-    },
-    UnitDef {
-        name: "°C",
-        si: "K",
-        factor: 1.0,
-        offset: 273.15,
-    },
+    UnitDef { name: "degC", si: "K", factor: 1.0, offset: 273.15 },
+    UnitDef { name: "°C", si: "K", factor: 1.0, offset: 273.15 },
     u("kPa", "Pa", 1e3),
     u("MPa", "Pa", 1e6),
     u("GPa", "Pa", 1e9),
@@ -91,9 +76,7 @@ pub const UNITS: &[UnitDef] = &[
 /// Spelling variants that mean the same unit: whitespace, `*`, `·`, `^` and parentheses are
 /// ignored, so `W/(m2 K)`, `N*s/m` and `m/s^2` match `W/m2K`, `N s/m` and `m/s2`.
 fn normalize(unit: &str) -> String {
-    unit.chars()
-        .filter(|c| !c.is_whitespace() && !matches!(c, '*' | '·' | '^' | '(' | ')'))
-        .collect()
+    unit.chars().filter(|c| !c.is_whitespace() && !matches!(c, '*' | '·' | '^' | '(' | ')')).collect()
 }
 
 fn is_dimensionless(n: &str) -> bool {
@@ -124,12 +107,7 @@ pub fn accepted(si: &str) -> Vec<&'static str> {
         .iter()
         .copied()
         .filter(|s| normalize(s) == si_n)
-        .chain(
-            UNITS
-                .iter()
-                .filter(|d| normalize(d.si) == si_n)
-                .map(|d| d.name),
-        )
+        .chain(UNITS.iter().filter(|d| normalize(d.si) == si_n).map(|d| d.name))
         .collect()
 }
 

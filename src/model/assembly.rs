@@ -75,7 +75,11 @@ pub fn legacy_offset_pa(p: &ModelParams, ph: &Phase, t: f64) -> f64 {
     }
     let ini = &p.initiators;
     let t_burning = t.clamp(ini.t_start_s(), ini.t_end_s());
-    legacy_pressure_pa(ini, p.device.gas_generator.initiators.legacy_pressure_pa, t_burning.min(ini.t_end_s() * (1.0 - f64::EPSILON)))
+    legacy_pressure_pa(
+        ini,
+        p.device.gas_generator.initiators.legacy_pressure_pa,
+        t_burning.min(ini.t_end_s() * (1.0 - f64::EPSILON)),
+    )
 }
 
 /// Gas-generator and plenum volumes at (t, x), m3 (eq 3.4 with the solid density, eq 3.10).
@@ -123,7 +127,9 @@ pub fn algebraic_residuals(p: &ModelParams, ph: &Phase, t: f64, x: &[f64], z: &A
     // Written as T - U/(m cv) and p - m R T/(V - b m) so that the Jacobian block of the
     // algebraic states (T, p) is unit upper-triangular, hence nonsingular: the DAE is index 1
     // by construction.
-    let eos = |mix: &Mixture, p_pa: f64, t_k: f64, v: f64| p_pa - mix.mass_kg * mix.r_j_kg_k * t_k / (v - mix.covolume_m3_kg * mix.mass_kg);
+    let eos = |mix: &Mixture, p_pa: f64, t_k: f64, v: f64| {
+        p_pa - mix.mass_kg * mix.r_j_kg_k * t_k / (v - mix.covolume_m3_kg * mix.mass_kg)
+    };
     [
         z.t_gg_k - gg.temperature_k(x[U_GG]),
         eos(&gg, z.p_gg_pa, z.t_gg_k, v_gg),
@@ -186,7 +192,11 @@ pub fn evaluate(p: &ModelParams, ph: &Phase, t: f64, x: &[f64], z: &Algebraic) -
     // --- orifices GG -> plenum, either direction, none before E1 (eq 2.71-2.74, 3.42) ---
     let gg_flow = FlowState::from_mixture(&gg, p_gg, z.t_gg_k);
     let pl_flow = FlowState::from_mixture(&pl, p_pl, z.t_pl_k);
-    let mdot_or = if ph.burst == super::phase::BurstDisk::Closed { 0.0 } else { mass_flow_kg_s(p.orifice_area_eff_m2, &gg_flow, &pl_flow) };
+    let mdot_or = if ph.burst == super::phase::BurstDisk::Closed {
+        0.0
+    } else {
+        mass_flow_kg_s(p.orifice_area_eff_m2, &gg_flow, &pl_flow)
+    };
     let (y_or, h_or) = if mdot_or >= 0.0 {
         (fractions(x, M_GG), gg.specific_enthalpy_j_kg(z.t_gg_k, p_gg))
     } else {
@@ -214,7 +224,11 @@ pub fn evaluate(p: &ModelParams, ph: &Phase, t: f64, x: &[f64], z: &Algebraic) -
 
     // --- heat to the walls, convective + radiative, lumped wall temperatures (eq 3.44-3.49) ---
     let a_gg = ch.combustion_wall_area_m2 + phi * ch.post_wall_area_m2;
-    let a_pl = if p.closed_bomb { p.pl_area0_m2 } else { p.pl_area0_m2 + std::f64::consts::PI * dev.mortar.tube.bore_diameter_m * plenum_travel(p, ph, x) };
+    let a_pl = if p.closed_bomb {
+        p.pl_area0_m2
+    } else {
+        p.pl_area0_m2 + std::f64::consts::PI * dev.mortar.tube.bore_diameter_m * plenum_travel(p, ph, x)
+    };
     let t0_wall = env.operation.temperature_k;
     ev.t_wall_gg_k = t0_wall + x[Q_WALL_GG] / (p.gg_wall_capacity_j_km2 * a_gg);
     ev.t_wall_pl_k = t0_wall + x[Q_WALL_PL] / (p.pl_wall_capacity_j_km2 * a_pl);
@@ -237,7 +251,9 @@ pub fn evaluate(p: &ModelParams, ph: &Phase, t: f64, x: &[f64], z: &Algebraic) -
         r[M_PL[i]] = mdot_or * y_or[i] - mdot_vent * y_vent[i];
     }
     // --- energy balances (eq 3.6, 3.16 corrected: extensive U, Noble-Abel enthalpy, p dV) ---
-    r[U_GG] = ev.mdot_propellant_kg_s * p.e_products_j_kg + e_init_w + phi_rate * pcc.internal_energy_j - mdot_or * h_or - ev.heat_gg_w;
+    r[U_GG] = ev.mdot_propellant_kg_s * p.e_products_j_kg + e_init_w + phi_rate * pcc.internal_energy_j
+        - mdot_or * h_or
+        - ev.heat_gg_w;
     r[U_PL] = mdot_or * h_or - mdot_vent * h_vent - ev.heat_pl_w - p_pl * dv_pl_dt;
     // --- charges, walls and running totals ---
     r[WEB] = ev.burn_rate_m_s;
@@ -259,7 +275,9 @@ fn mixture(p: &ModelParams, m: &[f64; N_COMPONENTS]) -> Mixture {
     if total <= 0.0 {
         return Mixture::new(&p.species, m);
     }
-    let mix = |f: &dyn Fn(&crate::physics::gas::GasSpecies) -> f64| m.iter().zip(&p.species).map(|(mi, s)| mi * f(s)).sum::<f64>() / total;
+    let mix = |f: &dyn Fn(&crate::physics::gas::GasSpecies) -> f64| {
+        m.iter().zip(&p.species).map(|(mi, s)| mi * f(s)).sum::<f64>() / total
+    };
     Mixture {
         mass_kg: total,
         r_j_kg_k: mix(&|s| s.r_j_kg_k),
@@ -342,7 +360,8 @@ fn mechanics(p: &ModelParams, ph: &Phase, x: &[f64], p_pl: f64, ev: &mut Evaluat
         r[W_DAMPER] = ev.force_damper_n * vp;
         ev.reaction_force_n = mass * a;
         // The pins hold the lid: they carry the spring and damper force into the tube.
-        ev.reaction_force_pressure_n = (p_pl - p_env) * p.bore_area_m2 + friction - ev.force_spring_n - ev.force_damper_n;
+        ev.reaction_force_pressure_n =
+            (p_pl - p_env) * p.bore_area_m2 + friction - ev.force_spring_n - ev.force_damper_n;
         return (p.bore_area_m2 * r[X_PISTON], p_env * p.bore_area_m2 * r[X_PISTON]);
     }
     // Two bodies after E2: the piston, and the pack with the lid.

@@ -33,24 +33,36 @@ pub fn root(p: &ModelParams, ph: &Phase, event: Event, t: f64, x: &[f64], ev: &E
     let scale_f = 1e3;
     match event {
         // E1 (eq 3.24): pressure difference across the burst disk reaches P_burst.
-        Event::BurstDisk => (ph.burst == BurstDisk::Closed).then(|| (ev.p_gg_pa - ev.p_pl_pa - dev.gas_generator.chamber.p_burst_pa) / dev.gas_generator.chamber.p_burst_pa),
+        Event::BurstDisk => (ph.burst == BurstDisk::Closed).then(|| {
+            (ev.p_gg_pa - ev.p_pl_pa - dev.gas_generator.chamber.p_burst_pa) / dev.gas_generator.chamber.p_burst_pa
+        }),
         Event::BurstOpen => match ph.burst {
             BurstDisk::Opening { t_open_s } => Some(t - t_open_s - dev.gas_generator.chamber.burst_open_time_s),
             _ => None,
         },
         // E2 (eq 3.25): the pack spring force reaches N F_pin - F_preload.
-        Event::ShearPins => (mech && !ph.pins_broken).then(|| (p.spring.force_n(x[X_PISTON]) - p.pin_break_force_n) / p.pin_break_force_n),
-        Event::TopRingExit => (mech && ph.rings == 2 && !ph.captured).then(|| x[X_PISTON] - dev.mortar.seals.top_exit_m),
-        Event::BottomRingExit => (mech && ph.rings == 1 && !ph.captured).then(|| x[X_PISTON] - dev.mortar.seals.bottom_exit_m),
+        Event::ShearPins => (mech && !ph.pins_broken)
+            .then(|| (p.spring.force_n(x[X_PISTON]) - p.pin_break_force_n) / p.pin_break_force_n),
+        Event::TopRingExit => {
+            (mech && ph.rings == 2 && !ph.captured).then(|| x[X_PISTON] - dev.mortar.seals.top_exit_m)
+        }
+        Event::BottomRingExit => {
+            (mech && ph.rings == 1 && !ph.captured).then(|| x[X_PISTON] - dev.mortar.seals.bottom_exit_m)
+        }
         Event::PackOut => (mech && ph.pack_in_tube).then(|| x[X_PACK] - dev.mortar.pack.length_m),
         // E3 (eq 3.26): the piston skirt reaches the end of the stroke.
         Event::StrokeEnd => (mech && !ph.venting).then(|| x[X_PISTON] - p.x_stroke_end_m),
-        Event::VentFullyOpen => (ph.venting && !ph.vent_full && !ph.captured).then(|| (ev.vent_area_eff_m2 - p.vent_bore_area_eff_m2) / p.vent_bore_area_eff_m2),
+        Event::VentFullyOpen => (ph.venting && !ph.vent_full && !ph.captured)
+            .then(|| (ev.vent_area_eff_m2 - p.vent_bore_area_eff_m2) / p.vent_bore_area_eff_m2),
         // E4 (eq 3.27, with a small tolerance since it is approached asymptotically).
-        Event::VentComplete => (ph.venting && !ph.vent_complete).then(|| (ev.p_pl_pa - p_env * (1.0 + dev.numerics.e4_tol)) / p_env),
+        Event::VentComplete => {
+            (ph.venting && !ph.vent_complete).then(|| (ev.p_pl_pa - p_env * (1.0 + dev.numerics.e4_tol)) / p_env)
+        }
         Event::InitiatorStart => (ph.initiator == InitiatorPhase::Waiting).then(|| t - p.initiators.t_start_s()),
         Event::InitiatorBurnout => (ph.initiator == InitiatorPhase::Burning).then(|| t - p.initiators.t_end_s()),
-        Event::WebBurnthrough => (ph.grain == GrainPhase::PreBurnthrough).then(|| (x[WEB] - boundaries[0]) / boundaries[2]),
+        Event::WebBurnthrough => {
+            (ph.grain == GrainPhase::PreBurnthrough).then(|| (x[WEB] - boundaries[0]) / boundaries[2])
+        }
         Event::SmallSliversOut => (ph.grain == GrainPhase::Slivers).then(|| (x[WEB] - boundaries[1]) / boundaries[2]),
         Event::GrainBurnout => (ph.grain == GrainPhase::LastSlivers).then(|| (x[WEB] - boundaries[2]) / boundaries[2]),
         Event::IgnitionTemperature => {
@@ -62,15 +74,33 @@ pub fn root(p: &ModelParams, ph: &Phase, event: Event, t: f64, x: &[f64], ev: &E
                 return None;
             }
             let on_base = !ph.pins_broken && x[X_PISTON] <= 0.0;
-            slide_root(ph.piston_slide, event == Event::PistonSlideA, x[V_PISTON], ev.drive_piston_n, ev.friction_limit_piston_n, on_base, scale_f)
+            slide_root(
+                ph.piston_slide,
+                event == Event::PistonSlideA,
+                x[V_PISTON],
+                ev.drive_piston_n,
+                ev.friction_limit_piston_n,
+                on_base,
+                scale_f,
+            )
         }
         Event::PackSlideA | Event::PackSlideB => {
             if !mech || !ph.pins_broken {
                 return None;
             }
-            slide_root(ph.pack_slide, event == Event::PackSlideA, x[V_PACK], ev.drive_pack_n, ev.friction_limit_pack_n, false, scale_f)
+            slide_root(
+                ph.pack_slide,
+                event == Event::PackSlideA,
+                x[V_PACK],
+                ev.drive_pack_n,
+                ev.friction_limit_pack_n,
+                false,
+                scale_f,
+            )
         }
-        Event::Contact => (mech && ph.pins_broken).then(|| if ph.contact { -ev.compression_m } else { ev.compression_m }),
+        Event::Contact => {
+            (mech && ph.pins_broken).then(|| if ph.contact { -ev.compression_m } else { ev.compression_m })
+        }
         Event::PlenumAmbient => (mech && ph.pack_in_tube).then(|| {
             let d = (ev.p_pl_pa - p_env) / p_env;
             if ph.plenum_above_ambient {

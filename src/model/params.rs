@@ -76,11 +76,20 @@ impl ModelParams {
         let m = &device.mortar;
         let env = &device.environment;
         let air = GasSpecies::from_molar_mass(env.air.molar_mass_kg_mol, env.air.gamma, env.air.covolume_m3_kg);
-        let products = GasSpecies::from_molar_mass(gg.propellant.molar_mass_kg_mol, gg.propellant.gamma, gg.propellant.covolume_m3_kg);
-        let init_gas = GasSpecies::from_molar_mass(gg.initiators.molar_mass_kg_mol, gg.initiators.gamma, gg.initiators.covolume_m3_kg);
+        let products = GasSpecies::from_molar_mass(
+            gg.propellant.molar_mass_kg_mol,
+            gg.propellant.gamma,
+            gg.propellant.covolume_m3_kg,
+        );
+        let init_gas = GasSpecies::from_molar_mass(
+            gg.initiators.molar_mass_kg_mol,
+            gg.initiators.gamma,
+            gg.initiators.covolume_m3_kg,
+        );
         let species: Composition = [air, products, init_gas];
-        let grain = Grain::new(gg.grain.outer_diameter_m, gg.grain.perforation_diameter_m, gg.grain.length_m, gg.grain.n_perf)
-            .map_err(|e| format!("gas_generator.grain: {e}"))?;
+        let grain =
+            Grain::new(gg.grain.outer_diameter_m, gg.grain.perforation_diameter_m, gg.grain.length_m, gg.grain.n_perf)
+                .map_err(|e| format!("gas_generator.grain: {e}"))?;
         let n_grains = grain.grain_count(gg.propellant.load_mass_kg, gg.propellant.solid_density_kg_m3);
         let burn_law = BurnLaw {
             beta0_m_s: gg.propellant.beta0_m_s,
@@ -121,7 +130,8 @@ impl ModelParams {
         // conditioned to the operation temperature; the post-combustion chamber and the plenum
         // are open to the surroundings through the orifices and the tube (P_op, T_op).
         let air_only = [1.0, 0.0, 0.0];
-        let v_cc_free = gg.chamber.combustion_volume_m3 - gg.propellant.load_mass_kg / gg.propellant.solid_density_kg_m3;
+        let v_cc_free =
+            gg.chamber.combustion_volume_m3 - gg.propellant.load_mass_kg / gg.propellant.solid_density_kg_m3;
         let rho_as = asm.pressure_pa / (air.r_j_kg_k * asm.temperature_k + air.covolume_m3_kg * asm.pressure_pa);
         let m_cc_air = rho_as * v_cc_free;
         let fill_cc = InitialFill {
@@ -140,7 +150,11 @@ impl ModelParams {
             legacy_initiator_pressure: device.model.initiator_model == InitiatorModel::LegacyPressure,
             t_condition_k: op.temperature_k,
             e_products_j_kg: products.cv_j_kg_k * gg.propellant.flame_temperature_k,
-            orifice_area_eff_m2: effective_area_m2(f64::from(gg.orifices.n_orifices), gg.orifices.orifice_diameter_m, gg.orifices.cd),
+            orifice_area_eff_m2: effective_area_m2(
+                f64::from(gg.orifices.n_orifices),
+                gg.orifices.orifice_diameter_m,
+                gg.orifices.cd,
+            ),
             bore_area_m2,
             lid_area_m2: circle_area_m2(m.lid.diameter_m),
             vent_gap_area_eff_m2: m.vent.cd * annulus_area_m2(m.tube.bore_diameter_m, m.vent.skirt_gap_m),
@@ -155,8 +169,12 @@ impl ModelParams {
             spring: PackSpring { c_pack_n: m.pack.spring_c_n, k_pack_per_m: m.pack.spring_k_per_m },
             gg_exchange: exchange(gg.heat.hc_w_m2k, gg.heat.wall_emissivity),
             pl_exchange: exchange(m.heat.hc_w_m2k, m.heat.wall_emissivity),
-            gg_wall_capacity_j_km2: gg.heat.wall_density_kg_m3 * gg.heat.wall_specific_heat_j_kgk * gg.heat.wall_thickness_m,
-            pl_wall_capacity_j_km2: m.heat.wall_density_kg_m3 * m.heat.wall_specific_heat_j_kgk * m.heat.wall_thickness_m,
+            gg_wall_capacity_j_km2: gg.heat.wall_density_kg_m3
+                * gg.heat.wall_specific_heat_j_kgk
+                * gg.heat.wall_thickness_m,
+            pl_wall_capacity_j_km2: m.heat.wall_density_kg_m3
+                * m.heat.wall_specific_heat_j_kgk
+                * m.heat.wall_thickness_m,
             pl_area0_m2,
             rho_ambient_kg_m3: ambient_density_kg_m3(op.pressure_pa, air.r_j_kg_k, op.temperature_k),
             pin_break_force_n: f64::from(m.shear_pins.n_pins) * m.shear_pins.f_pin_n - m.shear_pins.f_preload_n,

@@ -13,7 +13,9 @@ use crate::solver::RootDirection;
 pub enum BurstDisk {
     Closed,
     /// Opened at `t_open_s`; the post-combustion volume joins the gas generator over tau_burst.
-    Opening { t_open_s: f64 },
+    Opening {
+        t_open_s: f64,
+    },
     Open,
 }
 

@@ -53,7 +53,15 @@ pub struct RunOptions {
 
 impl RunOptions {
     pub fn new(formulation: Formulation, rtol: f64) -> Self {
-        RunOptions { formulation, rtol, atol_scale: rtol, dt_output_s: 1e-5, t_end_s: None, max_steps: 200_000, stop_at_e4: true }
+        RunOptions {
+            formulation,
+            rtol,
+            atol_scale: rtol,
+            dt_output_s: 1e-5,
+            t_end_s: None,
+            max_steps: 200_000,
+            stop_at_e4: true,
+        }
     }
 }
 
@@ -352,7 +360,11 @@ pub fn balances(p: &ModelParams, ph: &Phase, t: f64, y: &[f64]) -> (f64, f64, f6
         + p.fill_pcc.internal_energy_j
         + p.fill_pl.internal_energy_j
         + (m0_prop - y[M_PROP]) * p.e_products_j_kg
-        + if p.legacy_initiator_pressure { 0.0 } else { (init.total_mass_kg() - y[M_INIT]) * init.species.cv_j_kg_k * init.t_init_k };
+        + if p.legacy_initiator_pressure {
+            0.0
+        } else {
+            (init.total_mass_kg() - y[M_INIT]) * init.species.cv_j_kg_k * init.t_init_k
+        };
     let g = p.g_axial_m_s2;
     let mp = dev.mortar.piston.mass_kg;
     let (kinetic, potential, spring) = if p.closed_bomb {
@@ -396,7 +408,10 @@ fn peak_metrics(ev: &Evaluation) -> [f64; 3] {
 /// Runs a firing of `device`.
 pub fn simulate(device: &Device, options: &RunOptions) -> Result<RunResult, SimError> {
     if !(options.rtol > 0.0 && options.rtol < 1.0 && options.atol_scale > 0.0) {
-        return Err(SimError::Options(format!("rtol = {} and atol = {} must be in (0, 1) and > 0", options.rtol, options.atol_scale)));
+        return Err(SimError::Options(format!(
+            "rtol = {} and atol = {} must be in (0, 1) and > 0",
+            options.rtol, options.atol_scale
+        )));
     }
     if !(options.dt_output_s > 0.0 && options.dt_output_s.is_finite()) {
         return Err(SimError::Options(format!("output step dt = {} s must be > 0", options.dt_output_s)));
@@ -473,7 +488,11 @@ pub fn simulate(device: &Device, options: &RunOptions) -> Result<RunResult, SimE
         // Uniform grid points inside this step, from the dense output.
         while next_grid <= n_grid && (next_grid as f64) * options.dt_output_s <= t {
             let tg = next_grid as f64 * options.dt_output_s;
-            let yg = if tg == t { engine.full_state(p).map_err(|e| SimError::InitialState(e.0))? } else { engine.full_state_at(p, tg)? };
+            let yg = if tg == t {
+                engine.full_state(p).map_err(|e| SimError::InitialState(e.0))?
+            } else {
+                engine.full_state_at(p, tg)?
+            };
             let evg = engine.evaluate(tg, &yg).map_err(|e| SimError::InitialState(e.0))?;
             grid.push(tg, &evg, &yg);
             next_grid += 1;
@@ -522,7 +541,16 @@ pub fn simulate(device: &Device, options: &RunOptions) -> Result<RunResult, SimE
 
 /// Applies one event and records it; returns true when the run ends.
 #[allow(clippy::too_many_arguments)]
-fn fire(p: &ModelParams, ph: &mut Phase, event: Event, t: f64, y: &mut [f64], ev: &Evaluation, events: &mut Vec<EventRecord>, summary: &mut Summary) -> bool {
+fn fire(
+    p: &ModelParams,
+    ph: &mut Phase,
+    event: Event,
+    t: f64,
+    y: &mut [f64],
+    ev: &Evaluation,
+    events: &mut Vec<EventRecord>,
+    summary: &mut Summary,
+) -> bool {
     let before = *ph;
     let state = y.to_vec();
     let terminal = apply(p, ph, event, t, y, ev);
@@ -538,7 +566,15 @@ fn fire(p: &ModelParams, ph: &mut Phase, event: Event, t: f64, y: &mut [f64], ev
 /// Fires every event whose threshold is already past after the events just applied (several
 /// thresholds crossed at the same instant fire together instead of one being missed). An event
 /// fires at most once per instant, so toggles (contact, ignition) cannot chatter on round-off.
-fn settle(p: &ModelParams, ph: &mut Phase, t: f64, y: &mut [f64], events: &mut Vec<EventRecord>, summary: &mut Summary, fired: &mut Vec<Event>) -> Result<bool, SimError> {
+fn settle(
+    p: &ModelParams,
+    ph: &mut Phase,
+    t: f64,
+    y: &mut [f64],
+    events: &mut Vec<EventRecord>,
+    summary: &mut Summary,
+    fired: &mut Vec<Event>,
+) -> Result<bool, SimError> {
     let mut terminal = false;
     for _ in 0..4 * EVENTS.len() {
         let z = algebraic_from_state(p, ph, t, &y[..N_DIFF]).map_err(|e| SimError::InitialState(e.0))?;
@@ -573,7 +609,13 @@ fn update_peaks(tracker: &mut PeakTracker, t: f64, ev: &Evaluation) {
 
 /// Locates the maxima inside the last step on the dense output: samples, then golden-section
 /// search around the best sample when it beats the running maximum.
-fn refine_peaks(engine: &mut Engine, p: &ModelParams, tracker: &mut PeakTracker, t0: f64, t1: f64) -> Result<(), SimError> {
+fn refine_peaks(
+    engine: &mut Engine,
+    p: &ModelParams,
+    tracker: &mut PeakTracker,
+    t0: f64,
+    t1: f64,
+) -> Result<(), SimError> {
     if t1 <= t0 {
         return Ok(());
     }

@@ -56,11 +56,7 @@ impl GasSpecies {
     pub fn from_molar_mass(molar_mass_kg_mol: f64, gamma: f64, covolume_m3_kg: f64) -> Self {
         let r_j_kg_k = RU_J_MOL_K / molar_mass_kg_mol;
         let gm1 = (gamma - 1.0).max(1e-9);
-        Self {
-            r_j_kg_k,
-            cv_j_kg_k: r_j_kg_k / gm1,
-            covolume_m3_kg,
-        }
+        Self { r_j_kg_k, cv_j_kg_k: r_j_kg_k / gm1, covolume_m3_kg }
     }
 
     /// Ratio of specific heats `(cv + R) / cv`.
@@ -97,11 +93,7 @@ impl Mixture {
     /// properties are those of `species[0]` (air) and the mass is 0, so that every state
     /// function stays finite.
     pub fn new(species: &Composition, masses_kg: &[f64; N_COMPONENTS]) -> Self {
-        let pairs = [
-            (species[0], masses_kg[0]),
-            (species[1], masses_kg[1]),
-            (species[2], masses_kg[2]),
-        ];
+        let pairs = [(species[0], masses_kg[0]), (species[1], masses_kg[1]), (species[2], masses_kg[2])];
         Self::from_components(&pairs)
     }
 
@@ -118,24 +110,14 @@ impl Mixture {
             mb += mi * s.covolume_m3_kg;
         }
         if m > 0.0 {
-            Self {
-                mass_kg: m,
-                r_j_kg_k: mr / m,
-                cv_j_kg_k: mcv / m,
-                covolume_m3_kg: mb / m,
-            }
+            Self { mass_kg: m, r_j_kg_k: mr / m, cv_j_kg_k: mcv / m, covolume_m3_kg: mb / m }
         } else {
             let s = components.first().map(|c| c.0).unwrap_or(GasSpecies {
                 r_j_kg_k: 1.0,
                 cv_j_kg_k: 1.0,
                 covolume_m3_kg: 0.0,
             });
-            Self {
-                mass_kg: 0.0,
-                r_j_kg_k: s.r_j_kg_k,
-                cv_j_kg_k: s.cv_j_kg_k,
-                covolume_m3_kg: s.covolume_m3_kg,
-            }
+            Self { mass_kg: 0.0, r_j_kg_k: s.r_j_kg_k, cv_j_kg_k: s.cv_j_kg_k, covolume_m3_kg: s.covolume_m3_kg }
         }
     }
 
@@ -228,12 +210,7 @@ impl Mixture {
 
 /// Density of a Noble-Abel gas from p and T: `rho = p / (R T + b p)`, kg/m3 (eq 3.78 with the
 /// sign of the covolume term corrected: the thesis prints `R T - b p`). 0 if `R T + b p <= 0`.
-pub fn noble_abel_density_kg_m3(
-    p_pa: f64,
-    t_gas_k: f64,
-    r_j_kg_k: f64,
-    covolume_m3_kg: f64,
-) -> f64 {
+pub fn noble_abel_density_kg_m3(p_pa: f64, t_gas_k: f64, r_j_kg_k: f64, covolume_m3_kg: f64) -> f64 {
     let denom = r_j_kg_k * t_gas_k + covolume_m3_kg * p_pa;
     if denom > 0.0 && p_pa > 0.0 {
         p_pa / denom
@@ -264,25 +241,15 @@ pub fn initial_fill(
 ) -> InitialFill {
     let total: f64 = fractions.iter().map(|f| f.max(0.0)).sum();
     if total <= 0.0 || volume_m3 <= 0.0 {
-        return InitialFill {
-            masses_kg: [0.0; N_COMPONENTS],
-            internal_energy_j: 0.0,
-        };
+        return InitialFill { masses_kg: [0.0; N_COMPONENTS], internal_energy_j: 0.0 };
     }
     let y = fractions.map(|f| f.max(0.0) / total);
     let unit = Mixture::new(species, &y);
     let denom = unit.r_j_kg_k * t_gas_k + unit.covolume_m3_kg * p_pa;
-    let m = if denom > 0.0 && p_pa > 0.0 {
-        p_pa * volume_m3 / denom
-    } else {
-        0.0
-    };
+    let m = if denom > 0.0 && p_pa > 0.0 { p_pa * volume_m3 / denom } else { 0.0 };
     let masses_kg = y.map(|yi| yi * m);
     let mix = Mixture::new(species, &masses_kg);
-    InitialFill {
-        masses_kg,
-        internal_energy_j: mix.internal_energy_j(t_gas_k),
-    }
+    InitialFill { masses_kg, internal_energy_j: mix.internal_energy_j(t_gas_k) }
 }
 
 #[cfg(test)]
@@ -380,10 +347,7 @@ mod tests {
         assert!(rel(a * a, dpdrho) < 1e-7, "{} vs {}", a * a, dpdrho);
         // ideal-gas limit
         let a_ideal = (g * mix.r_j_kg_k * t).sqrt();
-        let ideal = Mixture {
-            covolume_m3_kg: 0.0,
-            ..mix
-        };
+        let ideal = Mixture { covolume_m3_kg: 0.0, ..mix };
         let p_ideal = rho * mix.r_j_kg_k * t;
         assert!(rel(ideal.speed_of_sound_m_s(p_ideal, rho), a_ideal) < 1e-14);
     }

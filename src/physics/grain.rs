@@ -59,10 +59,7 @@ impl std::fmt::Display for GrainError {
                 write!(f, "grain with {n} perforations: only N = 7 is supported")
             }
             Self::NonPositiveDimension => write!(f, "grain dimensions must be finite and > 0"),
-            Self::NoWeb => write!(
-                f,
-                "grain outer diameter must exceed 3 perforation diameters"
-            ),
+            Self::NoWeb => write!(f, "grain outer diameter must exceed 3 perforation diameters"),
             Self::TooShort => write!(f, "grain length must exceed twice its burnout distance"),
         }
     }
@@ -142,8 +139,7 @@ impl Grain {
         // meet at one point Y on the bisector: |Y - A|^2 = OQ^2 + OA^2 - 2 OA OQ cos(pi/6)
         // = (d/2 + e)^2 with OQ = D/2 - e; the e^2 terms cancel, so e is explicit
         let c = (PI / RING).cos();
-        let e_large_out_m =
-            (0.25 * dd * dd - 0.25 * d * d + oa * oa - oa * c * dd) / (dd + d - 2.0 * oa * c);
+        let e_large_out_m = (0.25 * dd * dd - 0.25 * d * d + oa * oa - oa * c * dd) / (dd + d - 2.0 * oa * c);
         let g = Self {
             outer_diameter_m,
             perforation_diameter_m,
@@ -198,11 +194,7 @@ impl Grain {
     /// Phase boundaries in e (m): burnthrough, first sliver kind gone, burnout. Root
     /// functions `e - boundary` locate the slope changes of S.
     pub fn phase_boundaries_m(&self) -> [f64; 3] {
-        [
-            self.e_burnthrough_m,
-            self.e_small_out_m.min(self.e_large_out_m),
-            self.burnout_distance_m(),
-        ]
+        [self.e_burnthrough_m, self.e_small_out_m.min(self.e_large_out_m), self.burnout_distance_m()]
     }
 
     /// Phase at regression distance `e` (negative e counts as 0).
@@ -221,21 +213,13 @@ impl Grain {
 
     /// Initial burning surface of one grain, eq 2.11: `pi L (D + N d) + pi/2 (D^2 - N d^2)`.
     pub fn initial_surface_m2(&self) -> f64 {
-        let (dd, d, l) = (
-            self.outer_diameter_m,
-            self.perforation_diameter_m,
-            self.length_m,
-        );
+        let (dd, d, l) = (self.outer_diameter_m, self.perforation_diameter_m, self.length_m);
         PI * l * (dd + N_PERF * d) + 0.5 * PI * (dd * dd - N_PERF * d * d)
     }
 
     /// Initial volume of one grain, eq 2.12: `pi/4 L (D^2 - N d^2)`.
     pub fn initial_volume_m3(&self) -> f64 {
-        let (dd, d, l) = (
-            self.outer_diameter_m,
-            self.perforation_diameter_m,
-            self.length_m,
-        );
+        let (dd, d, l) = (self.outer_diameter_m, self.perforation_diameter_m, self.length_m);
         0.25 * PI * l * (dd * dd - N_PERF * d * d)
     }
 
@@ -253,11 +237,7 @@ impl Grain {
     /// (1/m, 1/m2, 1/m3): before burnthrough the burnt fraction is
     /// `z = a1 e + a2 e^2 + a3 e^3` with e the regression distance.
     pub fn form_function_coefficients(&self) -> (f64, f64, f64) {
-        let (dd, d, l) = (
-            self.outer_diameter_m,
-            self.perforation_diameter_m,
-            self.length_m,
-        );
+        let (dd, d, l) = (self.outer_diameter_m, self.perforation_diameter_m, self.length_m);
         let q = l * (dd * dd - N_PERF * d * d);
         let a1 = 2.0 * (2.0 * l * (dd + N_PERF * d) + dd * dd - N_PERF * d * d) / q;
         let a2 = -4.0 * (2.0 * (dd + N_PERF * d) - l * (N_PERF - 1.0)) / q;
@@ -278,15 +258,9 @@ impl Grain {
                     perimeter_m: PI * (outer + N_PERF * perf),
                 }
             }
-            GrainPhase::BurntOut => Section {
-                area_m2: 0.0,
-                perimeter_m: 0.0,
-            },
+            GrainPhase::BurntOut => Section { area_m2: 0.0, perimeter_m: 0.0 },
             _ => {
-                let mut s = Section {
-                    area_m2: 0.0,
-                    perimeter_m: 0.0,
-                };
+                let mut s = Section { area_m2: 0.0, perimeter_m: 0.0 };
                 if e < self.e_large_out_m {
                     let l = self.large_sliver(e);
                     s.area_m2 += RING * l.area_m2;
@@ -333,15 +307,9 @@ impl Grain {
         let beta = (2.0 * (PI / RING - phi)).max(0.0);
         let half_chord_outer = oq * (0.5 * beta).sin();
         let chord_perf = 2.0 * aq * (0.5 * chi).sin();
-        let height = (chord_perf * chord_perf - half_chord_outer * half_chord_outer)
-            .max(0.0)
-            .sqrt();
-        let area = half_chord_outer * height + 0.5 * oq * oq * (beta - beta.sin())
-            - aq * aq * (chi - chi.sin());
-        Section {
-            area_m2: area.max(0.0),
-            perimeter_m: beta * oq + 2.0 * chi * aq,
-        }
+        let height = (chord_perf * chord_perf - half_chord_outer * half_chord_outer).max(0.0).sqrt();
+        let area = half_chord_outer * height + 0.5 * oq * oq * (beta - beta.sin()) - aq * aq * (chi - chi.sin());
+        Section { area_m2: area.max(0.0), perimeter_m: beta * oq + 2.0 * chi * aq }
     }
 
     /// One small inner sliver (eq 2.26-2.27, 2.29, 2.31 corrected): the curvilinear triangle
@@ -353,10 +321,7 @@ impl Grain {
         let beta1 = (2.0 * PI / RING - 2.0 * phi1).max(0.0);
         let s = (0.5 * beta1).sin();
         let area = oz * oz * (3f64.sqrt() * s * s - 1.5 * (beta1 - beta1.sin()));
-        Section {
-            area_m2: area.max(0.0),
-            perimeter_m: 3.0 * oz * beta1,
-        }
+        Section { area_m2: area.max(0.0), perimeter_m: 3.0 * oz * beta1 }
     }
 }
 
@@ -374,13 +339,7 @@ mod tests {
 
     /// Composite 5-point Gauss-Legendre of f over [a, b] with n panels.
     fn gauss(f: &dyn Fn(f64) -> f64, a: f64, b: f64, n: usize) -> f64 {
-        let x = [
-            0.0,
-            0.538_469_310_105_683,
-            -0.538_469_310_105_683,
-            0.906_179_845_938_664,
-            -0.906_179_845_938_664,
-        ];
+        let x = [0.0, 0.538_469_310_105_683, -0.538_469_310_105_683, 0.906_179_845_938_664, -0.906_179_845_938_664];
         let w = [
             0.568_888_888_888_889,
             0.478_628_670_499_366,
@@ -433,8 +392,7 @@ mod tests {
         let (a1, a2, a3) = g.form_function_coefficients();
         for &e in &[0.0, 0.05e-3, 0.13e-3, 0.2499e-3] {
             let u = 2.0 * e;
-            let s213 = PI * (l - u) * (dd - u + n * (d + u))
-                + 0.5 * PI * ((dd - u).powi(2) - n * (d + u).powi(2));
+            let s213 = PI * (l - u) * (dd - u + n * (d + u)) + 0.5 * PI * ((dd - u).powi(2) - n * (d + u).powi(2));
             assert!(rel(g.surface_m2(e), s213) < 1e-13);
             let z = a1 * e + a2 * e * e + a3 * e * e * e;
             let z_vol = 1.0 - g.volume_m3(e) / g.initial_volume_m3();
@@ -530,10 +488,7 @@ mod tests {
                     if y > x * 3f64.sqrt() || x * x + y * y > r_out * r_out {
                         continue;
                     }
-                    if centres
-                        .iter()
-                        .all(|(cx, cy)| (x - cx).powi(2) + (y - cy).powi(2) > r_p * r_p)
-                    {
+                    if centres.iter().all(|(cx, cy)| (x - cx).powi(2) + (y - cy).powi(2) > r_p * r_p) {
                         count += 1;
                     }
                 }
@@ -566,16 +521,12 @@ mod tests {
         let g = reference();
         let f = |e: f64| g.surface_m2(e);
         let [b0, b1, b2] = g.phase_boundaries_m();
-        let integral = gauss(&f, 0.0, b0, 4)
-            + gauss_graded_at_start(&f, b0, b1, 200)
-            + gauss_graded_at_end(&f, b1, b2, 200);
+        let integral =
+            gauss(&f, 0.0, b0, 4) + gauss_graded_at_start(&f, b0, b1, 200) + gauss_graded_at_end(&f, b1, b2, 200);
         let v0 = g.initial_volume_m3();
         let err = rel(integral, v0);
         eprintln!("integral of S over the regression vs V0: rel {err:e}");
-        assert!(
-            err < 1e-12,
-            "integral S de = {integral}, V0 = {v0}, rel {err:e}"
-        );
+        assert!(err < 1e-12, "integral S de = {integral}, V0 = {v0}, rel {err:e}");
         // and V(0) - V(e) = integral_0^e S at an interior sliver point
         let e = 0.3e-3;
         let part = gauss(&f, 0.0, b0, 4) + gauss_graded_at_start(&f, b0, e, 200);
@@ -584,18 +535,9 @@ mod tests {
 
     #[test]
     fn rejects_unsupported_geometry() {
-        assert_eq!(
-            Grain::new(3.2e-3, 0.4e-3, 5e-3, 19),
-            Err(GrainError::UnsupportedPerforationCount(19))
-        );
+        assert_eq!(Grain::new(3.2e-3, 0.4e-3, 5e-3, 19), Err(GrainError::UnsupportedPerforationCount(19)));
         assert_eq!(Grain::new(1.2e-3, 0.4e-3, 5e-3, 7), Err(GrainError::NoWeb));
-        assert_eq!(
-            Grain::new(3.2e-3, 0.4e-3, 0.5e-3, 7),
-            Err(GrainError::TooShort)
-        );
-        assert_eq!(
-            Grain::new(f64::NAN, 0.4e-3, 5e-3, 7),
-            Err(GrainError::NonPositiveDimension)
-        );
+        assert_eq!(Grain::new(3.2e-3, 0.4e-3, 0.5e-3, 7), Err(GrainError::TooShort));
+        assert_eq!(Grain::new(f64::NAN, 0.4e-3, 5e-3, 7), Err(GrainError::NonPositiveDimension));
     }
 }

@@ -18,13 +18,7 @@ pub fn convective_heat_rate_w(h_w_m2_k: f64, area_m2: f64, t_gas_k: f64, t_wall_
 /// Radiative heat flow gas -> wall `eps_g eps_w sigma A (T_g^4 - T_w^4)`, W (eq 2.36,
 /// 3.46-3.47). Negative temperatures (a trial step) count as 0 K so the flow keeps the sign
 /// of the temperature difference.
-pub fn radiative_heat_rate_w(
-    eps_gas: f64,
-    eps_wall: f64,
-    area_m2: f64,
-    t_gas_k: f64,
-    t_wall_k: f64,
-) -> f64 {
+pub fn radiative_heat_rate_w(eps_gas: f64, eps_wall: f64, area_m2: f64, t_gas_k: f64, t_wall_k: f64) -> f64 {
     let (tg, tw) = (t_gas_k.max(0.0), t_wall_k.max(0.0));
     eps_gas * eps_wall * STEFAN_BOLTZMANN_W_M2_K4 * area_m2 * (tg.powi(4) - tw.powi(4))
 }
@@ -49,12 +43,7 @@ impl WallExchange {
 }
 
 /// Lumped wall heat capacity `rho_w c_w s_w A`, J/K.
-pub fn wall_heat_capacity_j_k(
-    rho_wall_kg_m3: f64,
-    c_wall_j_kg_k: f64,
-    s_wall_m: f64,
-    area_m2: f64,
-) -> f64 {
+pub fn wall_heat_capacity_j_k(rho_wall_kg_m3: f64, c_wall_j_kg_k: f64, s_wall_m: f64, area_m2: f64) -> f64 {
     rho_wall_kg_m3 * c_wall_j_kg_k * s_wall_m * area_m2
 }
 
@@ -85,21 +74,13 @@ mod tests {
         assert!((qr / by_hand - 1.0).abs() < 1e-14);
         // 4.1.1.5: convection dominates (factor > 100 here)
         assert!(qc > 100.0 * qr);
-        let ex = WallExchange {
-            h_w_m2_k: 3.5e4,
-            eps_gas: 0.7,
-            eps_wall: 0.1,
-        };
+        let ex = WallExchange { h_w_m2_k: 3.5e4, eps_gas: 0.7, eps_wall: 0.1 };
         assert!((ex.heat_rate_w(4e-3, 2900.0, 300.0) - (qc + qr)).abs() < 1e-9);
     }
 
     #[test]
     fn sign_and_equilibrium() {
-        let ex = WallExchange {
-            h_w_m2_k: 3.5e3,
-            eps_gas: 0.7,
-            eps_wall: 0.0525,
-        };
+        let ex = WallExchange { h_w_m2_k: 3.5e3, eps_gas: 0.7, eps_wall: 0.0525 };
         assert_eq!(ex.heat_rate_w(1e-2, 500.0, 500.0), 0.0);
         assert!(ex.heat_rate_w(1e-2, 400.0, 500.0) < 0.0);
         assert!(radiative_heat_rate_w(0.7, 0.1, 1.0, -5.0, 300.0) < 0.0);
@@ -122,16 +103,8 @@ mod tests {
     fn lumped_wall_energy_is_conserved() {
         // gas at constant heat capacity exchanging with a wall: explicit small steps keep
         // C_g T_g + C_w T_w constant and drive both to the common temperature
-        let ex = WallExchange {
-            h_w_m2_k: 3.5e4,
-            eps_gas: 0.7,
-            eps_wall: 0.1,
-        };
-        let (cg, cw, a) = (
-            0.5,
-            wall_heat_capacity_j_k(7850.0, 490.0, 0.5e-3, 4e-3),
-            4e-3,
-        );
+        let ex = WallExchange { h_w_m2_k: 3.5e4, eps_gas: 0.7, eps_wall: 0.1 };
+        let (cg, cw, a) = (0.5, wall_heat_capacity_j_k(7850.0, 490.0, 0.5e-3, 4e-3), 4e-3);
         let (mut tg, mut tw) = (2900.0, 300.0);
         let e0 = cg * tg + cw * tw;
         let dt = 1e-6;

@@ -98,11 +98,7 @@ impl Initiators {
     /// for the "initiator charge left" state `total - released`).
     pub fn released_mass_kg(&self, t_s: f64) -> f64 {
         if self.t_init_s <= 0.0 {
-            return if t_s >= self.t_start_s() {
-                self.total_mass_kg()
-            } else {
-                0.0
-            };
+            return if t_s >= self.t_start_s() { self.total_mass_kg() } else { 0.0 };
         }
         let burnt = ((t_s - self.t_start_s()) / self.t_init_s).clamp(0.0, 1.0);
         self.total_mass_kg() * burnt

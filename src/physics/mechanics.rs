@@ -76,10 +76,7 @@ pub struct PackSpring {
 
 impl PackSpring {
     /// Thesis fit of the compression test (eq 2.85).
-    pub const THESIS: Self = Self {
-        c_pack_n: 34.66,
-        k_pack_per_m: 73.56,
-    };
+    pub const THESIS: Self = Self { c_pack_n: 34.66, k_pack_per_m: 73.56 };
 
     /// Spring force at compression x, N (eq 2.85, 2.91, 3.83). The fit is defined for
     /// `x >= 0`; for `x < 0` (no contact) it returns 0 — whether the pack touches is the
@@ -228,13 +225,7 @@ mod tests {
     #[test]
     fn o_ring_reference_values() {
         // reference: 6 MPa * (0.3 / 2) * 2.83e-4 m2 = 254.7 N per ring, 25.47 N friction
-        let seal = ORingSeal {
-            e_seal_pa: 6e6,
-            delta_seal_m: 0.3e-3,
-            d_seal_m: 2e-3,
-            a_seal_m2: 2.83e-4,
-            mu_seal: 0.1,
-        };
+        let seal = ORingSeal { e_seal_pa: 6e6, delta_seal_m: 0.3e-3, d_seal_m: 2e-3, a_seal_m2: 2.83e-4, mu_seal: 0.1 };
         assert!(rel(seal.normal_force_n(), 254.7) < 1e-12);
         assert!(rel(seal.friction_n(2), 50.94) < 1e-12);
         assert_eq!(o_rings_engaged(0.0, 0.31, 0.325), 2);
@@ -242,10 +233,7 @@ mod tests {
         assert_eq!(o_rings_engaged(0.3249, 0.31, 0.325), 1);
         assert_eq!(o_rings_engaged(0.325, 0.31, 0.325), 0);
         assert_eq!(seal.friction_n(0), 0.0);
-        let bad = ORingSeal {
-            d_seal_m: 0.0,
-            ..seal
-        };
+        let bad = ORingSeal { d_seal_m: 0.0, ..seal };
         assert_eq!(bad.normal_force_n(), 0.0);
     }
 
@@ -274,11 +262,7 @@ mod tests {
             sum += w * s.force_n(i as f64 * h);
         }
         let integral = sum * h / 3.0;
-        assert!(
-            rel(s.energy_j(x_end), integral) < 1e-12,
-            "{} vs {integral}",
-            s.energy_j(x_end)
-        );
+        assert!(rel(s.energy_j(x_end), integral) < 1e-12, "{} vs {integral}", s.energy_j(x_end));
         // by hand: 34.66 / 73.56 (exp(73.56 * 0.0668) - 1)
         let by_hand = 34.66 / 73.56 * ((73.56f64 * 0.0668).exp() - 1.0);
         assert!(rel(s.energy_j(x_end), by_hand) < 1e-13);
@@ -295,18 +279,9 @@ mod tests {
         let f = pack_wall_friction_n(0.2, 0.25, 2e6, 101_325.0, a, 0.3, 0.1);
         let by_hand = 0.2 * 0.25 * (2e6 - 101_325.0) * a * (0.2 / 0.3);
         assert!(rel(f, by_hand) < 1e-13);
-        assert_eq!(
-            pack_wall_friction_n(0.2, 0.25, 2e6, 101_325.0, a, 0.3, 0.3),
-            0.0
-        );
-        assert_eq!(
-            pack_wall_friction_n(0.2, 0.25, 2e6, 101_325.0, a, 0.3, 0.5),
-            0.0
-        );
-        assert_eq!(
-            pack_wall_friction_n(0.2, 0.25, 9e4, 101_325.0, a, 0.3, 0.0),
-            0.0
-        );
+        assert_eq!(pack_wall_friction_n(0.2, 0.25, 2e6, 101_325.0, a, 0.3, 0.3), 0.0);
+        assert_eq!(pack_wall_friction_n(0.2, 0.25, 2e6, 101_325.0, a, 0.3, 0.5), 0.0);
+        assert_eq!(pack_wall_friction_n(0.2, 0.25, 9e4, 101_325.0, a, 0.3, 0.0), 0.0);
         let at_rest = pack_wall_friction_n(0.2, 0.25, 2e6, 101_325.0, a, 0.3, -0.1);
         assert!(rel(at_rest, 0.2 * 0.25 * (2e6 - 101_325.0) * a) < 1e-13);
     }
@@ -330,14 +305,8 @@ mod tests {
         assert_eq!(coulomb_friction_n(SlideState::Stuck, 30.0, 50.0), -30.0);
         assert_eq!(coulomb_friction_n(SlideState::Stuck, 80.0, 50.0), -50.0);
         assert_eq!(coulomb_friction_n(SlideState::Stuck, -80.0, 50.0), 50.0);
-        assert_eq!(
-            coulomb_friction_n(SlideState::SlidingPositive, -80.0, 50.0),
-            -50.0
-        );
-        assert_eq!(
-            coulomb_friction_n(SlideState::SlidingNegative, 0.0, 50.0),
-            50.0
-        );
+        assert_eq!(coulomb_friction_n(SlideState::SlidingPositive, -80.0, 50.0), -50.0);
+        assert_eq!(coulomb_friction_n(SlideState::SlidingNegative, 0.0, 50.0), 50.0);
         assert!(breakaway_margin_n(30.0, 50.0) < 0.0);
         assert!(breakaway_margin_n(-60.0, 50.0) > 0.0);
         assert_eq!(slide_direction(-60.0), SlideState::SlidingNegative);

@@ -52,23 +52,12 @@ pub struct FlowState {
 impl FlowState {
     /// State of a [`crate::physics::gas::Mixture`] at (p, T).
     pub fn from_mixture(mix: &super::gas::Mixture, p_pa: f64, t_k: f64) -> Self {
-        Self {
-            p_pa,
-            t_k,
-            r_j_kg_k: mix.r_j_kg_k,
-            gamma: mix.gamma(),
-            covolume_m3_kg: mix.covolume_m3_kg,
-        }
+        Self { p_pa, t_k, r_j_kg_k: mix.r_j_kg_k, gamma: mix.gamma(), covolume_m3_kg: mix.covolume_m3_kg }
     }
 
     /// Noble-Abel density `p / (R T + b p)`, kg/m3 (0 outside the domain).
     pub fn density_kg_m3(&self) -> f64 {
-        super::gas::noble_abel_density_kg_m3(
-            self.p_pa,
-            self.t_k,
-            self.r_j_kg_k,
-            self.covolume_m3_kg,
-        )
+        super::gas::noble_abel_density_kg_m3(self.p_pa, self.t_k, self.r_j_kg_k, self.covolume_m3_kg)
     }
 }
 
@@ -131,38 +120,21 @@ pub fn mass_flow_kg_s(effective_area_m2: f64, a: &FlowState, b: &FlowState) -> f
 }
 
 /// As [`mass_flow_kg_s`] with the relative regularisation scale `eps` (0 turns it off).
-pub fn mass_flow_regularised_kg_s(
-    effective_area_m2: f64,
-    a: &FlowState,
-    b: &FlowState,
-    eps: f64,
-) -> f64 {
-    let (up, p_down, sign) = if a.p_pa >= b.p_pa {
-        (a, b.p_pa, 1.0)
-    } else {
-        (b, a.p_pa, -1.0)
-    };
+pub fn mass_flow_regularised_kg_s(effective_area_m2: f64, a: &FlowState, b: &FlowState, eps: f64) -> f64 {
+    let (up, p_down, sign) = if a.p_pa >= b.p_pa { (a, b.p_pa, 1.0) } else { (b, a.p_pa, -1.0) };
     let raw = one_way_mass_flow_kg_s(effective_area_m2, up, p_down);
     if raw == 0.0 {
         return 0.0;
     }
     let dp = up.p_pa - p_down;
     let delta = eps.max(0.0) * up.p_pa;
-    let factor = if delta > 0.0 {
-        (dp / dp.hypot(delta)).sqrt()
-    } else {
-        1.0
-    };
+    let factor = if delta > 0.0 { (dp / dp.hypot(delta)).sqrt() } else { 1.0 };
     sign * raw * factor
 }
 
 /// True if the flow from the higher-pressure side is choked.
 pub fn is_choked(a: &FlowState, b: &FlowState) -> bool {
-    let (up, p_down) = if a.p_pa >= b.p_pa {
-        (a, b.p_pa)
-    } else {
-        (b, a.p_pa)
-    };
+    let (up, p_down) = if a.p_pa >= b.p_pa { (a, b.p_pa) } else { (b, a.p_pa) };
     up.p_pa > 0.0 && p_down / up.p_pa <= critical_pressure_ratio(up.gamma)
 }
 
@@ -171,22 +143,10 @@ mod tests {
     use super::*;
 
     fn gg(p_pa: f64) -> FlowState {
-        FlowState {
-            p_pa,
-            t_k: 2900.0,
-            r_j_kg_k: 339.37,
-            gamma: 1.23,
-            covolume_m3_kg: 0.001,
-        }
+        FlowState { p_pa, t_k: 2900.0, r_j_kg_k: 339.37, gamma: 1.23, covolume_m3_kg: 0.001 }
     }
     fn plenum(p_pa: f64) -> FlowState {
-        FlowState {
-            p_pa,
-            t_k: 294.15,
-            r_j_kg_k: 287.05,
-            gamma: 1.4,
-            covolume_m3_kg: 0.0,
-        }
+        FlowState { p_pa, t_k: 294.15, r_j_kg_k: 287.05, gamma: 1.4, covolume_m3_kg: 0.0 }
     }
 
     fn rel(a: f64, b: f64) -> f64 {
@@ -209,13 +169,9 @@ mod tests {
         assert!(rel(m, by_hand) < 1e-12, "{m} vs {by_hand}");
         assert!(is_choked(&up, &plenum(1e6)));
         // ideal-gas limit is eq 2.74 as printed: p A / sqrt(T) sqrt(g/R) (...)
-        let ideal = FlowState {
-            covolume_m3_kg: 0.0,
-            ..up
-        };
-        let eq274 = 80e6 * a_eff / 2900f64.sqrt()
-            * (g / 339.37).sqrt()
-            * (2.0 / (g + 1.0)).powf((g + 1.0) / (2.0 * (g - 1.0)));
+        let ideal = FlowState { covolume_m3_kg: 0.0, ..up };
+        let eq274 =
+            80e6 * a_eff / 2900f64.sqrt() * (g / 339.37).sqrt() * (2.0 / (g + 1.0)).powf((g + 1.0) / (2.0 * (g - 1.0)));
         assert!(rel(mass_flow_kg_s(a_eff, &ideal, &plenum(1e6)), eq274) < 1e-12);
     }
 
@@ -239,9 +195,7 @@ mod tests {
         let (p_d, g): (f64, f64) = (1.5e6, 1.23);
         let rho = 2e6 / (339.37 * 2900.0 + 0.001 * 2e6);
         let pr = p_d / 2e6;
-        let by_hand = 1e-5
-            * (2.0 * 2e6 * rho * g / (g - 1.0) * (pr.powf(2.0 / g) - pr.powf((g + 1.0) / g)))
-                .sqrt();
+        let by_hand = 1e-5 * (2.0 * 2e6 * rho * g / (g - 1.0) * (pr.powf(2.0 / g) - pr.powf((g + 1.0) / g))).sqrt();
         let m = mass_flow_regularised_kg_s(1e-5, &up, &plenum(p_d), 0.0);
         assert!(rel(m, by_hand) < 1e-12);
         // the default regularisation changes it by delta^2 / (4 dp^2) = 4e-12 at dp = p / 4
@@ -253,13 +207,7 @@ mod tests {
     fn zero_at_equal_pressure_and_antisymmetric() {
         let a = 1e-5;
         assert_eq!(mass_flow_kg_s(a, &gg(1e6), &plenum(1e6)), 0.0);
-        for &(pa, pb) in &[
-            (3e6, 1e6),
-            (1e6, 3e6),
-            (1.0001e6, 1e6),
-            (1e6, 1e6 + 0.3),
-            (50e6, 0.1e6),
-        ] {
+        for &(pa, pb) in &[(3e6, 1e6), (1e6, 3e6), (1.0001e6, 1e6), (1e6, 1e6 + 0.3), (50e6, 0.1e6)] {
             let ab = mass_flow_kg_s(a, &gg(pa), &plenum(pb));
             let ba = mass_flow_kg_s(a, &plenum(pb), &gg(pa));
             assert_eq!(ab, -ba, "({pa}, {pb})");
@@ -290,10 +238,7 @@ mod tests {
             let dp = 1e-3 * 1.08f64.powi(k);
             worst = worst.max((f(dp) - raw(dp)).abs() / choked);
         }
-        assert!(
-            worst < 1e-3 && worst > 3e-4,
-            "worst change {worst:e} of choked flow"
-        );
+        assert!(worst < 1e-3 && worst > 3e-4, "worst change {worst:e} of choked flow");
     }
 
     #[test]

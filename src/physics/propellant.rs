@@ -68,9 +68,7 @@ impl BurnLaw {
         if p_gg_pa <= 0.0 || self.p_ref_pa <= 0.0 {
             return (0.0, 0.0);
         }
-        let r = self.beta_m_s(t_cond_k)
-            * (p_gg_pa / self.p_ref_pa).powf(self.alpha)
-            * self.ignition_factor(t_gas_k);
+        let r = self.beta_m_s(t_cond_k) * (p_gg_pa / self.p_ref_pa).powf(self.alpha) * self.ignition_factor(t_gas_k);
         (r, self.alpha * r / p_gg_pa)
     }
 }
@@ -139,8 +137,7 @@ mod tests {
         let p = 30e6;
         let (_, drdp) = law.rate_and_dp(300.0, p, 400.0);
         let h = 1.0;
-        let fd =
-            (law.rate_m_s(300.0, p + h, 400.0) - law.rate_m_s(300.0, p - h, 400.0)) / (2.0 * h);
+        let fd = (law.rate_m_s(300.0, p + h, 400.0) - law.rate_m_s(300.0, p - h, 400.0)) / (2.0 * h);
         assert!((drdp / fd - 1.0).abs() < 1e-7);
     }
 

@@ -6,7 +6,9 @@ use std::os::raw::{c_char, c_int, c_long, c_void};
 use std::ptr;
 
 use super::error::{cvode_meaning, Integrator};
-use super::handles::{dense_view, guarded, record_message, slice_of, slice_of_mut, Context, DenseLinearSolver, NVector, VectorArray};
+use super::handles::{
+    dense_view, guarded, record_message, slice_of, slice_of_mut, Context, DenseLinearSolver, NVector, VectorArray,
+};
 use super::{sys, AbsTol, CallbackError, DenseMatrixView, Outcome, RootDirection, SolverError, SolverOptions, Stats};
 
 /// An explicit ODE system y' = f(t, y) for CVODE.
@@ -19,7 +21,13 @@ pub trait OdeSystem {
         false
     }
     /// Writes df/dy at (t, y) into `jac` (all entries, it is not zeroed first). `fy` = f(t, y).
-    fn jacobian(&mut self, _t: f64, _y: &[f64], _fy: &[f64], _jac: &mut DenseMatrixView<'_>) -> Result<(), CallbackError> {
+    fn jacobian(
+        &mut self,
+        _t: f64,
+        _y: &[f64],
+        _fy: &[f64],
+        _jac: &mut DenseMatrixView<'_>,
+    ) -> Result<(), CallbackError> {
         Err(CallbackError::Fatal("this system has no analytic Jacobian".into()))
     }
     /// Writes the root functions g(t, y) into `g` (length set by `set_roots`).
@@ -118,7 +126,13 @@ extern "C" fn jac_trampoline<S: OdeSystem>(
     guarded(&mut ud.fatal, "Jacobian", t, || system.jacobian(t, y, fy, &mut view))
 }
 
-extern "C" fn err_trampoline<S: OdeSystem>(code: c_int, _module: *const c_char, function: *const c_char, msg: *mut c_char, data: *mut c_void) {
+extern "C" fn err_trampoline<S: OdeSystem>(
+    code: c_int,
+    _module: *const c_char,
+    function: *const c_char,
+    msg: *mut c_char,
+    data: *mut c_void,
+) {
     if code < 0 {
         // SAFETY: `data` is the registered UserData<S>.
         let ud = unsafe { &mut *(data as *mut UserData<S>) };
@@ -143,7 +157,15 @@ impl<S: OdeSystem> Cvode<S> {
             return Err(SolverError::Allocation { what: "CVODE memory" });
         }
         let has_jac = system.has_jacobian();
-        let ud = Box::new(UserData { system, n, n_roots: 0, fatal: None, message: None, params: Vec::new(), sens_active: false });
+        let ud = Box::new(UserData {
+            system,
+            n,
+            n_roots: 0,
+            fatal: None,
+            message: None,
+            params: Vec::new(),
+            sens_active: false,
+        });
         let mut cv = Cvode { mem, sens: None, ls, y, ud, ctx, t: t0, roots_found: 0 };
         let data = cv.ud.as_mut() as *mut UserData<S> as *mut c_void;
         // SAFETY (all calls below): `mem` is live; vectors, matrix and solver belong to the same
@@ -335,7 +357,8 @@ impl<S: OdeSystem> Cvode<S> {
         unsafe {
             let f = sys::CVodeSensInit(self.mem, ns as c_int, sys::CV_SIMULTANEOUS, None, ys.raw());
             self.check("CVodeSensInit", f)?;
-            let f = sys::CVodeSetSensParams(self.mem, self.ud.params.as_mut_ptr(), pbar.as_mut_ptr(), plist.as_mut_ptr());
+            let f =
+                sys::CVodeSetSensParams(self.mem, self.ud.params.as_mut_ptr(), pbar.as_mut_ptr(), plist.as_mut_ptr());
             self.check("CVodeSetSensParams", f)?;
             self.check("CVodeSensEEtolerances", sys::CVodeSensEEtolerances(self.mem))?;
             self.check("CVodeSetSensErrCon", sys::CVodeSetSensErrCon(self.mem, 1))?;
@@ -395,7 +418,19 @@ impl<S: OdeSystem> Cvode<S> {
         // SAFETY: `mem` is live; every pointer addresses a local of the documented type. The
         // getters only fail for a NULL memory or a missing linear solver, neither possible here.
         unsafe {
-            sys::CVodeGetIntegratorStats(self.mem, &mut nst, &mut nfe, &mut nsetups, &mut netf, &mut qlast, &mut qcur, &mut h0, &mut hlast, &mut hcur, &mut tcur);
+            sys::CVodeGetIntegratorStats(
+                self.mem,
+                &mut nst,
+                &mut nfe,
+                &mut nsetups,
+                &mut netf,
+                &mut qlast,
+                &mut qcur,
+                &mut h0,
+                &mut hlast,
+                &mut hcur,
+                &mut tcur,
+            );
             sys::CVodeGetNonlinSolvStats(self.mem, &mut nni, &mut nncf);
             sys::CVodeGetNumJacEvals(self.mem, &mut nje);
             sys::CVodeGetNumGEvals(self.mem, &mut nge);

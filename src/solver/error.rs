@@ -41,13 +41,7 @@ pub enum SolverError {
     },
     /// A user callback (right-hand side, residual, Jacobian, root function) failed fatally
     /// or panicked; SUNDIALS stopped and this is the callback's own report.
-    Callback {
-        integrator: Integrator,
-        function: &'static str,
-        flag: i32,
-        message: String,
-        t_s: f64,
-    },
+    Callback { integrator: Integrator, function: &'static str, flag: i32, message: String, t_s: f64 },
     /// SUNDIALS could not allocate an object (a constructor returned NULL).
     Allocation { what: &'static str },
     /// The caller gave the solver layer inconsistent input (wrong vector length, ...).

@@ -212,7 +212,11 @@ pub(crate) fn guarded(
 }
 
 /// Copies SUNDIALS' error-handler message into a Rust string slot instead of stderr.
-pub(crate) fn record_message(slot: &mut Option<String>, function: *const std::os::raw::c_char, msg: *const std::os::raw::c_char) {
+pub(crate) fn record_message(
+    slot: &mut Option<String>,
+    function: *const std::os::raw::c_char,
+    msg: *const std::os::raw::c_char,
+) {
     let text = |p: *const std::os::raw::c_char| {
         if p.is_null() {
             String::new()

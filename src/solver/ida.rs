@@ -7,7 +7,9 @@ use std::ptr;
 
 use super::cvode::{flag_name, UserData};
 use super::error::{ida_meaning, Integrator};
-use super::handles::{dense_view, guarded, record_message, slice_of, slice_of_mut, Context, DenseLinearSolver, NVector, VectorArray};
+use super::handles::{
+    dense_view, guarded, record_message, slice_of, slice_of_mut, Context, DenseLinearSolver, NVector, VectorArray,
+};
 use super::{sys, AbsTol, CallbackError, DenseMatrixView, Outcome, RootDirection, SolverError, SolverOptions, Stats};
 
 /// A DAE in residual form F(t, y, y') = 0 for IDA.
@@ -19,7 +21,15 @@ pub trait DaeSystem {
         false
     }
     /// Writes dF/dy + cj dF/dy' into `jac` (every entry).
-    fn jacobian(&mut self, _t: f64, _cj: f64, _y: &[f64], _yp: &[f64], _r: &[f64], _jac: &mut DenseMatrixView<'_>) -> Result<(), CallbackError> {
+    fn jacobian(
+        &mut self,
+        _t: f64,
+        _cj: f64,
+        _y: &[f64],
+        _yp: &[f64],
+        _r: &[f64],
+        _jac: &mut DenseMatrixView<'_>,
+    ) -> Result<(), CallbackError> {
         Err(CallbackError::Fatal("this system has no analytic Jacobian".into()))
     }
     /// Writes the root functions g(t, y, y') into `g`.
@@ -79,7 +89,13 @@ pub struct Ida<S: DaeSystem> {
     roots_found: i64,
 }
 
-extern "C" fn res_trampoline<S: DaeSystem>(t: f64, y: sys::N_Vector, yp: sys::N_Vector, r: sys::N_Vector, data: *mut c_void) -> c_int {
+extern "C" fn res_trampoline<S: DaeSystem>(
+    t: f64,
+    y: sys::N_Vector,
+    yp: sys::N_Vector,
+    r: sys::N_Vector,
+    data: *mut c_void,
+) -> c_int {
     // SAFETY: `data` is the Box<UserData<S>> registered with IDASetUserData, alive while the
     // integrator is; SUNDIALS passes distinct live vectors of length n.
     let ud = unsafe { &mut *(data as *mut UserData<S>) };
@@ -91,7 +107,13 @@ extern "C" fn res_trampoline<S: DaeSystem>(t: f64, y: sys::N_Vector, yp: sys::N_
     guarded(&mut ud.fatal, "residual", t, || system.residual(t, y, yp, r))
 }
 
-extern "C" fn root_trampoline<S: DaeSystem>(t: f64, y: sys::N_Vector, yp: sys::N_Vector, gout: *mut f64, data: *mut c_void) -> c_int {
+extern "C" fn root_trampoline<S: DaeSystem>(
+    t: f64,
+    y: sys::N_Vector,
+    yp: sys::N_Vector,
+    gout: *mut f64,
+    data: *mut c_void,
+) -> c_int {
     // SAFETY: as in res_trampoline; `gout` has room for the registered root functions.
     let ud = unsafe { &mut *(data as *mut UserData<S>) };
     let (y, yp) = unsafe { (slice_of(y, ud.n), slice_of(yp, ud.n)) };
@@ -121,7 +143,13 @@ extern "C" fn jac_trampoline<S: DaeSystem>(
     guarded(&mut ud.fatal, "Jacobian", t, || system.jacobian(t, cj, y, yp, r, &mut view))
 }
 
-extern "C" fn err_trampoline<S: DaeSystem>(code: c_int, _module: *const c_char, function: *const c_char, msg: *mut c_char, data: *mut c_void) {
+extern "C" fn err_trampoline<S: DaeSystem>(
+    code: c_int,
+    _module: *const c_char,
+    function: *const c_char,
+    msg: *mut c_char,
+    data: *mut c_void,
+) {
     if code < 0 {
         // SAFETY: `data` is the registered UserData<S>.
         let ud = unsafe { &mut *(data as *mut UserData<S>) };
@@ -147,7 +175,15 @@ impl<S: DaeSystem> Ida<S> {
             return Err(SolverError::Allocation { what: "IDA memory" });
         }
         let has_jac = system.has_jacobian();
-        let ud = Box::new(UserData { system, n, n_roots: 0, fatal: None, message: None, params: Vec::new(), sens_active: false });
+        let ud = Box::new(UserData {
+            system,
+            n,
+            n_roots: 0,
+            fatal: None,
+            message: None,
+            params: Vec::new(),
+            sens_active: false,
+        });
         let mut ida = Ida { mem, sens: None, ls, y, yp, ud, ctx, t: t0, roots_found: 0 };
         let data = ida.ud.as_mut() as *mut UserData<S> as *mut c_void;
         // SAFETY (all calls below): `mem` is live; vectors, matrix and solver belong to the same
@@ -233,7 +269,11 @@ impl<S: DaeSystem> Ida<S> {
     /// Sets inequality constraints on the states (IDA reduces the step to honour them).
     pub fn set_constraints(&mut self, constraints: &[Constraint]) -> Result<(), SolverError> {
         if constraints.len() != self.ud.n {
-            return Err(SolverError::InvalidInput(format!("{} constraints for {} states", constraints.len(), self.ud.n)));
+            return Err(SolverError::InvalidInput(format!(
+                "{} constraints for {} states",
+                constraints.len(),
+                self.ud.n
+            )));
         }
         let values: Vec<f64> = constraints.iter().map(|c| c.as_real()).collect();
         let c = NVector::from_slice(&self.ctx, &values)?;
@@ -356,7 +396,11 @@ impl<S: DaeSystem> Ida<S> {
     pub fn reinit(&mut self, t0: f64, y0: &[f64], yp0: &[f64]) -> Result<(), SolverError> {
         let n = self.ud.n;
         if y0.len() != n || yp0.len() != n {
-            return Err(SolverError::InvalidInput(format!("reinit with {}/{} states, expected {n}", y0.len(), yp0.len())));
+            return Err(SolverError::InvalidInput(format!(
+                "reinit with {}/{} states, expected {n}",
+                y0.len(),
+                yp0.len()
+            )));
         }
         self.y.as_mut_slice().copy_from_slice(y0);
         self.yp.as_mut_slice().copy_from_slice(yp0);
@@ -370,7 +414,13 @@ impl<S: DaeSystem> Ida<S> {
     /// Turns on forward sensitivities with respect to `params` (see [`DaeSystem::set_sens_params`]),
     /// scaling `pbar`, initial sensitivities `ys0` and their derivatives `yps0`. The sensitivity
     /// residuals are formed by difference quotients.
-    pub fn enable_sensitivities(&mut self, params: &[f64], pbar: &[f64], ys0: &[Vec<f64>], yps0: &[Vec<f64>]) -> Result<(), SolverError> {
+    pub fn enable_sensitivities(
+        &mut self,
+        params: &[f64],
+        pbar: &[f64],
+        ys0: &[Vec<f64>],
+        yps0: &[Vec<f64>],
+    ) -> Result<(), SolverError> {
         let ns = params.len();
         let n = self.ud.n;
         let bad = |v: &[Vec<f64>]| v.len() != ns || v.iter().any(|x| x.len() != n);
@@ -458,7 +508,19 @@ impl<S: DaeSystem> Ida<S> {
         let (mut nni, mut nncf, mut nje, mut nge) = (0 as c_long, 0 as c_long, 0 as c_long, 0 as c_long);
         // SAFETY: `mem` is live; every pointer addresses a local of the documented type.
         unsafe {
-            sys::IDAGetIntegratorStats(self.mem, &mut nst, &mut nre, &mut nsetups, &mut netf, &mut qlast, &mut qcur, &mut h0, &mut hlast, &mut hcur, &mut tcur);
+            sys::IDAGetIntegratorStats(
+                self.mem,
+                &mut nst,
+                &mut nre,
+                &mut nsetups,
+                &mut netf,
+                &mut qlast,
+                &mut qcur,
+                &mut h0,
+                &mut hlast,
+                &mut hcur,
+                &mut tcur,
+            );
             sys::IDAGetNonlinSolvStats(self.mem, &mut nni, &mut nncf);
             sys::IDAGetNumJacEvals(self.mem, &mut nje);
             sys::IDAGetNumGEvals(self.mem, &mut nge);

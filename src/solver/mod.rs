@@ -13,8 +13,8 @@
 
 mod cvode;
 mod error;
-mod ida;
 mod handles;
+mod ida;
 
 pub use cvode::{Cvode, OdeSystem};
 pub use error::{Integrator, SolverError};
@@ -95,10 +95,7 @@ impl SolverOptions {
                 return Err(SolverError::InvalidInput(format!("atol = {a} must be finite and >= 0")))
             }
             AbsTol::Vector(v) if v.len() != n => {
-                return Err(SolverError::InvalidInput(format!(
-                    "atol has {} entries for {n} states",
-                    v.len()
-                )))
+                return Err(SolverError::InvalidInput(format!("atol has {} entries for {n} states", v.len())))
             }
             AbsTol::Vector(v) => {
                 if let Some((i, a)) = v.iter().enumerate().find(|(_, a)| !(a.is_finite() && **a >= 0.0)) {

@@ -55,7 +55,11 @@ fn metric_values(run: &RunResult, events: &[String]) -> Vec<f64> {
 }
 
 /// Runs the ladder with both formulations.
-pub fn run_ladder(device: &Device, rungs: &[f64], mut progress: impl FnMut(Formulation, f64)) -> Result<Ladder, SimError> {
+pub fn run_ladder(
+    device: &Device,
+    rungs: &[f64],
+    mut progress: impl FnMut(Formulation, f64),
+) -> Result<Ladder, SimError> {
     let mut results = Vec::new();
     let mut events: Vec<String> = Vec::new();
     for formulation in [Formulation::Ida, Formulation::Cvode] {
@@ -74,10 +78,22 @@ pub fn run_ladder(device: &Device, rungs: &[f64], mut progress: impl FnMut(Formu
     }
     events.sort();
     let mut metrics: Vec<(String, &'static str)> = events.iter().map(|e| (format!("{e} time"), "s")).collect();
-    metrics.extend([("p_gg max".to_string(), "Pa"), ("p_pl max".to_string(), "Pa"), ("v_exit".to_string(), "m/s"), ("force max".to_string(), "N")]);
+    metrics.extend([
+        ("p_gg max".to_string(), "Pa"),
+        ("p_pl max".to_string(), "Pa"),
+        ("v_exit".to_string(), "m/s"),
+        ("force max".to_string(), "N"),
+    ]);
     let rungs = results
         .into_iter()
-        .map(|(formulation, rtol, run, wall_s)| Rung { formulation, rtol, values: metric_values(&run, &events), steps: run.stats.steps, fn_evals: run.stats.fn_evals, wall_s })
+        .map(|(formulation, rtol, run, wall_s)| Rung {
+            formulation,
+            rtol,
+            values: metric_values(&run, &events),
+            steps: run.stats.steps,
+            fn_evals: run.stats.fn_evals,
+            wall_s,
+        })
         .collect();
     Ok(Ladder { metrics, rungs })
 }
@@ -135,17 +151,35 @@ impl Ladder {
     pub fn table(&self) -> String {
         let mut out = String::new();
         let _ = writeln!(out, "Convergence ladder: value at each rung and (in brackets) correct significant digits");
-        let _ = writeln!(out, "against the tightest rung of the same solver; the tightest rung against the other solver.\n");
+        let _ = writeln!(
+            out,
+            "against the tightest rung of the same solver; the tightest rung against the other solver.\n"
+        );
         for (k, (name, unit)) in self.metrics.iter().enumerate() {
             let _ = writeln!(out, "{name} [{unit}]");
             for rung in &self.rungs {
                 let d = self.digits(rung)[k];
-                let _ = writeln!(out, "  {:<5} rtol {:>7.0e}  {:>22.15e}  ({:>4.1})", rung.formulation.name(), rung.rtol, rung.values[k], d);
+                let _ = writeln!(
+                    out,
+                    "  {:<5} rtol {:>7.0e}  {:>22.15e}  ({:>4.1})",
+                    rung.formulation.name(),
+                    rung.rtol,
+                    rung.values[k],
+                    d
+                );
             }
         }
         let _ = writeln!(out, "\nWork");
         for rung in &self.rungs {
-            let _ = writeln!(out, "  {:<5} rtol {:>7.0e}  {:>7} steps  {:>8} evaluations  {:>8.3} s", rung.formulation.name(), rung.rtol, rung.steps, rung.fn_evals, rung.wall_s);
+            let _ = writeln!(
+                out,
+                "  {:<5} rtol {:>7.0e}  {:>7} steps  {:>8} evaluations  {:>8.3} s",
+                rung.formulation.name(),
+                rung.rtol,
+                rung.steps,
+                rung.fn_evals,
+                rung.wall_s
+            );
         }
         let _ = writeln!(out, "\nIDA and CVODE agree at their tightest rungs to (significant digits):");
         for ((name, _), d) in self.metrics.iter().zip(self.agreement_digits()) {
@@ -173,7 +207,10 @@ impl Ladder {
     }
 
     /// Writes the ladder as HDF5 (`/ladder/...`, every dataset with units and description).
-    pub fn write_archive(&self, path: &std::path::Path) -> Result<std::path::PathBuf, crate::io::archive::ArchiveError> {
+    pub fn write_archive(
+        &self,
+        path: &std::path::Path,
+    ) -> Result<std::path::PathBuf, crate::io::archive::ArchiveError> {
         let mut w = crate::io::archive::ArchiveWriter::create(path)?;
         w.set_attr_str("/", "format", "pddsim-converge/1")?;
         w.set_attr_str("/", "created_utc", &crate::io::run_archive::utc_now())?;
@@ -187,10 +224,29 @@ impl Ladder {
         w.write_f64_1d("/ladder/rtol", &rtol, "1", "relative tolerance of each rung")?;
         let (rows, cols) = (self.rungs.len(), self.metrics.len());
         let values: Vec<f64> = self.rungs.iter().flat_map(|r| r.values.clone()).collect();
-        w.write_f64_2d("/ladder/values", &values, rows, cols, "see /ladder/metric_units", "metric values, one row per rung")?;
+        w.write_f64_2d(
+            "/ladder/values",
+            &values,
+            rows,
+            cols,
+            "see /ladder/metric_units",
+            "metric values, one row per rung",
+        )?;
         let digits: Vec<f64> = self.rungs.iter().flat_map(|r| self.digits(r)).collect();
-        w.write_f64_2d("/ladder/digits", &digits, rows, cols, "1", "correct significant digits against the tightest rung of the same solver")?;
-        w.write_f64_1d("/ladder/agreement_digits", &self.agreement_digits(), "1", "digits on which IDA and CVODE agree at their tightest rungs")?;
+        w.write_f64_2d(
+            "/ladder/digits",
+            &digits,
+            rows,
+            cols,
+            "1",
+            "correct significant digits against the tightest rung of the same solver",
+        )?;
+        w.write_f64_1d(
+            "/ladder/agreement_digits",
+            &self.agreement_digits(),
+            "1",
+            "digits on which IDA and CVODE agree at their tightest rungs",
+        )?;
         let steps: Vec<f64> = self.rungs.iter().map(|r| r.steps as f64).collect();
         w.write_f64_1d("/ladder/steps", &steps, "1", "internal steps of each rung")?;
         let evals: Vec<f64> = self.rungs.iter().map(|r| r.fn_evals as f64).collect();

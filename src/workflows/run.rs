@@ -52,16 +52,38 @@ pub fn summary_text(run: &RunResult) -> String {
     let st = &run.stats;
     let dev = &run.params.device;
     let mut out = String::new();
-    let _ = writeln!(out, "pddsim run: {} ({}), solver {} rtol {:.0e}", dev.name, dev.test.kind.name(), run.options.formulation.name(), run.options.rtol);
+    let _ = writeln!(
+        out,
+        "pddsim run: {} ({}), solver {} rtol {:.0e}",
+        dev.name,
+        dev.test.kind.name(),
+        run.options.formulation.name(),
+        run.options.rtol
+    );
     let _ = writeln!(out, "\nEvents                                          time [ms]");
     for e in &run.events {
         let _ = writeln!(out, "  {:<44} {:>10.6}", e.name, e.time_s * 1e3);
     }
     let _ = writeln!(out, "\nKey metrics");
-    let _ = writeln!(out, "  peak gas-generator pressure   {:>14.6} MPa  at {:.6} ms", s.p_gg_max.value * 1e-6, s.p_gg_max.time_s * 1e3);
-    let _ = writeln!(out, "  peak plenum pressure          {:>14.7} MPa  at {:.6} ms", s.p_pl_max.value * 1e-6, s.p_pl_max.time_s * 1e3);
+    let _ = writeln!(
+        out,
+        "  peak gas-generator pressure   {:>14.6} MPa  at {:.6} ms",
+        s.p_gg_max.value * 1e-6,
+        s.p_gg_max.time_s * 1e3
+    );
+    let _ = writeln!(
+        out,
+        "  peak plenum pressure          {:>14.7} MPa  at {:.6} ms",
+        s.p_pl_max.value * 1e-6,
+        s.p_pl_max.time_s * 1e3
+    );
     let _ = writeln!(out, "  pack exit velocity            {:>14} m/s", opt(s.v_exit_m_s, 1.0, 6));
-    let _ = writeln!(out, "  peak reaction force           {:>14.6} kN   at {:.6} ms", s.force_max.value * 1e-3, s.force_max.time_s * 1e3);
+    let _ = writeln!(
+        out,
+        "  peak reaction force           {:>14.6} kN   at {:.6} ms",
+        s.force_max.value * 1e-3,
+        s.force_max.time_s * 1e3
+    );
     let _ = writeln!(out, "  pack compression at pin break {:>14} mm", opt(s.compression_at_break_m, 1e3, 6));
     let _ = writeln!(out, "  mass residual (relative)      {:>14.3e}", s.mass_residual);
     let _ = writeln!(out, "  energy residual (relative)    {:>14.3e}", s.energy_residual);
