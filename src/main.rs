@@ -239,7 +239,7 @@ fn compare(
     json: bool,
 ) -> ExitCode {
     use pddsim::workflows::compare::{compare, CompareOptions};
-    if !(rtol >= 0.0 && rtol.is_finite()) || !(event_tol >= 0.0 && event_tol.is_finite()) {
+    if !(rtol >= 0.0 && rtol.is_finite() && event_tol >= 0.0 && event_tol.is_finite()) {
         return input_error(format!("--rtol {rtol} and --event-tol {event_tol} must be finite and >= 0"));
     }
     let mut opts = CompareOptions { rtol, event_tol_s: event_tol, out_dir: output, ..CompareOptions::default() };

@@ -508,7 +508,9 @@ pub fn simulate(device: &Device, options: &RunOptions) -> Result<RunResult, SimE
         match outcome {
             Outcome::Root(info) => {
                 let mut ph = engine.phase();
-                let mut y_ev = y.clone();
+                // IDA's algebraic states at a root are interpolated; the event records the
+                // pressures and temperatures of the conserved states exactly.
+                let mut y_ev = full_from_diff(p, &ph, t, &y[..N_DIFF]).map_err(|e| SimError::InitialState(e.0))?;
                 let mut terminal = false;
                 let mut fired = Vec::new();
                 for (slot, flag) in info.iter().enumerate() {
