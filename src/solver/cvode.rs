@@ -9,7 +9,9 @@ use super::error::{cvode_meaning, Integrator};
 use super::handles::{
     dense_view, guarded, record_message, slice_of, slice_of_mut, Context, DenseLinearSolver, NVector, VectorArray,
 };
-use super::{sys, AbsTol, CallbackError, DenseMatrixView, Outcome, RootDirection, SolverError, SolverOptions, Stats};
+use super::{
+    sys, AbsTol, CallbackError, Counters, DenseMatrixView, Outcome, RootDirection, SolverError, SolverOptions, Stats,
+};
 
 /// An explicit ODE system y' = f(t, y) for CVODE.
 pub trait OdeSystem {
@@ -407,47 +409,30 @@ impl<S: OdeSystem> Cvode<S> {
     }
 
     /// Work counters since creation (or the last re-initialisation, which resets them).
-    // c_long is i64 on LP64 Debian but not everywhere: keep the conversions.
-    #[allow(clippy::useless_conversion)]
     pub fn stats(&self) -> Stats {
-        let mut s = Stats::default();
-        let (mut nst, mut nfe, mut nsetups, mut netf) = (0 as c_long, 0 as c_long, 0 as c_long, 0 as c_long);
-        let (mut qlast, mut qcur) = (0 as c_int, 0 as c_int);
-        let (mut h0, mut hlast, mut hcur, mut tcur) = (0.0, 0.0, 0.0, 0.0);
-        let (mut nni, mut nncf, mut nje, mut nge) = (0 as c_long, 0 as c_long, 0 as c_long, 0 as c_long);
+        let mut c = Counters::default();
+        let (mut qcur, mut hcur) = (0 as c_int, 0.0);
         // SAFETY: `mem` is live; every pointer addresses a local of the documented type. The
         // getters only fail for a NULL memory or a missing linear solver, neither possible here.
         unsafe {
             sys::CVodeGetIntegratorStats(
                 self.mem,
-                &mut nst,
-                &mut nfe,
-                &mut nsetups,
-                &mut netf,
-                &mut qlast,
+                &mut c.steps,
+                &mut c.fn_evals,
+                &mut c.lin_setups,
+                &mut c.err_test_fails,
+                &mut c.last_order,
                 &mut qcur,
-                &mut h0,
-                &mut hlast,
+                &mut c.init_step_s,
+                &mut c.last_step_s,
                 &mut hcur,
-                &mut tcur,
+                &mut c.current_time_s,
             );
-            sys::CVodeGetNonlinSolvStats(self.mem, &mut nni, &mut nncf);
-            sys::CVodeGetNumJacEvals(self.mem, &mut nje);
-            sys::CVodeGetNumGEvals(self.mem, &mut nge);
+            sys::CVodeGetNonlinSolvStats(self.mem, &mut c.nonlin_iters, &mut c.nonlin_conv_fails);
+            sys::CVodeGetNumJacEvals(self.mem, &mut c.jac_evals);
+            sys::CVodeGetNumGEvals(self.mem, &mut c.root_fn_evals);
         }
-        s.steps = i64::from(nst);
-        s.fn_evals = i64::from(nfe);
-        s.lin_setups = i64::from(nsetups);
-        s.err_test_fails = i64::from(netf);
-        s.nonlin_iters = i64::from(nni);
-        s.nonlin_conv_fails = i64::from(nncf);
-        s.jac_evals = i64::from(nje);
-        s.root_fn_evals = i64::from(nge);
-        s.last_order = qlast;
-        s.init_step_s = h0;
-        s.last_step_s = hlast;
-        s.current_time_s = tcur;
-        s
+        c.into()
     }
 }
 

@@ -165,6 +165,44 @@ pub struct Stats {
     pub current_time_s: f64,
 }
 
+/// SUNDIALS' counters as its getters write them (C integer types).
+#[derive(Default)]
+pub(crate) struct Counters {
+    pub(crate) steps: std::os::raw::c_long,
+    pub(crate) fn_evals: std::os::raw::c_long,
+    pub(crate) lin_setups: std::os::raw::c_long,
+    pub(crate) err_test_fails: std::os::raw::c_long,
+    pub(crate) nonlin_iters: std::os::raw::c_long,
+    pub(crate) nonlin_conv_fails: std::os::raw::c_long,
+    pub(crate) jac_evals: std::os::raw::c_long,
+    pub(crate) root_fn_evals: std::os::raw::c_long,
+    pub(crate) last_order: std::os::raw::c_int,
+    pub(crate) init_step_s: f64,
+    pub(crate) last_step_s: f64,
+    pub(crate) current_time_s: f64,
+}
+
+impl From<Counters> for Stats {
+    // c_long is i64 on LP64 Debian but not everywhere: keep the conversions.
+    #[allow(clippy::useless_conversion)]
+    fn from(c: Counters) -> Self {
+        Stats {
+            steps: i64::from(c.steps),
+            fn_evals: i64::from(c.fn_evals),
+            lin_setups: i64::from(c.lin_setups),
+            err_test_fails: i64::from(c.err_test_fails),
+            nonlin_iters: i64::from(c.nonlin_iters),
+            nonlin_conv_fails: i64::from(c.nonlin_conv_fails),
+            jac_evals: i64::from(c.jac_evals),
+            root_fn_evals: i64::from(c.root_fn_evals),
+            last_order: c.last_order,
+            init_step_s: c.init_step_s,
+            last_step_s: c.last_step_s,
+            current_time_s: c.current_time_s,
+        }
+    }
+}
+
 impl Stats {
     /// Adds counters of `other` (for work summed over re-initialisations or integrators).
     pub fn accumulate(&mut self, other: &Stats) {
