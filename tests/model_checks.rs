@@ -443,8 +443,13 @@ fn check4_grain_surface_and_burnout() {
 
     // Burnout: the whole load burned, then no surface and no burning. The web and the unburnt
     // mass are separate states; m_p = rho n V(e) is a nonlinear invariant that BDF keeps only to
-    // its global error, so what is left at burnout measures that error (7e-10 of the load at
-    // rtol 1e-10 when written; 1e-9 asserted).
+    // its global error, and at burnout the model projects onto it (what is left burns into
+    // products). The drift it corrects, the propellant left in the event's state, measures that
+    // error: 1.5e-8 of the load at rtol 1e-10 when written (1e-7 asserted); after the event
+    // nothing is left.
+    let burnout = event(r, "grain burnout");
+    let drift = burnout.state[pddsim::model::state::M_PROP].abs() / prop.load_mass_kg;
+    assert!(drift <= 1e-7, "propellant left at burnout before the projection: {drift:e} of the load");
     let t_out = event(r, "grain burnout").time_s;
     let times = &r.steps.time_s;
     let m_left = channel(&r.steps, "propellant_mass");
@@ -455,7 +460,7 @@ fn check4_grain_surface_and_burnout() {
         if times[k] > t_out {
             after += 1;
             assert!(
-                m_left[k].abs() <= 1e-9 * prop.load_mass_kg,
+                m_left[k] == 0.0,
                 "propellant left {:e} kg at t = {:e}",
                 m_left[k],
                 times[k]

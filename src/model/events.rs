@@ -233,7 +233,17 @@ pub fn apply(p: &ModelParams, ph: &mut Phase, event: Event, t: f64, x: &mut [f64
         Event::InitiatorBurnout => ph.initiator = InitiatorPhase::Done,
         Event::WebBurnthrough => ph.grain = GrainPhase::Slivers,
         Event::SmallSliversOut => ph.grain = GrainPhase::LastSlivers,
-        Event::GrainBurnout => ph.grain = GrainPhase::BurntOut,
+        Event::GrainBurnout => {
+            ph.grain = GrainPhase::BurntOut;
+            // The web and the unburnt mass are separate states; their link m_p = rho n V(e) is a
+            // nonlinear invariant the integrator keeps only to its global error, largest here
+            // where S falls like sqrt(e_out - e). At burnout V = 0: project onto the invariant
+            // by burning what is left into products, which conserves mass and energy exactly.
+            let left = x[M_PROP];
+            x[M_PROP] = 0.0;
+            x[M_GG[super::params::PRODUCTS]] += left;
+            x[U_GG] += left * p.e_products_j_kg;
+        }
         Event::IgnitionTemperature => ph.ignited = !ph.ignited,
         Event::PistonSlideA | Event::PistonSlideB => {
             let on_base = !ph.pins_broken && x[X_PISTON] <= 0.0;

@@ -45,38 +45,58 @@ pub struct Ladder {
     pub rungs: Vec<Rung>,
 }
 
-const EVENT_CODES: [&str; 6] = ["E1", "E2", "E3", "E4", "E5", "E6"];
+/// The events of a run keyed by name and occurrence ("pack stops #2"), with their times.
+fn keyed_events(run: &RunResult) -> Vec<(String, f64)> {
+    let mut seen: Vec<&str> = Vec::new();
+    run.events
+        .iter()
+        .map(|e| {
+            let k = seen.iter().filter(|n| **n == e.name).count();
+            seen.push(&e.name);
+            let key = if k == 0 { e.name.clone() } else { format!("{} #{}", e.name, k + 1) };
+            (key, e.time_s)
+        })
+        .collect()
+}
 
 fn metric_values(run: &RunResult, events: &[String]) -> Vec<f64> {
     let s = &run.summary;
-    let mut v: Vec<f64> = events.iter().map(|code| run.event_time(code).unwrap_or(f64::NAN)).collect();
+    let keyed = keyed_events(run);
+    let mut v: Vec<f64> =
+        events.iter().map(|name| keyed.iter().find(|(k, _)| k == name).map_or(f64::NAN, |(_, t)| *t)).collect();
     v.extend([s.p_gg_max.value, s.p_pl_max.value, s.v_exit_m_s.unwrap_or(f64::NAN), s.force_max.value]);
     v
 }
 
-/// Runs the ladder with both formulations.
+/// Runs the ladder with both formulations. The metrics are the time of every event that all
+/// rungs have (in the order of the tightest IDA rung) and the key peaks.
 pub fn run_ladder(
     device: &Device,
     rungs: &[f64],
     mut progress: impl FnMut(Formulation, f64),
 ) -> Result<Ladder, SimError> {
     let mut results = Vec::new();
-    let mut events: Vec<String> = Vec::new();
     for formulation in [Formulation::Ida, Formulation::Cvode] {
         for &rtol in rungs {
             progress(formulation, rtol);
             let started = std::time::Instant::now();
             let run = simulate(device, &RunOptions::new(formulation, rtol))?;
             let wall_s = started.elapsed().as_secs_f64();
-            for code in EVENT_CODES {
-                if run.event_time(code).is_some() && !events.iter().any(|e| e == code) {
-                    events.push(code.to_string());
-                }
-            }
             results.push((formulation, rtol, run, wall_s));
         }
     }
-    events.sort();
+    let tightest = results
+        .iter()
+        .filter(|r| r.0 == Formulation::Ida)
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .or(results.first())
+        .map(|r| keyed_events(&r.2))
+        .unwrap_or_default();
+    let events: Vec<String> = tightest
+        .into_iter()
+        .map(|(k, _)| k)
+        .filter(|k| results.iter().all(|r| keyed_events(&r.2).iter().any(|(n, _)| n == k)))
+        .collect();
     let mut metrics: Vec<(String, &'static str)> = events.iter().map(|e| (format!("{e} time"), "s")).collect();
     metrics.extend([
         ("p_gg max".to_string(), "Pa"),
@@ -127,7 +147,8 @@ impl Ladder {
     }
 
     /// Metrics that do not converge: their error against the tightest rung does not fall by at
-    /// least a factor 100 from the loosest rung to the second-tightest, in either formulation.
+    /// least a factor 100 from the loosest rung to the second-tightest, in either formulation
+    /// (a metric already exact to round-off at the loosest rung counts as converged).
     pub fn not_converging(&self) -> Vec<String> {
         let mut flagged = Vec::new();
         for (k, (name, _)) in self.metrics.iter().enumerate() {
@@ -139,7 +160,9 @@ impl Ladder {
                 }
                 let loose = self.digits(own[0])[k];
                 let tight = self.digits(own[own.len() - 2])[k];
-                if (tight.is_nan() || tight < loose + 2.0) && !flagged.contains(name) {
+                // A metric exact at every rung (a known switching time) has nothing to converge.
+                let exact = loose >= 15.0 && tight >= 15.0;
+                if !exact && (tight.is_nan() || tight < loose + 2.0) && !flagged.contains(name) {
                     flagged.push(name.clone());
                 }
             }
