@@ -459,12 +459,7 @@ fn check4_grain_surface_and_burnout() {
     for k in 0..times.len() {
         if times[k] > t_out {
             after += 1;
-            assert!(
-                m_left[k] == 0.0,
-                "propellant left {:e} kg at t = {:e}",
-                m_left[k],
-                times[k]
-            );
+            assert!(m_left[k] == 0.0, "propellant left {:e} kg at t = {:e}", m_left[k], times[k]);
             assert_eq!(surface[k], 0.0, "burning surface after burnout at t = {:e}", times[k]);
             assert_eq!(mdot[k], 0.0);
         }

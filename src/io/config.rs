@@ -510,6 +510,13 @@ pub static SCHEMA: &[ParamSpec] = &[
         description: "Piston lateral skirt length; E3 at x_piston = Sm + skirt (thesis skirt, Table 9, eq 3.26)",
     },
     ParamSpec {
+        path: "mortar.piston.Cd_piston",
+        unit: "-",
+        range: DRAG,
+        when: When::Always,
+        description: "Piston drag coefficient on the bore area, once it flies free of the tube and the pack (thesis Cd, Table 9)",
+    },
+    ParamSpec {
         path: "mortar.seals.E_seal",
         unit: "Pa",
         range: POSITIVE,
@@ -1707,6 +1714,7 @@ pub struct Tube {
 pub struct Piston {
     pub mass_kg: f64,
     pub skirt_m: f64,
+    pub cd: f64,
 }
 
 /// Piston O-rings (thesis Table 9, eq 2.37).
@@ -1955,7 +1963,11 @@ impl Device {
                     plenum_length0_m: p("mortar.tube.L_PL0")?,
                     stroke_m: p("mortar.tube.Sm")?,
                 },
-                piston: Piston { mass_kg: p("mortar.piston.m_piston")?, skirt_m: p("mortar.piston.skirt")? },
+                piston: Piston {
+                    mass_kg: p("mortar.piston.m_piston")?,
+                    skirt_m: p("mortar.piston.skirt")?,
+                    cd: p("mortar.piston.Cd_piston")?,
+                },
                 seals: Seals {
                     modulus_pa: p("mortar.seals.E_seal")?,
                     squeeze_m: p("mortar.seals.delta_seal")?,

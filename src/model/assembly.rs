@@ -43,6 +43,7 @@ pub struct Evaluation {
     pub gravity_piston_n: f64,
     pub gravity_pack_n: f64,
     pub drag_lid_n: f64,
+    pub drag_piston_n: f64,
     /// Net force without Coulomb friction on the piston (the stack before E2) and on the pack.
     pub drive_piston_n: f64,
     pub drive_pack_n: f64,
@@ -377,7 +378,11 @@ fn mechanics(p: &ModelParams, ph: &Phase, x: &[f64], p_pl: f64, ev: &mut Evaluat
     ev.gravity_piston_n = mp * g;
     ev.gravity_pack_n = mk * g;
     ev.drag_lid_n = drag_force_n(p.rho_ambient_kg_m3, m.lid.cd, p.lid_area_m2, vk);
-    ev.drive_piston_n = ev.force_gas_n - contact_force - ev.gravity_piston_n;
+    // Out of the tube and apart from the pack the sabot meets the air itself (in contact the
+    // pack and lid lead and shield it).
+    ev.drag_piston_n =
+        if !in_tube && !ph.contact { drag_force_n(p.rho_ambient_kg_m3, m.piston.cd, p.bore_area_m2, vp) } else { 0.0 };
+    ev.drive_piston_n = ev.force_gas_n - contact_force - ev.gravity_piston_n - ev.drag_piston_n;
     ev.drive_pack_n = contact_force - ev.gravity_pack_n - ev.drag_lid_n;
     ev.friction_limit_piston_n = seals;
     ev.friction_limit_pack_n = pack_friction;
@@ -397,7 +402,7 @@ fn mechanics(p: &ModelParams, ph: &Phase, x: &[f64], p_pl: f64, ev: &mut Evaluat
     r[V_PACK] = ak;
     r[W_FRICTION] = -fp * r[X_PISTON] - fk * r[X_PACK];
     r[W_DAMPER] = ev.force_damper_n * (r[X_PISTON] - r[X_PACK]);
-    r[W_DRAG] = ev.drag_lid_n * r[X_PACK];
+    r[W_DRAG] = ev.drag_lid_n * r[X_PACK] + ev.drag_piston_n * r[X_PISTON];
     ev.reaction_force_n = mp * ap + mk * ak;
     ev.reaction_force_pressure_n = if p.closed_bomb { 0.0 } else { (p_pl - p_env) * p.bore_area_m2 + fp + fk };
     let dv = if in_tube { p.bore_area_m2 * r[X_PISTON] } else { 0.0 };

@@ -147,6 +147,7 @@ channels! {
     "gravity_piston", "N", "derived", "weight along the axis of the piston (of the stack before E2)", |e, y| e.gravity_piston_n;
     "gravity_pack", "N", "derived", "weight along the axis of the pack and lid after E2", |e, y| e.gravity_pack_n;
     "drag_lid", "N", "derived", "aerodynamic drag of the lid (ambient density)", |e, y| e.drag_lid_n;
+    "drag_piston", "N", "derived", "aerodynamic drag of the piston flying free of the tube and the pack", |e, y| e.drag_piston_n;
     "heat_gg", "W", "derived", "heat flow from the gas to the gas-generator walls", |e, y| e.heat_gg_w;
     "heat_pl", "W", "derived", "heat flow from the gas to the plenum walls", |e, y| e.heat_pl_w;
     "mdot_propellant", "kg/s", "derived", "propellant burning rate", |e, y| e.mdot_propellant_kg_s;
