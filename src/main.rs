@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 
 use pddsim::io::config::{Device, DeviceConfig, REFERENCE_JSON, REFERENCE_SOURCE};
 use pddsim::io::run_archive::{write_run_archive, RunInput};
+use pddsim::model::simulate::SimError;
 use pddsim::model::{simulate, Formulation, RunOptions};
 use pddsim::workflows::run::{summary_json, summary_text};
 
@@ -329,6 +330,7 @@ fn main() -> ExitCode {
             options.stop_at_e4 = !flight;
             let run = match simulate(&device, &options) {
                 Ok(r) => r,
+                Err(e @ (SimError::Options(_) | SimError::Device(_))) => return input_error(e),
                 Err(e) => {
                     eprintln!("error: the run failed: {e}");
                     return ExitCode::from(EXIT_RUN);

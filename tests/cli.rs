@@ -130,6 +130,17 @@ fn missing_file_and_bad_numbers_are_usage_errors() {
     assert!(stderr(&o).contains("--rtol"));
     let o = pdd(&["run", "--rtol", "abc"]);
     assert_eq!(o.status.code(), Some(2));
+    // An output grid too fine to hold in memory is refused, naming dt, instead of exhausting it.
+    let o = pdd(&["run", "--dt", "1e-12", "--rtol", "1e-6"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("dt"), "{}", stderr(&o));
+    let o = pdd(&["compare", "/nonexistent/a.h5", "/nonexistent/b.csv"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("/nonexistent/a.h5"), "{}", stderr(&o));
+    let o = pdd(&["plot", "/nonexistent/run.h5"]);
+    assert_eq!(o.status.code(), Some(2));
+    let o = pdd(&["report", "Cargo.toml", "-o", "/tmp/never-written"]);
+    assert_eq!(o.status.code(), Some(2), "a file that is not an archive: {}", stderr(&o));
 }
 
 #[test]

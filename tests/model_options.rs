@@ -19,7 +19,8 @@ fn run(device: &Device, formulation: Formulation, rtol: f64, edit: impl FnOnce(&
 }
 
 fn time(r: &RunResult, prefix: &str) -> f64 {
-    r.event_time(prefix).unwrap_or_else(|| panic!("no event {prefix}: {:?}", r.events.iter().map(|e| &e.name).collect::<Vec<_>>()))
+    r.event_time(prefix)
+        .unwrap_or_else(|| panic!("no event {prefix}: {:?}", r.events.iter().map(|e| &e.name).collect::<Vec<_>>()))
 }
 
 #[test]

@@ -16,6 +16,9 @@ use super::params::ModelParams;
 use super::phase::{Event, Phase, EVENTS};
 use super::state::*;
 
+/// Most points of the uniform output grid (each holds every channel: about 300 bytes).
+pub const MAX_GRID_POINTS: usize = 2_000_000;
+
 /// Which formulation integrates the model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Formulation {
@@ -488,6 +491,12 @@ pub fn simulate(device: &Device, options: &RunOptions) -> Result<RunResult, SimE
         let t = engine.t();
         // Uniform grid points inside this step, from the dense output.
         while next_grid <= n_grid && (next_grid as f64) * options.dt_output_s <= t {
+            if next_grid >= MAX_GRID_POINTS {
+                return Err(SimError::Options(format!(
+                    "the output grid (dt = {:e} s) passed {MAX_GRID_POINTS} points at t = {t:e} s; choose a larger dt",
+                    options.dt_output_s
+                )));
+            }
             let tg = next_grid as f64 * options.dt_output_s;
             let yg = if tg == t {
                 engine.full_state(p).map_err(|e| SimError::InitialState(e.0))?
