@@ -7,7 +7,7 @@
 //!   them, thesis codes first (`E1 burst disk`, ...);
 //! - [`assembly`]: the balance equations, one line per part: the only copy of the physics;
 //! - [`forms`]: the same equations as an index-1 DAE for IDA and as an explicit ODE for CVODE;
-//! - [`simulate`]: the event loop that runs a firing and records it.
+//! - [`mod@simulate`]: the event loop that runs a firing and records it.
 //!
 //! The derivation, with units and every departure from the thesis, is in `docs/model.md`.
 
