@@ -143,7 +143,9 @@ impl Phase {
     pub fn burst_fraction(&self, t_s: f64, tau_s: f64) -> (f64, f64) {
         match self.burst {
             BurstDisk::Closed => (0.0, 0.0),
-            BurstDisk::Opening { t_open_s } => (((t_s - t_open_s) / tau_s).clamp(0.0, 1.0), 1.0 / tau_s),
+            // Not clamped at 1: a trial step past the "fully open" event (before it is located)
+            // sees a fraction consistent with the merge rate, so no content is created.
+            BurstDisk::Opening { t_open_s } => (((t_s - t_open_s) / tau_s).max(0.0), 1.0 / tau_s),
             BurstDisk::Open => (1.0, 0.0),
         }
     }
