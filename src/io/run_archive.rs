@@ -139,7 +139,7 @@ pub fn write_run_archive(path: &Path, run: &RunResult, input: &RunInput<'_>) -> 
 
     // /summary
     let s = &run.summary;
-    let scalars: [(&str, f64, &str, &str); 10] = [
+    let scalars: [(&str, f64, &str, &str); 12] = [
         ("p_gg_max", s.p_gg_max.value, "Pa", "peak gas-generator pressure"),
         ("t_p_gg_max", s.p_gg_max.time_s, "s", "time of the peak gas-generator pressure"),
         ("p_pl_max", s.p_pl_max.value, "Pa", "peak plenum pressure"),
@@ -147,6 +147,8 @@ pub fn write_run_archive(path: &Path, run: &RunResult, input: &RunInput<'_>) -> 
         ("v_exit", s.v_exit_m_s.unwrap_or(f64::NAN), "m/s", "pack velocity as it leaves the tube (NaN: it did not)"),
         ("force_max", s.force_max.value, "N", "peak reaction force (kinematic form)"),
         ("t_force_max", s.force_max.time_s, "s", "time of the peak reaction force"),
+        ("force_pressure_max", s.force_pressure_max.value, "N", "peak reaction force (pressure form)"),
+        ("t_force_pressure_max", s.force_pressure_max.time_s, "s", "time of the peak pressure-form reaction force"),
         (
             "compression_at_break",
             s.compression_at_break_m.unwrap_or(f64::NAN),

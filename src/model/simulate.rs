@@ -195,7 +195,10 @@ pub struct Peak {
 pub struct Summary {
     pub p_gg_max: Peak,
     pub p_pl_max: Peak,
+    /// Peak reaction force, kinematic form (sum of m a of the ejected bodies).
     pub force_max: Peak,
+    /// Peak reaction force, pressure form ((p_pl - p_env) A_bore less friction and pin load).
+    pub force_pressure_max: Peak,
     /// Pack velocity as it leaves the tube, m/s.
     pub v_exit_m_s: Option<f64>,
     /// Pack compression when the shear pins break, m.
@@ -402,11 +405,14 @@ pub fn balances(p: &ModelParams, ph: &Phase, t: f64, y: &[f64]) -> (f64, f64, f6
 }
 
 struct PeakTracker {
-    peaks: [Peak; 3],
+    peaks: [Peak; N_PEAKS],
 }
 
-fn peak_metrics(ev: &Evaluation) -> [f64; 3] {
-    [ev.p_gg_pa, ev.p_pl_pa, ev.reaction_force_n]
+/// The curves whose maxima the summary reports.
+const N_PEAKS: usize = 4;
+
+fn peak_metrics(ev: &Evaluation) -> [f64; N_PEAKS] {
+    [ev.p_gg_pa, ev.p_pl_pa, ev.reaction_force_n, ev.reaction_force_pressure_n]
 }
 
 /// Runs a firing of `device`.
@@ -464,7 +470,7 @@ pub fn simulate(device: &Device, options: &RunOptions) -> Result<RunResult, SimE
     let mut steps = Recording::new();
     let mut events = Vec::new();
     let mut summary = Summary::default();
-    let mut tracker = PeakTracker { peaks: [Peak { value: f64::NEG_INFINITY, time_s: 0.0 }; 3] };
+    let mut tracker = PeakTracker { peaks: [Peak { value: f64::NEG_INFINITY, time_s: 0.0 }; N_PEAKS] };
     let mass0 = p.initial_total_mass_kg();
     let mut reinits = 0usize;
     // IDAReInit and CVodeReInit reset SUNDIALS' counters: sum them over the segments.
@@ -547,7 +553,7 @@ pub fn simulate(device: &Device, options: &RunOptions) -> Result<RunResult, SimE
     }
     let t_final = engine.t();
     stats.accumulate(&engine.stats());
-    [summary.p_gg_max, summary.p_pl_max, summary.force_max] = tracker.peaks;
+    [summary.p_gg_max, summary.p_pl_max, summary.force_max, summary.force_pressure_max] = tracker.peaks;
     Ok(RunResult { options: options.clone(), grid, steps, events, summary, stats, reinits, t_final_s: t_final, params })
 }
 
@@ -637,7 +643,7 @@ fn refine_peaks(
         let t = t0 + (t1 - t0) * k as f64 / SAMPLES as f64;
         values.push((t, metrics_at(engine, p, t)?));
     }
-    for m in 0..3 {
+    for m in 0..N_PEAKS {
         let k_best = (0..values.len()).max_by(|&a, &b| values[a].1[m].total_cmp(&values[b].1[m])).unwrap_or(0);
         let (t_best, v_best) = (values[k_best].0, values[k_best].1[m]);
         if v_best <= tracker.peaks[m].value {
@@ -676,7 +682,7 @@ fn refine_peaks(
     Ok(())
 }
 
-fn metrics_at(engine: &mut Engine, p: &ModelParams, t: f64) -> Result<[f64; 3], SimError> {
+fn metrics_at(engine: &mut Engine, p: &ModelParams, t: f64) -> Result<[f64; N_PEAKS], SimError> {
     let y = engine.full_state_at(p, t)?;
     let ev = engine.evaluate(t, &y).map_err(|e| SimError::InitialState(e.0))?;
     Ok(peak_metrics(&ev))

@@ -21,6 +21,8 @@ pub fn summary_json(run: &RunResult) -> Value {
         "v_exit_m_s": s.v_exit_m_s,
         "force_max_n": s.force_max.value,
         "t_force_max_s": s.force_max.time_s,
+        "force_pressure_max_n": s.force_pressure_max.value,
+        "t_force_pressure_max_s": s.force_pressure_max.time_s,
         "compression_at_break_m": s.compression_at_break_m,
         "mass_residual": s.mass_residual,
         "energy_residual": s.energy_residual,
@@ -83,6 +85,12 @@ pub fn summary_text(run: &RunResult) -> String {
         "  peak reaction force           {:>14.6} kN   at {:.6} ms",
         s.force_max.value * 1e-3,
         s.force_max.time_s * 1e3
+    );
+    let _ = writeln!(
+        out,
+        "  peak reaction force, pressure {:>14.6} kN   at {:.6} ms",
+        s.force_pressure_max.value * 1e-3,
+        s.force_pressure_max.time_s * 1e3
     );
     let _ = writeln!(out, "  pack compression at pin break {:>14} mm", opt(s.compression_at_break_m, 1e3, 6));
     let _ = writeln!(out, "  mass residual (relative)      {:>14.3e}", s.mass_residual);
