@@ -314,3 +314,28 @@ fn integrators_are_independent() {
     assert!(!pddsim::solver::sundials_version().is_empty());
     assert!(pddsim::solver::sundials_version().starts_with('6'));
 }
+
+/// A model that rejects every trial state past t = 0.5 as outside its range.
+struct WallAt(f64);
+impl OdeSystem for WallAt {
+    fn rhs(&mut self, t: f64, _y: &[f64], yd: &mut [f64]) -> Result<(), CallbackError> {
+        if t > self.0 {
+            return Err(CallbackError::Recoverable("no free volume left in the gas generator".into()));
+        }
+        yd[0] = 1.0;
+        Ok(())
+    }
+}
+
+#[test]
+fn a_failure_after_rejected_trial_states_names_the_physical_reason() {
+    let mut cv = Cvode::new(WallAt(0.5), 0.0, &[0.0], &opts(1e-8, 1e-10)).unwrap();
+    let err = cv.solve_to(1.0).unwrap_err();
+    match &err {
+        SolverError::Flag { model_note, .. } => {
+            assert!(model_note.as_deref().is_some_and(|m| m.contains("no free volume")), "{err}")
+        }
+        other => panic!("unexpected {other:?}"),
+    }
+    assert!(err.to_string().contains("last rejected trial state"), "{err}");
+}

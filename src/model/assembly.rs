@@ -156,9 +156,19 @@ pub fn evaluate(p: &ModelParams, ph: &Phase, t: f64, x: &[f64], z: &Algebraic) -
     // before E1) sits at zero, and Newton corrections of the size of its tolerance move it to
     // either side. The unclamped mixture stays smooth there, so only a volume whose total mass,
     // mixture properties or free volume leave the physical range is out of domain.
-    let bad = |m: &Mixture| !(m.mass_kg > 0.0 && m.r_j_kg_k > 0.0 && m.cv_j_kg_k > 0.0);
-    if bad(&gg) || bad(&pl) || v_gg <= gg.covolume_m3_kg * gg.mass_kg || v_pl <= pl.covolume_m3_kg * pl.mass_kg {
-        return Err(OutOfDomain(format!("gas mass, mixture or free volume outside the physical range at t = {t:e} s")));
+    for (name, mix, v) in [("gas generator", &gg, v_gg), ("plenum", &pl, v_pl)] {
+        if !(mix.mass_kg > 0.0 && mix.r_j_kg_k > 0.0 && mix.cv_j_kg_k > 0.0) {
+            return Err(OutOfDomain(format!(
+                "{name}: gas mass {:e} kg or its mixture outside the physical range",
+                mix.mass_kg
+            )));
+        }
+        let free = v - mix.covolume_m3_kg * mix.mass_kg;
+        if free <= 0.0 {
+            return Err(OutOfDomain(format!(
+                "{name}: no free volume left (V - b m = {free:e} m3 with V = {v:e} m3): the covolume of the gas fills the volume"
+            )));
+        }
     }
     if !(z.t_gg_k > 0.0 && z.t_pl_k > 0.0 && z.p_gg_pa > 0.0 && z.p_pl_pa > 0.0) {
         return Err(OutOfDomain(format!("non-positive pressure or temperature at t = {t:e} s")));

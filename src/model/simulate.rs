@@ -76,7 +76,7 @@ pub enum SimError {
     /// The initial state is outside the model's domain.
     InitialState(String),
     /// The solver failed; the message says at which time and in which phase.
-    Solver { error: SolverError, phase: String },
+    Solver { error: Box<SolverError>, phase: String },
     /// Invalid run options.
     Options(String),
 }
@@ -236,7 +236,7 @@ enum Engine {
 }
 
 fn solver_err(e: SolverError, ph: &Phase) -> SimError {
-    SimError::Solver { error: e, phase: describe_phase(ph) }
+    SimError::Solver { error: Box::new(e), phase: describe_phase(ph) }
 }
 
 fn describe_phase(ph: &Phase) -> String {

@@ -7,7 +7,8 @@ use std::ptr;
 
 use super::error::{cvode_meaning, Integrator};
 use super::handles::{
-    dense_view, guarded, record_message, slice_of, slice_of_mut, Context, DenseLinearSolver, NVector, VectorArray,
+    dense_view, guarded, record_message, slice_of, slice_of_mut, CallbackLog, Context, DenseLinearSolver, NVector,
+    VectorArray,
 };
 use super::{
     sys, AbsTol, CallbackError, Counters, DenseMatrixView, Outcome, RootDirection, SolverError, SolverOptions, Stats,
@@ -45,7 +46,7 @@ pub(crate) struct UserData<S> {
     pub(crate) system: S,
     pub(crate) n: usize,
     pub(crate) n_roots: usize,
-    pub(crate) fatal: Option<String>,
+    pub(crate) log: CallbackLog,
     pub(crate) message: Option<String>,
     pub(crate) params: Vec<f64>,
     pub(crate) sens_active: bool,
@@ -97,7 +98,7 @@ extern "C" fn rhs_trampoline<S: OdeSystem>(t: f64, y: sys::N_Vector, ydot: sys::
         ud.system.set_sens_params(&ud.params);
     }
     let system = &mut ud.system;
-    guarded(&mut ud.fatal, "right-hand side", t, || system.rhs(t, y, ydot))
+    guarded(&mut ud.log, "right-hand side", t, || system.rhs(t, y, ydot))
 }
 
 extern "C" fn root_trampoline<S: OdeSystem>(t: f64, y: sys::N_Vector, gout: *mut f64, data: *mut c_void) -> c_int {
@@ -106,7 +107,7 @@ extern "C" fn root_trampoline<S: OdeSystem>(t: f64, y: sys::N_Vector, gout: *mut
     let y = unsafe { slice_of(y, ud.n) };
     let g = unsafe { std::slice::from_raw_parts_mut(gout, ud.n_roots) };
     let system = &mut ud.system;
-    guarded(&mut ud.fatal, "root function", t, || system.roots(t, y, g))
+    guarded(&mut ud.log, "root function", t, || system.roots(t, y, g))
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -125,7 +126,7 @@ extern "C" fn jac_trampoline<S: OdeSystem>(
     let (y, fy) = unsafe { (slice_of(y, ud.n), slice_of(fy, ud.n)) };
     let mut view = unsafe { dense_view(jac) };
     let system = &mut ud.system;
-    guarded(&mut ud.fatal, "Jacobian", t, || system.jacobian(t, y, fy, &mut view))
+    guarded(&mut ud.log, "Jacobian", t, || system.jacobian(t, y, fy, &mut view))
 }
 
 extern "C" fn err_trampoline<S: OdeSystem>(
@@ -163,7 +164,7 @@ impl<S: OdeSystem> Cvode<S> {
             system,
             n,
             n_roots: 0,
-            fatal: None,
+            log: CallbackLog::default(),
             message: None,
             params: Vec::new(),
             sens_active: false,
@@ -217,7 +218,7 @@ impl<S: OdeSystem> Cvode<S> {
             return Ok(flag);
         }
         let t_s = self.current_time();
-        if let Some(message) = self.ud.fatal.take() {
+        if let Some(message) = self.ud.log.fatal.take() {
             return Err(SolverError::Callback { integrator: Integrator::Cvode, function, flag, message, t_s });
         }
         Err(SolverError::Flag {
@@ -228,6 +229,7 @@ impl<S: OdeSystem> Cvode<S> {
             meaning: cvode_meaning(flag),
             t_s,
             sundials_message: self.ud.message.take(),
+            model_note: self.ud.log.recoverable.take(),
         })
     }
 
@@ -277,6 +279,8 @@ impl<S: OdeSystem> Cvode<S> {
         let flag = unsafe { sys::CVode(self.mem, t_out, self.y.raw(), &mut t, task) };
         self.t = t;
         let flag = self.check("CVode", flag)?;
+        // SUNDIALS recovered from any rejected trial state: the note is stale now.
+        self.ud.log.recoverable = None;
         if let Some(s) = self.sens.as_mut() {
             let mut ts = t;
             // SAFETY: `mem` is live with sensitivities initialised into these vectors' shape.

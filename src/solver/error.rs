@@ -38,6 +38,9 @@ pub enum SolverError {
         t_s: f64,
         /// The message SUNDIALS' error handler reported, if any.
         sundials_message: Option<String>,
+        /// The last trial state the model rejected as out of its range before SUNDIALS gave
+        /// up, if any: usually the physical reason for the failure.
+        model_note: Option<String>,
     },
     /// A user callback (right-hand side, residual, Jacobian, root function) failed fatally
     /// or panicked; SUNDIALS stopped and this is the callback's own report.
@@ -51,10 +54,13 @@ pub enum SolverError {
 impl fmt::Display for SolverError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            SolverError::Flag { integrator, function, flag, name, meaning, t_s, sundials_message } => {
+            SolverError::Flag { integrator, function, flag, name, meaning, t_s, sundials_message, model_note } => {
                 write!(f, "{integrator} {function} failed at t = {t_s:.9e} s with {name} ({flag}): {meaning}")?;
                 if let Some(m) = sundials_message {
                     write!(f, " [SUNDIALS: {}]", m.trim())?;
+                }
+                if let Some(m) = model_note {
+                    write!(f, " [last rejected trial state: {m}]")?;
                 }
                 Ok(())
             }

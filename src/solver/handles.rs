@@ -184,17 +184,29 @@ pub(crate) unsafe fn dense_view<'a>(m: sys::SUNMatrix) -> super::DenseMatrixView
     super::DenseMatrixView { data, rows }
 }
 
+/// What the callbacks reported: the fatal error that stopped SUNDIALS, and the last trial
+/// state a callback rejected as recoverable (a hint when SUNDIALS then gives up).
+#[derive(Debug, Default)]
+pub(crate) struct CallbackLog {
+    pub(crate) fatal: Option<String>,
+    pub(crate) recoverable: Option<String>,
+}
+
 /// Runs a callback body without letting a panic cross the FFI boundary. Returns the SUNDIALS
 /// callback code: 0 success, 1 recoverable, -1 fatal (the message is stored in `fatal`).
 pub(crate) fn guarded(
-    fatal: &mut Option<String>,
+    log: &mut CallbackLog,
     what: &str,
     t: f64,
     body: impl FnOnce() -> Result<(), super::CallbackError>,
 ) -> i32 {
+    let fatal = &mut log.fatal;
     match std::panic::catch_unwind(std::panic::AssertUnwindSafe(body)) {
         Ok(Ok(())) => 0,
-        Ok(Err(super::CallbackError::Recoverable(_))) => 1,
+        Ok(Err(super::CallbackError::Recoverable(m))) => {
+            log.recoverable = Some(format!("{what} at t = {t:.9e} s: {m}"));
+            1
+        }
         Ok(Err(super::CallbackError::Fatal(m))) => {
             *fatal = Some(format!("{what} at t = {t:.9e} s: {m}"));
             -1

@@ -8,7 +8,8 @@ use std::ptr;
 use super::cvode::{flag_name, UserData};
 use super::error::{ida_meaning, Integrator};
 use super::handles::{
-    dense_view, guarded, record_message, slice_of, slice_of_mut, Context, DenseLinearSolver, NVector, VectorArray,
+    dense_view, guarded, record_message, slice_of, slice_of_mut, CallbackLog, Context, DenseLinearSolver, NVector,
+    VectorArray,
 };
 use super::{
     sys, AbsTol, CallbackError, Counters, DenseMatrixView, Outcome, RootDirection, SolverError, SolverOptions, Stats,
@@ -106,7 +107,7 @@ extern "C" fn res_trampoline<S: DaeSystem>(
         ud.system.set_sens_params(&ud.params);
     }
     let system = &mut ud.system;
-    guarded(&mut ud.fatal, "residual", t, || system.residual(t, y, yp, r))
+    guarded(&mut ud.log, "residual", t, || system.residual(t, y, yp, r))
 }
 
 extern "C" fn root_trampoline<S: DaeSystem>(
@@ -121,7 +122,7 @@ extern "C" fn root_trampoline<S: DaeSystem>(
     let (y, yp) = unsafe { (slice_of(y, ud.n), slice_of(yp, ud.n)) };
     let g = unsafe { std::slice::from_raw_parts_mut(gout, ud.n_roots) };
     let system = &mut ud.system;
-    guarded(&mut ud.fatal, "root function", t, || system.roots(t, y, yp, g))
+    guarded(&mut ud.log, "root function", t, || system.roots(t, y, yp, g))
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -142,7 +143,7 @@ extern "C" fn jac_trampoline<S: DaeSystem>(
     let (y, yp, r) = unsafe { (slice_of(y, ud.n), slice_of(yp, ud.n), slice_of(r, ud.n)) };
     let mut view = unsafe { dense_view(jac) };
     let system = &mut ud.system;
-    guarded(&mut ud.fatal, "Jacobian", t, || system.jacobian(t, cj, y, yp, r, &mut view))
+    guarded(&mut ud.log, "Jacobian", t, || system.jacobian(t, cj, y, yp, r, &mut view))
 }
 
 extern "C" fn err_trampoline<S: DaeSystem>(
@@ -181,7 +182,7 @@ impl<S: DaeSystem> Ida<S> {
             system,
             n,
             n_roots: 0,
-            fatal: None,
+            log: CallbackLog::default(),
             message: None,
             params: Vec::new(),
             sens_active: false,
@@ -235,7 +236,7 @@ impl<S: DaeSystem> Ida<S> {
             return Ok(flag);
         }
         let t_s = self.current_time();
-        if let Some(message) = self.ud.fatal.take() {
+        if let Some(message) = self.ud.log.fatal.take() {
             return Err(SolverError::Callback { integrator: Integrator::Ida, function, flag, message, t_s });
         }
         Err(SolverError::Flag {
@@ -246,6 +247,7 @@ impl<S: DaeSystem> Ida<S> {
             meaning: ida_meaning(flag),
             t_s,
             sundials_message: self.ud.message.take(),
+            model_note: self.ud.log.recoverable.take(),
         })
     }
 
@@ -351,6 +353,8 @@ impl<S: DaeSystem> Ida<S> {
         let flag = unsafe { sys::IDASolve(self.mem, t_out, &mut t, self.y.raw(), self.yp.raw(), task) };
         self.t = t;
         let flag = self.check("IDASolve", flag)?;
+        // SUNDIALS recovered from any rejected trial state: the note is stale now.
+        self.ud.log.recoverable = None;
         if let Some(s) = self.sens.as_mut() {
             let mut ts = t;
             // SAFETY: sensitivities were initialised with this shape.
