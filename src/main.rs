@@ -124,9 +124,14 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Figures: the thesis' six panels (densities, pressures, temperatures, velocities,
-    /// displacements, reaction force) with event markers, as PNG and SVG; overlays several
-    /// runs and measured CSV data; one more figure per --channel.
+    /// Figures of one or more runs: the thesis' six panels, as PNG and SVG.
+    ///
+    /// The panels: gas densities, pressures (with the burst and pin-break levels),
+    /// temperatures of gas and walls, piston and pack velocities, displacements, reaction
+    /// force, each with the events as vertical markers. Several runs and measured CSV data
+    /// are overlaid; each --channel gets a figure of its own.
+    ///
+    /// Example: pdd plot out/reference.h5 --measured firing.csv --channel mdot_orifices -o out/plots
     Plot {
         /// Run archives to plot (overlaid)
         #[arg(required = true)]
@@ -141,9 +146,14 @@ enum Command {
         #[arg(short, long, value_name = "DIR", default_value = "out/plots")]
         output: PathBuf,
     },
-    /// A self-contained qualification summary (HTML and Markdown) a reviewer can read without
-    /// the input file: device, metrics, events, figures, every parameter, solver, provenance;
-    /// with measured data, the thesis' percent-difference table.
+    /// A qualification summary (HTML and Markdown) that stands without the input file.
+    ///
+    /// It holds the device and test, the key metrics, the event table, the figures, every
+    /// resolved parameter with its source, the solver settings and statistics, and the
+    /// provenance; with measured data, the thesis' percent-difference table (GG peak, plenum
+    /// peak, maximum reaction force, compressibility, ejection velocity).
+    ///
+    /// Example: pdd report out/reference.h5 --measured firing.csv -o out/report
     Report {
         /// Run archive
         run: PathBuf,
