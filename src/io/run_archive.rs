@@ -67,7 +67,8 @@ pub fn write_run_archive(path: &Path, run: &RunResult, input: &RunInput<'_>) -> 
     let dev = &run.params.device;
     w.set_attr_str("/", "format", FORMAT)?;
     w.set_attr_str("/", "title", &format!("{} ({})", dev.name, dev.test.kind.name()))?;
-    w.set_attr_str("/", "created_utc", &utc_now())?;
+    let created = utc_now();
+    w.set_attr_str("/", "created_utc", &created)?;
 
     // /config
     w.write_scalar_str("/config/input_json", input.input_json, "-", "the input file exactly as given")?;
@@ -209,5 +210,7 @@ pub fn write_run_archive(path: &Path, run: &RunResult, input: &RunInput<'_>) -> 
         "SHA-256 of /config/input_json",
     )?;
     w.write_scalar_str("/provenance/command_line", input.command_line, "-", "the command that made this file")?;
+    // The time of the run is the one non-reproducible item: an attribute, never a dataset.
+    w.set_attr_str("/provenance", "created_utc", &created)?;
     w.finish()
 }
