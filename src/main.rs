@@ -307,31 +307,20 @@ fn main() -> ExitCode {
             }
         }
         Command::Run { config, output, rtol, atol, solver, dt, t_end, json, flight } => {
-            let (text, source, cfg) = match load(&config) {
+            let (text, source, cfg, device) = match load_device(&config) {
                 Ok(x) => x,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return ExitCode::from(EXIT_INPUT);
-                }
+                Err(code) => return code,
             };
             for (name, v) in [("rtol", rtol), ("atol", atol), ("dt", Some(dt)), ("t-end", t_end)] {
                 if let Err(e) = check_positive(name, v) {
-                    eprintln!("error: {e}");
-                    return ExitCode::from(EXIT_INPUT);
+                    return input_error(e);
                 }
             }
-            let device = match Device::from_config(&cfg) {
-                Ok(d) => d,
-                Err(e) => {
-                    eprintln!("error: {e}");
-                    return ExitCode::from(EXIT_INPUT);
-                }
-            };
             let formulation = match solver {
                 SolverChoice::Ida => Formulation::Ida,
                 SolverChoice::Cvode => Formulation::Cvode,
             };
-            let atol = atol.unwrap_or(if rtol.is_some() { rtol.unwrap_or_default() } else { device.numerics.atol });
+            let atol = atol.or(rtol).unwrap_or(device.numerics.atol);
             let rtol = rtol.unwrap_or(device.numerics.rtol);
             let mut options = RunOptions::new(formulation, rtol);
             options.atol_scale = atol;

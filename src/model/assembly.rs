@@ -5,7 +5,7 @@
 use crate::physics::gas::{Mixture, N_COMPONENTS};
 use crate::physics::grain::GrainPhase;
 use crate::physics::initiators::{legacy_pressure_pa, InitiatorPhase};
-use crate::physics::mechanics::{drag_force_n, pack_wall_friction_n, SlideState};
+use crate::physics::mechanics::{coulomb_friction_n, drag_force_n, pack_wall_friction_n, SlideState};
 use crate::physics::orifice::{mass_flow_kg_s, FlowState};
 
 use super::params::{ModelParams, AIR, INITIATOR, PRODUCTS};
@@ -356,7 +356,7 @@ fn mechanics(p: &ModelParams, ph: &Phase, x: &[f64], p_pl: f64, ev: &mut Evaluat
         ev.gravity_piston_n = mass * g;
         ev.drive_piston_n = ev.force_gas_n - ev.force_spring_n - ev.force_damper_n - ev.gravity_piston_n;
         ev.friction_limit_piston_n = seals + pack_friction;
-        let friction = coulomb(ph.piston_slide, ev.drive_piston_n, ev.friction_limit_piston_n);
+        let friction = coulomb_friction_n(ph.piston_slide, ev.drive_piston_n, ev.friction_limit_piston_n);
         ev.friction_seals_n = share(friction, seals, ev.friction_limit_piston_n);
         ev.friction_pack_n = friction - ev.friction_seals_n;
         let a = if ph.piston_slide == SlideState::Stuck { 0.0 } else { (ev.drive_piston_n + friction) / mass };
@@ -396,8 +396,8 @@ fn mechanics(p: &ModelParams, ph: &Phase, x: &[f64], p_pl: f64, ev: &mut Evaluat
     ev.drive_pack_n = contact_force - ev.gravity_pack_n - ev.drag_lid_n;
     ev.friction_limit_piston_n = seals;
     ev.friction_limit_pack_n = pack_friction;
-    let fp = coulomb(ph.piston_slide, ev.drive_piston_n, seals);
-    let fk = coulomb(ph.pack_slide, ev.drive_pack_n, pack_friction);
+    let fp = coulomb_friction_n(ph.piston_slide, ev.drive_piston_n, seals);
+    let fk = coulomb_friction_n(ph.pack_slide, ev.drive_pack_n, pack_friction);
     ev.friction_seals_n = fp;
     ev.friction_pack_n = fk;
     let piston_free = ph.piston_slide != SlideState::Stuck && !ph.captured;
@@ -417,12 +417,6 @@ fn mechanics(p: &ModelParams, ph: &Phase, x: &[f64], p_pl: f64, ev: &mut Evaluat
     ev.reaction_force_pressure_n = if p.closed_bomb { 0.0 } else { (p_pl - p_env) * p.bore_area_m2 + fp + fk };
     let dv = if in_tube { p.bore_area_m2 * r[X_PISTON] } else { 0.0 };
     (dv, p_env * dv)
-}
-
-/// Coulomb friction force on a body: opposes the sliding direction, or holds a stuck body
-/// (up to the limit; the stick/slip events keep the body stuck only while it can).
-fn coulomb(state: SlideState, drive_n: f64, limit_n: f64) -> f64 {
-    crate::physics::mechanics::coulomb_friction_n(state, drive_n, limit_n)
 }
 
 /// The part of a friction force carried by one of its contributions.

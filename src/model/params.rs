@@ -4,7 +4,7 @@
 use std::f64::consts::PI;
 
 use crate::io::config::{Device, InitiatorModel, TestKind};
-use crate::physics::gas::{initial_fill, Composition, GasSpecies, InitialFill, N_COMPONENTS};
+use crate::physics::gas::{initial_fill, Composition, GasSpecies, InitialFill};
 use crate::physics::grain::Grain;
 use crate::physics::heat::WallExchange;
 use crate::physics::initiators::Initiators;
@@ -140,7 +140,6 @@ impl ModelParams {
         };
         let fill_pcc = initial_fill(&species, &air_only, op.pressure_pa, op.temperature_k, gg.chamber.post_volume_m3);
         let fill_pl = initial_fill(&species, &air_only, op.pressure_pa, op.temperature_k, v_pl0_m3);
-        let _ = N_COMPONENTS;
         Ok(ModelParams {
             species,
             grain,

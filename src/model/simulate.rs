@@ -10,7 +10,7 @@ use crate::io::config::Device;
 use crate::solver::{AbsTol, Cvode, Ida, Outcome, SolverError, SolverOptions, Stats, VariableKind};
 
 use super::assembly::{algebraic_from_state, Evaluation, OutOfDomain};
-use super::events::{apply, event_name, root, root_values};
+use super::events::{apply, event_name, root};
 use super::forms::{DaeForm, OdeForm};
 use super::params::ModelParams;
 use super::phase::{Event, Phase, EVENTS};
@@ -116,7 +116,6 @@ macro_rules! channels {
         /// Every recorded channel.
         pub const CHANNELS: &[ChannelSpec] = &[$(ChannelSpec { name: $name, unit: $unit, description: $desc, group: $group }),*];
         fn channel_values(ev: &Evaluation, y: &[f64]) -> Vec<f64> {
-            let _ = (ev, y);
             vec![$({ let $ev = ev; let $y = y; let _ = (&$ev, &$y); $value }),*]
         }
     };
@@ -332,8 +331,8 @@ fn full_from_diff(p: &ModelParams, ph: &Phase, t: f64, x: &[f64]) -> Result<Vec<
 /// the differential states from the balance equations (IDACalcIC then polishes them).
 fn consistent_dae_start(p: &ModelParams, ph: &Phase, t: f64, y: &[f64]) -> Result<(Vec<f64>, Vec<f64>), SimError> {
     let y0 = full_from_diff(p, ph, t, &y[..N_DIFF]).map_err(|e| SimError::InitialState(e.0))?;
-    let form = DaeForm { params: Arc::new(p.clone()), phase: *ph };
-    let ev = form.evaluate(t, &y0).map_err(|e| SimError::InitialState(e.0))?;
+    let ev = super::assembly::evaluate(p, ph, t, &y0[..N_DIFF], &Algebraic::from_dae(&y0))
+        .map_err(|e| SimError::InitialState(e.0))?;
     let mut yp0 = vec![0.0; N_DAE];
     yp0[..N_DIFF].copy_from_slice(&ev.rates);
     Ok((y0, yp0))
@@ -597,17 +596,15 @@ fn settle(
     for _ in 0..4 * EVENTS.len() {
         let z = algebraic_from_state(p, ph, t, &y[..N_DIFF]).map_err(|e| SimError::InitialState(e.0))?;
         let ev = super::assembly::evaluate(p, ph, t, &y[..N_DIFF], &z).map_err(|e| SimError::InitialState(e.0))?;
-        let g = root_values(p, ph, t, &y[..N_DIFF], &ev);
-        let due = EVENTS.iter().enumerate().find(|(slot, event)| {
+        let due = EVENTS.iter().find(|event| {
             !fired.contains(event)
-                && root(p, ph, **event, t, &y[..N_DIFF], &ev).is_some()
-                && match event.direction() {
-                    crate::solver::RootDirection::Falling => g[*slot] < 0.0,
-                    _ => g[*slot] > 0.0,
-                }
+                && root(p, ph, **event, t, &y[..N_DIFF], &ev).is_some_and(|g| match event.direction() {
+                    crate::solver::RootDirection::Falling => g < 0.0,
+                    _ => g > 0.0,
+                })
         });
         match due {
-            Some((_, event)) => {
+            Some(event) => {
                 terminal |= fire(p, ph, *event, t, y, &ev, events, summary);
                 fired.push(*event);
             }

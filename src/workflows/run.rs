@@ -4,7 +4,7 @@ use std::fmt::Write as _;
 
 use serde_json::{json, Value};
 
-use crate::model::simulate::{RunResult, CHANNELS};
+use crate::model::simulate::RunResult;
 
 /// The summary of `pdd run --json` (keys as documented in the README).
 pub fn summary_json(run: &RunResult) -> Value {
@@ -100,6 +100,5 @@ pub fn summary_text(run: &RunResult) -> String {
         "\nSolver: {} steps, {} function evaluations, {} Jacobians, {} error-test and {} Newton failures, {} root-function evaluations, {} restarts after events; ended at {:.6} ms\n",
         st.steps, st.fn_evals, st.jac_evals, st.err_test_fails, st.nonlin_conv_fails, st.root_fn_evals, run.reinits, run.t_final_s * 1e3
     );
-    let _ = CHANNELS;
     out
 }
