@@ -13,8 +13,8 @@
 //!
 //! let device = Device::reference();
 //! let run = simulate(&device, &RunOptions::new(Formulation::Ida, 1e-8)).unwrap();
-//! let e1 = run.event_time("E1").unwrap();
-//! let e2 = run.event_time("E2").unwrap();
+//! let e1 = run.thesis_event_time(1).unwrap();
+//! let e2 = run.thesis_event_time(2).unwrap();
 //! assert!(e1 < e2);
 //! assert!(run.summary.mass_residual < 1e-12);
 //! println!("GG peak {:.2} MPa at {:.3} ms", run.summary.p_gg_max.value * 1e-6, run.summary.p_gg_max.time_s * 1e3);

@@ -12,6 +12,7 @@ use std::sync::OnceLock;
 
 use pddsim::io::config::{Device, DeviceConfig};
 use pddsim::model::assembly::{algebraic_from_state, evaluate};
+use pddsim::model::events::EventKind;
 use pddsim::model::params::ModelParams;
 use pddsim::model::phase::Phase;
 use pddsim::model::simulate::initial_state;
@@ -54,8 +55,8 @@ fn reference_cvode() -> &'static RunResult {
 }
 
 fn event<'a>(r: &'a RunResult, name: &str) -> &'a pddsim::model::simulate::EventRecord {
-    r.events.iter().find(|e| e.name == name).unwrap_or_else(|| {
-        panic!("no event {name:?}; events: {:?}", r.events.iter().map(|e| &e.name).collect::<Vec<_>>())
+    r.events.iter().find(|e| e.name() == name).unwrap_or_else(|| {
+        panic!("no event {name:?}; events: {:?}", r.events.iter().map(|e| e.name()).collect::<Vec<_>>())
     })
 }
 
@@ -194,13 +195,13 @@ fn check1_mass_conservation() {
     assert!(r.summary.mass_residual <= 1e-9, "summary mass residual {:e} > 1e-9", r.summary.mass_residual);
 
     // Independently, at every event (full state recorded), including E4 after venting.
-    let t_e1 = r.event_time("E1");
+    let t_e1 = r.thesis_event_time(1);
     let mut venting = false;
     for e in &r.events {
         let phi = burst_fraction(&dev, t_e1, e.time_s);
         let res = mass_closure(&dev, &e.state, phi);
-        assert!(res <= 1e-9, "mass closure {res:e} > 1e-9 at {} (t = {:e} s)", e.name, e.time_s);
-        venting |= e.name.starts_with("E3");
+        assert!(res <= 1e-9, "mass closure {res:e} > 1e-9 at {} (t = {:e} s)", e.name(), e.time_s);
+        venting |= e.name().starts_with("E3");
         if !venting {
             // Before E3 nothing has left the system: each component closes on its own.
             let y = &e.state;
@@ -211,10 +212,10 @@ fn check1_mass_conservation() {
             let air0 = m_cc + phi * m_pcc + m_pl;
             let prod = y[M_GG[1]] + y[M_PL[1]];
             let init = y[M_GG[2]] + y[M_PL[2]];
-            assert!(rel(air, air0) <= 1e-9, "air {air:e} vs {air0:e} kg at {}", e.name);
-            assert!((prod - (m_load - y[M_PROP])).abs() <= 1e-9 * m_load, "products {prod:e} kg at {}", e.name);
-            assert!((init - (m_init - y[M_INIT])).abs() <= 1e-9 * m_init, "initiator gas {init:e} kg at {}", e.name);
-            assert_eq!(y[M_VENTED], 0.0, "vented mass before E3 at {}", e.name);
+            assert!(rel(air, air0) <= 1e-9, "air {air:e} vs {air0:e} kg at {}", e.name());
+            assert!((prod - (m_load - y[M_PROP])).abs() <= 1e-9 * m_load, "products {prod:e} kg at {}", e.name());
+            assert!((init - (m_init - y[M_INIT])).abs() <= 1e-9 * m_init, "initiator gas {init:e} kg at {}", e.name());
+            assert_eq!(y[M_VENTED], 0.0, "vented mass before E3 at {}", e.name());
         }
     }
     let e4 = event(r, "E4 vent complete");
@@ -224,8 +225,8 @@ fn check1_mass_conservation() {
     // initiators and the grain are spent): the recorded channels alone must close.
     let t_stop = 0.0175;
     let short = run(&dev, Formulation::Ida, RTOL, t_stop);
-    assert!(short.event_time("E3").is_none(), "E3 before {t_stop} s: pick an earlier stop time");
-    assert!(short.event_time("grain burnout").is_some() && short.event_time("initiator burnout").is_some());
+    assert!(short.thesis_event_time(3).is_none(), "E3 before {t_stop} s: pick an earlier stop time");
+    assert!(short.event_time(EventKind::GrainBurnout).is_some() && short.event_time(EventKind::InitiatorBurnout).is_some());
     let last = short.steps.time_s.len() - 1;
     assert!((short.steps.time_s[last] - t_stop).abs() < 1e-12);
     let gas = channel(&short.steps, "m_gas_gg")[last] + channel(&short.steps, "m_gas_pl")[last];
@@ -299,14 +300,14 @@ fn check2_energy_closure() {
     let e4 = event(fine, "E4 vent complete");
     let mut contact = false;
     for e in fine.events.iter().take_while(|e| e.time_s <= e4.time_s) {
-        match e.name.as_str() {
+        match e.name().as_str() {
             "E2 shear pins" | "pack strikes the piston" => contact = true,
             "pack separates from the piston" => contact = false,
             _ => {}
         }
     }
     let x_break = fine.summary.compression_at_break_m.expect("E2 happened");
-    let phi = burst_fraction(&dev, fine.event_time("E1"), e4.time_s);
+    let phi = burst_fraction(&dev, fine.thesis_event_time(1), e4.time_s);
     let res = energy_closure_after_e2(&dev, &e4.state, phi, x_break, contact);
     assert!(res <= 1e-6, "energy closure by hand at E4: {res:e} > 1e-6");
 
@@ -343,9 +344,9 @@ fn closed_vessel_device() -> Device {
 fn check3_closed_vessel_limit() {
     let dev = closed_vessel_device();
     let r = run(&dev, Formulation::Ida, RTOL, 0.02);
-    assert!(r.event_time("E1").is_none(), "the burst disk opened");
-    let t_out = r.event_time("grain burnout").expect("the grain burns out in the closed vessel");
-    assert!(r.event_time("initiator burnout").is_some());
+    assert!(r.thesis_event_time(1).is_none(), "the burst disk opened");
+    let t_out = r.event_time(EventKind::GrainBurnout).expect("the grain burns out in the closed vessel");
+    assert!(r.event_time(EventKind::InitiatorBurnout).is_some());
     assert!(t_out < 0.02);
 
     // By hand: everything in the combustion chamber V_cc (no solid left), adiabatic.
@@ -510,7 +511,7 @@ fn choked_flow_by_hand(dev: &Device, p: f64, t: f64, r: f64, b: f64, gamma: f64)
 fn check5_orifice_flow() {
     let dev = Device::reference();
     let r = reference_ida();
-    let t_e1 = r.event_time("E1").expect("E1");
+    let t_e1 = r.thesis_event_time(1).expect("E1");
     // No flow before the burst disk opens (nor at E1 itself, recorded before the event).
     for (rec, what) in [(&r.steps, "steps"), (&r.grid, "grid")] {
         let mdot = channel(rec, "mdot_orifices");
@@ -549,7 +550,7 @@ fn check5_orifice_flow() {
         let c = reference_cvode();
         let ec = event(c, name);
         let kc = step_at(c, ec.time_s);
-        let (pc, tc, ..) = gg_gas_by_hand(&dev, &ec.state, burst_fraction(&dev, c.event_time("E1"), ec.time_s));
+        let (pc, tc, ..) = gg_gas_by_hand(&dev, &ec.state, burst_fraction(&dev, c.thesis_event_time(1), ec.time_s));
         let (pc_model, tc_model) = (channel(&c.steps, "p_gg")[kc], channel(&c.steps, "t_gg")[kc]);
         assert!(rel(pc_model, pc) <= 1e-12, "{name}: CVODE p_gg {pc_model:e} vs {pc:e} by hand");
         assert!(rel(tc_model, tc) <= 1e-12, "{name}: CVODE T_gg {tc_model:e} vs {tc:e} by hand");
@@ -680,7 +681,7 @@ fn reference_event_order_and_ranges() {
     let r = reference_ida();
     let mut times = Vec::new();
     for code in ["E1 ", "E2 ", "E3 ", "E4 "] {
-        let found: Vec<f64> = r.events.iter().filter(|e| e.name.starts_with(code)).map(|e| e.time_s).collect();
+        let found: Vec<f64> = r.events.iter().filter(|e| e.name().starts_with(code)).map(|e| e.time_s).collect();
         assert_eq!(found.len(), 1, "{code}fired {} times", found.len());
         times.push(found[0]);
     }
@@ -711,15 +712,15 @@ fn check8_ida_and_cvode_agree() {
     // Pair the k-th occurrence of each event name in both runs.
     let mut paired = 0;
     for (i, ea) in a.events.iter().enumerate() {
-        let k = a.events[..i].iter().filter(|e| e.name == ea.name).count();
-        let Some(eb) = b.events.iter().filter(|e| e.name == ea.name).nth(k) else { continue };
+        let k = a.events[..i].iter().filter(|e| e.name() == ea.name()).count();
+        let Some(eb) = b.events.iter().filter(|e| e.name() == ea.name()).nth(k) else { continue };
         paired += 1;
         let dt = (ea.time_s - eb.time_s).abs();
-        assert!(dt <= 1e-8, "{}: IDA {:.12e} s, CVODE {:.12e} s (diff {dt:e} s)", ea.name, ea.time_s, eb.time_s);
-        eprintln!("check 8: {} diff {dt:e} s", ea.name);
+        assert!(dt <= 1e-8, "{}: IDA {:.12e} s, CVODE {:.12e} s (diff {dt:e} s)", ea.name(), ea.time_s, eb.time_s);
+        eprintln!("check 8: {} diff {dt:e} s", ea.name());
     }
     for code in ["E1 ", "E2 ", "E3 ", "E4 "] {
-        assert!(b.events.iter().any(|e| e.name.starts_with(code)), "CVODE run lacks {code}");
+        assert!(b.events.iter().any(|e| e.name().starts_with(code)), "CVODE run lacks {code}");
     }
     assert!(paired >= 10, "only {paired} events in common");
     let (sa, sb) = (&a.summary, &b.summary);
@@ -743,9 +744,9 @@ fn check8_ida_and_cvode_agree() {
 fn one_initiator_bursts_later() {
     let two = reference_ida();
     let one = run(&device_with(&[("gas_generator.initiators.n_init", 1.0)]), Formulation::Ida, RTOL, T_END);
-    let (t1, t2) = (one.event_time("E1").expect("E1 with one initiator"), two.event_time("E1").unwrap());
+    let (t1, t2) = (one.thesis_event_time(1).expect("E1 with one initiator"), two.thesis_event_time(1).unwrap());
     assert!(t1 > t2, "E1 with 1 initiator at {t1:e} s, with 2 at {t2:e} s");
-    assert!(one.event_time("E4").is_some(), "one initiator: no E4 by {T_END} s");
+    assert!(one.thesis_event_time(4).is_some(), "one initiator: no E4 by {T_END} s");
     assert!(one.summary.mass_residual <= 1e-9);
     eprintln!("options: E1 with 1 initiator {t1:e} s, with 2 {t2:e} s");
 }

@@ -18,9 +18,10 @@ fn run(device: &Device, formulation: Formulation, rtol: f64, edit: impl FnOnce(&
     simulate(device, &o).unwrap_or_else(|e| panic!("run failed: {e}"))
 }
 
-fn time(r: &RunResult, prefix: &str) -> f64 {
-    r.event_time(prefix)
-        .unwrap_or_else(|| panic!("no event {prefix}: {:?}", r.events.iter().map(|e| &e.name).collect::<Vec<_>>()))
+/// Time of the thesis' event E`code`.
+fn time(r: &RunResult, code: u8) -> f64 {
+    r.thesis_event_time(code)
+        .unwrap_or_else(|| panic!("no event E{code}: {:?}", r.events.iter().map(|e| e.name()).collect::<Vec<_>>()))
 }
 
 #[test]
@@ -30,7 +31,7 @@ fn ground_test_followed_to_the_ground_reaches_e5_then_e6() {
         o.stop_at_e4 = false;
         o.t_end_s = Some(30.0);
     });
-    let (e4, e5, e6) = (time(&r, "E4"), time(&r, "E5"), time(&r, "E6"));
+    let (e4, e5, e6) = (time(&r, 4), time(&r, 5), time(&r, 6));
     assert!(e4 < e5 && e5 < e6, "{e4} {e5} {e6}");
     // Ballistic bounds for a 43 m/s launch under gravity: drag shortens the climb and
     // lengthens the fall relative to the climb.
@@ -40,7 +41,7 @@ fn ground_test_followed_to_the_ground_reaches_e5_then_e6() {
     assert!(e6 - e5 > e5 - e4, "fall {} s shorter than climb {} s", e6 - e5, e5 - e4);
     // The sabot has its own drag: it falls behind the pack instead of striking it again and
     // again (hundreds of contact events before piston drag was modelled).
-    let strikes = r.events.iter().filter(|e| e.name == "pack strikes the piston").count();
+    let strikes = r.events.iter().filter(|e| e.name() == "pack strikes the piston").count();
     assert!(strikes <= 2, "{strikes} strikes");
     assert!(r.summary.energy_residual <= 1e-6, "{}", r.summary.energy_residual);
     assert!(r.summary.mass_residual <= 1e-12);
@@ -51,14 +52,14 @@ fn captured_piston_stops_at_the_stroke_end_and_vents_through_the_gap() {
     let free = run(&Device::reference(), Formulation::Ida, 1e-8, |_| {});
     let d = device(|v| v["model"]["piston_capture"] = serde_json::json!(true));
     let r = run(&d, Formulation::Ida, 1e-8, |_| {});
-    let e3 = r.events.iter().find(|e| e.name.starts_with("E3")).unwrap();
+    let e3 = r.events.iter().find(|e| e.name().starts_with("E3")).unwrap();
     let after = r.steps.time_s.iter().position(|&t| t > e3.time_s + 1e-4).unwrap();
     let x = r.steps.channel("x_piston").unwrap();
     let stroke_end = d.mortar.tube.stroke_m + d.mortar.piston.skirt_m;
     assert!((x[after] - stroke_end).abs() < 1e-9, "captured piston at {} m", x[after]);
     assert_eq!(r.steps.channel("v_piston").unwrap()[after], 0.0);
     // The skirt gap alone vents far more slowly than the open bore.
-    assert!(time(&r, "E4") > 5.0 * time(&free, "E4"), "{} vs {}", time(&r, "E4"), time(&free, "E4"));
+    assert!(time(&r, 4) > 5.0 * time(&free, 4), "{} vs {}", time(&r, 4), time(&free, 4));
     assert!(r.summary.energy_residual <= 1e-6, "the impact is booked: {}", r.summary.energy_residual);
 }
 
@@ -81,7 +82,7 @@ fn closed_bomb_tank_reaches_the_equilibrium_of_the_gas_generator() {
     assert!((p_gg[n] - p_pl[n]).abs() <= 1e-3 * p_pl[n], "{} vs {}", p_gg[n], p_pl[n]);
     assert!(r.summary.p_pl_max.value > 1e7 && r.summary.p_pl_max.value < r.summary.p_gg_max.value);
     assert!(p_pl[n] < r.summary.p_pl_max.value);
-    assert!(r.event_time("E2").is_none() && r.event_time("E3").is_none());
+    assert!(r.thesis_event_time(2).is_none() && r.thesis_event_time(3).is_none());
     assert!(r.summary.mass_residual <= 1e-12 && r.summary.energy_residual <= 1e-6);
 }
 
@@ -97,12 +98,12 @@ fn mars_flight_conditions_run_with_both_formulations() {
     });
     let a = run(&d, Formulation::Ida, 1e-10, |_| {});
     let b = run(&d, Formulation::Cvode, 1e-10, |_| {});
-    for code in ["E1", "E2", "E3", "E4"] {
-        assert!((time(&a, code) - time(&b, code)).abs() < 1e-8, "{code}");
+    for code in 1..=4 {
+        assert!((time(&a, code) - time(&b, code)).abs() < 1e-8, "E{code}");
     }
     // Cold propellant and near-vacuum: a slower burst than the ground test at 21 C.
     let ground = run(&Device::reference(), Formulation::Ida, 1e-8, |_| {});
-    assert!(time(&a, "E1") > time(&ground, "E1"));
+    assert!(time(&a, 1) > time(&ground, 1));
 }
 
 #[test]
@@ -114,12 +115,12 @@ fn legacy_initiator_mode_runs_with_ida_at_every_tolerance() {
     let d = Device::from_config(&cfg).unwrap();
     for rtol in [1e-4, 1e-6, 1e-8, 1e-10] {
         let r = run(&d, Formulation::Ida, rtol, |_| {});
-        assert!(time(&r, "E1") < time(&r, "E4"), "rtol {rtol}");
+        assert!(time(&r, 1) < time(&r, 4), "rtol {rtol}");
         assert!(r.summary.mass_residual <= 1e-12, "rtol {rtol}");
     }
     let c = run(&d, Formulation::Cvode, 1e-10, |_| {});
     let i = run(&d, Formulation::Ida, 1e-10, |_| {});
-    assert!((time(&c, "E2") - time(&i, "E2")).abs() < 1e-8);
+    assert!((time(&c, 2) - time(&i, 2)).abs() < 1e-8);
 }
 
 #[test]
@@ -128,6 +129,6 @@ fn no_initiator_gas_source_runs_with_ida() {
     let d = device(|v| v["gas_generator"]["initiators"]["m_init_gas"]["value"] = serde_json::json!(1e-9));
     for rtol in [1e-4, 1e-6, 1e-8] {
         let r = run(&d, Formulation::Ida, rtol, |_| {});
-        assert!(r.event_time("E1").is_some(), "rtol {rtol}");
+        assert!(r.thesis_event_time(1).is_some(), "rtol {rtol}");
     }
 }

@@ -110,7 +110,7 @@ pub fn write_run_archive(path: &Path, run: &RunResult, input: &RunInput<'_>) -> 
     write_recording(&mut w, &run.steps, "/timeseries/steps", "/timeseries/steps")?;
 
     // /events
-    let ev_names: Vec<&str> = run.events.iter().map(|e| e.name.as_str()).collect();
+    let ev_names: Vec<String> = run.events.iter().map(|e| e.name()).collect();
     let ev_times: Vec<f64> = run.events.iter().map(|e| e.time_s).collect();
     w.write_str_1d("/events/name", &ev_names, "-", "event names, thesis code first")?;
     w.write_f64_1d("/events/time", &ev_times, "s", "event times")?;

@@ -126,65 +126,168 @@ fn slide_root(state: SlideState, a: bool, v: f64, drive: f64, limit: f64, on_bas
     }
 }
 
-/// The name an event gets in the outputs (thesis code first where it has one).
-pub fn event_name(event: Event, ph_before: &Phase, ph_after: &Phase) -> String {
-    match event {
-        Event::BurstDisk => "E1 burst disk".into(),
-        Event::BurstOpen => "burst disk fully open".into(),
-        Event::ShearPins => "E2 shear pins".into(),
-        Event::TopRingExit => "top O-ring leaves the bore (l2)".into(),
-        Event::BottomRingExit => "bottom O-ring leaves the bore (l1)".into(),
-        Event::PackOut => "pack out of the tube".into(),
-        Event::StrokeEnd => "E3 stroke end, vent start".into(),
-        Event::VentFullyOpen => "vent open to the full bore".into(),
-        Event::VentComplete => "E4 vent complete".into(),
-        Event::InitiatorStart => "initiators start".into(),
-        Event::InitiatorBurnout => "initiator burnout".into(),
-        Event::WebBurnthrough => "web burnthrough".into(),
-        Event::SmallSliversOut => "small slivers burnt out".into(),
-        Event::GrainBurnout => "grain burnout".into(),
-        Event::IgnitionTemperature => {
-            if ph_after.ignited {
-                "gas above propellant ignition temperature".into()
-            } else {
-                "gas below propellant ignition temperature".into()
-            }
+/// A body whose stick/slip state changes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Body {
+    /// Piston, pack and lid as one body before E2.
+    Stack,
+    Piston,
+    Pack,
+}
+
+impl Body {
+    pub fn name(self) -> &'static str {
+        match self {
+            Body::Stack => "stack",
+            Body::Piston => "piston",
+            Body::Pack => "pack",
         }
-        Event::PistonSlideA | Event::PistonSlideB => {
-            let body = if ph_before.pins_broken { "piston" } else { "stack" };
-            slide_name(body, ph_before.piston_slide, ph_after.piston_slide)
-        }
-        Event::PackSlideA | Event::PackSlideB => {
-            if !ph_before.apex && ph_after.apex {
-                "E5 maximum distance".into()
-            } else {
-                slide_name("pack", ph_before.pack_slide, ph_after.pack_slide)
-            }
-        }
-        Event::Contact => {
-            if ph_after.contact {
-                "pack strikes the piston".into()
-            } else {
-                "pack separates from the piston".into()
-            }
-        }
-        Event::PlenumAmbient => {
-            if ph_after.plenum_above_ambient {
-                "plenum above ambient".into()
-            } else {
-                "plenum below ambient".into()
-            }
-        }
-        Event::Ground => "E6 ground".into(),
     }
 }
 
-fn slide_name(body: &str, before: SlideState, after: SlideState) -> String {
+/// How a body's stick/slip state changed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SlideChange {
+    StartsMoving,
+    StartsMovingBack,
+    Stops,
+    Reverses,
+}
+
+/// What happened at an event, as the outputs report it. The root slot ([`Event`]) says which
+/// threshold was crossed; the kind adds which way a toggle went (ignition temperature, contact,
+/// plenum pressure) and which body a stick/slip change concerns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EventKind {
+    /// E1 (eq 3.24).
+    BurstDisk,
+    BurstOpen,
+    /// E2 (eq 3.25).
+    ShearPins,
+    TopRingExit,
+    BottomRingExit,
+    PackOut,
+    /// E3 (eq 3.26).
+    StrokeEnd,
+    VentFullyOpen,
+    /// E4 (eq 3.27).
+    VentComplete,
+    InitiatorStart,
+    InitiatorBurnout,
+    WebBurnthrough,
+    SmallSliversOut,
+    GrainBurnout,
+    IgnitionTemperature { above: bool },
+    Slide { body: Body, change: SlideChange },
+    /// E5: the pack's apex in flight (the thesis' eq 3.28 is a maximum piston distance;
+    /// docs/model.md, events).
+    MaximumDistance,
+    Contact { touching: bool },
+    PlenumAmbient { above: bool },
+    /// E6 (eq 3.29 with the ground at the start level).
+    Ground,
+}
+
+impl EventKind {
+    /// The kind of the event `event` that took the phase from `before` to `after`.
+    pub fn of(event: Event, before: &Phase, after: &Phase) -> Self {
+        match event {
+            Event::BurstDisk => EventKind::BurstDisk,
+            Event::BurstOpen => EventKind::BurstOpen,
+            Event::ShearPins => EventKind::ShearPins,
+            Event::TopRingExit => EventKind::TopRingExit,
+            Event::BottomRingExit => EventKind::BottomRingExit,
+            Event::PackOut => EventKind::PackOut,
+            Event::StrokeEnd => EventKind::StrokeEnd,
+            Event::VentFullyOpen => EventKind::VentFullyOpen,
+            Event::VentComplete => EventKind::VentComplete,
+            Event::InitiatorStart => EventKind::InitiatorStart,
+            Event::InitiatorBurnout => EventKind::InitiatorBurnout,
+            Event::WebBurnthrough => EventKind::WebBurnthrough,
+            Event::SmallSliversOut => EventKind::SmallSliversOut,
+            Event::GrainBurnout => EventKind::GrainBurnout,
+            Event::IgnitionTemperature => EventKind::IgnitionTemperature { above: after.ignited },
+            Event::PistonSlideA | Event::PistonSlideB => {
+                let body = if before.pins_broken { Body::Piston } else { Body::Stack };
+                EventKind::Slide { body, change: slide_change(before.piston_slide, after.piston_slide) }
+            }
+            Event::PackSlideA | Event::PackSlideB => {
+                if !before.apex && after.apex {
+                    EventKind::MaximumDistance
+                } else {
+                    EventKind::Slide { body: Body::Pack, change: slide_change(before.pack_slide, after.pack_slide) }
+                }
+            }
+            Event::Contact => EventKind::Contact { touching: after.contact },
+            Event::PlenumAmbient => EventKind::PlenumAmbient { above: after.plenum_above_ambient },
+            Event::Ground => EventKind::Ground,
+        }
+    }
+
+    /// The thesis' code of the event (1 for E1, ...), where it has one.
+    pub fn thesis_code(self) -> Option<u8> {
+        match self {
+            EventKind::BurstDisk => Some(1),
+            EventKind::ShearPins => Some(2),
+            EventKind::StrokeEnd => Some(3),
+            EventKind::VentComplete => Some(4),
+            EventKind::MaximumDistance => Some(5),
+            EventKind::Ground => Some(6),
+            _ => None,
+        }
+    }
+
+    /// The name the outputs give the event, the thesis' code first where it has one.
+    pub fn name(self) -> String {
+        let fixed = match self {
+            EventKind::BurstDisk => "E1 burst disk",
+            EventKind::BurstOpen => "burst disk fully open",
+            EventKind::ShearPins => "E2 shear pins",
+            EventKind::TopRingExit => "top O-ring leaves the bore (l2)",
+            EventKind::BottomRingExit => "bottom O-ring leaves the bore (l1)",
+            EventKind::PackOut => "pack out of the tube",
+            EventKind::StrokeEnd => "E3 stroke end, vent start",
+            EventKind::VentFullyOpen => "vent open to the full bore",
+            EventKind::VentComplete => "E4 vent complete",
+            EventKind::InitiatorStart => "initiators start",
+            EventKind::InitiatorBurnout => "initiator burnout",
+            EventKind::WebBurnthrough => "web burnthrough",
+            EventKind::SmallSliversOut => "small slivers burnt out",
+            EventKind::GrainBurnout => "grain burnout",
+            EventKind::IgnitionTemperature { above: true } => "gas above propellant ignition temperature",
+            EventKind::IgnitionTemperature { above: false } => "gas below propellant ignition temperature",
+            EventKind::MaximumDistance => "E5 maximum distance",
+            EventKind::Contact { touching: true } => "pack strikes the piston",
+            EventKind::Contact { touching: false } => "pack separates from the piston",
+            EventKind::PlenumAmbient { above: true } => "plenum above ambient",
+            EventKind::PlenumAmbient { above: false } => "plenum below ambient",
+            EventKind::Ground => "E6 ground",
+            EventKind::Slide { body, change } => {
+                let verb = match change {
+                    SlideChange::StartsMoving => "starts moving",
+                    SlideChange::StartsMovingBack => "starts moving back",
+                    SlideChange::Stops => "stops",
+                    SlideChange::Reverses => "reverses",
+                };
+                return format!("{} {verb}", body.name());
+            }
+        };
+        fixed.to_string()
+    }
+}
+
+impl std::fmt::Display for EventKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.name())
+    }
+}
+
+fn slide_change(before: SlideState, after: SlideState) -> SlideChange {
     match (before, after) {
-        (SlideState::Stuck, SlideState::SlidingPositive) => format!("{body} starts moving"),
-        (SlideState::Stuck, SlideState::SlidingNegative) => format!("{body} starts moving back"),
-        (_, SlideState::Stuck) => format!("{body} stops"),
-        _ => format!("{body} reverses"),
+        (SlideState::Stuck, SlideState::SlidingPositive) => SlideChange::StartsMoving,
+        (SlideState::Stuck, SlideState::SlidingNegative) => SlideChange::StartsMovingBack,
+        (_, SlideState::Stuck) => SlideChange::Stops,
+        _ => SlideChange::Reverses,
     }
 }
 

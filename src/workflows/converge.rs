@@ -47,13 +47,14 @@ pub struct Ladder {
 
 /// The events of a run keyed by name and occurrence ("pack stops #2"), with their times.
 fn keyed_events(run: &RunResult) -> Vec<(String, f64)> {
-    let mut seen: Vec<&str> = Vec::new();
+    let mut seen: Vec<String> = Vec::new();
     run.events
         .iter()
         .map(|e| {
-            let k = seen.iter().filter(|n| **n == e.name).count();
-            seen.push(&e.name);
-            let key = if k == 0 { e.name.clone() } else { format!("{} #{}", e.name, k + 1) };
+            let name = e.name();
+            let k = seen.iter().filter(|n| **n == name).count();
+            seen.push(name.clone());
+            let key = if k == 0 { name } else { format!("{name} #{}", k + 1) };
             (key, e.time_s)
         })
         .collect()

@@ -13,7 +13,7 @@ pub fn summary_json(run: &RunResult) -> Value {
     json!({
         "device": run.params.device.name,
         "test": run.params.device.test.kind.name(),
-        "events": run.events.iter().map(|e| json!({"name": e.name, "time_s": e.time_s})).collect::<Vec<_>>(),
+        "events": run.events.iter().map(|e| json!({"name": e.name(), "time_s": e.time_s})).collect::<Vec<_>>(),
         "p_gg_max_pa": s.p_gg_max.value,
         "t_p_gg_max_s": s.p_gg_max.time_s,
         "p_pl_max_pa": s.p_pl_max.value,
@@ -64,7 +64,7 @@ pub fn summary_text(run: &RunResult) -> String {
     );
     let _ = writeln!(out, "\nEvents                                          time [ms]");
     for e in &run.events {
-        let _ = writeln!(out, "  {:<44} {:>10.6}", e.name, e.time_s * 1e3);
+        let _ = writeln!(out, "  {:<44} {:>10.6}", e.name(), e.time_s * 1e3);
     }
     let _ = writeln!(out, "\nKey metrics");
     let _ = writeln!(

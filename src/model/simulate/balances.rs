@@ -1,0 +1,71 @@
+//! The initial state and the mass and energy balances checked at every step
+//! (docs/model.md, balances).
+
+use super::super::params::ModelParams;
+use super::super::phase::Phase;
+use super::super::state::*;
+
+/// The initial differential state (thesis Table 14, Table 15 corrected).
+pub fn initial_state(params: &ModelParams) -> Vec<f64> {
+    let mut x = vec![0.0; N_DIFF];
+    for i in 0..3 {
+        x[M_GG[i]] = params.fill_cc.masses_kg[i];
+        x[M_PL[i]] = params.fill_pl.masses_kg[i];
+    }
+    x[U_GG] = params.fill_cc.internal_energy_j;
+    x[U_PL] = params.fill_pl.internal_energy_j;
+    x[M_PROP] = params.device.gas_generator.propellant.load_mass_kg;
+    x[M_INIT] = params.initiators.total_mass_kg();
+    x
+}
+
+/// Mass and energy balances of a state: (total mass, energy accounted for, energy supplied).
+pub fn balances(params: &ModelParams, ph: &Phase, t: f64, y: &[f64]) -> (f64, f64, f64) {
+    let dev = &params.device;
+    let ch = &dev.gas_generator.chamber;
+    let (phi, _) = ph.burst_fraction(t, ch.burst_open_time_s);
+    let pcc_mass: f64 = params.fill_pcc.masses_kg.iter().sum();
+    let gas: f64 = M_GG.iter().chain(M_PL.iter()).map(|&i| y[i]).sum();
+    let mass = gas + y[M_PROP] + y[M_INIT] + y[M_VENTED] + (1.0 - phi) * pcc_mass;
+    let m0_prop = dev.gas_generator.propellant.load_mass_kg;
+    let init = &params.initiators;
+    let supplied = params.fill_cc.internal_energy_j
+        + params.fill_pcc.internal_energy_j
+        + params.fill_pl.internal_energy_j
+        + (m0_prop - y[M_PROP]) * params.e_products_j_kg
+        + if params.legacy_initiator_pressure {
+            0.0
+        } else {
+            (init.total_mass_kg() - y[M_INIT]) * init.species.cv_j_kg_k * init.t_init_k
+        };
+    let g = params.g_axial_m_s2;
+    let mp = dev.mortar.piston.mass_kg;
+    let (kinetic, potential, spring) = if params.closed_bomb {
+        (0.0, 0.0, 0.0)
+    } else if !ph.pins_broken {
+        let m = params.stack_mass_kg;
+        (0.5 * m * y[V_PISTON].powi(2), m * g * y[X_PISTON], params.spring.energy_j(y[X_PISTON]))
+    } else {
+        let mk = params.pack_lid_mass_kg;
+        let compression = ph.x_break_m + y[X_PISTON] - y[X_PACK];
+        (
+            0.5 * mp * y[V_PISTON].powi(2) + 0.5 * mk * y[V_PACK].powi(2),
+            mp * g * y[X_PISTON] + mk * g * y[X_PACK],
+            if ph.contact { params.spring.energy_j(compression) } else { 0.0 },
+        )
+    };
+    let accounted = y[U_GG]
+        + y[U_PL]
+        + (1.0 - phi) * params.fill_pcc.internal_energy_j
+        + y[Q_WALL_GG]
+        + y[Q_WALL_PL]
+        + y[H_VENTED]
+        + y[W_FRICTION]
+        + y[W_DAMPER]
+        + y[W_DRAG]
+        + y[W_AMBIENT]
+        + kinetic
+        + potential
+        + spring;
+    (mass, accounted, supplied)
+}

@@ -1,0 +1,141 @@
+//! Maxima of the summary's curves, located on the solver's dense output.
+//!
+//! Every step is judged from three values: the curve at its start, at its midpoint (one dense
+//! output) and at its end. A curve that is monotone over the step has its maximum at an end,
+//! which is already known. Only where the three points say the derivative changes sign inside
+//! the step (the midpoint above both ends, or the parabola through the three points with its
+//! vertex inside the step) and the vertex could beat the running maximum does a golden-section
+//! search run on the dense output. On the reference device that is a handful of steps per run
+//! instead of a search after every step of a monotone rise.
+
+use super::super::assembly::Evaluation;
+use super::super::params::ModelParams;
+use super::engine::{Engine, FullState};
+use super::super::state::N_DAE;
+use super::SimError;
+
+/// A located maximum of a curve.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Peak {
+    pub value: f64,
+    pub time_s: f64,
+}
+
+/// The curves whose maxima the summary reports: p_gg, p_pl, the reaction force (kinematic)
+/// and the reaction force (pressure form).
+pub(super) const N_PEAKS: usize = 4;
+
+pub(super) fn peak_metrics(ev: &Evaluation) -> [f64; N_PEAKS] {
+    [ev.p_gg_pa, ev.p_pl_pa, ev.reaction_force_n, ev.reaction_force_pressure_n]
+}
+
+/// Running maxima and the curve values at the start of the current step.
+pub(super) struct PeakLocator {
+    pub(super) peaks: [Peak; N_PEAKS],
+    start: [f64; N_PEAKS],
+    buffer: FullState,
+    /// Golden-section searches run (for the benchmark's account of the work).
+    pub(super) searches: usize,
+}
+
+impl PeakLocator {
+    pub(super) fn new() -> Self {
+        PeakLocator {
+            peaks: [Peak { value: f64::NEG_INFINITY, time_s: 0.0 }; N_PEAKS],
+            start: [f64::NEG_INFINITY; N_PEAKS],
+            buffer: [0.0; N_DAE],
+            searches: 0,
+        }
+    }
+
+    /// A value the curves take at `t` (the start, the end of a step, or the state right after
+    /// an event): a candidate maximum, and the start of the next step.
+    pub(super) fn observe(&mut self, t: f64, ev: &Evaluation) {
+        let values = peak_metrics(ev);
+        for (peak, &v) in self.peaks.iter_mut().zip(&values) {
+            if v > peak.value {
+                *peak = Peak { value: v, time_s: t };
+            }
+        }
+        self.start = values;
+    }
+
+    /// Looks inside the step (t0, t1] just taken for interior maxima, then takes the values
+    /// at its end `ev1`.
+    pub(super) fn step<E: Engine>(
+        &mut self,
+        engine: &mut E,
+        params: &ModelParams,
+        t0: f64,
+        t1: f64,
+        ev1: &Evaluation,
+    ) -> Result<(), SimError> {
+        let f1 = peak_metrics(ev1);
+        if t1 > t0 {
+            let tm = 0.5 * (t0 + t1);
+            let fm = self.metrics_at(engine, params, tm)?;
+            for m in 0..N_PEAKS {
+                let (a, mid, b) = (self.start[m], fm[m], f1[m]);
+                if mid > self.peaks[m].value {
+                    self.peaks[m] = Peak { value: mid, time_s: tm };
+                }
+                // The parabola through (-1, a), (0, mid), (1, b): mid + s x + c x^2.
+                let (s, c) = (0.5 * (b - a), 0.5 * (a + b) - mid);
+                let interior = mid > a.max(b) || (c < 0.0 && (s / (2.0 * c)).abs() < 1.0);
+                let vertex = if c < 0.0 { mid - s * s / (4.0 * c) } else { mid };
+                if interior && vertex.max(mid) > self.peaks[m].value.max(b) {
+                    self.search(engine, params, m, t0, t1)?;
+                }
+            }
+        }
+        self.observe(t1, ev1);
+        Ok(())
+    }
+
+    /// Golden-section search for the maximum of curve `m` on [t0, t1], to the resolution of
+    /// the time itself.
+    fn search<E: Engine>(
+        &mut self,
+        engine: &mut E,
+        params: &ModelParams,
+        m: usize,
+        t0: f64,
+        t1: f64,
+    ) -> Result<(), SimError> {
+        self.searches += 1;
+        let gr = 0.5 * (5f64.sqrt() - 1.0);
+        let (mut a, mut b) = (t0, t1);
+        let (mut c, mut d) = (b - gr * (b - a), a + gr * (b - a));
+        let (mut fc, mut fd) = (self.metrics_at(engine, params, c)?[m], self.metrics_at(engine, params, d)?[m]);
+        for _ in 0..100 {
+            if (b - a) <= 4.0 * f64::EPSILON * t1.abs().max(1e-9) {
+                break;
+            }
+            if fc > fd {
+                b = d;
+                d = c;
+                fd = fc;
+                c = b - gr * (b - a);
+                fc = self.metrics_at(engine, params, c)?[m];
+            } else {
+                a = c;
+                c = d;
+                fc = fd;
+                d = a + gr * (b - a);
+                fd = self.metrics_at(engine, params, d)?[m];
+            }
+        }
+        for (t, v) in [(c, fc), (d, fd)] {
+            if v > self.peaks[m].value {
+                self.peaks[m] = Peak { value: v, time_s: t };
+            }
+        }
+        Ok(())
+    }
+
+    fn metrics_at<E: Engine>(&mut self, engine: &mut E, params: &ModelParams, t: f64) -> Result<[f64; N_PEAKS], SimError> {
+        engine.state_at_into(params, t, &mut self.buffer)?;
+        let ev = engine.evaluate(t, &self.buffer).map_err(|e| SimError::OutOfDomain { t_s: t, message: e.0 })?;
+        Ok(peak_metrics(&ev))
+    }
+}
