@@ -76,6 +76,29 @@ enum Command {
         #[arg(long)]
         flight: bool,
     },
+    /// Measure what one run costs and where the time goes; write bench.json.
+    ///
+    /// Times repeated in-process runs of the device (median and minimum) with IDA and CVODE at
+    /// rtol 1e-6, 1e-8 and 1e-10 to E4, and at 1e-8 in flight, each split into solve, peak
+    /// location, recording and archive writing, with the solver's counters; times one residual,
+    /// one set of root functions, one difference-quotient Jacobian and the dense LU and
+    /// back-solve at the system's size, and from them the floor of each run. The format
+    /// (pddsim-bench/1) is documented in docs/performance.md.
+    ///
+    /// Example: pdd bench -o bench.json
+    Bench {
+        /// Device input file; default: the embedded reference device
+        config: Option<PathBuf>,
+        /// JSON file for the figures (format pddsim-bench/1)
+        #[arg(short, long, value_name = "bench.json", default_value = "bench.json")]
+        output: PathBuf,
+        /// Timed repetitions of each run
+        #[arg(long, default_value_t = 21, value_parser = clap::value_parser!(u32).range(1..=1000))]
+        repeats: u32,
+        /// Skip the flight runs
+        #[arg(long)]
+        no_flight: bool,
+    },
     /// Prove the digits: a ladder of tolerances (1e-4 to 1e-12) with both IDA and CVODE.
     ///
     /// For every event time and key metric it prints the value at each rung and the number of
@@ -196,6 +219,52 @@ fn load_device(config: &Option<PathBuf>) -> Result<(String, String, DeviceConfig
     Ok((text, source, cfg, device))
 }
 
+fn bench(config: &Option<PathBuf>, output: &std::path::Path, repeats: u32, no_flight: bool) -> ExitCode {
+    let (text, source, cfg, device) = match load_device(config) {
+        Ok(x) => x,
+        Err(code) => return code,
+    };
+    let parameters = match cfg.resolved() {
+        Ok(p) => p,
+        Err(e) => return input_error(e),
+    };
+    let scratch = std::env::temp_dir().join(format!("pdd-bench-{}.h5", std::process::id()));
+    let command_line = std::env::args().collect::<Vec<_>>().join(" ");
+    let input =
+        RunInput { input_json: &text, input_source: &source, config: &cfg, parameters, command_line: &command_line };
+    let options =
+        pddsim::workflows::bench::BenchOptions { repeats: repeats as usize, flight: !no_flight, ..Default::default() };
+    let result = pddsim::workflows::bench::bench(
+        &device,
+        &options,
+        |run| {
+            let written = write_run_archive(&scratch, run, &input).map_err(|e| e.to_string());
+            let _ = std::fs::remove_file(&scratch);
+            written.map(|_| ())
+        },
+        |line| eprintln!("timing {line}"),
+    );
+    let (runs, costs, report) = match result {
+        Ok(x) => x,
+        Err(e) => {
+            eprintln!("error: a benchmark run failed: {e}");
+            return ExitCode::from(EXIT_RUN);
+        }
+    };
+    print!("{}", pddsim::workflows::bench::bench_text(&runs, &costs));
+    let text = serde_json::to_string_pretty(&report).unwrap_or_default() + "\n";
+    match pddsim::io::write_atomically(output, text.as_bytes()) {
+        Ok(()) => {
+            eprintln!("wrote {}", output.display());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: cannot write {}: {e}", output.display());
+            ExitCode::from(EXIT_INPUT)
+        }
+    }
+}
+
 fn converge(config: &Option<PathBuf>, output: Option<PathBuf>, tightest: f64, json: bool) -> ExitCode {
     let device = match load_device(config) {
         Ok(d) => d.3,
@@ -280,6 +349,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Command::Converge { config, output, tightest, json } => converge(&config, output, tightest, json),
+        Command::Bench { config, output, repeats, no_flight } => bench(&config, &output, repeats, no_flight),
         Command::Compare { reference, other, rtol, atol, event_tol, output, json } => {
             compare(&reference, &other, rtol, &atol, event_tol, output, json)
         }

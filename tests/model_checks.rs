@@ -226,7 +226,9 @@ fn check1_mass_conservation() {
     let t_stop = 0.0175;
     let short = run(&dev, Formulation::Ida, RTOL, t_stop);
     assert!(short.thesis_event_time(3).is_none(), "E3 before {t_stop} s: pick an earlier stop time");
-    assert!(short.event_time(EventKind::GrainBurnout).is_some() && short.event_time(EventKind::InitiatorBurnout).is_some());
+    assert!(
+        short.event_time(EventKind::GrainBurnout).is_some() && short.event_time(EventKind::InitiatorBurnout).is_some()
+    );
     let last = short.steps.time_s.len() - 1;
     assert!((short.steps.time_s[last] - t_stop).abs() < 1e-12);
     let gas = channel(&short.steps, "m_gas_gg")[last] + channel(&short.steps, "m_gas_pl")[last];

@@ -5,4 +5,7 @@ pub mod archive;
 pub mod config;
 pub mod measured;
 pub mod run_archive;
+pub mod text_file;
 pub mod units;
+
+pub use text_file::write_atomically;

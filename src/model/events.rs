@@ -177,13 +177,22 @@ pub enum EventKind {
     WebBurnthrough,
     SmallSliversOut,
     GrainBurnout,
-    IgnitionTemperature { above: bool },
-    Slide { body: Body, change: SlideChange },
+    IgnitionTemperature {
+        above: bool,
+    },
+    Slide {
+        body: Body,
+        change: SlideChange,
+    },
     /// E5: the pack's apex in flight (the thesis' eq 3.28 is a maximum piston distance;
     /// docs/model.md, events).
     MaximumDistance,
-    Contact { touching: bool },
-    PlenumAmbient { above: bool },
+    Contact {
+        touching: bool,
+    },
+    PlenumAmbient {
+        above: bool,
+    },
     /// E6 (eq 3.29 with the ground at the start level).
     Ground,
 }

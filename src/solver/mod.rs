@@ -12,11 +12,13 @@
 //!   different threads (SUNDIALS forbids sharing a context between threads).
 
 mod cvode;
+mod dense_timing;
 mod error;
 mod handles;
 mod ida;
 
 pub use cvode::{Cvode, OdeSystem};
+pub use dense_timing::dense_lu_seconds;
 pub use error::{Integrator, SolverError};
 pub use ida::{Constraint, DaeSystem, Ida, VariableKind};
 pub(crate) use sundials_sys as sys;

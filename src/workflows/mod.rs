@@ -2,6 +2,7 @@
 //! ([`run`]), the tolerance ladder ([`converge`]), comparison with another run or with measured
 //! data ([`compare`]), figures ([`plot`]) and the qualification report ([`report`]).
 
+pub mod bench;
 pub mod compare;
 pub mod converge;
 pub mod plot;

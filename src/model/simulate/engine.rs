@@ -27,8 +27,7 @@ pub(crate) trait Engine {
     /// The balance equations at (t, full state).
     fn evaluate(&self, t: f64, y: &FullState) -> Result<Evaluation, OutOfDomain>;
     /// Restarts at (t, y) in phase `ph` with consistent initial conditions.
-    fn restart(&mut self, params: &ModelParams, ph: Phase, t: f64, y: &FullState, t_next: f64)
-        -> Result<(), SimError>;
+    fn restart(&mut self, params: &ModelParams, ph: Phase, t: f64, y: &FullState, t_next: f64) -> Result<(), SimError>;
 }
 
 /// Completes a differential state with its pressures and temperatures from the equation of
@@ -101,14 +100,7 @@ impl Engine for IdaEngine {
     fn evaluate(&self, t: f64, y: &FullState) -> Result<Evaluation, OutOfDomain> {
         self.ida.system().evaluate(t, y)
     }
-    fn restart(
-        &mut self,
-        params: &ModelParams,
-        ph: Phase,
-        t: f64,
-        y: &FullState,
-        t_next: f64,
-    ) -> Result<(), SimError> {
+    fn restart(&mut self, params: &ModelParams, ph: Phase, t: f64, y: &FullState, t_next: f64) -> Result<(), SimError> {
         self.ida.system_mut().phase = ph;
         let (y0, yp0) = consistent_dae_start(params, &ph, t, y).map_err(|e| domain_err(t, e))?;
         self.ida.reinit(t, &y0, &yp0).map_err(|e| solver_err(e, &ph))?;

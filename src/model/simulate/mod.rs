@@ -31,7 +31,7 @@ use super::state::*;
 
 pub use balances::{balances, initial_state};
 pub use peaks::Peak;
-pub use recording::{ChannelSpec, Recording, CHANNELS, MAX_GRID_POINTS};
+pub use recording::{ChannelSpec, Recording, TracePoint, CHANNELS, MAX_GRID_POINTS};
 
 use engine::{consistent_dae_start, full_from_diff, CvodeEngine, Engine, FullState, IdaEngine};
 use peaks::PeakLocator;
@@ -251,6 +251,16 @@ pub fn simulate_metrics(device: &Device, options: &RunOptions) -> Result<RunMetr
     Setup::new(device, options)?.run(None)
 }
 
+/// The phase and full state at every solver step of a run (the states a Jacobian check or a
+/// cost measurement evaluates the model at). No curves are recorded.
+pub fn trace_states(device: &Device, options: &RunOptions) -> Result<Vec<TracePoint>, SimError> {
+    let setup = Setup::new(device, options)?;
+    let mut recorder = Recorder::new(setup.t_end_s, setup.t_end_s);
+    recorder.trace = Some(Vec::new());
+    setup.run(Some(&mut recorder))?;
+    Ok(recorder.trace.unwrap_or_default())
+}
+
 /// A validated run: options checked, model constants derived.
 struct Setup<'a> {
     options: &'a RunOptions,
@@ -393,6 +403,9 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
             }
             if let Some(rec) = recorder.as_deref_mut() {
                 rec.steps.push(t, &ev, &self.y);
+                if let Some(trace) = rec.trace.as_mut() {
+                    trace.push(TracePoint { time_s: t, phase: self.engine.phase(), state: self.y.to_vec() });
+                }
             }
             self.check_balances(params, t);
             t_prev = t;

@@ -10,8 +10,8 @@
 
 use super::super::assembly::Evaluation;
 use super::super::params::ModelParams;
-use super::engine::{Engine, FullState};
 use super::super::state::N_DAE;
+use super::engine::{Engine, FullState};
 use super::SimError;
 
 /// A located maximum of a curve.
@@ -133,7 +133,12 @@ impl PeakLocator {
         Ok(())
     }
 
-    fn metrics_at<E: Engine>(&mut self, engine: &mut E, params: &ModelParams, t: f64) -> Result<[f64; N_PEAKS], SimError> {
+    fn metrics_at<E: Engine>(
+        &mut self,
+        engine: &mut E,
+        params: &ModelParams,
+        t: f64,
+    ) -> Result<[f64; N_PEAKS], SimError> {
         engine.state_at_into(params, t, &mut self.buffer)?;
         let ev = engine.evaluate(t, &self.buffer).map_err(|e| SimError::OutOfDomain { t_s: t, message: e.0 })?;
         Ok(peak_metrics(&ev))

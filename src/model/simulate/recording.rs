@@ -100,12 +100,22 @@ impl Recording {
     }
 }
 
+/// The phase and the full state (differential and algebraic) at one solver step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TracePoint {
+    pub time_s: f64,
+    pub phase: super::super::phase::Phase,
+    pub state: Vec<f64>,
+}
+
 /// What a run records: a uniform grid from the dense output (one interpolation per point)
 /// and every solver step.
 #[derive(Debug)]
 pub(super) struct Recorder {
     pub(super) grid: Recording,
     pub(super) steps: Recording,
+    /// Every step's phase and full state, when asked for (verification and benchmarks).
+    pub(super) trace: Option<Vec<TracePoint>>,
     pub(super) dt_s: f64,
     pub(super) next_index: usize,
     pub(super) last_index: usize,
@@ -116,6 +126,7 @@ impl Recorder {
         Recorder {
             grid: Recording::new(),
             steps: Recording::new(),
+            trace: None,
             dt_s,
             next_index: 0,
             last_index: (t_end_s / dt_s).floor() as usize,
