@@ -27,8 +27,9 @@ use serde_json::{json, Value};
 
 use crate::io::archive::ArchiveError;
 use crate::io::measured::{self, MeasuredError, MeasuredRun};
+use crate::io::run_archive::RunData;
 use crate::workflows::plot::{
-    self, archive_channel_for, display_unit, Figure, Mark, Panel, PlotError, RunData, Series, SeriesKind,
+    self, archive_channel_for, display_unit, Figure, Mark, Panel, PlotError, Series, SeriesKind,
 };
 
 /// Default absolute tolerance, in the SI unit given, for channels the user set none for:
@@ -836,7 +837,7 @@ fn overlay_figure(d: &ChannelDiff, ref_label: &str, other_label: &str, t: &[f64]
 mod tests {
     use super::*;
     use crate::io::measured::Channel;
-    use crate::workflows::plot::test_support::*;
+    use crate::io::run_archive::test_support::*;
 
     #[test]
     fn run_against_itself_is_exactly_zero() {

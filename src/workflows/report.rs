@@ -12,9 +12,8 @@ use std::path::{Path, PathBuf};
 
 use crate::io::archive::{ArchiveError, ArchiveReader};
 use crate::io::measured::{interpolate, MeasuredError};
-use crate::workflows::plot::{
-    self, display_unit, event_code, figure_svg, overview_figure, MeasuredData, PlotError, RunData,
-};
+use crate::io::run_archive::{event_code, RunData};
+use crate::workflows::plot::{self, display_unit, figure_svg, overview_figure, MeasuredData, PlotError};
 
 /// Options of `pdd report`.
 #[derive(Debug, Clone, Default)]
@@ -616,7 +615,7 @@ pub fn percent_table_for(run: &Path, measured: &Path) -> Result<Vec<PercentRow>,
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::workflows::plot::test_support::*;
+    use crate::io::run_archive::test_support::*;
 
     fn shot_csv(dir: &Path) -> PathBuf {
         // Peaks: p_gg 30 MPa, force 20 kN, v_pack 50 m/s; x_piston 2.5 mm at 4 ms (E2).

@@ -1,16 +1,17 @@
-//! Writes a run into an archive of the layout `docs/hdf5-layout.md` (`pddsim-archive/1`).
-//! Everything but the root attribute `created_utc` is a function of the input, the options
-//! and the tool version, so two runs of the same input give byte-identical datasets.
+//! The writer: a run into an archive of the layout `docs/hdf5-layout.md` (`pddsim-archive/1`).
+//! Everything but the attribute `created_utc` is a function of the input, the options and
+//! the tool version, so two runs of the same input give byte-identical datasets.
 
 use std::path::{Path, PathBuf};
 
 use sha2::{Digest, Sha256};
 
-use super::archive::{ArchiveError, ArchiveWriter};
-use super::config::{DeviceConfig, OptionValue, ResolvedParam, OPTIONS};
+use crate::io::archive::{ArchiveError, ArchiveWriter};
+use crate::io::config::{DeviceConfig, OptionValue, ResolvedParam, OPTIONS};
 use crate::model::simulate::{Recording, RunResult, CHANNELS};
 use crate::model::state::STATES;
 
+/// Value of the root attribute `format` this writer produces.
 pub const FORMAT: &str = "pddsim-archive/1";
 
 /// What the archive records about where a run came from.

@@ -1,0 +1,12 @@
+//! Run archives of the layout `docs/hdf5-layout.md` (`pddsim-archive/1`): the writer
+//! ([`write`], used by `pdd run`) and the reader ([`read`], used by `pdd compare`, `plot`
+//! and `report`) side by side, so that a change of the layout meets both.
+
+pub mod read;
+pub mod write;
+
+#[cfg(test)]
+pub(crate) mod test_support;
+
+pub use read::{event_code, Parameter, RunChannel, RunData};
+pub use write::{sha256_hex, utc_now, write_run_archive, RunInput, FORMAT};
