@@ -51,6 +51,9 @@ pub struct ChannelInfo {
     pub unit: &'static str,
     pub quantity: Quantity,
     pub description: &'static str,
+    /// The run-archive channel (in `/timeseries`) that the column measures, for
+    /// comparisons and figures of a run with measured data.
+    pub archive_channel: &'static str,
     /// Plausible range of the channel's peak |value| in its SI unit; outside it the data
     /// are almost certainly in another unit. Peak rather than every value, because real
     /// data start with noise around zero.
@@ -64,6 +67,7 @@ pub const CHANNELS: [ChannelInfo; 8] = [
         unit: "Pa",
         quantity: Quantity::Pressure,
         description: "gas-generator pressure",
+        archive_channel: "p_gg",
         peak_range: (1e4, 2e9),
     },
     ChannelInfo {
@@ -71,6 +75,7 @@ pub const CHANNELS: [ChannelInfo; 8] = [
         unit: "Pa",
         quantity: Quantity::Pressure,
         description: "plenum pressure (tank pressure in a closed-bomb test)",
+        archive_channel: "p_pl",
         peak_range: (1e4, 2e9),
     },
     ChannelInfo {
@@ -78,6 +83,7 @@ pub const CHANNELS: [ChannelInfo; 8] = [
         unit: "N",
         quantity: Quantity::Force,
         description: "reaction load on the mortar mount (load cell)",
+        archive_channel: "reaction_force",
         peak_range: (100.0, 1e8),
     },
     ChannelInfo {
@@ -85,6 +91,7 @@ pub const CHANNELS: [ChannelInfo; 8] = [
         unit: "m/s",
         quantity: Quantity::Velocity,
         description: "parachute-pack velocity (high-speed video)",
+        archive_channel: "v_pack",
         peak_range: (0.1, 1e3),
     },
     ChannelInfo {
@@ -92,6 +99,7 @@ pub const CHANNELS: [ChannelInfo; 8] = [
         unit: "m",
         quantity: Quantity::Displacement,
         description: "parachute-pack displacement",
+        archive_channel: "x_pack",
         peak_range: (0.0, 100.0),
     },
     ChannelInfo {
@@ -99,6 +107,7 @@ pub const CHANNELS: [ChannelInfo; 8] = [
         unit: "m",
         quantity: Quantity::Displacement,
         description: "piston displacement",
+        archive_channel: "x_piston",
         peak_range: (0.0, 10.0),
     },
     ChannelInfo {
@@ -106,6 +115,7 @@ pub const CHANNELS: [ChannelInfo; 8] = [
         unit: "K",
         quantity: Quantity::Temperature,
         description: "gas-generator gas temperature",
+        archive_channel: "t_gg",
         peak_range: (100.0, 6000.0),
     },
     ChannelInfo {
@@ -113,6 +123,7 @@ pub const CHANNELS: [ChannelInfo; 8] = [
         unit: "K",
         quantity: Quantity::Temperature,
         description: "plenum gas temperature",
+        archive_channel: "t_pl",
         peak_range: (100.0, 6000.0),
     },
 ];
@@ -120,6 +131,16 @@ pub const CHANNELS: [ChannelInfo; 8] = [
 /// Looks up a channel column by name.
 pub fn channel_info(name: &str) -> Option<&'static ChannelInfo> {
     CHANNELS.iter().find(|c| c.name == name)
+}
+
+/// The archive channel a measured column measures (`p_gg_pa` -> `p_gg`).
+pub fn archive_channel_for(measured_name: &str) -> Option<&'static str> {
+    channel_info(measured_name).map(|c| c.archive_channel)
+}
+
+/// The measured column that measures an archive channel (`reaction_force` -> `force_n`).
+pub fn measured_channel_for(archive_name: &str) -> Option<&'static str> {
+    CHANNELS.iter().find(|c| c.archive_channel == archive_name).map(|c| c.name)
 }
 
 /// Lowest plausible gas temperature in K: anything below is far colder than any test
@@ -739,27 +760,6 @@ fn check_unit(p: &Parser<'_>, ch: &Pending) -> Result<()> {
     Ok(())
 }
 
-/// Linear interpolation of `channel` at `t`; `None` outside its sampled time span (no
-/// extrapolation: a comparison must not invent data) or if it has no samples.
-pub fn interpolate(channel: &Channel, t: f64) -> Option<f64> {
-    let ts = &channel.times_s;
-    let vs = &channel.values;
-    let (&first, &last) = (ts.first()?, ts.last()?);
-    if !(first..=last).contains(&t) {
-        return None;
-    }
-    // Index of the first sample strictly after t.
-    let k = ts.partition_point(|&x| x <= t);
-    if k == 0 {
-        return Some(vs[0]);
-    }
-    if k == ts.len() {
-        return Some(vs[k - 1]);
-    }
-    let (t0, t1, v0, v1) = (ts[k - 1], ts[k], vs[k - 1], vs[k]);
-    Some(v0 + (v1 - v0) * (t - t0) / (t1 - t0))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -973,23 +973,17 @@ mod tests {
     }
 
     #[test]
-    fn interpolation_is_linear_and_bounded() {
-        let ch = Channel {
-            name: "force_n".into(),
-            unit: "N".into(),
-            times_s: vec![0.0, 1.0, 3.0],
-            values: vec![10.0, 20.0, 0.0],
-        };
-        assert_eq!(interpolate(&ch, 0.0), Some(10.0));
-        assert_eq!(interpolate(&ch, 0.25), Some(12.5));
-        assert_eq!(interpolate(&ch, 1.0), Some(20.0));
-        assert_eq!(interpolate(&ch, 2.5), Some(5.0));
-        assert_eq!(interpolate(&ch, 3.0), Some(0.0));
-        assert_eq!(interpolate(&ch, -0.1), None);
-        assert_eq!(interpolate(&ch, 3.1), None);
-        assert_eq!(interpolate(&ch, f64::NAN), None);
-        let empty = Channel { times_s: vec![], values: vec![], ..ch.clone() };
-        assert_eq!(interpolate(&empty, 0.0), None);
+    fn every_column_maps_to_its_own_archive_channel_of_the_same_unit() {
+        use crate::model::simulate::CHANNELS as ARCHIVE;
+        for c in &CHANNELS {
+            let spec = ARCHIVE.iter().find(|s| s.name == c.archive_channel);
+            let spec = spec.unwrap_or_else(|| panic!("{}: no archive channel {}", c.name, c.archive_channel));
+            assert_eq!((spec.group, spec.unit), ("timeseries", c.unit), "{}", c.name);
+            assert_eq!(archive_channel_for(c.name), Some(c.archive_channel));
+            assert_eq!(measured_channel_for(c.archive_channel), Some(c.name), "one column per archive channel");
+        }
+        assert_eq!(archive_channel_for("p_gg"), None);
+        assert_eq!(measured_channel_for("heat_gg"), None);
     }
 
     #[test]

@@ -26,11 +26,10 @@ use std::path::{Path, PathBuf};
 use serde_json::{json, Value};
 
 use crate::io::archive::ArchiveError;
-use crate::io::measured::{self, MeasuredError, MeasuredRun};
+use crate::io::measured::{self, archive_channel_for, MeasuredError, MeasuredRun};
 use crate::io::run_archive::RunData;
-use crate::workflows::plot::{
-    self, archive_channel_for, display_unit, Figure, Mark, Panel, PlotError, Series, SeriesKind,
-};
+use crate::io::series;
+use crate::workflows::plot::{self, display_unit, Figure, Mark, Panel, PlotError, Series, SeriesKind};
 
 /// Default absolute tolerance, in the SI unit given, for channels the user set none for:
 /// roughly the resolution of a good measurement of that quantity, so that `--rtol` alone
@@ -522,26 +521,6 @@ fn check_time(file: &Path, channel: &str, t: &[f64]) -> Result<(), CompareError>
     Ok(())
 }
 
-/// Linear interpolation at `t` inside `[times[0], times[last]]`, else `None`.
-fn interp(times: &[f64], values: &[f64], t: f64) -> Option<f64> {
-    let (&first, &last) = (times.first()?, times.last()?);
-    if !(first..=last).contains(&t) {
-        return None;
-    }
-    let k = times.partition_point(|&x| x <= t);
-    if k == 0 {
-        return values.first().copied();
-    }
-    if k == times.len() {
-        return values.get(k - 1).copied();
-    }
-    let (t0, t1, v0, v1) = (times[k - 1], times[k], values[k - 1], values[k]);
-    if t == t0 {
-        return Some(v0);
-    }
-    Some(v0 + (v1 - v0) * (t - t0) / (t1 - t0))
-}
-
 fn is_hdf5(path: &Path) -> Result<bool, CompareError> {
     let mut f = std::fs::File::open(path).map_err(|source| CompareError::Io { file: path.to_path_buf(), source })?;
     let mut magic = [0u8; 8];
@@ -635,7 +614,7 @@ pub fn compare(reference: &Path, other: &Path, opts: &CompareOptions) -> Result<
             if !(lo..=hi).contains(&t) {
                 continue;
             }
-            let o = if same_grid { Some(curve.values[i]) } else { interp(&curve.times, &curve.values, t) };
+            let o = if same_grid { Some(curve.values[i]) } else { series::interpolate(&curve.times, &curve.values, t) };
             if let Some(o) = o {
                 common_t.push(t);
                 ref_v.push(r);
@@ -680,7 +659,7 @@ pub fn compare(reference: &Path, other: &Path, opts: &CompareOptions) -> Result<
         .keys()
         .filter(|n| !compared.contains(&n.as_str()))
         // Against a CSV only the channels the format can carry are worth listing.
-        .filter(|n| other_kind == OtherKind::Archive || plot::measured_channel_for(n).is_some())
+        .filter(|n| other_kind == OtherKind::Archive || measured::measured_channel_for(n).is_some())
         .cloned()
         .collect();
 

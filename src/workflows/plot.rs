@@ -18,33 +18,11 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::io::archive::ArchiveError;
-use crate::io::measured::{MeasuredError, MeasuredRun};
+use crate::io::measured::{archive_channel_for, measured_channel_for, MeasuredError, MeasuredRun};
 use crate::io::run_archive::{event_code, RunData};
 
 static FONT_BYTES: &[u8] = include_bytes!("../../data/fonts/DejaVuSans.ttf");
 const FONT: &str = "sans-serif";
-
-/// Archive channel (in `/timeseries`) that each measured CSV column measures.
-pub const MEASURED_TO_ARCHIVE: [(&str, &str); 8] = [
-    ("p_gg_pa", "p_gg"),
-    ("p_pl_pa", "p_pl"),
-    ("force_n", "reaction_force"),
-    ("v_pack_m_s", "v_pack"),
-    ("x_pack_m", "x_pack"),
-    ("x_piston_m", "x_piston"),
-    ("t_gg_k", "t_gg"),
-    ("t_pl_k", "t_pl"),
-];
-
-/// The archive channel a measured column corresponds to.
-pub fn archive_channel_for(measured_name: &str) -> Option<&'static str> {
-    MEASURED_TO_ARCHIVE.iter().find(|(m, _)| *m == measured_name).map(|(_, a)| *a)
-}
-
-/// The measured column that corresponds to an archive channel.
-pub fn measured_channel_for(archive_name: &str) -> Option<&'static str> {
-    MEASURED_TO_ARCHIVE.iter().find(|(_, a)| *a == archive_name).map(|(m, _)| *m)
-}
 
 /// An error while loading inputs or drawing figures; names the file and the channel.
 #[derive(Debug)]

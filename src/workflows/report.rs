@@ -11,8 +11,9 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use crate::io::archive::{ArchiveError, ArchiveReader};
-use crate::io::measured::{interpolate, MeasuredError};
+use crate::io::measured::MeasuredError;
 use crate::io::run_archive::{event_code, RunData};
+use crate::io::series::interpolate;
 use crate::workflows::plot::{self, display_unit, figure_svg, overview_figure, MeasuredData, PlotError};
 
 /// Options of `pdd report`.
@@ -229,10 +230,10 @@ pub fn percent_table(run: &RunData, summary: &[Entry], m: &MeasuredData) -> Vec<
     let (meas_c, note) = match (t_break, m.run.channel("x_piston_m")) {
         (None, _) => (None, "n/a: the run has no pin-break event E2".to_string()),
         (_, None) => (None, format!("n/a: {} has no `x_piston_m` column to estimate it from", m.label)),
-        (Some(t), Some(xp)) => match interpolate(xp, t) {
+        (Some(t), Some(xp)) => match interpolate(&xp.times_s, &xp.values, t) {
             None => (None, format!("n/a: x_piston_m does not cover the pin-break time {} ms", fmt_num(t * 1e3))),
             Some(x) => match m.run.channel("x_pack_m") {
-                Some(xk) => match interpolate(xk, t) {
+                Some(xk) => match interpolate(&xk.times_s, &xk.values, t) {
                     Some(y) => {
                         (Some(x - y), format!("x_piston_m - x_pack_m at the simulated E2, {} ms", fmt_num(t * 1e3)))
                     }
