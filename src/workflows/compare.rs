@@ -25,11 +25,11 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{json, Value};
 
-use crate::io::archive::ArchiveError;
-use crate::io::measured::{self, archive_channel_for, MeasuredError, MeasuredRun};
+use crate::io::measured::{self, archive_channel_for, MeasuredRun};
 use crate::io::run_archive::RunData;
 use crate::io::series;
-use crate::workflows::plot::{self, display_unit, Figure, Mark, Panel, PlotError, Series, SeriesKind};
+use crate::workflows::plot::{self, display_unit, Figure, Mark, Panel, Series, SeriesKind};
+use crate::workflows::Error;
 
 /// Default absolute tolerance, in the SI unit given, for channels the user set none for:
 /// roughly the resolution of a good measurement of that quantity, so that `--rtol` alone
@@ -82,14 +82,12 @@ impl Default for CompareOptions {
 impl CompareOptions {
     /// Takes one `--atol` argument: `VALUE` (all channels, each in its SI unit) or
     /// `CHANNEL=VALUE[,CHANNEL=VALUE...]`; measured column names (`p_gg_pa`) are accepted.
-    pub fn add_atol_arg(&mut self, arg: &str) -> Result<(), CompareError> {
-        let parse = |text: &str| -> Result<f64, CompareError> {
-            text.trim().parse::<f64>().ok().filter(|v| v.is_finite() && *v >= 0.0).ok_or_else(|| {
-                CompareError::BadOption {
-                    option: "--atol",
-                    value: arg.to_string(),
-                    reason: "expected a finite number >= 0, or CHANNEL=VALUE".into(),
-                }
+    pub fn add_atol_arg(&mut self, arg: &str) -> Result<(), Error> {
+        let parse = |text: &str| -> Result<f64, Error> {
+            text.trim().parse::<f64>().ok().filter(|v| v.is_finite() && *v >= 0.0).ok_or_else(|| Error::BadOption {
+                option: "--atol",
+                value: arg.to_string(),
+                reason: "expected a finite number >= 0, or CHANNEL=VALUE".into(),
             })
         };
         if !arg.contains('=') {
@@ -98,7 +96,7 @@ impl CompareOptions {
         }
         for item in arg.split(',') {
             let Some((name, value)) = item.split_once('=') else {
-                return Err(CompareError::BadOption {
+                return Err(Error::BadOption {
                     option: "--atol",
                     value: arg.to_string(),
                     reason: format!("`{item}` is not CHANNEL=VALUE"),
@@ -115,8 +113,8 @@ impl CompareOptions {
         self.atol.get(channel).copied().or(self.atol_all).unwrap_or_else(|| default_atol(unit))
     }
 
-    fn check(&self) -> Result<(), CompareError> {
-        let bad = |option: &'static str, v: f64| CompareError::BadOption {
+    fn check(&self) -> Result<(), Error> {
+        let bad = |option: &'static str, v: f64| Error::BadOption {
             option,
             value: v.to_string(),
             reason: "expected a finite number >= 0".into(),
@@ -133,106 +131,6 @@ impl CompareOptions {
             }
         }
         Ok(())
-    }
-}
-
-/// An error of `pdd compare`; names the file and, where there is one, the channel.
-#[derive(Debug)]
-pub enum CompareError {
-    Archive(ArchiveError),
-    Measured(MeasuredError),
-    /// Opening OTHER to sniff its format failed.
-    Io {
-        file: PathBuf,
-        source: std::io::Error,
-    },
-    /// A time axis that is not finite and non-decreasing.
-    BadTime {
-        file: PathBuf,
-        channel: String,
-        reason: String,
-    },
-    /// The two runs' time ranges do not overlap (or the overlap holds no reference sample).
-    NoOverlap {
-        reference: PathBuf,
-        other: PathBuf,
-        reference_range_s: (f64, f64),
-        other_range_s: (f64, f64),
-    },
-    /// The two inputs have no channel in common.
-    NoCommonChannel {
-        reference: PathBuf,
-        other: PathBuf,
-    },
-    /// A channel is in different units in the two inputs.
-    UnitMismatch {
-        file: PathBuf,
-        channel: String,
-        reference_unit: String,
-        other_unit: String,
-    },
-    BadOption {
-        option: &'static str,
-        value: String,
-        reason: String,
-    },
-    Plot(PlotError),
-}
-
-impl fmt::Display for CompareError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Archive(e) => write!(f, "{e}"),
-            Self::Measured(e) => write!(f, "{e}"),
-            Self::Io { file, source } => write!(f, "{}: cannot read: {source}", file.display()),
-            Self::BadTime { file, channel, reason } => write!(f, "{}: {channel}: {reason}", file.display()),
-            Self::NoOverlap { reference, other, reference_range_s: (a0, a1), other_range_s: (b0, b1) } => write!(
-                f,
-                "{} ({a0} s to {a1} s) and {} ({b0} s to {b1} s): time ranges do not overlap",
-                reference.display(),
-                other.display()
-            ),
-            Self::NoCommonChannel { reference, other } => {
-                write!(f, "{} and {}: no channel in common", reference.display(), other.display())
-            }
-            Self::UnitMismatch { file, channel, reference_unit, other_unit } => write!(
-                f,
-                "{}: {channel}: unit `{other_unit}` differs from the reference's `{reference_unit}`",
-                file.display()
-            ),
-            Self::BadOption { option, value, reason } => write!(f, "{option} {value}: {reason}"),
-            Self::Plot(e) => write!(f, "{e}"),
-        }
-    }
-}
-
-impl std::error::Error for CompareError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            Self::Archive(e) => Some(e),
-            Self::Measured(e) => Some(e),
-            Self::Io { source, .. } => Some(source),
-            Self::Plot(e) => Some(e),
-            _ => None,
-        }
-    }
-}
-
-impl From<ArchiveError> for CompareError {
-    fn from(e: ArchiveError) -> Self {
-        Self::Archive(e)
-    }
-}
-
-impl From<MeasuredError> for CompareError {
-    fn from(e: MeasuredError) -> Self {
-        Self::Measured(e)
-    }
-}
-
-impl From<PlotError> for CompareError {
-    fn from(e: PlotError) -> Self {
-        Self::Plot(e)
     }
 }
 
@@ -503,16 +401,16 @@ struct Curve {
     values: Vec<f64>,
 }
 
-fn check_time(file: &Path, channel: &str, t: &[f64]) -> Result<(), CompareError> {
+fn check_time(file: &Path, channel: &str, t: &[f64]) -> Result<(), Error> {
     if let Some(i) = t.iter().position(|v| !v.is_finite()) {
-        return Err(CompareError::BadTime {
+        return Err(Error::BadTime {
             file: file.to_path_buf(),
             channel: channel.to_string(),
             reason: format!("time sample {i} is {}", t[i]),
         });
     }
     if let Some(i) = t.windows(2).position(|w| w[1] < w[0]) {
-        return Err(CompareError::BadTime {
+        return Err(Error::BadTime {
             file: file.to_path_buf(),
             channel: channel.to_string(),
             reason: format!("time decreases at sample {}: {} s after {} s", i + 1, t[i + 1], t[i]),
@@ -521,10 +419,11 @@ fn check_time(file: &Path, channel: &str, t: &[f64]) -> Result<(), CompareError>
     Ok(())
 }
 
-fn is_hdf5(path: &Path) -> Result<bool, CompareError> {
-    let mut f = std::fs::File::open(path).map_err(|source| CompareError::Io { file: path.to_path_buf(), source })?;
+fn is_hdf5(path: &Path) -> Result<bool, Error> {
+    let mut f =
+        std::fs::File::open(path).map_err(|source| Error::Io { file: path.to_path_buf(), action: "read", source })?;
     let mut magic = [0u8; 8];
-    let n = f.read(&mut magic).map_err(|source| CompareError::Io { file: path.to_path_buf(), source })?;
+    let n = f.read(&mut magic).map_err(|source| Error::Io { file: path.to_path_buf(), action: "read", source })?;
     Ok(n == 8 && &magic == b"\x89HDF\r\n\x1a\n")
 }
 
@@ -535,7 +434,7 @@ struct OtherData {
     events: Vec<(String, f64)>,
 }
 
-fn other_curves(other: &Path) -> Result<OtherData, CompareError> {
+fn other_curves(other: &Path) -> Result<OtherData, Error> {
     if is_hdf5(other)? {
         let run = RunData::load(other)?;
         check_time(other, "/timeseries/time", &run.time)?;
@@ -576,7 +475,7 @@ fn span(t: &[f64]) -> (f64, f64) {
 
 /// `pdd compare REF OTHER`: OTHER is a run archive (recognised by the HDF5 signature) or a
 /// measured-format CSV.
-pub fn compare(reference: &Path, other: &Path, opts: &CompareOptions) -> Result<Comparison, CompareError> {
+pub fn compare(reference: &Path, other: &Path, opts: &CompareOptions) -> Result<Comparison, Error> {
     opts.check()?;
     let run = RunData::load(reference)?;
     check_time(reference, "/timeseries/time", &run.time)?;
@@ -596,7 +495,7 @@ pub fn compare(reference: &Path, other: &Path, opts: &CompareOptions) -> Result<
             continue;
         };
         if rc.series.units != curve.units {
-            return Err(CompareError::UnitMismatch {
+            return Err(Error::UnitMismatch {
                 file: other.to_path_buf(),
                 channel: other_name.to_string(),
                 reference_unit: rc.series.units.clone(),
@@ -644,14 +543,14 @@ pub fn compare(reference: &Path, other: &Path, opts: &CompareOptions) -> Result<
     if !any_overlap {
         let compared_any = curves.iter().any(|c| run.channel(&c.name).is_some());
         if compared_any {
-            return Err(CompareError::NoOverlap {
+            return Err(Error::NoOverlap {
                 reference: reference.to_path_buf(),
                 other: other.to_path_buf(),
                 reference_range_s: ref_span,
                 other_range_s: other_span_all,
             });
         }
-        return Err(CompareError::NoCommonChannel { reference: reference.to_path_buf(), other: other.to_path_buf() });
+        return Err(Error::NoCommonChannel { reference: reference.to_path_buf(), other: other.to_path_buf() });
     }
     let compared: Vec<&str> = curves.iter().map(|c| c.name.as_str()).collect();
     let only_in_reference: Vec<String> = run
@@ -962,7 +861,7 @@ mod tests {
         let csv = dir.join("late.csv");
         std::fs::write(&csv, "time_s,p_gg_pa\n1.0,1e6\n1.1,2e6\n").unwrap();
         let e = compare(&a, &csv, &CompareOptions::default()).unwrap_err();
-        assert!(matches!(e, CompareError::NoOverlap { .. }), "{e}");
+        assert!(matches!(e, Error::NoOverlap { .. }), "{e}");
         assert!(e.to_string().contains("late.csv") && e.to_string().contains("a.h5"));
         // No common channel: a CSV with temperatures only vs an archive lacking them is
         // impossible here, so use a bare archive with one unrelated channel.
@@ -974,7 +873,7 @@ mod tests {
             w.finish().unwrap();
         }
         let e = compare(&a, &bare, &CompareOptions::default()).unwrap_err();
-        assert!(matches!(e, CompareError::NoCommonChannel { .. }), "{e}");
+        assert!(matches!(e, Error::NoCommonChannel { .. }), "{e}");
         // Missing file, unit mismatch, bad CSV, bad options.
         let e = compare(&a, &dir.join("nope.csv"), &CompareOptions::default()).unwrap_err();
         assert!(e.to_string().contains("nope.csv"), "{e}");
@@ -986,8 +885,25 @@ mod tests {
         assert!(e.to_string().contains("bad.csv") && e.to_string().contains("p_gg_pa"));
         let mut o = CompareOptions::default();
         assert!(o.add_atol_arg("abc").is_err());
-        assert!(o.add_atol_arg("p_gg").is_err() || o.atol_all.is_none());
-        assert!(o.add_atol_arg("p_gg=-1").is_err());
+        // A channel name without `=VALUE` is read as the value for all channels and refused.
+        let e = o.add_atol_arg("p_gg").unwrap_err();
+        assert!(matches!(e, Error::BadOption { option: "--atol", ref value, .. } if value == "p_gg"), "{e}");
+        assert_eq!(e.to_string(), "--atol p_gg: expected a finite number >= 0, or CHANNEL=VALUE");
+        assert_eq!(o.atol_all, None, "a refused argument sets nothing");
+        let e = o.add_atol_arg("p_gg=-1").unwrap_err();
+        assert!(matches!(e, Error::BadOption { option: "--atol", .. }), "{e}");
+        assert!(o.atol.is_empty(), "{:?}", o.atol);
+        let e = o.add_atol_arg("p_gg=1,t_gg").unwrap_err();
+        assert!(e.to_string().contains("`t_gg` is not CHANNEL=VALUE"), "{e}");
+        // Measured column names set the tolerance of the archive channel they measure.
+        o.add_atol_arg("p_gg_pa=5").unwrap();
+        assert_eq!(o.atol.get("p_gg"), Some(&5.0));
+        assert_eq!(o.atol_for("p_gg", "Pa"), 5.0);
+        assert_eq!(o.atol_for("p_pl", "Pa"), default_atol("Pa"));
+        o.add_atol_arg("0.5").unwrap();
+        assert_eq!((o.atol_all, o.atol_for("p_pl", "Pa"), o.atol_for("p_gg", "Pa")), (Some(0.5), 0.5, 5.0));
+        o.atol.clear();
+        o.atol_all = None;
         o.rtol = f64::NAN;
         let e = compare(&a, &a, &o).unwrap_err();
         assert!(e.to_string().contains("--rtol"), "{e}");
@@ -1001,7 +917,7 @@ mod tests {
             w.finish().unwrap();
         }
         let e = compare(&a, &nan, &CompareOptions::default()).unwrap_err();
-        assert!(matches!(e, CompareError::UnitMismatch { ref channel, .. } if channel == "t_gg"), "{e}");
+        assert!(matches!(e, Error::UnitMismatch { ref channel, .. } if channel == "t_gg"), "{e}");
         let e = compare(&nan, &a, &CompareOptions::default()).unwrap_err();
         assert!(e.to_string().contains("t_gg"), "{e}");
         let nan2 = dir.join("nan2.h5");

@@ -17,83 +17,12 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use crate::io::archive::ArchiveError;
 use crate::io::measured::{archive_channel_for, measured_channel_for, MeasuredError, MeasuredRun};
 use crate::io::run_archive::{event_code, RunData};
+use crate::workflows::Error;
 
 static FONT_BYTES: &[u8] = include_bytes!("../../data/fonts/DejaVuSans.ttf");
 const FONT: &str = "sans-serif";
-
-/// An error while loading inputs or drawing figures; names the file and the channel.
-#[derive(Debug)]
-pub enum PlotError {
-    Archive(ArchiveError),
-    Measured(MeasuredError),
-    /// No run archive was given.
-    NoRuns,
-    /// `--channel` names a dataset that none of the runs has in `/timeseries` or `/derived`.
-    UnknownChannel {
-        channel: String,
-        file: PathBuf,
-        available: Vec<String>,
-    },
-    /// plotters failed to draw or encode a figure.
-    Render {
-        file: PathBuf,
-        message: String,
-    },
-    Io {
-        file: PathBuf,
-        action: &'static str,
-        source: std::io::Error,
-    },
-    /// The compiled-in font could not be registered.
-    Font,
-}
-
-impl fmt::Display for PlotError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Archive(e) => write!(f, "{e}"),
-            Self::Measured(e) => write!(f, "{e}"),
-            Self::NoRuns => write!(f, "no run archive given"),
-            Self::UnknownChannel { channel, file, available } => write!(
-                f,
-                "{}: unknown channel `{channel}` (not in /timeseries or /derived); available: {}",
-                file.display(),
-                available.join(", ")
-            ),
-            Self::Render { file, message } => {
-                write!(f, "{}: cannot draw figure: {message}", file.display())
-            }
-            Self::Io { file, action, source } => write!(f, "{}: cannot {action}: {source}", file.display()),
-            Self::Font => write!(f, "the embedded DejaVu Sans font cannot be registered"),
-        }
-    }
-}
-
-impl std::error::Error for PlotError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            Self::Archive(e) => Some(e),
-            Self::Measured(e) => Some(e),
-            Self::Io { source, .. } => Some(source),
-            _ => None,
-        }
-    }
-}
-
-impl From<ArchiveError> for PlotError {
-    fn from(e: ArchiveError) -> Self {
-        Self::Archive(e)
-    }
-}
-
-impl From<MeasuredError> for PlotError {
-    fn from(e: MeasuredError) -> Self {
-        Self::Measured(e)
-    }
-}
 
 /// Factor and unit to show an SI channel with: Pa as MPa, s as ms, others unchanged.
 pub fn display_unit(si_unit: &str) -> (f64, String) {
@@ -171,13 +100,13 @@ const PALETTE: [RGBColor; 10] = [
     RGBColor(127, 127, 127),
 ];
 
-fn ensure_font() -> Result<(), PlotError> {
+fn ensure_font() -> Result<(), Error> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
     let ok = *REGISTERED.get_or_init(|| plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES).is_ok());
     if ok {
         Ok(())
     } else {
-        Err(PlotError::Font)
+        Err(Error::Font)
     }
 }
 
@@ -334,20 +263,20 @@ fn draw_figure<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, fig: &Figure) -
 }
 
 /// Renders `fig` as an SVG document in memory (for inline use in HTML).
-pub fn figure_svg(fig: &Figure) -> Result<String, PlotError> {
+pub fn figure_svg(fig: &Figure) -> Result<String, Error> {
     ensure_font()?;
     let mut out = String::new();
     {
         let root = SVGBackend::with_string(&mut out, fig.size).into_drawing_area();
-        draw_figure(root, fig).map_err(|message| PlotError::Render { file: PathBuf::from("<inline svg>"), message })?;
+        draw_figure(root, fig).map_err(|message| Error::Render { file: PathBuf::from("<inline svg>"), message })?;
     }
     Ok(out)
 }
 
 /// Writes `fig` as `DIR/STEM.png` and `DIR/STEM.svg`; returns both paths.
-pub fn write_figure(fig: &Figure, dir: &Path, stem: &str) -> Result<Vec<PathBuf>, PlotError> {
+pub fn write_figure(fig: &Figure, dir: &Path, stem: &str) -> Result<Vec<PathBuf>, Error> {
     ensure_font()?;
-    std::fs::create_dir_all(dir).map_err(|source| PlotError::Io {
+    std::fs::create_dir_all(dir).map_err(|source| Error::Io {
         file: dir.to_path_buf(),
         action: "create output directory",
         source,
@@ -355,9 +284,9 @@ pub fn write_figure(fig: &Figure, dir: &Path, stem: &str) -> Result<Vec<PathBuf>
     let png = dir.join(format!("{stem}.png"));
     let svg = dir.join(format!("{stem}.svg"));
     draw_figure(BitMapBackend::new(&png, fig.size).into_drawing_area(), fig)
-        .map_err(|message| PlotError::Render { file: png.clone(), message })?;
+        .map_err(|message| Error::Render { file: png.clone(), message })?;
     draw_figure(SVGBackend::new(&svg, fig.size).into_drawing_area(), fig)
-        .map_err(|message| PlotError::Render { file: svg.clone(), message })?;
+        .map_err(|message| Error::Render { file: svg.clone(), message })?;
     Ok(vec![png, svg])
 }
 
@@ -506,14 +435,14 @@ pub fn overview_figure(runs: &[RunData], measured: &[MeasuredData]) -> Figure {
 
 /// Resolves a `--channel` argument to an archive channel name, accepting measured column
 /// names (`p_gg_pa`) as well.
-fn resolve_channel(runs: &[RunData], name: &str) -> Result<String, PlotError> {
+fn resolve_channel(runs: &[RunData], name: &str) -> Result<String, Error> {
     let candidate = archive_channel_for(name).unwrap_or(name);
     if runs.iter().any(|r| r.channel(candidate).is_some()) {
         let bare = candidate.rsplit('/').next().unwrap_or(candidate);
         return Ok(bare.to_string());
     }
-    let first = runs.first().ok_or(PlotError::NoRuns)?;
-    Err(PlotError::UnknownChannel {
+    let first = runs.first().ok_or(Error::NoRuns)?;
+    Err(Error::UnknownChannel {
         channel: name.to_string(),
         file: first.path.clone(),
         available: first.channels.iter().map(|(n, c)| format!("{}/{n}", c.group)).collect(),
@@ -521,9 +450,9 @@ fn resolve_channel(runs: &[RunData], name: &str) -> Result<String, PlotError> {
 }
 
 /// One figure of one channel from every run that has it, with the measured column if any.
-pub fn channel_figure(runs: &[RunData], measured: &[MeasuredData], name: &str) -> Result<Figure, PlotError> {
+pub fn channel_figure(runs: &[RunData], measured: &[MeasuredData], name: &str) -> Result<Figure, Error> {
     let channel = resolve_channel(runs, name)?;
-    let ch = runs.iter().find_map(|r| r.channel(&channel)).ok_or_else(|| PlotError::UnknownChannel {
+    let ch = runs.iter().find_map(|r| r.channel(&channel)).ok_or_else(|| Error::UnknownChannel {
         channel: name.to_string(),
         file: runs.first().map(|r| r.path.clone()).unwrap_or_default(),
         available: Vec::new(),
@@ -536,9 +465,9 @@ pub fn channel_figure(runs: &[RunData], measured: &[MeasuredData], name: &str) -
 
 /// `pdd plot`: writes `overview.png/.svg` and `channel_NAME.png/.svg` per `--channel` into
 /// `opts.out_dir`; returns the written files.
-pub fn plot(runs: &[PathBuf], opts: &PlotOptions) -> Result<Vec<PathBuf>, PlotError> {
+pub fn plot(runs: &[PathBuf], opts: &PlotOptions) -> Result<Vec<PathBuf>, Error> {
     if runs.is_empty() {
-        return Err(PlotError::NoRuns);
+        return Err(Error::NoRuns);
     }
     let runs = runs.iter().map(RunData::load).collect::<Result<Vec<_>, _>>()?;
     let measured = opts.measured.iter().map(MeasuredData::load).collect::<Result<Vec<_>, _>>()?;
@@ -551,7 +480,7 @@ pub fn plot(runs: &[PathBuf], opts: &PlotOptions) -> Result<Vec<PathBuf>, PlotEr
             let stem = format!("channel_{}", resolve_channel(&runs, name)?);
             Ok((stem, fig))
         })
-        .collect::<Result<Vec<_>, PlotError>>()?;
+        .collect::<Result<Vec<_>, Error>>()?;
     let mut written = write_figure(&overview_figure(&runs, &measured), &opts.out_dir, "overview")?;
     for (stem, fig) in figures {
         written.extend(write_figure(&fig, &opts.out_dir, &stem)?);
@@ -644,14 +573,14 @@ mod tests {
             &PlotOptions { channels: vec!["p_nope".into()], out_dir: dir.join("fig"), ..Default::default() },
         )
         .unwrap_err();
-        assert!(matches!(e, PlotError::UnknownChannel { .. }), "{e}");
+        assert!(matches!(e, Error::UnknownChannel { .. }), "{e}");
         let msg = e.to_string();
         assert!(msg.contains("p_nope") && msg.contains("a.h5"), "{msg}");
         assert!(msg.contains("timeseries/p_gg"), "{msg}");
         // Nothing drawn before the check.
         assert!(!dir.join("fig").exists());
         let e = plot(&[], &PlotOptions::default()).unwrap_err();
-        assert!(matches!(e, PlotError::NoRuns));
+        assert!(matches!(e, Error::NoRuns));
         let e = plot(&[dir.join("absent.h5")], &PlotOptions::default()).unwrap_err();
         assert!(e.to_string().contains("absent.h5"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);

@@ -6,7 +6,6 @@
 //! pddsim. With measured data the thesis' percent-difference table is added per CSV, with
 //! difference = (simulated - measured) / measured * 100 %.
 
-use std::fmt;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -14,7 +13,8 @@ use crate::io::archive::{ArchiveError, ArchiveReader};
 use crate::io::measured::MeasuredError;
 use crate::io::run_archive::{event_code, RunData};
 use crate::io::series::interpolate;
-use crate::workflows::plot::{self, display_unit, figure_svg, overview_figure, MeasuredData, PlotError};
+use crate::workflows::plot::{self, display_unit, figure_svg, overview_figure, MeasuredData};
+use crate::workflows::Error;
 
 /// Options of `pdd report`.
 #[derive(Debug, Clone, Default)]
@@ -30,55 +30,6 @@ pub struct ReportOutput {
     pub markdown: PathBuf,
     /// Figure files referenced by the Markdown version.
     pub figures: Vec<PathBuf>,
-}
-
-/// An error of `pdd report`; names the file.
-#[derive(Debug)]
-pub enum ReportError {
-    Archive(ArchiveError),
-    Measured(MeasuredError),
-    Plot(PlotError),
-    Io { file: PathBuf, action: &'static str, source: std::io::Error },
-}
-
-impl fmt::Display for ReportError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Archive(e) => write!(f, "{e}"),
-            Self::Measured(e) => write!(f, "{e}"),
-            Self::Plot(e) => write!(f, "{e}"),
-            Self::Io { file, action, source } => write!(f, "{}: cannot {action}: {source}", file.display()),
-        }
-    }
-}
-
-impl std::error::Error for ReportError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            Self::Archive(e) => Some(e),
-            Self::Measured(e) => Some(e),
-            Self::Plot(e) => Some(e),
-            Self::Io { source, .. } => Some(source),
-        }
-    }
-}
-
-impl From<ArchiveError> for ReportError {
-    fn from(e: ArchiveError) -> Self {
-        Self::Archive(e)
-    }
-}
-
-impl From<MeasuredError> for ReportError {
-    fn from(e: MeasuredError) -> Self {
-        Self::Measured(e)
-    }
-}
-
-impl From<PlotError> for ReportError {
-    fn from(e: PlotError) -> Self {
-        Self::Plot(e)
-    }
 }
 
 /// A scalar of `/summary`, `/solver` or `/provenance`, as text for the tables.
@@ -301,7 +252,7 @@ struct Contents {
     measured: Vec<(MeasuredData, Vec<PercentRow>)>,
 }
 
-fn read_contents(path: &Path, measured: &[PathBuf]) -> Result<Contents, ReportError> {
+fn read_contents(path: &Path, measured: &[PathBuf]) -> Result<Contents, Error> {
     let run = RunData::load(path)?;
     let r = ArchiveReader::open(path)?;
     let opt_str = |p: &str| -> String {
@@ -587,7 +538,7 @@ fn markdown(c: &Contents) -> String {
 }
 
 /// `pdd report RUN -o DIR`: writes `DIR/index.html`, `DIR/report.md` and the figure files.
-pub fn report(run: &Path, opts: &ReportOptions) -> Result<ReportOutput, ReportError> {
+pub fn report(run: &Path, opts: &ReportOptions) -> Result<ReportOutput, Error> {
     let c = read_contents(run, &opts.measured)?;
     let measured: Vec<MeasuredData> = c.measured.iter().map(|(m, _)| m.clone()).collect();
     let fig = overview_figure(std::slice::from_ref(&c.run), &measured);
@@ -596,7 +547,7 @@ pub fn report(run: &Path, opts: &ReportOptions) -> Result<ReportOutput, ReportEr
     let html_path = opts.out_dir.join("index.html");
     let md_path = opts.out_dir.join("report.md");
     let write = |path: &Path, text: String| {
-        std::fs::write(path, text).map_err(|source| ReportError::Io {
+        std::fs::write(path, text).map_err(|source| Error::Io {
             file: path.to_path_buf(),
             action: "write report",
             source,
@@ -608,7 +559,7 @@ pub fn report(run: &Path, opts: &ReportOptions) -> Result<ReportOutput, ReportEr
 }
 
 /// Convenience for callers that want the table without writing a report.
-pub fn percent_table_for(run: &Path, measured: &Path) -> Result<Vec<PercentRow>, ReportError> {
+pub fn percent_table_for(run: &Path, measured: &Path) -> Result<Vec<PercentRow>, Error> {
     let c = read_contents(run, &[measured.to_path_buf()])?;
     Ok(c.measured.into_iter().next().map(|(_, rows)| rows).unwrap_or_default())
 }
