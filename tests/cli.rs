@@ -171,5 +171,23 @@ fn converge_shows_eight_digits_at_the_tightest_rungs() {
     for (name, d) in names.iter().zip(v["agreement_digits"].as_array().unwrap()) {
         assert!(d.as_f64().unwrap() >= 8.0, "{name}: IDA and CVODE agree to only {d} digits");
     }
+    // Accuracy, not only agreement: the correct-digits column at the two tightest rungs of
+    // each solver. The second-tightest is judged against the tightest rung of its own solver,
+    // the tightest against the other solver's tightest.
+    let rungs = v["rungs"].as_array().expect("rungs");
+    for solver in ["ida", "cvode"] {
+        let mut own: Vec<&serde_json::Value> = rungs.iter().filter(|r| r["solver"] == solver).collect();
+        own.sort_by(|a, b| a["rtol"].as_f64().unwrap().total_cmp(&b["rtol"].as_f64().unwrap()));
+        assert!(own.len() >= 2, "{solver}: {} rungs", own.len());
+        for rung in &own[..2] {
+            let rtol = rung["rtol"].as_f64().unwrap();
+            let digits = rung["digits"].as_array().expect("digits");
+            assert_eq!(digits.len(), names.len(), "{solver} rtol {rtol:e}");
+            for (name, d) in names.iter().zip(digits) {
+                let d = d.as_f64().unwrap_or_else(|| panic!("{solver} rtol {rtol:e} {name}: digits {d}"));
+                assert!(d >= 8.0, "{solver} rtol {rtol:e}: {name} has only {d:.1} correct digits");
+            }
+        }
+    }
     assert!(v["not_converging"].as_array().unwrap().is_empty(), "{}", v["not_converging"]);
 }

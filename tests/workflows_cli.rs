@@ -6,6 +6,8 @@ use std::sync::OnceLock;
 
 use pddsim::io::archive::ArchiveReader;
 use pddsim::io::measured::{Channel, MeasuredRun};
+use pddsim::io::run_archive::RunData;
+use pddsim::workflows::plot::overview_figure;
 
 fn pdd(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_pdd")).args(args).output().expect("pdd runs")
@@ -70,10 +72,19 @@ fn a_coarse_run_is_caught_and_a_loose_tolerance_accepts_it() {
     ]);
     assert_eq!(o.status.code(), Some(1), "the coarse run must fail at rtol 1e-6:\n{}", text(&o));
     assert!(text(&o).contains("FAIL"));
-    assert!(
-        out.join("p_gg.png").exists() || std::fs::read_dir(&out).map(|d| d.count() > 0).unwrap_or(false),
-        "overlay figures written"
-    );
+    // One overlay figure per compared channel, as PNG and SVG.
+    let png = std::fs::read(out.join("compare_p_gg.png")).expect("compare_p_gg.png written");
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let svg = std::fs::read_to_string(out.join("compare_p_gg.svg")).expect("compare_p_gg.svg written");
+    assert!(svg_texts(&svg).iter().any(|t| t == "p_gg: reference vs other"), "p_gg overlay title");
+    let mut figures: Vec<String> =
+        std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    figures.sort();
+    assert!(figures.len() >= 20 && figures.len().is_multiple_of(2), "{figures:?}");
+    for pair in figures.chunks(2) {
+        let stem = pair[0].strip_suffix(".png").unwrap_or_else(|| panic!("{pair:?}"));
+        assert!(stem.starts_with("compare_") && pair[1] == format!("{stem}.svg"), "{pair:?}");
+    }
     // At a loose tolerance only the seal friction still differs: it steps from two rings to
     // one at l2, and a grid point between the two runs' l2 times sees the whole step.
     let o = pdd(&[
@@ -120,9 +131,45 @@ fn a_faster_solver_output_in_csv_is_compared() {
     assert_eq!(o.status.code(), Some(0), "{}", text(&o));
 }
 
+/// The text of every `<text>` element of an SVG document, trimmed, in document order.
+fn svg_texts(svg: &str) -> Vec<String> {
+    svg.split("<text")
+        .skip(1)
+        .filter_map(|t| Some(t.split_once('>')?.1.split_once("</text>")?.0.trim().to_string()))
+        .collect()
+}
+
+const PANEL_TITLES: [&str; 6] =
+    ["Gas densities", "Pressures", "Temperatures", "Velocities", "Displacements", "Reaction force"];
+
 #[test]
-fn plot_writes_the_six_panels_and_report_stands_alone() {
+fn plot_draws_the_six_panels_with_the_event_markers() {
     let (reference, coarse) = runs();
+    // The figure model: six panels, each with the curves of both runs and the reference's
+    // coded events at their archived times.
+    let loaded = [RunData::load(reference).unwrap(), RunData::load(coarse).unwrap()];
+    let fig = overview_figure(&loaded, &[]);
+    let titles: Vec<&str> = fig.panels.iter().map(|p| p.title.as_str()).collect();
+    assert_eq!(titles, PANEL_TITLES);
+    let coded: Vec<(&str, f64)> = ["E1", "E2", "E3", "E4"]
+        .iter()
+        .map(|c| (*c, loaded[0].event_time(c).unwrap_or_else(|| panic!("{c} not in the archive")) * 1e3))
+        .collect();
+    for panel in &fig.panels {
+        assert!(panel.series.iter().any(|s| s.label.ends_with("(ref.h5)")), "{}", panel.title);
+        assert!(panel.series.iter().any(|s| s.label.ends_with("(coarse.h5)")), "{}", panel.title);
+        let markers: Vec<(&str, f64)> = panel.markers.iter().map(|m| (m.label.as_str(), m.at)).collect();
+        assert_eq!(markers, coded, "{}", panel.title);
+    }
+    // Drawn are the markers inside the time axis, which ends at the last grid sample.
+    let t_end_ms = loaded.iter().flat_map(|r| r.time.last()).fold(f64::NEG_INFINITY, |a, t| a.max(t * 1e3));
+    let visible: Vec<&str> = coded.iter().filter(|(_, t)| *t <= t_end_ms).map(|(c, _)| *c).collect();
+    assert!(visible.starts_with(&["E1", "E2", "E3"]), "{visible:?}");
+    for panel in &fig.panels {
+        let shown: Vec<&str> = panel.visible_markers().map(|m| m.label.as_str()).collect();
+        assert_eq!(shown, visible, "{}", panel.title);
+    }
+
     let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("workflows/figures");
     let o = pdd(&[
         "plot",
@@ -134,15 +181,36 @@ fn plot_writes_the_six_panels_and_report_stands_alone() {
         dir.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", text(&o));
-    for f in ["overview.png", "overview.svg", "channel_mdot_orifices.png", "channel_mdot_orifices.svg"] {
-        let bytes = std::fs::read(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
-        assert!(bytes.len() > 10_000, "{f} is only {} bytes", bytes.len());
+    let listed: Vec<&str> = std::str::from_utf8(&o.stdout).unwrap().lines().collect();
+    let expected = ["overview.png", "overview.svg", "channel_mdot_orifices.png", "channel_mdot_orifices.svg"];
+    assert_eq!(listed, expected.map(|f| dir.join(f).display().to_string()), "pdd plot lists what it wrote");
+    for f in ["overview.png", "channel_mdot_orifices.png"] {
+        let png = std::fs::read(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{f}");
     }
-    assert_eq!(&std::fs::read(dir.join("overview.png")).unwrap()[..8], b"\x89PNG\r\n\x1a\n");
+    // What the SVG shows: every panel title once, and each event code once on every panel.
+    let svg = std::fs::read_to_string(dir.join("overview.svg")).unwrap();
+    let texts = svg_texts(&svg);
+    let count = |s: &str| texts.iter().filter(|t| *t == s).count();
+    for title in PANEL_TITLES {
+        assert_eq!(count(title), 1, "overview.svg: panel {title}");
+    }
+    for (code, _) in &coded {
+        let expected = if visible.contains(code) { PANEL_TITLES.len() } else { 0 };
+        assert_eq!(count(code), expected, "overview.svg: marker {code} on every panel");
+    }
+    assert!(texts.iter().any(|t| t.starts_with("P_burst ")), "overview.svg: burst level");
+    let svg = std::fs::read_to_string(dir.join("channel_mdot_orifices.svg")).unwrap();
+    assert!(svg_texts(&svg).iter().any(|t| t.starts_with("derived/mdot_orifices: ")), "channel figure title");
+
     let o = pdd(&["plot", reference.to_str().unwrap(), "--channel", "no_such_channel", "-o", dir.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
     assert!(text(&o).contains("no_such_channel"));
+}
 
+#[test]
+fn report_stands_alone_with_its_figure_inline() {
+    let (reference, _) = runs();
     let rep = Path::new(env!("CARGO_TARGET_TMPDIR")).join("workflows/report");
     let measured = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/measured_example.csv");
     let o = pdd(&[
@@ -155,9 +223,28 @@ fn plot_writes_the_six_panels_and_report_stands_alone() {
     ]);
     assert!(o.status.success(), "{}", text(&o));
     let html = std::fs::read_to_string(rep.join("index.html")).unwrap();
-    for needle in
-        ["E1 burst disk", "E4 vent complete", "gas_generator.orifices.D_orifice", "<svg", "sundials", "input_sha256"]
+    for needle in ["E1 burst disk", "E4 vent complete", "gas_generator.orifices.D_orifice", "sundials", "input_sha256"]
     {
         assert!(html.to_lowercase().contains(&needle.to_lowercase()), "report lacks {needle}");
+    }
+    // Nothing outside the file: no attribute that loads or links another resource.
+    let lower = html.to_lowercase();
+    for reference in ["src=", "href=", "<link", "<script", "<img", "url(", "@import"] {
+        assert!(!lower.contains(reference), "index.html refers to another resource: {reference}");
+    }
+    // The figure is inline: one SVG document, the very overview.svg written beside it.
+    assert_eq!(html.matches("<svg").count(), 1);
+    let (start, end) = (html.find("<svg").unwrap(), html.find("</svg>").unwrap() + "</svg>".len());
+    let overview = std::fs::read_to_string(rep.join("overview.svg")).unwrap();
+    assert_eq!(&html[start..end], overview.trim_end(), "the inline figure is overview.svg");
+    let texts = svg_texts(&html[start..end]);
+    for title in PANEL_TITLES {
+        assert!(texts.iter().any(|t| t == title), "inline figure lacks panel {title}");
+    }
+    // The Markdown version links the figure files, which exist.
+    let md = std::fs::read_to_string(rep.join("report.md")).unwrap();
+    for f in ["overview.svg", "overview.png"] {
+        assert!(md.contains(&format!("({f})")), "report.md does not link {f}");
+        assert!(rep.join(f).is_file(), "{f} missing beside report.md");
     }
 }
