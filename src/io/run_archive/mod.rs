@@ -1,6 +1,6 @@
 //! Run archives of the layout `docs/hdf5-layout.md` (`pddsim-archive/1`): the writer
-//! ([`write`](mod@write), used by `pdd run`) and the reader ([`read`], used by `pdd compare`, `plot`
-//! and `report`) side by side, so that a change of the layout meets both.
+//! ([`write`](mod@write), used by `pdd run`) and the reader ([`read`], used by `pdd compare`,
+//! `plot` and `report`) side by side, so that a change of the layout meets both.
 
 pub mod read;
 pub mod write;
