@@ -191,3 +191,41 @@ fn converge_shows_eight_digits_at_the_tightest_rungs() {
     }
     assert!(v["not_converging"].as_array().unwrap().is_empty(), "{}", v["not_converging"]);
 }
+
+#[test]
+fn bench_writes_the_documented_format_with_the_solver_counts_of_a_run() {
+    let dir = scratch("bench");
+    let out = dir.join("bench.json");
+    let o = pdd(&["bench", "--repeats", "1", "--no-flight", "-o", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(table.contains("Unit costs") && table.contains("ida   1e-10 E4"), "{table}");
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(v["format"], "pddsim-bench/1");
+    for form in ["ida", "cvode"] {
+        let c = &v["unit_costs"][form];
+        for key in ["residual_us", "root_functions_us", "dq_jacobian_us", "lu_factor_us", "lu_solve_us"] {
+            let x = c[key].as_f64().unwrap_or_else(|| panic!("unit_costs.{form}.{key} missing"));
+            assert!(x > 0.0 && x < 1e4, "unit_costs.{form}.{key} = {x} us");
+        }
+    }
+    let runs = v["runs"].as_array().expect("runs");
+    assert_eq!(runs.len(), 6, "IDA and CVODE at three tolerances");
+    for r in runs {
+        for key in ["solve", "peak_location", "recording", "archive"] {
+            assert!(r["split_ms"][key].is_number(), "split_ms.{key} in {r}");
+        }
+        assert!(r["wall_ms"]["min"].as_f64().unwrap() <= r["wall_ms"]["median"].as_f64().unwrap());
+        assert!(r["floor"]["kernels_ms"].as_f64().unwrap() > 0.0);
+    }
+    // The counters are those of the same run on its own.
+    let ida8 = runs.iter().find(|r| r["formulation"] == "ida" && r["rtol"] == 1e-8).expect("ida 1e-8");
+    let run = pdd(&["run", "--json", "--rtol", "1e-8"]);
+    let run: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    assert_eq!(ida8["counts"]["steps"], run["solver"]["steps"]);
+    assert_eq!(ida8["counts"]["jac_evals"], run["solver"]["jac_evals"]);
+    assert_eq!(ida8["counts"]["restarts"], run["solver"]["reinits"]);
+    let targets = v["targets"].as_array().expect("targets");
+    assert_eq!(targets.len(), 2);
+    assert!(targets.iter().all(|t| t["met"].is_boolean() && t["median_ms"].as_f64().unwrap() > 0.0));
+}
