@@ -1,15 +1,23 @@
 //! The balance equations of the device, assembled from the parts. This is the only copy of
-//! the physics: the DAE form (IDA) and the ODE form (CVODE) both call [`evaluate`].
-//! Equation numbers refer to the thesis; `docs/model.md` derives each balance with units.
+//! the physics: the DAE form (IDA) and the ODE form (CVODE) both call [`evaluate`], and every
+//! term of it is a call into the part of `crate::physics` that defines (and tests) its law:
+//! volumes, mixtures, burn law and grain, initiators, orifices, vent, heat, mechanics, then the
+//! balances. Equation numbers refer to the thesis; `docs/model.md` derives each balance with
+//! units. Nothing here allocates on the success path: the solver calls it at every residual
+//! and root-function evaluation.
 
-use crate::physics::gas::{Mixture, N_COMPONENTS};
+use crate::physics::gas::{mass_fractions, Component, Mixture, AIR_ONLY, N_COMPONENTS};
 use crate::physics::grain::GrainPhase;
-use crate::physics::initiators::{legacy_pressure_pa, InitiatorPhase};
-use crate::physics::mechanics::{coulomb_friction_n, drag_force_n, pack_wall_friction_n, SlideState};
-use crate::physics::orifice::{mass_flow_kg_s, FlowState};
+use crate::physics::heat::{gas_generator_wall_area_m2, lumped_wall_temperature_k, plenum_wall_area_m2};
+use crate::physics::initiators::legacy_pressure_pa;
+use crate::physics::mechanics::{
+    coulomb_friction_n, damper_force_n, drag_force_n, friction_share_n, gravity_force_n, pressure_force_n, SlideState,
+};
+use crate::physics::orifice::{mass_flow_kg_s, vent_curtain_area_eff_m2, FlowState};
+use crate::physics::propellant::mass_generation_rate_kg_s;
 
-use super::params::{ModelParams, AIR, INITIATOR, PRODUCTS};
-use super::phase::Phase;
+use super::params::ModelParams;
+use super::phase::{BurstDisk, Phase};
 use super::state::*;
 
 /// Everything the equations compute at one (t, state): the rates of the differential states
@@ -63,24 +71,23 @@ pub struct Evaluation {
 #[derive(Debug, Clone, PartialEq)]
 pub struct OutOfDomain(pub String);
 
-fn masses(x: &[f64], idx: [usize; 3]) -> [f64; N_COMPONENTS] {
+fn masses(x: &[f64], idx: [usize; N_COMPONENTS]) -> [f64; N_COMPONENTS] {
     [x[idx[0]], x[idx[1]], x[idx[2]]]
 }
 
+/// The gas of the volume whose component masses sit at `idx` in the state, mixed by mass
+/// without clamping (docs/model.md §2, §12).
+fn mixture(p: &ModelParams, x: &[f64], idx: [usize; N_COMPONENTS]) -> Mixture {
+    Mixture::new(&p.species, &masses(x, idx))
+}
+
 /// The thesis' ad-hoc initiator pressure (eq 3.33), added to the gas-generator pressure in the
-/// legacy initiator mode. It follows the initiator phase, switched by the initiator events, so
-/// no step sees it drop inside the residual.
-pub fn legacy_offset_pa(p: &ModelParams, ph: &Phase, t: f64) -> f64 {
-    if !p.legacy_initiator_pressure || ph.initiator != InitiatorPhase::Burning {
+/// legacy initiator mode, 0 otherwise.
+fn legacy_offset_pa(p: &ModelParams, ph: &Phase, t: f64) -> f64 {
+    if !p.legacy_initiator_pressure {
         return 0.0;
     }
-    let ini = &p.initiators;
-    let t_burning = t.clamp(ini.t_start_s(), ini.t_end_s());
-    legacy_pressure_pa(
-        ini,
-        p.device.gas_generator.initiators.legacy_pressure_pa,
-        t_burning.min(ini.t_end_s() * (1.0 - f64::EPSILON)),
-    )
+    legacy_pressure_pa(&p.initiators, p.device.gas_generator.initiators.legacy_pressure_pa, ph.initiator, t)
 }
 
 /// Gas-generator and plenum volumes at (t, x), m3 (eq 3.4 with the solid density, eq 3.10).
@@ -89,13 +96,16 @@ pub fn volumes(p: &ModelParams, ph: &Phase, t: f64, x: &[f64]) -> (f64, f64) {
     let (phi, _) = ph.burst_fraction(t, ch.burst_open_time_s);
     let rho_p = p.device.gas_generator.propellant.solid_density_kg_m3;
     let v_gg = ch.combustion_volume_m3 - x[M_PROP] / rho_p + phi * ch.post_volume_m3;
-    let v_pl = if p.closed_bomb { p.v_pl0_m3 } else { p.v_pl0_m3 + p.bore_area_m2 * plenum_travel(p, ph, x) };
+    let v_pl = p.v_pl0_m3 + p.bore_area_m2 * plenum_travel(p, ph, x);
     (v_gg, v_pl)
 }
 
-/// Piston travel that sets the plenum volume: frozen at the stroke end once venting starts.
+/// Piston travel that sets the plenum volume and wall area: frozen at the stroke end once
+/// venting starts; none in the closed bomb, whose tank is fixed.
 fn plenum_travel(p: &ModelParams, ph: &Phase, x: &[f64]) -> f64 {
-    if ph.venting {
+    if p.closed_bomb {
+        0.0
+    } else if ph.venting {
         p.x_stroke_end_m
     } else {
         x[X_PISTON]
@@ -106,8 +116,8 @@ fn plenum_travel(p: &ModelParams, ph: &Phase, x: &[f64]) -> f64 {
 /// explicitly: U = sum m_i cv_i T, eq 2.58 Noble-Abel p (V - b m) = m R T).
 pub fn algebraic_from_state(p: &ModelParams, ph: &Phase, t: f64, x: &[f64]) -> Result<Algebraic, OutOfDomain> {
     let (v_gg, v_pl) = volumes(p, ph, t, x);
-    let gg = mixture(p, &masses(x, M_GG));
-    let pl = mixture(p, &masses(x, M_PL));
+    let gg = mixture(p, x, M_GG);
+    let pl = mixture(p, x, M_PL);
     let t_gg = gg.temperature_k(x[U_GG]);
     let t_pl = pl.temperature_k(x[U_PL]);
     let p_gg = gg.pressure_pa(t_gg, v_gg);
@@ -120,50 +130,35 @@ pub fn algebraic_from_state(p: &ModelParams, ph: &Phase, t: f64, x: &[f64]) -> R
     Ok(Algebraic { p_gg_pa: p_gg, t_gg_k: t_gg, p_pl_pa: p_pl, t_pl_k: t_pl })
 }
 
-/// Residuals of the algebraic equations for the DAE form, in K and Pa.
+/// Residuals of the algebraic equations for the DAE form, in K and Pa: `T - U/(m cv)` and
+/// the EOS residual of each volume ([`Mixture::eos_residual_pa`], whose form keeps the DAE
+/// index 1).
 pub fn algebraic_residuals(p: &ModelParams, ph: &Phase, t: f64, x: &[f64], z: &Algebraic) -> [f64; 4] {
     let (v_gg, v_pl) = volumes(p, ph, t, x);
-    let gg = mixture(p, &masses(x, M_GG));
-    let pl = mixture(p, &masses(x, M_PL));
-    // Written as T - U/(m cv) and p - m R T/(V - b m) so that the Jacobian block of the
-    // algebraic states (T, p) is unit upper-triangular, hence nonsingular: the DAE is index 1
-    // by construction.
-    let eos = |mix: &Mixture, p_pa: f64, t_k: f64, v: f64| {
-        p_pa - mix.mass_kg * mix.r_j_kg_k * t_k / (v - mix.covolume_m3_kg * mix.mass_kg)
-    };
+    let gg = mixture(p, x, M_GG);
+    let pl = mixture(p, x, M_PL);
     [
         z.t_gg_k - gg.temperature_k(x[U_GG]),
-        eos(&gg, z.p_gg_pa, z.t_gg_k, v_gg),
+        gg.eos_residual_pa(z.p_gg_pa, z.t_gg_k, v_gg),
         z.t_pl_k - pl.temperature_k(x[U_PL]),
-        eos(&pl, z.p_pl_pa, z.t_pl_k, v_pl),
+        pl.eos_residual_pa(z.p_pl_pa, z.t_pl_k, v_pl),
     ]
 }
 
-/// The balance equations at (t, x) with the pressures and temperatures `z`.
-pub fn evaluate(p: &ModelParams, ph: &Phase, t: f64, x: &[f64], z: &Algebraic) -> Result<Evaluation, OutOfDomain> {
-    let dev = &p.device;
-    let env = &dev.environment;
-    let p_env = env.operation.pressure_pa;
-    let mut ev = Evaluation::default();
-
-    // --- gas volumes and mixtures (eq 3.2-3.4, 3.8-3.10 with component masses) ---
-    let ch = &dev.gas_generator.chamber;
-    let (phi, phi_rate) = ph.burst_fraction(t, ch.burst_open_time_s);
-    let (v_gg, v_pl) = volumes(p, ph, t, x);
-    let gg = mixture(p, &masses(x, M_GG));
-    let pl = mixture(p, &masses(x, M_PL));
-    // A component that is absent (no initiator gas in the legacy mode, no products in the plenum
-    // before E1) sits at zero, and Newton corrections of the size of its tolerance move it to
-    // either side. The unclamped mixture stays smooth there, so only a volume whose total mass,
-    // mixture properties or free volume leave the physical range is out of domain.
-    for (name, mix, v) in [("gas generator", &gg, v_gg), ("plenum", &pl, v_pl)] {
-        if !(mix.mass_kg > 0.0 && mix.r_j_kg_k > 0.0 && mix.cv_j_kg_k > 0.0) {
+/// Rejects a trial state whose gas leaves the model's domain. A component that is absent (no
+/// initiator gas in the legacy mode, no products in the plenum before E1) sits at zero, and
+/// Newton corrections of the size of its tolerance move it to either side; the unclamped
+/// mixture stays smooth there, so only a volume whose total mass, mixture properties or free
+/// volume leave the physical range is out of domain.
+fn check_domain(gg: &Mixture, v_gg: f64, pl: &Mixture, v_pl: f64, t: f64, z: &Algebraic) -> Result<(), OutOfDomain> {
+    for (name, mix, v) in [("gas generator", gg, v_gg), ("plenum", pl, v_pl)] {
+        if !(mix.mass_kg > 0.0 && mix.gas.r_j_kg_k > 0.0 && mix.gas.cv_j_kg_k > 0.0) {
             return Err(OutOfDomain(format!(
                 "{name}: gas mass {:e} kg or its mixture outside the physical range",
                 mix.mass_kg
             )));
         }
-        let free = v - mix.covolume_m3_kg * mix.mass_kg;
+        let free = mix.free_volume_m3(v);
         if free <= 0.0 {
             return Err(OutOfDomain(format!(
                 "{name}: no free volume left (V - b m = {free:e} m3 with V = {v:e} m3): the covolume of the gas fills the volume"
@@ -173,6 +168,21 @@ pub fn evaluate(p: &ModelParams, ph: &Phase, t: f64, x: &[f64], z: &Algebraic) -
     if !(z.t_gg_k > 0.0 && z.t_pl_k > 0.0 && z.p_gg_pa > 0.0 && z.p_pl_pa > 0.0) {
         return Err(OutOfDomain(format!("non-positive pressure or temperature at t = {t:e} s")));
     }
+    Ok(())
+}
+
+/// The balance equations at (t, x) with the pressures and temperatures `z`.
+pub fn evaluate(p: &ModelParams, ph: &Phase, t: f64, x: &[f64], z: &Algebraic) -> Result<Evaluation, OutOfDomain> {
+    let dev = &p.device;
+    let ch = &dev.gas_generator.chamber;
+    let mut ev = Evaluation::default();
+
+    // --- volumes and mixtures (eq 3.2-3.4, 3.8-3.10 with component masses) ---
+    let (phi, phi_rate) = ph.burst_fraction(t, ch.burst_open_time_s);
+    let (v_gg, v_pl) = volumes(p, ph, t, x);
+    let gg = mixture(p, x, M_GG);
+    let pl = mixture(p, x, M_PL);
+    check_domain(&gg, v_gg, &pl, v_pl, t, z)?;
     // Legacy mode adds the thesis' ad-hoc initiator pressure (eq 3.33) to the GG pressure.
     let p_gg = z.p_gg_pa + legacy_offset_pa(p, ph, t);
     let p_pl = z.p_pl_pa;
@@ -186,13 +196,16 @@ pub fn evaluate(p: &ModelParams, ph: &Phase, t: f64, x: &[f64], z: &Algebraic) -
     ev.m_pl_kg = pl.mass_kg;
 
     // --- propellant: burn law and grain surface (eq 2.33, 3.41, 3.59-3.77) ---
-    let rho_p = dev.gas_generator.propellant.solid_density_kg_m3;
     let burning = ph.grain != GrainPhase::BurntOut;
-    ev.burn_rate_m_s = if burning { p.burn_law.rate_m_s(p.t_condition_k, p_gg, z.t_gg_k) } else { 0.0 };
+    ev.burn_rate_m_s = if burning { p.burn_law.rate_m_s(p_gg, z.t_gg_k) } else { 0.0 };
     ev.burning_surface_m2 = if burning { p.n_grains * p.grain.surface_m2(x[WEB]) } else { 0.0 };
-    ev.mdot_propellant_kg_s = rho_p * ev.burning_surface_m2 * ev.burn_rate_m_s;
+    ev.mdot_propellant_kg_s = mass_generation_rate_kg_s(
+        dev.gas_generator.propellant.solid_density_kg_m3,
+        ev.burning_surface_m2,
+        ev.burn_rate_m_s,
+    );
 
-    // --- initiators: mass and internal-energy source (model.md section 1) ---
+    // --- initiators: mass and internal-energy source (docs/model.md §5) ---
     let (mdot_init, e_init_w) = if p.legacy_initiator_pressure {
         (0.0, 0.0)
     } else {
@@ -201,48 +214,33 @@ pub fn evaluate(p: &ModelParams, ph: &Phase, t: f64, x: &[f64], z: &Algebraic) -
     ev.mdot_initiators_kg_s = mdot_init;
 
     // --- orifices GG -> plenum, either direction, none before E1 (eq 2.71-2.74, 3.42) ---
-    let gg_flow = FlowState::from_mixture(&gg, p_gg, z.t_gg_k);
-    let pl_flow = FlowState::from_mixture(&pl, p_pl, z.t_pl_k);
-    let mdot_or = if ph.burst == super::phase::BurstDisk::Closed {
-        0.0
-    } else {
-        mass_flow_kg_s(p.orifice_area_eff_m2, &gg_flow, &pl_flow)
-    };
+    let gg_flow = FlowState::new(&gg.gas, p_gg, z.t_gg_k);
+    let pl_flow = FlowState::new(&pl.gas, p_pl, z.t_pl_k);
+    let mdot_or =
+        if ph.burst == BurstDisk::Closed { 0.0 } else { mass_flow_kg_s(p.orifice_area_eff_m2, &gg_flow, &pl_flow) };
     let (y_or, h_or) = if mdot_or >= 0.0 {
-        (fractions(x, M_GG), gg.specific_enthalpy_j_kg(z.t_gg_k, p_gg))
+        (mass_fractions(&masses(x, M_GG)), gg.specific_enthalpy_j_kg(z.t_gg_k, p_gg))
     } else {
-        (fractions(x, M_PL), pl.specific_enthalpy_j_kg(z.t_pl_k, p_pl))
+        (mass_fractions(&masses(x, M_PL)), pl.specific_enthalpy_j_kg(z.t_pl_k, p_pl))
     };
     ev.mdot_orifices_kg_s = mdot_or;
 
-    // --- vent plenum -> surroundings after E3, either direction (eq 3.43) ---
-    let air = p.species[AIR];
-    let ambient = FlowState {
-        p_pa: p_env,
-        t_k: env.operation.temperature_k,
-        r_j_kg_k: air.r_j_kg_k,
-        gamma: air.gamma(),
-        covolume_m3_kg: air.covolume_m3_kg,
-    };
+    // --- vent plenum <-> surroundings after E3, either direction (eq 3.43) ---
     ev.vent_area_eff_m2 = vent_area_eff_m2(p, ph, x);
-    let mdot_vent = if ph.venting { mass_flow_kg_s(ev.vent_area_eff_m2, &pl_flow, &ambient) } else { 0.0 };
+    let mdot_vent = if ph.venting { mass_flow_kg_s(ev.vent_area_eff_m2, &pl_flow, &p.ambient) } else { 0.0 };
     let (y_vent, h_vent) = if mdot_vent >= 0.0 {
-        (fractions(x, M_PL), pl.specific_enthalpy_j_kg(z.t_pl_k, p_pl))
+        (mass_fractions(&masses(x, M_PL)), pl.specific_enthalpy_j_kg(z.t_pl_k, p_pl))
     } else {
-        ([1.0, 0.0, 0.0], air.cp_j_kg_k() * env.operation.temperature_k + air.covolume_m3_kg * p_env)
+        (AIR_ONLY, p.h_ambient_j_kg)
     };
     ev.mdot_vent_kg_s = mdot_vent;
 
-    // --- heat to the walls, convective + radiative, lumped wall temperatures (eq 3.44-3.49) ---
-    let a_gg = ch.combustion_wall_area_m2 + phi * ch.post_wall_area_m2;
-    let a_pl = if p.closed_bomb {
-        p.pl_area0_m2
-    } else {
-        p.pl_area0_m2 + std::f64::consts::PI * dev.mortar.tube.bore_diameter_m * plenum_travel(p, ph, x)
-    };
-    let t0_wall = env.operation.temperature_k;
-    ev.t_wall_gg_k = t0_wall + x[Q_WALL_GG] / (p.gg_wall_capacity_j_km2 * a_gg);
-    ev.t_wall_pl_k = t0_wall + x[Q_WALL_PL] / (p.pl_wall_capacity_j_km2 * a_pl);
+    // --- heat to the walls, convective + radiative, lumped walls (eq 3.44-3.49, docs/model.md §8) ---
+    let a_gg = gas_generator_wall_area_m2(ch.combustion_wall_area_m2, ch.post_wall_area_m2, phi);
+    let a_pl = plenum_wall_area_m2(p.pl_area0_m2, p.bore_perimeter_m, plenum_travel(p, ph, x));
+    let t0_wall = dev.environment.operation.temperature_k;
+    ev.t_wall_gg_k = lumped_wall_temperature_k(t0_wall, x[Q_WALL_GG], p.gg_wall_capacity_j_km2, a_gg);
+    ev.t_wall_pl_k = lumped_wall_temperature_k(t0_wall, x[Q_WALL_PL], p.pl_wall_capacity_j_km2, a_pl);
     ev.heat_gg_w = p.gg_exchange.heat_rate_w(a_gg, z.t_gg_k, ev.t_wall_gg_k);
     ev.heat_pl_w = p.pl_exchange.heat_rate_w(a_pl, z.t_pl_k, ev.t_wall_pl_k);
 
@@ -250,15 +248,13 @@ pub fn evaluate(p: &ModelParams, ph: &Phase, t: f64, x: &[f64], z: &Algebraic) -
     let (dv_pl_dt, w_ambient_rate) = mechanics(p, ph, x, p_pl, &mut ev);
     let r = &mut ev.rates;
 
-    // --- mass balances (eq 3.5, 3.11 with component masses; model.md section 3) ---
+    // --- mass balances (eq 3.5, 3.11 with component masses; docs/model.md §3.2, §7) ---
     let pcc = &p.fill_pcc;
+    let mut source = [0.0; N_COMPONENTS];
+    source[Component::Products.index()] = ev.mdot_propellant_kg_s;
+    source[Component::Initiator.index()] = mdot_init;
     for i in 0..N_COMPONENTS {
-        let source = match i {
-            PRODUCTS => ev.mdot_propellant_kg_s,
-            INITIATOR => mdot_init,
-            _ => 0.0,
-        };
-        r[M_GG[i]] = source + phi_rate * pcc.masses_kg[i] - mdot_or * y_or[i];
+        r[M_GG[i]] = source[i] + phi_rate * pcc.masses_kg[i] - mdot_or * y_or[i];
         r[M_PL[i]] = mdot_or * y_or[i] - mdot_vent * y_vent[i];
     }
     // --- energy balances (eq 3.6, 3.16 corrected: extensive U, Noble-Abel enthalpy, p dV) ---
@@ -278,38 +274,9 @@ pub fn evaluate(p: &ModelParams, ph: &Phase, t: f64, x: &[f64], z: &Algebraic) -
     Ok(ev)
 }
 
-/// Mixture of a volume's components, mixed by mass without clamping: a component that is
-/// absent sits at zero and Newton iterates move it by round-off to either side, where a clamp
-/// would put a kink into the Jacobian (docs/model.md, gas).
-fn mixture(p: &ModelParams, m: &[f64; N_COMPONENTS]) -> Mixture {
-    let total: f64 = m.iter().sum();
-    if total <= 0.0 {
-        return Mixture::new(&p.species, m);
-    }
-    let mix = |f: &dyn Fn(&crate::physics::gas::GasSpecies) -> f64| {
-        m.iter().zip(&p.species).map(|(mi, s)| mi * f(s)).sum::<f64>() / total
-    };
-    Mixture {
-        mass_kg: total,
-        r_j_kg_k: mix(&|s| s.r_j_kg_k),
-        cv_j_kg_k: mix(&|s| s.cv_j_kg_k),
-        covolume_m3_kg: mix(&|s| s.covolume_m3_kg),
-    }
-}
-
-fn fractions(x: &[f64], idx: [usize; 3]) -> [f64; N_COMPONENTS] {
-    let m = masses(x, idx);
-    let total: f64 = m.iter().sum();
-    if total > 0.0 {
-        m.map(|v| v / total)
-    } else {
-        [1.0, 0.0, 0.0]
-    }
-}
-
 /// Effective vent area after E3: the skirt gap, then (sabot leaving with the pack) the
 /// lateral curtain pi D h uncovered as the skirt's lower edge rises h above the muzzle, up to
-/// the full bore (docs/model.md, venting).
+/// the full bore (docs/model.md §6.2).
 pub fn vent_area_eff_m2(p: &ModelParams, ph: &Phase, x: &[f64]) -> f64 {
     if !ph.venting {
         return 0.0;
@@ -320,31 +287,27 @@ pub fn vent_area_eff_m2(p: &ModelParams, ph: &Phase, x: &[f64]) -> f64 {
     if ph.vent_full {
         return p.vent_bore_area_eff_m2;
     }
-    let d = p.device.mortar.tube.bore_diameter_m;
-    let cd = p.device.mortar.vent.cd;
-    p.vent_gap_area_eff_m2 + cd * std::f64::consts::PI * d * (x[X_PISTON] - p.x_stroke_end_m).max(0.0)
+    vent_curtain_area_eff_m2(p.vent_gap_area_eff_m2, p.vent_curtain_eff_m, x[X_PISTON] - p.x_stroke_end_m)
 }
 
 /// Forces and accelerations of the piston and the pack (eq 2.90-2.98, 3.51-3.58 as corrected
-/// in docs/model.md: one body before E2, two bodies coupled by the pack spring-damper after).
-/// Writes the mechanical rates; returns the plenum volume rate and the rate of work on the
-/// surroundings.
+/// in docs/model.md §9: one body before E2, two bodies coupled by the pack spring-damper
+/// after). Writes the mechanical rates; returns the plenum volume rate and the rate of work on
+/// the surroundings.
 fn mechanics(p: &ModelParams, ph: &Phase, x: &[f64], p_pl: f64, ev: &mut Evaluation) -> (f64, f64) {
-    let dev = &p.device;
-    let m = &dev.mortar;
-    let p_env = dev.environment.operation.pressure_pa;
-    let (xp, vp, xk, vk) = (x[X_PISTON], x[V_PISTON], x[X_PACK], x[V_PACK]);
     if p.closed_bomb {
         return (0.0, 0.0);
     }
+    let m = &p.device.mortar;
+    let p_env = p.ambient.p_pa;
+    let (xp, vp, xk, vk) = (x[X_PISTON], x[V_PISTON], x[X_PACK], x[V_PACK]);
     let in_tube = ph.piston_in_tube();
-    ev.force_gas_n = if in_tube { (p_pl - p_env) * p.bore_area_m2 } else { 0.0 };
+    // On the base as long as the plenum holds gas; on the piston only while it is in the tube.
+    let pressure_force = pressure_force_n(p_pl, p_env, p.bore_area_m2);
+    ev.force_gas_n = if in_tube { pressure_force } else { 0.0 };
     let seals = p.seal.friction_n(ph.rings);
-    let pack_friction = if ph.pack_in_tube && ph.plenum_above_ambient {
-        pack_wall_friction_n(m.pack.wall_mu, m.pack.nu, p_pl, p_env, p.bore_area_m2, m.pack.length_m, xk)
-    } else {
-        0.0
-    };
+    let pack_friction =
+        if ph.pack_in_tube && ph.plenum_above_ambient { p.pack_wall.friction_n(p_pl, p_env, xk) } else { 0.0 };
     let g = p.g_axial_m_s2;
     let r = &mut ev.rates;
     if !ph.pins_broken {
@@ -352,12 +315,12 @@ fn mechanics(p: &ModelParams, ph: &Phase, x: &[f64], p_pl: f64, ev: &mut Evaluat
         let mass = p.stack_mass_kg;
         ev.compression_m = xp;
         ev.force_spring_n = p.spring.force_n(xp);
-        ev.force_damper_n = m.pack.damping_n_s_m * vp;
-        ev.gravity_piston_n = mass * g;
+        ev.force_damper_n = damper_force_n(m.pack.damping_n_s_m, vp);
+        ev.gravity_piston_n = gravity_force_n(mass, g);
         ev.drive_piston_n = ev.force_gas_n - ev.force_spring_n - ev.force_damper_n - ev.gravity_piston_n;
         ev.friction_limit_piston_n = seals + pack_friction;
         let friction = coulomb_friction_n(ph.piston_slide, ev.drive_piston_n, ev.friction_limit_piston_n);
-        ev.friction_seals_n = share(friction, seals, ev.friction_limit_piston_n);
+        ev.friction_seals_n = friction_share_n(friction, seals, ev.friction_limit_piston_n);
         ev.friction_pack_n = friction - ev.friction_seals_n;
         let a = if ph.piston_slide == SlideState::Stuck { 0.0 } else { (ev.drive_piston_n + friction) / mass };
         ev.accel_piston_m_s2 = a;
@@ -371,8 +334,7 @@ fn mechanics(p: &ModelParams, ph: &Phase, x: &[f64], p_pl: f64, ev: &mut Evaluat
         r[W_DAMPER] = ev.force_damper_n * vp;
         ev.reaction_force_n = mass * a;
         // The pins hold the lid: they carry the spring and damper force into the tube.
-        ev.reaction_force_pressure_n =
-            (p_pl - p_env) * p.bore_area_m2 + friction - ev.force_spring_n - ev.force_damper_n;
+        ev.reaction_force_pressure_n = pressure_force + friction - ev.force_spring_n - ev.force_damper_n;
         return (p.bore_area_m2 * r[X_PISTON], p_env * p.bore_area_m2 * r[X_PISTON]);
     }
     // Two bodies after E2: the piston, and the pack with the lid.
@@ -380,18 +342,17 @@ fn mechanics(p: &ModelParams, ph: &Phase, x: &[f64], p_pl: f64, ev: &mut Evaluat
     ev.compression_m = compression;
     if ph.contact {
         ev.force_spring_n = p.spring.force_n(compression.max(0.0));
-        ev.force_damper_n = m.pack.damping_n_s_m * (vp - vk);
+        ev.force_damper_n = damper_force_n(m.pack.damping_n_s_m, vp - vk);
     }
     let contact_force = ev.force_spring_n + ev.force_damper_n;
     let mp = m.piston.mass_kg;
     let mk = p.pack_lid_mass_kg;
-    ev.gravity_piston_n = mp * g;
-    ev.gravity_pack_n = mk * g;
-    ev.drag_lid_n = drag_force_n(p.rho_ambient_kg_m3, m.lid.cd, p.lid_area_m2, vk);
+    ev.gravity_piston_n = gravity_force_n(mp, g);
+    ev.gravity_pack_n = gravity_force_n(mk, g);
+    ev.drag_lid_n = drag_force_n(p.lid_drag_kg_m, vk);
     // Out of the tube and apart from the pack the sabot meets the air itself (in contact the
     // pack and lid lead and shield it).
-    ev.drag_piston_n =
-        if !in_tube && !ph.contact { drag_force_n(p.rho_ambient_kg_m3, m.piston.cd, p.bore_area_m2, vp) } else { 0.0 };
+    ev.drag_piston_n = if !in_tube && !ph.contact { drag_force_n(p.piston_drag_kg_m, vp) } else { 0.0 };
     ev.drive_piston_n = ev.force_gas_n - contact_force - ev.gravity_piston_n - ev.drag_piston_n;
     ev.drive_pack_n = contact_force - ev.gravity_pack_n - ev.drag_lid_n;
     ev.friction_limit_piston_n = seals;
@@ -414,16 +375,7 @@ fn mechanics(p: &ModelParams, ph: &Phase, x: &[f64], p_pl: f64, ev: &mut Evaluat
     r[W_DAMPER] = ev.force_damper_n * (r[X_PISTON] - r[X_PACK]);
     r[W_DRAG] = ev.drag_lid_n * r[X_PACK] + ev.drag_piston_n * r[X_PISTON];
     ev.reaction_force_n = mp * ap + mk * ak;
-    ev.reaction_force_pressure_n = if p.closed_bomb { 0.0 } else { (p_pl - p_env) * p.bore_area_m2 + fp + fk };
+    ev.reaction_force_pressure_n = pressure_force + fp + fk;
     let dv = if in_tube { p.bore_area_m2 * r[X_PISTON] } else { 0.0 };
     (dv, p_env * dv)
-}
-
-/// The part of a friction force carried by one of its contributions.
-fn share(total: f64, part: f64, limit: f64) -> f64 {
-    if limit > 0.0 {
-        total * part / limit
-    } else {
-        0.0
-    }
 }

@@ -2,9 +2,10 @@
 //! in the phases where its event can happen; inactive ones return a constant so SUNDIALS never
 //! sees them cross. Each is written so that the awaited crossing has the slot's direction.
 
+use crate::physics::gas::Component;
 use crate::physics::grain::GrainPhase;
 use crate::physics::initiators::InitiatorPhase;
-use crate::physics::mechanics::SlideState;
+use crate::physics::mechanics::{breakaway_down_margin_n, breakaway_up_margin_n, state_after_stop, SlideState};
 
 use super::assembly::Evaluation;
 use super::params::ModelParams;
@@ -55,9 +56,7 @@ pub fn root(p: &ModelParams, ph: &Phase, event: Event, t: f64, x: &[f64], ev: &E
         Event::VentFullyOpen => (ph.venting && !ph.vent_full && !ph.captured)
             .then(|| (ev.vent_area_eff_m2 - p.vent_bore_area_eff_m2) / p.vent_bore_area_eff_m2),
         // E4 (eq 3.27, with a small tolerance since it is approached asymptotically).
-        Event::VentComplete => {
-            (ph.venting && !ph.vent_complete).then(|| (ev.p_pl_pa - p_env * (1.0 + dev.numerics.e4_tol)) / p_env)
-        }
+        Event::VentComplete => (ph.venting && !ph.vent_complete).then(|| (ev.p_pl_pa - p.p_vent_complete_pa) / p_env),
         Event::InitiatorStart => (ph.initiator == InitiatorPhase::Waiting).then(|| t - p.initiators.t_start_s()),
         Event::InitiatorBurnout => (ph.initiator == InitiatorPhase::Burning).then(|| t - p.initiators.t_end_s()),
         Event::WebBurnthrough => {
@@ -66,7 +65,7 @@ pub fn root(p: &ModelParams, ph: &Phase, event: Event, t: f64, x: &[f64], ev: &E
         Event::SmallSliversOut => (ph.grain == GrainPhase::Slivers).then(|| (x[WEB] - boundaries[1]) / boundaries[2]),
         Event::GrainBurnout => (ph.grain == GrainPhase::LastSlivers).then(|| (x[WEB] - boundaries[2]) / boundaries[2]),
         Event::IgnitionTemperature => {
-            let d = ev.t_gg_k - dev.gas_generator.propellant.ignition_temperature_k;
+            let d = p.burn_law.ignition_root(ev.t_gg_k);
             Some(if ph.ignited { -d } else { d })
         }
         Event::PistonSlideA | Event::PistonSlideB => {
@@ -115,11 +114,12 @@ pub fn root(p: &ModelParams, ph: &Phase, event: Event, t: f64, x: &[f64], ev: &E
 }
 
 /// Stick/slip roots of one body: while stuck, A is the break-away margin upwards and B
-/// downwards; while sliding, A is the velocity crossing zero.
+/// downwards (none on the base, which holds the body); while sliding, A is the velocity
+/// crossing zero.
 fn slide_root(state: SlideState, a: bool, v: f64, drive: f64, limit: f64, on_base: bool, scale: f64) -> Option<f64> {
     match (state, a) {
-        (SlideState::Stuck, true) => Some((drive - limit) / scale),
-        (SlideState::Stuck, false) => (!on_base).then(|| -(drive + limit) / scale),
+        (SlideState::Stuck, true) => Some(breakaway_up_margin_n(drive, limit) / scale),
+        (SlideState::Stuck, false) => (!on_base).then(|| breakaway_down_margin_n(drive, limit) / scale),
         (SlideState::SlidingPositive, true) => Some(-v),
         (SlideState::SlidingNegative, true) => Some(v),
         _ => None,
@@ -188,18 +188,6 @@ fn slide_name(body: &str, before: SlideState, after: SlideState) -> String {
     }
 }
 
-/// What a body does when its velocity reaches zero: stick if friction can hold it, otherwise
-/// slide the way the drive pushes.
-fn after_stop(drive: f64, limit: f64, on_base: bool) -> SlideState {
-    if drive > limit {
-        SlideState::SlidingPositive
-    } else if drive < -limit && !on_base {
-        SlideState::SlidingNegative
-    } else {
-        SlideState::Stuck
-    }
-}
-
 /// Applies an event: changes the phase and, where the event is an impact or a stop, the
 /// state. Returns true when the run ends here.
 pub fn apply(p: &ModelParams, ph: &mut Phase, event: Event, t: f64, x: &mut [f64], ev: &Evaluation) -> bool {
@@ -241,7 +229,7 @@ pub fn apply(p: &ModelParams, ph: &mut Phase, event: Event, t: f64, x: &mut [f64
             // by burning what is left into products, which conserves mass and energy exactly.
             let left = x[M_PROP];
             x[M_PROP] = 0.0;
-            x[M_GG[super::params::PRODUCTS]] += left;
+            x[M_GG[Component::Products.index()]] += left;
             x[U_GG] += left * p.e_products_j_kg;
         }
         Event::IgnitionTemperature => ph.ignited = !ph.ignited,
@@ -260,7 +248,7 @@ pub fn apply(p: &ModelParams, ph: &mut Phase, event: Event, t: f64, x: &mut [f64
                     if !ph.pins_broken {
                         x[V_PACK] = 0.0;
                     }
-                    after_stop(ev.drive_piston_n, ev.friction_limit_piston_n, on_base)
+                    state_after_stop(ev.drive_piston_n, ev.friction_limit_piston_n, on_base)
                 }
             };
             if !ph.pins_broken {
@@ -281,7 +269,7 @@ pub fn apply(p: &ModelParams, ph: &mut Phase, event: Event, t: f64, x: &mut [f64
                     if before == SlideState::SlidingPositive && !ph.pack_in_tube {
                         ph.apex = true;
                     }
-                    after_stop(ev.drive_pack_n, ev.friction_limit_pack_n, false)
+                    state_after_stop(ev.drive_pack_n, ev.friction_limit_pack_n, false)
                 }
             }
         }

@@ -7,6 +7,7 @@ use std::fmt;
 use std::sync::Arc;
 
 use crate::io::config::Device;
+use crate::physics::gas::N_COMPONENTS;
 use crate::solver::{AbsTol, Cvode, Ida, Outcome, SolverError, SolverOptions, Stats, VariableKind};
 
 use super::assembly::{algebraic_from_state, Evaluation, OutOfDomain};
@@ -341,7 +342,7 @@ fn consistent_dae_start(p: &ModelParams, ph: &Phase, t: f64, y: &[f64]) -> Resul
 /// The initial differential state (thesis Table 14, Table 15 corrected).
 pub fn initial_state(p: &ModelParams) -> Vec<f64> {
     let mut x = vec![0.0; N_DIFF];
-    for i in 0..3 {
+    for i in 0..N_COMPONENTS {
         x[M_GG[i]] = p.fill_cc.masses_kg[i];
         x[M_PL[i]] = p.fill_pl.masses_kg[i];
     }

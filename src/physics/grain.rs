@@ -13,7 +13,7 @@
 //! 2. slivers, `w/2 <= e`: the web is gone and the section splits into 6 large outer slivers
 //!    (between two ring perforations and the outer surface) and 6 small inner slivers (between
 //!    the centre and two ring perforations), eq 2.21-2.32 / 3.62-3.77 with the corrections of
-//!    docs/model-parts.md: angle OAQ by arccos (law of cosines), Phi with denominator
+//!    docs/model-parts.md §3 and docs/model.md §16: angle OAQ by arccos (law of cosines), Phi with denominator
 //!    `2 OA OQ`, `Phi1 = arccos(OA / (2 OZ))`, `beta1 = 2 pi/(N-1) - 2 Phi1`, and the exact
 //!    `sqrt(3)` for the thesis' 1.73206;
 //! 3. burnt out once both sliver kinds have vanished (`beta1 <= 0` and `beta <= 0`): S = V = 0.
@@ -83,11 +83,9 @@ pub enum GrainPhase {
 
 /// Cross-section of one grain at a regression distance: area (m2) and burning perimeter (m).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Section {
-    /// Cross-section area, m2.
-    pub area_m2: f64,
-    /// Burning perimeter of the cross-section, m.
-    pub perimeter_m: f64,
+struct Section {
+    area_m2: f64,
+    perimeter_m: f64,
 }
 
 /// A 7-perforation grain.
@@ -99,6 +97,9 @@ pub struct Grain {
     e_burnthrough_m: f64,
     e_small_out_m: f64,
     e_large_out_m: f64,
+    /// Burnthrough, first sliver kind gone, burnout (m), computed once: every root-function
+    /// evaluation reads them.
+    boundaries_m: [f64; 3],
 }
 
 /// Number of ring perforations and of each sliver kind (N - 1).
@@ -140,66 +141,31 @@ impl Grain {
         // = (d/2 + e)^2 with OQ = D/2 - e; the e^2 terms cancel, so e is explicit
         let c = (PI / RING).cos();
         let e_large_out_m = (0.25 * dd * dd - 0.25 * d * d + oa * oa - oa * c * dd) / (dd + d - 2.0 * oa * c);
-        let g = Self {
+        let e_burnthrough_m = 0.5 * web;
+        let burnout = e_small_out_m.max(e_large_out_m);
+        if length_m <= 2.0 * burnout {
+            return Err(GrainError::TooShort);
+        }
+        Ok(Self {
             outer_diameter_m,
             perforation_diameter_m,
             length_m,
-            e_burnthrough_m: 0.5 * web,
+            e_burnthrough_m,
             e_small_out_m,
             e_large_out_m,
-        };
-        if length_m <= 2.0 * g.burnout_distance_m() {
-            return Err(GrainError::TooShort);
-        }
-        Ok(g)
-    }
-
-    /// Outer diameter D, m.
-    pub fn outer_diameter_m(&self) -> f64 {
-        self.outer_diameter_m
-    }
-
-    /// Perforation diameter d, m.
-    pub fn perforation_diameter_m(&self) -> f64 {
-        self.perforation_diameter_m
-    }
-
-    /// Grain length L, m.
-    pub fn length_m(&self) -> f64 {
-        self.length_m
-    }
-
-    /// Web thickness `w = (D - 3 d) / 4`, m (equal webs for the N = 7 pitch). The web burns
-    /// through at the regression distance `e = w / 2` ([`Self::burnthrough_distance_m`]),
-    /// since it is attacked from both sides.
-    pub fn web_m(&self) -> f64 {
-        2.0 * self.e_burnthrough_m
-    }
-
-    /// Regression distance at web burnthrough, `w / 2`, m.
-    pub fn burnthrough_distance_m(&self) -> f64 {
-        self.e_burnthrough_m
-    }
-
-    /// Regression distance at which the grain is burnt out (both sliver kinds gone), m.
-    pub fn burnout_distance_m(&self) -> f64 {
-        self.e_small_out_m.max(self.e_large_out_m)
-    }
-
-    /// Regression distances at which the small and the large slivers vanish, m.
-    pub fn sliver_burnout_distances_m(&self) -> (f64, f64) {
-        (self.e_small_out_m, self.e_large_out_m)
+            boundaries_m: [e_burnthrough_m, e_small_out_m.min(e_large_out_m), burnout],
+        })
     }
 
     /// Phase boundaries in e (m): burnthrough, first sliver kind gone, burnout. Root
     /// functions `e - boundary` locate the slope changes of S.
     pub fn phase_boundaries_m(&self) -> [f64; 3] {
-        [self.e_burnthrough_m, self.e_small_out_m.min(self.e_large_out_m), self.burnout_distance_m()]
+        self.boundaries_m
     }
 
     /// Phase at regression distance `e` (negative e counts as 0).
-    pub fn phase(&self, e_m: f64) -> GrainPhase {
-        let [b0, b1, b2] = self.phase_boundaries_m();
+    fn phase(&self, e_m: f64) -> GrainPhase {
+        let [b0, b1, b2] = self.boundaries_m;
         if e_m < b0 {
             GrainPhase::PreBurnthrough
         } else if e_m < b1 {
@@ -211,14 +177,8 @@ impl Grain {
         }
     }
 
-    /// Initial burning surface of one grain, eq 2.11: `pi L (D + N d) + pi/2 (D^2 - N d^2)`.
-    pub fn initial_surface_m2(&self) -> f64 {
-        let (dd, d, l) = (self.outer_diameter_m, self.perforation_diameter_m, self.length_m);
-        PI * l * (dd + N_PERF * d) + 0.5 * PI * (dd * dd - N_PERF * d * d)
-    }
-
     /// Initial volume of one grain, eq 2.12: `pi/4 L (D^2 - N d^2)`.
-    pub fn initial_volume_m3(&self) -> f64 {
+    fn initial_volume_m3(&self) -> f64 {
         let (dd, d, l) = (self.outer_diameter_m, self.perforation_diameter_m, self.length_m);
         0.25 * PI * l * (dd * dd - N_PERF * d * d)
     }
@@ -233,20 +193,8 @@ impl Grain {
         }
     }
 
-    /// Stals form-function coefficients `(a1, a2, a3)` of eq 2.10, 2.14-2.16, in SI
-    /// (1/m, 1/m2, 1/m3): before burnthrough the burnt fraction is
-    /// `z = a1 e + a2 e^2 + a3 e^3` with e the regression distance.
-    pub fn form_function_coefficients(&self) -> (f64, f64, f64) {
-        let (dd, d, l) = (self.outer_diameter_m, self.perforation_diameter_m, self.length_m);
-        let q = l * (dd * dd - N_PERF * d * d);
-        let a1 = 2.0 * (2.0 * l * (dd + N_PERF * d) + dd * dd - N_PERF * d * d) / q;
-        let a2 = -4.0 * (2.0 * (dd + N_PERF * d) - l * (N_PERF - 1.0)) / q;
-        let a3 = -8.0 * (N_PERF - 1.0) / q;
-        (a1, a2, a3)
-    }
-
     /// Cross-section (area and burning perimeter) of one grain at regression distance e.
-    pub fn section(&self, e_m: f64) -> Section {
+    fn section(&self, e_m: f64) -> Section {
         let e = e_m.max(0.0);
         match self.phase(e) {
             GrainPhase::PreBurnthrough => {
@@ -283,14 +231,6 @@ impl Grain {
         let e = e_m.max(0.0);
         let s = self.section(e);
         ((self.length_m - 2.0 * e) * s.perimeter_m + 2.0 * s.area_m2).max(0.0)
-    }
-
-    /// Remaining volume of one grain at regression distance e, m3: `(L - 2e) A(e)`, with
-    /// `V(0) - V(e) = integral_0^e S de'` exactly (see the module doc). Negative e is
-    /// treated as 0.
-    pub fn volume_m3(&self, e_m: f64) -> f64 {
-        let e = e_m.max(0.0);
-        ((self.length_m - 2.0 * e) * self.section(e).area_m2).max(0.0)
     }
 
     /// One large outer sliver (eq 2.21-2.25, 2.28, 2.30 corrected): bounded by the outer
@@ -337,6 +277,19 @@ mod tests {
         ((a - b) / b).abs()
     }
 
+    /// Remaining volume of one grain, `(L - 2e) A(e)`: the integral of S from e to burnout.
+    fn volume_m3(g: &Grain, e: f64) -> f64 {
+        let e = e.max(0.0);
+        ((g.length_m - 2.0 * e) * g.section(e).area_m2).max(0.0)
+    }
+
+    /// Initial surface of the reference grain by hand, eq 2.11:
+    /// `pi L (D + N d) + pi/2 (D^2 - N d^2)` = 34.56 pi mm2.
+    fn reference_initial_surface_m2() -> f64 {
+        let (dd, d, l) = (3.2e-3, 0.4e-3, 5e-3);
+        PI * l * (dd + 7.0 * d) + 0.5 * PI * (dd * dd - 7.0 * d * d)
+    }
+
     /// Composite 5-point Gauss-Legendre of f over [a, b] with n panels.
     fn gauss(f: &dyn Fn(f64) -> f64, a: f64, b: f64, n: usize) -> f64 {
         let x = [0.0, 0.538_469_310_105_683, -0.538_469_310_105_683, 0.906_179_845_938_664, -0.906_179_845_938_664];
@@ -361,24 +314,26 @@ mod tests {
     #[test]
     fn reference_grain_dimensions() {
         let g = reference();
-        assert!(rel(g.web_m(), 0.5e-3) < 1e-12);
-        assert!(rel(g.burnthrough_distance_m(), 0.25e-3) < 1e-12);
+        let [eb, es, eo] = g.phase_boundaries_m();
+        // web w = (D - 3 d) / 4 = 0.5 mm, burnt through from both sides at w / 2
+        assert!(rel(eb, 0.25e-3) < 1e-12);
         // V0 = pi/4 * 5 * (3.2^2 - 7 * 0.4^2) mm3 = 11.4 pi = 35.814 mm3
         assert!(rel(g.initial_volume_m3(), 11.4 * PI * 1e-9) < 1e-13);
         assert!((g.initial_volume_m3() * 1e9 - 35.81).abs() < 0.005);
         // S0 = pi 5 (3.2 + 2.8) + pi/2 (10.24 - 1.12) = 34.56 pi mm2
-        assert!(rel(g.initial_surface_m2(), 34.56 * PI * 1e-6) < 1e-13);
-        assert!(rel(g.surface_m2(0.0), g.initial_surface_m2()) < 1e-14);
+        assert!(rel(reference_initial_surface_m2(), 34.56 * PI * 1e-6) < 1e-13);
+        assert!(rel(g.surface_m2(0.0), reference_initial_surface_m2()) < 1e-14);
+        assert!(rel(volume_m3(&g, 0.0), g.initial_volume_m3()) < 1e-14);
         // 8.01 g at 1600 kg/m3: 139.8 grains
         let n = g.grain_count(8.01e-3, 1600.0);
         assert!((n - 139.8).abs() < 0.05, "n = {n}");
-        // sliver burnouts by hand: small at OA/sqrt(3) - d/2, large from the linear equation
-        let (es, el) = g.sliver_burnout_distances_m();
+        // sliver burnouts by hand: small at OA/sqrt(3) - d/2, large (last) from the linear
+        // equation
         assert!(rel(es, 0.9e-3 / 3f64.sqrt() - 0.2e-3) < 1e-12);
         let c = (PI / 6.0).cos();
         let el_mm = (2.56 - 0.04 + 0.81 - 0.9 * c * 3.2) / (3.6 - 1.8 * c);
-        assert!(rel(el, el_mm * 1e-3) < 1e-12);
-        assert!((g.burnout_distance_m() - 0.4095e-3).abs() < 1e-7);
+        assert!(rel(eo, el_mm * 1e-3) < 1e-12);
+        assert!((eo - 0.4095e-3).abs() < 1e-7);
         assert_eq!(g.phase(0.1e-3), GrainPhase::PreBurnthrough);
         assert_eq!(g.phase(0.3e-3), GrainPhase::Slivers);
         assert_eq!(g.phase(0.35e-3), GrainPhase::LastSlivers);
@@ -389,13 +344,18 @@ mod tests {
     fn pre_burnthrough_matches_eq_2_13_and_form_function() {
         let g = reference();
         let (dd, d, l, n) = (3.2e-3, 0.4e-3, 5e-3, 7.0);
-        let (a1, a2, a3) = g.form_function_coefficients();
+        // Stals form-function coefficients (eq 2.10, 2.14-2.16) in SI: before burnthrough the
+        // burnt fraction is z = a1 e + a2 e^2 + a3 e^3
+        let q = l * (dd * dd - n * d * d);
+        let a1 = 2.0 * (2.0 * l * (dd + n * d) + dd * dd - n * d * d) / q;
+        let a2 = -4.0 * (2.0 * (dd + n * d) - l * (n - 1.0)) / q;
+        let a3 = -8.0 * (n - 1.0) / q;
         for &e in &[0.0, 0.05e-3, 0.13e-3, 0.2499e-3] {
             let u = 2.0 * e;
             let s213 = PI * (l - u) * (dd - u + n * (d + u)) + 0.5 * PI * ((dd - u).powi(2) - n * (d + u).powi(2));
             assert!(rel(g.surface_m2(e), s213) < 1e-13);
             let z = a1 * e + a2 * e * e + a3 * e * e * e;
-            let z_vol = 1.0 - g.volume_m3(e) / g.initial_volume_m3();
+            let z_vol = 1.0 - volume_m3(&g, e) / g.initial_volume_m3();
             assert!((z - z_vol).abs() < 1e-12, "e = {e}: {z} vs {z_vol}");
         }
     }
@@ -403,7 +363,7 @@ mod tests {
     #[test]
     fn surface_and_volume_continuous_at_burnthrough() {
         let g = reference();
-        let eb = g.burnthrough_distance_m();
+        let eb = g.phase_boundaries_m()[0];
         let s0 = g.surface_m2(eb);
         // from below: polynomial, converges linearly (1e-7: round-off in the tangency of
         // the circles at e_b is amplified by the square root)
@@ -414,7 +374,7 @@ mod tests {
         let d2 = (g.surface_m2(eb + 1e-14) - s0).abs();
         assert!((d1 / d2 - 10.0).abs() < 0.5, "not a sqrt onset: {d1} {d2}");
         assert!(rel(g.surface_m2(eb + 1e-18), s0) < 1e-7);
-        let (v_minus, v_plus) = (g.volume_m3(eb - 1e-13), g.volume_m3(eb + 1e-13));
+        let (v_minus, v_plus) = (volume_m3(&g, eb - 1e-13), volume_m3(&g, eb + 1e-13));
         assert!(rel(v_plus, v_minus) < 1e-8, "{v_minus} vs {v_plus}");
         // section area at burnthrough from the slivers equals the pre-burnthrough one, and
         // the sliver arcs cover the full circles
@@ -428,16 +388,16 @@ mod tests {
     #[test]
     fn surface_continuous_everywhere_and_zero_after_burnout() {
         let g = reference();
-        let s0 = g.initial_surface_m2();
+        let s0 = reference_initial_surface_m2();
         for b in g.phase_boundaries_m() {
             let (lo, hi) = (g.surface_m2(b - 1e-18), g.surface_m2(b + 1e-18));
             assert!((lo - hi).abs() < 1e-6 * s0, "at {b}: {lo} {hi}");
         }
-        let eo = g.burnout_distance_m();
+        let eo = g.phase_boundaries_m()[2];
         assert!(g.surface_m2(eo - 1e-16) < 1e-5 * s0);
         assert_eq!(g.surface_m2(eo), 0.0);
         assert_eq!(g.surface_m2(1.0), 0.0);
-        assert_eq!(g.volume_m3(1.0), 0.0);
+        assert_eq!(volume_m3(&g, 1.0), 0.0);
         assert_eq!(g.surface_m2(-1.0), s0);
         // sampled: finite, non-negative, no jumps beyond what the sqrt onsets allow
         let n = 20_000;
@@ -530,7 +490,7 @@ mod tests {
         // and V(0) - V(e) = integral_0^e S at an interior sliver point
         let e = 0.3e-3;
         let part = gauss(&f, 0.0, b0, 4) + gauss_graded_at_start(&f, b0, e, 200);
-        assert!(rel(part, v0 - g.volume_m3(e)) < 1e-12);
+        assert!(rel(part, v0 - volume_m3(&g, e)) < 1e-12);
     }
 
     #[test]

@@ -1,5 +1,5 @@
-//! Initiators as a mass + internal-energy source into the gas generator (model.md §1; the
-//! thesis' parameters of Table 1 and section 3.3.2.3.1).
+//! Initiators as a mass + internal-energy source into the gas generator (docs/model.md §5 and
+//! §17.1; the thesis' parameters of Table 1 and section 3.3.2.3.1).
 //!
 //! Each of the `n_init` initiators releases an equivalent gas of mass `m_init_gas` at a
 //! constant rate over its function time `t_init`, starting after an ignition delay
@@ -16,7 +16,8 @@
 //! the residual between events.
 //!
 //! The thesis instead adds an ad-hoc pressure `P_init` to the GG pressure (eq 3.30-3.35);
-//! [`legacy_pressure_pa`] reproduces it for comparison only.
+//! [`legacy_pressure_pa`] reproduces it for comparison only, likewise switched by the phase.
+//! Its enthalpy term `H_init` (eq 3.30, 3.32, 3.34) is not reproduced (docs/model.md §5).
 
 use super::gas::GasSpecies;
 
@@ -64,11 +65,6 @@ impl Initiators {
         f64::from(self.n_init) * self.m_init_gas_kg
     }
 
-    /// Total internal energy delivered, `n m cv T_init`, J.
-    pub fn total_energy_j(&self) -> f64 {
-        self.total_mass_kg() * self.species.cv_j_kg_k * self.t_init_k
-    }
-
     /// Phase at time t (half-open windows: the start belongs to `Burning`, the end to `Done`).
     /// A non-positive `t_init` skips `Burning`.
     pub fn phase_at(&self, t_s: f64) -> InitiatorPhase {
@@ -93,39 +89,21 @@ impl Initiators {
     pub fn energy_rate_w(&self, phase: InitiatorPhase) -> f64 {
         self.species.cv_j_kg_k * self.t_init_k * self.mass_rate_kg_s(phase)
     }
-
-    /// Mass released up to time t, kg (the integral of the rate; for conservation checks and
-    /// for the "initiator charge left" state `total - released`).
-    pub fn released_mass_kg(&self, t_s: f64) -> f64 {
-        if self.t_init_s <= 0.0 {
-            return if t_s >= self.t_start_s() { self.total_mass_kg() } else { 0.0 };
-        }
-        let burnt = ((t_s - self.t_start_s()) / self.t_init_s).clamp(0.0, 1.0);
-        self.total_mass_kg() * burnt
-    }
 }
 
 /// The thesis' ad-hoc initiator pressure (eq 3.31, 3.33), Pa, for comparison only: it grows
-/// linearly, `n P_output (t - t_delay) / t_init`, while the initiators burn and drops to 0
-/// afterwards (the thesis sets P_init = 0 after t_init), and eq 3.35 adds it to the GG
+/// linearly, `n P_output (t - t_delay) / t_init`, while the initiators burn and is 0 in the
+/// other phases (the thesis sets P_init = 0 after t_init), and eq 3.35 adds it to the GG
 /// pressure. It is not a physical state: the GG pressure falls by `n P_output` at t_init.
 /// `p_output_pa` is the nominal output pressure of one initiator (Table 1 `P_init`).
-pub fn legacy_pressure_pa(ini: &Initiators, p_output_pa: f64, t_s: f64) -> f64 {
-    match ini.phase_at(t_s) {
+///
+/// Like the rates it follows the phase, switched by the initiator events, so no step sees it
+/// drop inside the residual; a trial time outside the burning window counts as its nearer end.
+pub fn legacy_pressure_pa(ini: &Initiators, p_output_pa: f64, phase: InitiatorPhase, t_s: f64) -> f64 {
+    match phase {
         InitiatorPhase::Burning if ini.t_init_s > 0.0 => {
-            f64::from(ini.n_init) * p_output_pa * (t_s - ini.t_start_s()) / ini.t_init_s
-        }
-        _ => 0.0,
-    }
-}
-
-/// The thesis' ad-hoc initiator enthalpy term (eq 3.30, 3.32, 3.34), J, for comparison only:
-/// `H_init = n h_output (t - t_delay) / t_init` while burning, 0 afterwards, with
-/// `h_output = h_init m_zpp` (J) per initiator; eq 3.21 integrates it as the state `s[19]`.
-pub fn legacy_enthalpy_j(ini: &Initiators, h_output_j: f64, t_s: f64) -> f64 {
-    match ini.phase_at(t_s) {
-        InitiatorPhase::Burning if ini.t_init_s > 0.0 => {
-            f64::from(ini.n_init) * h_output_j * (t_s - ini.t_start_s()) / ini.t_init_s
+            let t_burning = t_s.clamp(ini.t_start_s(), ini.t_end_s());
+            f64::from(ini.n_init) * p_output_pa * (t_burning - ini.t_start_s()) / ini.t_init_s
         }
         _ => 0.0,
     }
@@ -174,15 +152,16 @@ mod tests {
         let n = 10_000;
         let t_end = 5e-3;
         let dt = t_end / n as f64;
-        let mut m = 0.0;
+        let (mut m, mut e) = (0.0, 0.0);
         for i in 0..n {
-            let t = (i as f64 + 0.5) * dt;
-            m += ini.mass_rate_kg_s(ini.phase_at(t)) * dt;
+            let phase = ini.phase_at((i as f64 + 0.5) * dt);
+            m += ini.mass_rate_kg_s(phase) * dt;
+            e += ini.energy_rate_w(phase) * dt;
         }
         assert!((m / ini.total_mass_kg() - 1.0).abs() < 1e-12);
-        assert!((ini.released_mass_kg(2e-3) - 0.5 * ini.total_mass_kg()).abs() < 1e-18);
-        assert_eq!(ini.released_mass_kg(0.0), 0.0);
-        assert_eq!(ini.released_mass_kg(1.0), ini.total_mass_kg());
+        // 108 mg of gas at cv_init T_init
+        let cv = RU_J_MOL_K / 0.03 / 0.25;
+        assert!((e / (1.08e-4 * cv * 3000.0) - 1.0).abs() < 1e-12);
     }
 
     #[test]
@@ -191,8 +170,9 @@ mod tests {
         // Noble-Abel pressure ~ 4.5 MPa (650 psi = 4.48 MPa)
         let ini = reference(1, 0.0);
         let m = ini.total_mass_kg();
-        let mix = Mixture::from_components(&[(ini.species, m)]);
-        let t = mix.temperature_k(ini.total_energy_j());
+        let mix = Mixture::new(&[ini.species; 3], &[0.0, 0.0, m]);
+        let energy = ini.energy_rate_w(InitiatorPhase::Burning) * ini.t_init_s;
+        let t = mix.temperature_k(energy);
         assert!((t - 3000.0).abs() < 1e-9);
         let p = mix.pressure_pa(t, 10e-6);
         let by_hand = m * (RU_J_MOL_K / 0.03) * 3000.0 / (10e-6 - 0.001 * m);
@@ -206,17 +186,21 @@ mod tests {
         ini.t_init_s = 0.0;
         assert_eq!(ini.phase_at(0.0), InitiatorPhase::Done);
         assert_eq!(ini.mass_rate_kg_s(InitiatorPhase::Burning), 0.0);
-        assert_eq!(ini.released_mass_kg(0.0), ini.total_mass_kg());
-        assert_eq!(legacy_pressure_pa(&ini, 4.48e6, 0.0), 0.0);
+        assert_eq!(legacy_pressure_pa(&ini, 4.48e6, InitiatorPhase::Burning, 0.0), 0.0);
     }
 
     #[test]
     fn legacy_pressure_ramps_then_drops() {
-        let ini = reference(2, 0.0);
-        let p = legacy_pressure_pa(&ini, 4.48e6, 1.5e-3);
+        let ini = reference(2, 0.5e-3);
+        let burning = InitiatorPhase::Burning;
+        // 2 initiators, halfway through: one nominal output pressure
+        let p = legacy_pressure_pa(&ini, 4.48e6, burning, 2e-3);
         assert!((p - 4.48e6).abs() < 1e-6);
-        assert_eq!(legacy_pressure_pa(&ini, 4.48e6, 3.0e-3), 0.0);
-        let h = legacy_enthalpy_j(&ini, 100.0, 0.75e-3);
-        assert!((h - 50.0).abs() < 1e-12);
+        // the phase, not the time, switches it: full at the end of the window while burning
+        // (a trial step past burnout before the event is located), 0 once done
+        assert!((legacy_pressure_pa(&ini, 4.48e6, burning, 4e-3) - 2.0 * 4.48e6).abs() < 1e-6);
+        assert_eq!(legacy_pressure_pa(&ini, 4.48e6, burning, 0.0), 0.0);
+        assert_eq!(legacy_pressure_pa(&ini, 4.48e6, InitiatorPhase::Done, 2e-3), 0.0);
+        assert_eq!(legacy_pressure_pa(&ini, 4.48e6, InitiatorPhase::Waiting, 2e-3), 0.0);
     }
 }

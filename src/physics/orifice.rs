@@ -14,8 +14,8 @@
 //!
 //! Either direction: the flow goes from the higher to the lower pressure with the properties
 //! of the higher-pressure side ([`mass_flow_kg_s`] returns it signed, positive from side a to
-//! side b), so reverse flow and volumes below ambient come out of the physics (model.md §5:
-//! the thesis clips them).
+//! side b), so reverse flow and volumes below ambient come out of the physics (the thesis
+//! clips them, eq 3.42; docs/model.md §16).
 //!
 //! Regularisation near `p_a = p_b`: the unchoked law behaves like `sqrt(2 rho_u dp)`, whose
 //! slope is infinite at `dp = 0`. The flow is multiplied by
@@ -30,6 +30,12 @@
 //! volume and enters the other).
 //! The flow is still only continuous (not smooth) through `dp = 0` when the two sides'
 //! densities differ, because the upstream side changes there.
+//!
+//! The vent (plenum to the surroundings after E3, eq 3.43) is the same law through the skirt
+//! gap, an exact annulus ([`annulus_area_m2`]), and then the curtain uncovered as the skirt
+//! leaves the muzzle ([`vent_curtain_area_eff_m2`]).
+
+use super::gas::{noble_abel_density_kg_m3, GasSpecies};
 
 /// Relative pressure difference below which the unchoked law is regularised (see module doc).
 pub const DEFAULT_DP_REGULARISATION: f64 = 1e-6;
@@ -50,14 +56,14 @@ pub struct FlowState {
 }
 
 impl FlowState {
-    /// State of a [`crate::physics::gas::Mixture`] at (p, T).
-    pub fn from_mixture(mix: &super::gas::Mixture, p_pa: f64, t_k: f64) -> Self {
-        Self { p_pa, t_k, r_j_kg_k: mix.r_j_kg_k, gamma: mix.gamma(), covolume_m3_kg: mix.covolume_m3_kg }
+    /// A gas (a species or a mixture's constants) at (p, T).
+    pub fn new(gas: &GasSpecies, p_pa: f64, t_k: f64) -> Self {
+        Self { p_pa, t_k, r_j_kg_k: gas.r_j_kg_k, gamma: gas.gamma(), covolume_m3_kg: gas.covolume_m3_kg }
     }
 
     /// Noble-Abel density `p / (R T + b p)`, kg/m3 (0 outside the domain).
     pub fn density_kg_m3(&self) -> f64 {
-        super::gas::noble_abel_density_kg_m3(self.p_pa, self.t_k, self.r_j_kg_k, self.covolume_m3_kg)
+        noble_abel_density_kg_m3(self.p_pa, self.t_k, self.r_j_kg_k, self.covolume_m3_kg)
     }
 }
 
@@ -132,10 +138,13 @@ pub fn mass_flow_regularised_kg_s(effective_area_m2: f64, a: &FlowState, b: &Flo
     sign * raw * factor
 }
 
-/// True if the flow from the higher-pressure side is choked.
-pub fn is_choked(a: &FlowState, b: &FlowState) -> bool {
-    let (up, p_down) = if a.p_pa >= b.p_pa { (a, b.p_pa) } else { (b, a.p_pa) };
-    up.p_pa > 0.0 && p_down / up.p_pa <= critical_pressure_ratio(up.gamma)
+/// Effective vent area while the lower edge of the piston skirt is `lift_m` above the muzzle,
+/// m2: the skirt gap `Cd A_gap` plus the curtain `Cd pi D h` (the curtain area of a poppet
+/// valve at lift h) between the muzzle lip and the skirt edge, which keeps the area continuous
+/// at E3 (h = 0; docs/model.md §6.2). `curtain_eff_m` is `Cd pi D`; a negative lift counts as 0.
+/// Where the curtain reaches the bore area is the caller's event.
+pub fn vent_curtain_area_eff_m2(gap_area_eff_m2: f64, curtain_eff_m: f64, lift_m: f64) -> f64 {
+    gap_area_eff_m2 + curtain_eff_m * lift_m.max(0.0)
 }
 
 #[cfg(test)]
@@ -167,7 +176,7 @@ mod tests {
             * (2.0 / (g + 1.0)).powf((g + 1.0) / (2.0 * (g - 1.0)));
         let m = mass_flow_kg_s(a_eff, &up, &plenum(1e6));
         assert!(rel(m, by_hand) < 1e-12, "{m} vs {by_hand}");
-        assert!(is_choked(&up, &plenum(1e6)));
+        assert!(1e6 / 80e6 < critical_pressure_ratio(1.23));
         // ideal-gas limit is eq 2.74 as printed: p A / sqrt(T) sqrt(g/R) (...)
         let ideal = FlowState { covolume_m3_kg: 0.0, ..up };
         let eq274 =
@@ -248,6 +257,22 @@ mod tests {
         assert_eq!(mass_flow_kg_s(0.0, &gg(1e6), &plenum(1e5)), 0.0);
         let neg_down = mass_flow_kg_s(1e-5, &gg(1e6), &plenum(-1e3));
         assert!(rel(neg_down, one_way_mass_flow_kg_s(1e-5, &gg(1e6), 0.0)) < 1e-12);
+    }
+
+    #[test]
+    fn vent_curtain_grows_from_the_skirt_gap() {
+        let (d, cd) = (0.09, 0.6);
+        let gap = cd * annulus_area_m2(d, 0.25e-3);
+        let curtain = cd * std::f64::consts::PI * d;
+        // continuous at E3 and below it, linear in the lift above
+        assert_eq!(vent_curtain_area_eff_m2(gap, curtain, 0.0), gap);
+        assert_eq!(vent_curtain_area_eff_m2(gap, curtain, -1e-3), gap);
+        let h = 5e-3;
+        assert!(rel(vent_curtain_area_eff_m2(gap, curtain, h), gap + cd * std::f64::consts::PI * d * h) < 1e-15);
+        // the curtain matches the bore at about h = D/4 (exactly: (A - A_gap) / (pi D))
+        let h_full = (circle_area_m2(d) - annulus_area_m2(d, 0.25e-3)) / (std::f64::consts::PI * d);
+        assert!((h_full - d / 4.0).abs() < 0.3e-3);
+        assert!(rel(vent_curtain_area_eff_m2(gap, curtain, h_full), cd * circle_area_m2(d)) < 1e-12);
     }
 
     #[test]
