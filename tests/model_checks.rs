@@ -1,4 +1,4 @@
-//! Verification checks of the assembled model (model spec section 4, checks 1-6 and 8, plus the
+//! Verification checks of the assembled model (docs/model.md §17.2, checks 1-6 and 8, plus the
 //! reference device's event order and ranges and the effect of the main options).
 //!
 //! Every expected value is computed here by hand from the device's inputs (gas constants from

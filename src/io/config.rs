@@ -156,7 +156,7 @@ pub static OPTIONS: &[OptionSpec] = &[
     OptionSpec {
         path: "test.kind",
         kind: OptionKind::Choice(TEST_KINDS),
-        description: "Test configuration: deployment or ejection test on a ground stand, closed bomb (GG fired into a fixed tank, no piston), or flight (model.md 2)",
+        description: "Test configuration: deployment or ejection test on a ground stand, closed bomb (GG fired into a fixed tank, no piston), or flight (docs/model.md §17.1)",
     },
     OptionSpec {
         path: "test.ground",
@@ -199,7 +199,7 @@ pub static SCHEMA: &[ParamSpec] = &[
         unit: "kg/m3",
         range: POSITIVE,
         when: When::Always,
-        description: "Solid density of the propellant; free GG volume = V_cc - m_load/rho_prop (thesis rho, Table 6, there a bulk density; model.md 5)",
+        description: "Solid density of the propellant; free GG volume = V_cc - m_load/rho_prop (thesis rho, Table 6, there a bulk density; docs/model.md §16.2)",
     },
     ParamSpec {
         path: "gas_generator.propellant.T_v",
@@ -332,7 +332,7 @@ pub static SCHEMA: &[ParamSpec] = &[
         unit: "s",
         range: NON_NEGATIVE,
         when: When::Always,
-        description: "Ignition delay from t = 0 to the start of the initiator output (model.md 1)",
+        description: "Ignition delay from t = 0 to the start of the initiator output (docs/model.md §5)",
     },
     ParamSpec {
         path: "gas_generator.initiators.m_init_gas",
@@ -1570,7 +1570,7 @@ fn strip_position(message: &str) -> String {
 // The typed device
 // ---------------------------------------------------------------------------------------------
 
-/// The test configurations of model.md 2.
+/// The test configurations of docs/model.md §17.1.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TestKind {
     /// The full device on a ground stand.
@@ -1617,7 +1617,7 @@ pub enum InitiatorModel {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Propellant {
     pub load_mass_kg: f64,
-    /// Solid density: the free GG volume uses it (model.md 5).
+    /// Solid density: the free GG volume uses it (docs/model.md §16.2).
     pub solid_density_kg_m3: f64,
     /// Isochoric adiabatic flame temperature T_v.
     pub flame_temperature_k: f64,

@@ -13,7 +13,7 @@
 //! 2. slivers, `w/2 <= e`: the web is gone and the section splits into 6 large outer slivers
 //!    (between two ring perforations and the outer surface) and 6 small inner slivers (between
 //!    the centre and two ring perforations), eq 2.21-2.32 / 3.62-3.77 with the corrections of
-//!    docs/model-parts.md §3 and docs/model.md §16: angle OAQ by arccos (law of cosines), Phi with denominator
+//!    docs/model.md §16.4: angle OAQ by arccos (law of cosines), Phi with denominator
 //!    `2 OA OQ`, `Phi1 = arccos(OA / (2 OZ))`, `beta1 = 2 pi/(N-1) - 2 Phi1`, and the exact
 //!    `sqrt(3)` for the thesis' 1.73206;
 //! 3. burnt out once both sliver kinds have vanished (`beta1 <= 0` and `beta <= 0`): S = V = 0.
@@ -474,7 +474,7 @@ mod tests {
 
     #[test]
     fn integral_of_surface_equals_initial_volume() {
-        // check 4 of model.md: integral of S over the whole regression = V0. Per phase, so the
+        // check 4 of docs/model.md §17.2: integral of S over the whole regression = V0. Per phase, so the
         // quadrature never straddles a slope change; the sliver angles (arccos near 1) give S
         // a square-root behaviour just after burnthrough and just before burnout, removed by
         // graded substitutions
