@@ -379,3 +379,64 @@ fn mechanics(p: &ModelParams, ph: &Phase, x: &[f64], p_pl: f64, ev: &mut Evaluat
     let dv = if in_tube { p.bore_area_m2 * r[X_PISTON] } else { 0.0 };
     (dv, p_env * dv)
 }
+
+#[cfg(test)]
+mod tests {
+    /// What the solver runs: a source file without its unit tests.
+    fn runtime_part(text: &str) -> &str {
+        text.split("#[cfg(test)]").next().unwrap_or(text)
+    }
+
+    /// The root functions of `events.rs`: from `root_values` to the end of `slide_root`.
+    fn root_functions(text: &str) -> &str {
+        let start = text.find("pub fn root_values").expect("events.rs defines root_values");
+        let slide = start + text[start..].find("fn slide_root").expect("events.rs defines slide_root");
+        let end = slide + text[slide..].find("\n}\n").expect("slide_root ends");
+        &text[start..end]
+    }
+
+    #[test]
+    fn residual_and_root_functions_do_not_allocate() {
+        // The solver calls these at every residual and root-function evaluation, thousands of
+        // times per firing: neither they nor the physics they call may allocate on the success
+        // path. A message is built only on the way out, as `OutOfDomain(format!(..))`.
+        let sources = [
+            ("model/assembly.rs", runtime_part(include_str!("assembly.rs"))),
+            ("model/events.rs (root functions)", root_functions(include_str!("events.rs"))),
+            ("model/forms.rs", runtime_part(include_str!("forms.rs"))),
+            ("model/phase.rs", runtime_part(include_str!("phase.rs"))),
+            ("physics/gas.rs", runtime_part(include_str!("../physics/gas.rs"))),
+            ("physics/grain.rs", runtime_part(include_str!("../physics/grain.rs"))),
+            ("physics/heat.rs", runtime_part(include_str!("../physics/heat.rs"))),
+            ("physics/initiators.rs", runtime_part(include_str!("../physics/initiators.rs"))),
+            ("physics/mechanics.rs", runtime_part(include_str!("../physics/mechanics.rs"))),
+            ("physics/orifice.rs", runtime_part(include_str!("../physics/orifice.rs"))),
+            ("physics/propellant.rs", runtime_part(include_str!("../physics/propellant.rs"))),
+        ];
+        let allocating = [
+            "vec!",
+            "Vec<",
+            "Vec::",
+            ".to_vec(",
+            ".collect",
+            "String::",
+            ".to_string(",
+            ".to_owned(",
+            "Box::new",
+            "format!",
+        ];
+        let mut offenders = Vec::new();
+        let mut lines = 0;
+        for (name, text) in sources {
+            for (i, line) in text.lines().enumerate() {
+                lines += 1;
+                let code = line.split("//").next().unwrap_or("").replace("OutOfDomain(format!(", "");
+                if let Some(what) = allocating.iter().find(|a| code.contains(*a)) {
+                    offenders.push(format!("{name}:{}: {what} in `{}`", i + 1, line.trim()));
+                }
+            }
+        }
+        assert!(lines > 1000, "the scan saw only {lines} lines");
+        assert!(offenders.is_empty(), "allocation on the evaluation path:\n{}", offenders.join("\n"));
+    }
+}
