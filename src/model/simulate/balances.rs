@@ -1,6 +1,8 @@
 //! The initial state and the mass and energy balances checked at every step
 //! (docs/model.md, balances).
 
+use crate::physics::gas::N_COMPONENTS;
+
 use super::super::params::ModelParams;
 use super::super::phase::Phase;
 use super::super::state::*;
@@ -8,7 +10,7 @@ use super::super::state::*;
 /// The initial differential state (thesis Table 14, Table 15 corrected).
 pub fn initial_state(params: &ModelParams) -> Vec<f64> {
     let mut x = vec![0.0; N_DIFF];
-    for i in 0..3 {
+    for i in 0..N_COMPONENTS {
         x[M_GG[i]] = params.fill_cc.masses_kg[i];
         x[M_PL[i]] = params.fill_pl.masses_kg[i];
     }
