@@ -47,43 +47,56 @@ pub const T_PL: usize = 26;
 /// Number of DAE states.
 pub const N_DAE: usize = 27;
 
-/// Name, unit and the magnitude below which a state's error is controlled absolutely (its
-/// absolute tolerance is `atol_scale` times this): the size of the smallest values that matter,
-/// e.g. the gas-generator air (1.6e-5 kg) and its internal energy (3 J) before ignition.
-pub const STATES: [(&str, &str, f64); N_DAE] = [
-    ("m_gg_air", "kg", 1e-5),
-    ("m_gg_products", "kg", 1e-5),
-    ("m_gg_initiator", "kg", 1e-5),
-    ("u_gg", "J", 1.0),
-    ("m_pl_air", "kg", 1e-5),
-    ("m_pl_products", "kg", 1e-5),
-    ("m_pl_initiator", "kg", 1e-5),
-    ("u_pl", "J", 1.0),
-    ("web_regressed", "m", 1e-4),
-    ("propellant_mass", "kg", 1e-3),
-    ("initiator_charge", "kg", 1e-5),
-    ("q_wall_gg", "J", 1.0),
-    ("q_wall_pl", "J", 1.0),
-    ("x_piston", "m", 1e-2),
-    ("v_piston", "m/s", 1.0),
-    ("x_pack", "m", 1e-2),
-    ("v_pack", "m/s", 1.0),
-    ("m_vented", "kg", 1e-5),
-    ("h_vented", "J", 1.0),
-    ("w_friction", "J", 1.0),
-    ("w_damper", "J", 1.0),
-    ("w_drag", "J", 1.0),
-    ("w_ambient", "J", 1.0),
-    ("p_gg", "Pa", 1e5),
-    ("t_gg", "K", 1e2),
-    ("p_pl", "Pa", 1e5),
-    ("t_pl", "K", 1e2),
+/// What the outputs and the tolerances need to know of one state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StateInfo {
+    pub name: &'static str,
+    pub unit: &'static str,
+    /// The magnitude below which the state's error is controlled absolutely: its absolute
+    /// tolerance is `atol_scale` times this.
+    pub typical: f64,
+}
+
+const fn info(name: &'static str, unit: &'static str, typical: f64) -> StateInfo {
+    StateInfo { name, unit, typical }
+}
+
+/// Every state in vector order. The typical magnitudes are the sizes of the smallest values that
+/// matter, e.g. the gas-generator air (1.6e-5 kg) and its internal energy (3 J) before ignition.
+pub const STATES: [StateInfo; N_DAE] = [
+    info("m_gg_air", "kg", 1e-5),
+    info("m_gg_products", "kg", 1e-5),
+    info("m_gg_initiator", "kg", 1e-5),
+    info("u_gg", "J", 1.0),
+    info("m_pl_air", "kg", 1e-5),
+    info("m_pl_products", "kg", 1e-5),
+    info("m_pl_initiator", "kg", 1e-5),
+    info("u_pl", "J", 1.0),
+    info("web_regressed", "m", 1e-4),
+    info("propellant_mass", "kg", 1e-3),
+    info("initiator_charge", "kg", 1e-5),
+    info("q_wall_gg", "J", 1.0),
+    info("q_wall_pl", "J", 1.0),
+    info("x_piston", "m", 1e-2),
+    info("v_piston", "m/s", 1.0),
+    info("x_pack", "m", 1e-2),
+    info("v_pack", "m/s", 1.0),
+    info("m_vented", "kg", 1e-5),
+    info("h_vented", "J", 1.0),
+    info("w_friction", "J", 1.0),
+    info("w_damper", "J", 1.0),
+    info("w_drag", "J", 1.0),
+    info("w_ambient", "J", 1.0),
+    info("p_gg", "Pa", 1e5),
+    info("t_gg", "K", 1e2),
+    info("p_pl", "Pa", 1e5),
+    info("t_pl", "K", 1e2),
 ];
 
 /// Absolute tolerances: `atol_scale` times each state's typical magnitude, so one number sets
 /// tolerances that span 1e-12 m to 1e-2 J consistently.
 pub fn abs_tolerances(atol_scale: f64, n: usize) -> Vec<f64> {
-    STATES.iter().take(n).map(|s| atol_scale * s.2).collect()
+    STATES.iter().take(n).map(|s| atol_scale * s.typical).collect()
 }
 
 /// The pressures and temperatures of the two gas volumes.

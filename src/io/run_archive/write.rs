@@ -128,13 +128,13 @@ pub fn write_run_archive(path: &Path, run: &RunResult, input: &RunInput<'_>) -> 
     )?;
     w.write_str_1d(
         "/events/state_names",
-        &STATES.iter().map(|s| s.0).collect::<Vec<_>>(),
+        &STATES.iter().map(|s| s.name).collect::<Vec<_>>(),
         "-",
         "name of each state column",
     )?;
     w.write_str_1d(
         "/events/state_units",
-        &STATES.iter().map(|s| s.1).collect::<Vec<_>>(),
+        &STATES.iter().map(|s| s.unit).collect::<Vec<_>>(),
         "-",
         "unit of each state column",
     )?;
