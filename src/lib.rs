@@ -1,14 +1,15 @@
 //! pddsim: a high-accuracy simulator for mortar & gas-generator parachute deployment devices.
 //!
 //! Layers, from the bottom: [`solver`] (the only `unsafe` code: SUNDIALS through FFI),
-//! [`physics`] (one module per physical part, no I/O), [`model`] (the device assembled from
-//! the parts, as an index-1 DAE and as an explicit ODE), [`io`] (input files, HDF5 archives,
-//! CSV), [`workflows`] (runs, convergence ladders, comparisons), and the `pdd` CLI on top.
+//! [`physics`] (one module per physical part, no I/O), [`config`] (device input files: the
+//! schema, the document and the typed device), [`model`] (the device assembled from the parts,
+//! as an index-1 DAE and as an explicit ODE), [`io`] (HDF5 archives, CSV), [`workflows`] (runs,
+//! convergence ladders, comparisons), and the `pdd` CLI on top.
 //!
 //! Run the embedded reference device with IDA and read the key metrics:
 //!
 //! ```
-//! use pddsim::io::config::Device;
+//! use pddsim::config::Device;
 //! use pddsim::model::{simulate, Formulation, RunOptions};
 //!
 //! let device = Device::reference();
@@ -24,6 +25,7 @@
 #[allow(unsafe_code)]
 pub mod solver;
 
+pub mod config;
 pub mod io;
 pub mod model;
 pub mod physics;

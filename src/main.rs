@@ -7,7 +7,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
-use pddsim::io::config::{Device, DeviceConfig, REFERENCE_JSON, REFERENCE_SOURCE};
+use pddsim::config::{Device, DeviceConfig, REFERENCE_JSON, REFERENCE_SOURCE};
 use pddsim::io::run_archive::{write_run_archive, RunInput};
 use pddsim::model::simulate::SimError;
 use pddsim::model::{simulate, Formulation, RunOptions};

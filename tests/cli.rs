@@ -108,7 +108,7 @@ fn archive_is_complete_reproducible_and_readable_by_h5dump() {
 #[test]
 fn unknown_field_in_the_input_is_an_error_naming_it() {
     let dir = scratch("badinput");
-    let mut v: serde_json::Value = serde_json::from_str(pddsim::io::config::REFERENCE_JSON).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(pddsim::config::REFERENCE_JSON).unwrap();
     v["gas_generator"]["orifices"]["D_orifce"] = serde_json::json!({"value": 0.001, "unit": "m"});
     let path = dir.join("bad.json");
     std::fs::write(&path, serde_json::to_string_pretty(&v).unwrap()).unwrap();

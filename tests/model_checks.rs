@@ -10,7 +10,7 @@
 use std::f64::consts::PI;
 use std::sync::OnceLock;
 
-use pddsim::io::config::{Device, DeviceConfig};
+use pddsim::config::{Device, DeviceConfig};
 use pddsim::model::assembly::{algebraic_from_state, evaluate};
 use pddsim::model::params::ModelParams;
 use pddsim::model::phase::Phase;

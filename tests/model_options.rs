@@ -2,7 +2,7 @@
 //! piston capture, closed bomb, Mars flight conditions, and the legacy initiator mode (one
 //! regression test per bug fixed, named after what broke).
 
-use pddsim::io::config::{Device, DeviceConfig, OptionValue};
+use pddsim::config::{Device, DeviceConfig, OptionValue};
 use pddsim::model::{simulate, Formulation, RunOptions, RunResult};
 
 fn device(edit: impl FnOnce(&mut serde_json::Value)) -> Device {

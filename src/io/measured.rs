@@ -31,6 +31,8 @@ use std::fmt;
 use std::io::Write;
 use std::path::Path;
 
+use crate::config::TestKind;
+
 /// Name of the first, mandatory column.
 pub const TIME_COLUMN: &str = "time_s";
 
@@ -125,38 +127,6 @@ pub fn channel_info(name: &str) -> Option<&'static ChannelInfo> {
 /// Lowest plausible gas temperature in K: anything below is far colder than any test
 /// condition and looks like °C.
 const MIN_TEMPERATURE_K: f64 = 100.0;
-
-/// Kind of test, from the `# test:` comment.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum TestKind {
-    ClosedBomb,
-    Deployment,
-    Ejection,
-    Flight,
-}
-
-impl TestKind {
-    pub const ALL: [TestKind; 4] = [TestKind::ClosedBomb, TestKind::Deployment, TestKind::Ejection, TestKind::Flight];
-
-    pub fn as_str(self) -> &'static str {
-        match self {
-            TestKind::ClosedBomb => "closed_bomb",
-            TestKind::Deployment => "deployment",
-            TestKind::Ejection => "ejection",
-            TestKind::Flight => "flight",
-        }
-    }
-
-    pub fn parse(s: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|k| k.as_str() == s)
-    }
-}
-
-impl fmt::Display for TestKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
 
 /// One measured channel; only the rows in which it was sampled.
 #[derive(Debug, Clone, PartialEq)]
@@ -319,9 +289,9 @@ fn check_meta(key: &str, value: &str) -> std::result::Result<(), String> {
         value.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| "a number".to_string())
     };
     match key {
-        "test" => TestKind::parse(value)
+        "test" => TestKind::from_name(value)
             .map(|_| ())
-            .ok_or_else(|| format!("one of {}", TestKind::ALL.map(|k| k.as_str()).join(", "))),
+            .ok_or_else(|| format!("one of {}", TestKind::ALL.map(|k| k.name()).join(", "))),
         "temperature_c" | "assembly_temperature_c" => {
             let v = number()?;
             if (200.0..400.0).contains(&v) {
@@ -553,7 +523,7 @@ impl MeasuredRun {
 
     /// `# test:`; `None` if absent (or invalid, which [`parse`](Self::parse) refuses).
     pub fn test_kind(&self) -> Option<TestKind> {
-        self.meta.get("test").and_then(|v| TestKind::parse(v))
+        self.meta.get("test").and_then(|v| TestKind::from_name(v))
     }
 
     /// Propellant / ground test temperature, °C.

@@ -1,8 +1,6 @@
-//! Input and output, apart from the physics: device input files ([`config`], [`units`]),
-//! HDF5 archives ([`archive`]) and measured test data in CSV ([`measured`]).
+//! Input and output, apart from the physics: HDF5 archives ([`archive`], [`run_archive`]) and
+//! measured test data in CSV ([`measured`]). Device input files are in [`crate::config`].
 
 pub mod archive;
-pub mod config;
 pub mod measured;
 pub mod run_archive;
-pub mod units;

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use sha2::{Digest, Sha256};
 
 use super::archive::{ArchiveError, ArchiveWriter};
-use super::config::{DeviceConfig, OptionValue, ResolvedParam, OPTIONS};
+use crate::config::{DeviceConfig, OptionValue, ResolvedParam, OPTIONS};
 use crate::model::simulate::{Recording, RunResult, CHANNELS};
 use crate::model::state::STATES;
 

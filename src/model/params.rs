@@ -3,7 +3,7 @@
 
 use std::f64::consts::PI;
 
-use crate::io::config::{Device, InitiatorModel, TestKind};
+use crate::config::{Device, InitiatorModel, TestKind};
 use crate::physics::gas::{initial_fill, Composition, GasSpecies, InitialFill};
 use crate::physics::grain::Grain;
 use crate::physics::heat::WallExchange;

@@ -6,7 +6,7 @@
 use std::fmt;
 use std::sync::Arc;
 
-use crate::io::config::Device;
+use crate::config::Device;
 use crate::solver::{AbsTol, Cvode, Ida, Outcome, SolverError, SolverOptions, Stats, VariableKind};
 
 use super::assembly::{algebraic_from_state, Evaluation, OutOfDomain};

@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 
 use serde_json::{json, Value};
 
-use crate::io::config::Device;
+use crate::config::Device;
 use crate::model::simulate::{simulate, Formulation, RunOptions, RunResult, SimError};
 
 /// The default ladder: rtol 1e-4 down to 1e-12.

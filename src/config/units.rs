@@ -1,6 +1,6 @@
 //! Units accepted in device files and their conversion to SI.
 //!
-//! Every parameter has one SI unit (fixed by the schema in `config.rs`); a file may write a value
+//! Every parameter has one SI unit (fixed by the schema in `schema.rs`); a file may write a value
 //! in that unit or in one of the engineering units listed here. Conversion is `si = value *
 //! factor + offset`; the offset exists only for temperatures in degC.
 

@@ -1,0 +1,47 @@
+//! Device input files: the `pddsim-device/1` JSON format, its schema, and the validated
+//! [`Device`] the physics model reads.
+//!
+//! A file holds metadata (`format`, `name`, `description`), physical parameters written as
+//! `{"value": number, "unit": "...", "description": "...", "source": "..."}` in nested groups,
+//! and non-physical switches (`test.kind`, `model.*`) as plain strings and booleans.
+//!
+//! This layer sits below the model and uses nothing above it. Its parts:
+//!
+//! - [`schema`]: the one table of every parameter (dotted path, device field, SI unit, allowed
+//!   range, description), from which [`SCHEMA`], [`OPTIONS`] and the [`Device`] structs are
+//!   generated (the macro is in `macros.rs`);
+//! - `document`: [`DeviceConfig`], the document as written, validated, with get/set by path;
+//! - `device`: the switch enums, [`Device::reference`] and the checks between parameters;
+//! - `error`: [`ConfigError`] and the "did you mean" suggestions;
+//! - [`units`]: the engineering units accepted in files and their conversion to SI.
+//!
+//! Read a file with [`DeviceConfig::from_file`] (or [`DeviceConfig::from_json_str`]) and turn it
+//! into the model's input with [`Device::from_config`].
+
+mod device;
+mod document;
+mod error;
+mod macros;
+pub mod schema;
+pub mod units;
+
+pub use device::{InitiatorModel, TestKind, INITIATOR_MODELS, TEST_KINDS};
+pub use document::{DeviceConfig, OptionValue, ResolvedParam};
+pub use error::ConfigError;
+pub use schema::{
+    option_spec, spec, Air, Ambient, Chamber, Device, Environment, GasGenerator, Grain, Gravity, Initiators, Lid,
+    ModelOptions, Mortar, Numerics, OptionKind, OptionSpec, Orifices, Pack, ParamSpec, Piston, Propellant, Range,
+    Seals, ShearPins, Tank, TestSetup, Tube, Vent, WallHeat, When, OPTIONS, SCHEMA,
+};
+
+/// The value of the top-level `format` field this module reads and writes.
+pub const FORMAT: &str = "pddsim-device/1";
+
+/// Source name of the embedded reference device in messages and archives.
+pub const REFERENCE_SOURCE: &str = "<embedded reference>";
+
+/// The reference device file, compiled in so runs never depend on the working directory.
+pub const REFERENCE_JSON: &str = include_str!("../../data/reference.json");
+
+#[cfg(test)]
+mod tests;
