@@ -21,7 +21,6 @@ const PARAM_KEYS: &[&str] = &["value", "unit", "description", "source"];
 /// Top-level metadata keys.
 const META_KEYS: &[&str] = &["format", "name", "description"];
 
-
 /// Follows a dotted path; on failure returns the path down to the first missing key.
 pub(super) fn lookup<'a>(root: &'a Value, path: &str) -> Result<&'a Value, String> {
     let mut node = root;

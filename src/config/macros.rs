@@ -97,7 +97,7 @@ macro_rules! device_schema {
         pub struct $device {
             $(
                 $(#[$field_attr])*
-                #[doc = $crate::config::macros::device_schema!(@doc $kind $args)]
+                #[doc = $crate::config::macros::device_schema!(@doc $kind $ty $args)]
                 pub $field: $crate::config::macros::device_schema!(@type $kind $ty),
             )*
         }
@@ -117,7 +117,7 @@ macro_rules! device_schema {
             /// into this device.
             pub fn parameter_values(&self) -> Vec<(&'static str, f64)> {
                 let device = self;
-                let mut values = Vec::new();
+                let mut values = Vec::with_capacity(SCHEMA.len());
                 $crate::config::macros::device_schema!(@values values, device, group { $( $field : $ty = $kind $args , )* });
                 values
             }
@@ -128,11 +128,12 @@ macro_rules! device_schema {
     (@type closed_bomb_group $ty:ident) => { Option<$ty> };
     (@type $kind:ident $ty:ident) => { $ty };
 
-    (@doc param ($path:literal, $unit:literal, $range:expr, $desc:literal)) => {
+    (@doc param $ty:ident ($path:literal, $unit:literal, $range:expr, $desc:literal)) => {
         concat!($desc, ".\n\nParameter `", $path, "`, SI unit `", $unit, "`.")
     };
-    (@doc switch ($path:literal, $desc:literal)) => { concat!($desc, ".\n\nSwitch `", $path, "`.") };
-    (@doc $kind:ident $args:tt) => { "" };
+    (@doc switch $ty:ident ($path:literal, $desc:literal)) => { concat!($desc, ".\n\nSwitch `", $path, "`.") };
+    (@doc metadata $ty:ident ("name")) => { "The document's `name`." };
+    (@doc $kind:ident $ty:ident $args:tt) => { concat!("See [`", stringify!($ty), "`].") };
 
     // ---- struct declarations ------------------------------------------------------------------
     (@declare group $ty:ident {
@@ -144,7 +145,7 @@ macro_rules! device_schema {
         pub struct $ty {
             $(
                 $(#[$field_attr])*
-                #[doc = $crate::config::macros::device_schema!(@doc $kind $args)]
+                #[doc = $crate::config::macros::device_schema!(@doc $kind $fty $args)]
                 pub $field: $crate::config::macros::device_schema!(@type $kind $fty),
             )*
         }

@@ -1,17 +1,15 @@
 //! The schema of the `pddsim-device/1` format: the one table of every parameter and switch.
 //!
-//! Each parameter is written once below, in the [`device_schema!`] table: the device field that
-//! holds it, its Rust type, its dotted path in the file, its SI unit, its allowed range and its
-//! description. From that table come [`SCHEMA`] and [`OPTIONS`] (which parsing, unit
-//! conversion, path access, archives and `docs/input-format.md` follow), the typed [`Device`]
-//! with its sub-structs, and the reading of a document into the device.
-//!
-//! [`device_schema!`]: super::macros
+//! Each parameter is written once below, in the `device_schema!` table (its grammar is in
+//! `macros.rs`): the device field that holds it, its Rust type, its dotted path in the file, its
+//! SI unit, its allowed range and its description. From that table come [`SCHEMA`] and
+//! [`OPTIONS`] (which parsing, unit conversion, path access, archives and `docs/input-format.md`
+//! follow), the typed [`Device`] with its sub-structs, and the reading of a document into the
+//! device.
 
 use super::device::{InitiatorModel, TestKind};
 use super::macros::device_schema;
 use super::units;
-
 
 /// Allowed values of a parameter in SI units.
 #[derive(Debug, Clone, Copy, PartialEq)]

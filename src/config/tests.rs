@@ -351,3 +351,110 @@ fn docs_list_every_parameter_and_unit() {
         units_markdown()
     );
 }
+
+/// The document with every parameter that is written in its SI unit and has an engineering
+/// unit rewritten in the first engineering unit of `units::UNITS`; also the number rewritten.
+fn in_engineering_units(mut v: Value) -> (Value, usize) {
+    let mut rewritten = 0;
+    for s in SCHEMA {
+        let Some(unit) = units::UNITS.iter().find(|u| u.si == s.unit) else { continue };
+        let Some(p) = lookup_mut(&mut v, s.path) else { continue };
+        if p["unit"] != Value::from(s.unit) {
+            continue;
+        }
+        let si = p["value"].as_f64().unwrap();
+        p["value"] = Value::from((si - unit.offset) / unit.factor);
+        p["unit"] = Value::from(unit.name);
+        rewritten += 1;
+    }
+    (v, rewritten)
+}
+
+/// The table generates both `SCHEMA` and the `Device` structs: every schema path that applies
+/// to a document must be read into a device field, and the device must give back the value the
+/// document holds at that path.
+#[test]
+fn every_schema_path_resolves_on_the_device_and_round_trips() {
+    let (reference_eng, n) = in_engineering_units(reference_value());
+    assert!(n > 60, "only {n} parameters rewritten");
+    let (bomb_eng, _) = in_engineering_units(closed_bomb());
+    let configs = [
+        DeviceConfig::reference(),
+        DeviceConfig::from_value(closed_bomb(), "bomb.json").unwrap(),
+        DeviceConfig::from_value(reference_eng, "reference_eng.json").unwrap(),
+        DeviceConfig::from_value(bomb_eng, "bomb_eng.json").unwrap(),
+    ];
+    for cfg in configs {
+        let file = cfg.source_name().to_string();
+        let device = Device::from_config(&cfg).unwrap();
+        assert_eq!(device.name, cfg.name());
+        let values = device.parameter_values();
+        let paths: Vec<&str> = values.iter().map(|(path, _)| *path).collect();
+        let expected: Vec<&str> = cfg.paths().iter().map(|s| s.path).collect();
+        assert_eq!(paths, expected, "{file}");
+        for (path, value) in &values {
+            assert_eq!(*value, cfg.get(path).unwrap(), "{file}: {path}");
+        }
+        // Document -> Device -> document: the device's values, written back in SI over what
+        // the document wrote, read into the same device.
+        let mut written = cfg.clone();
+        for (path, value) in &values {
+            written.set(path, *value).unwrap();
+        }
+        assert_eq!(Device::from_config(&written).unwrap(), device, "{file}");
+    }
+}
+
+/// Each path reaches its own field: changing one parameter in the document changes exactly
+/// that value of the device.
+#[test]
+fn each_parameter_moves_only_its_own_device_field() {
+    let cfg = DeviceConfig::reference();
+    let before = Device::from_config(&cfg).unwrap().parameter_values();
+    let mut moved = 0;
+    for (i, s) in cfg.paths().into_iter().enumerate() {
+        let v = cfg.get(s.path).unwrap();
+        let step = if s.range.integer { 1.0 } else { (v.abs() * 1e-6).max(1e-9) };
+        // Up, else down: one of them stays in range and consistent unless the range is a point.
+        let changed = [v + step, v - step].into_iter().find_map(|new| {
+            let mut c = cfg.clone();
+            c.set(s.path, new).ok()?;
+            Some((new, Device::from_config(&c).ok()?))
+        });
+        let Some((new, device)) = changed else {
+            assert_eq!(s.range.min, s.range.max, "{}: no neighbouring value is accepted", s.path);
+            continue;
+        };
+        let after = device.parameter_values();
+        assert_eq!(after[i], (s.path, new), "{}", s.path);
+        for (j, (a, b)) in before.iter().zip(&after).enumerate() {
+            if j != i {
+                assert_eq!(a, b, "changing {} moved {}", s.path, a.0);
+            }
+        }
+        moved += 1;
+    }
+    // Only N_perf (integer 7) has a single allowed value.
+    assert_eq!(moved, cfg.paths().len() - 1);
+}
+
+/// Every switch reaches the device: changing it to another accepted value changes the device.
+#[test]
+fn every_switch_reaches_the_device() {
+    let cfg = DeviceConfig::reference();
+    let device = Device::from_config(&cfg).unwrap();
+    for o in OPTIONS {
+        let candidates: Vec<OptionValue> = match o.kind {
+            OptionKind::Bool => vec![OptionValue::Bool(true), OptionValue::Bool(false)],
+            OptionKind::Choice(names) => names.iter().map(|n| OptionValue::Choice(n.to_string())).collect(),
+        };
+        let current = cfg.get_option(o.path).unwrap();
+        let changed = candidates.into_iter().filter(|v| *v != current).find_map(|v| {
+            let mut c = cfg.clone();
+            c.set_option(o.path, v).ok()?;
+            Some(c)
+        });
+        let changed = changed.unwrap_or_else(|| panic!("{}: no other value is accepted", o.path));
+        assert_ne!(Device::from_config(&changed).unwrap(), device, "{}", o.path);
+    }
+}
