@@ -458,3 +458,29 @@ fn every_switch_reaches_the_device() {
         assert_ne!(Device::from_config(&changed).unwrap(), device, "{}", o.path);
     }
 }
+
+/// The config layer sits below the model: none of its files uses a layer above it.
+#[test]
+fn config_uses_no_layer_above_it() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src/config");
+    let mut files = 0;
+    let mut offenders = Vec::new();
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "rs") {
+            continue;
+        }
+        files += 1;
+        let text = std::fs::read_to_string(&path).unwrap();
+        for (i, line) in text.lines().enumerate() {
+            let code = line.split("//").next().unwrap_or("");
+            for layer in ["model", "io", "workflows", "solver"] {
+                if ["crate::", "pddsim::", "super::super::"].iter().any(|p| code.contains(&format!("{p}{layer}"))) {
+                    offenders.push(format!("{}:{}: {}", path.display(), i + 1, line.trim()));
+                }
+            }
+        }
+    }
+    assert!(files >= 8, "found only {files} files in {}", dir.display());
+    assert!(offenders.is_empty(), "config uses a higher layer:\n{}", offenders.join("\n"));
+}
