@@ -359,7 +359,7 @@ fn in_engineering_units(mut v: Value) -> (Value, usize) {
     for s in SCHEMA {
         let Some(unit) = units::UNITS.iter().find(|u| u.si == s.unit) else { continue };
         let Some(p) = lookup_mut(&mut v, s.path) else { continue };
-        if p["unit"] != Value::from(s.unit) {
+        if p["unit"] != s.unit {
             continue;
         }
         let si = p["value"].as_f64().unwrap();
