@@ -5,7 +5,7 @@
 
 use std::f64::consts::PI;
 
-use crate::io::config::{Device, InitiatorModel, TestKind};
+use crate::config::{Device, InitiatorModel, TestKind};
 use crate::physics::gas::{Component, Composition, GasSpecies, InitialFill, AIR_ONLY};
 use crate::physics::grain::Grain;
 use crate::physics::heat::{heat_capacity_per_area_j_km2, WallExchange};

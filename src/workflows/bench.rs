@@ -18,7 +18,7 @@ use std::time::Instant;
 
 use serde_json::{json, Value};
 
-use crate::io::config::Device;
+use crate::config::Device;
 use crate::model::forms::{DaeForm, OdeForm};
 use crate::model::simulate::{simulate, simulate_metrics, trace_states, RunMetrics, RunResult, SimError};
 use crate::model::state::{N_DAE, N_DIFF};

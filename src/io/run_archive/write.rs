@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 
 use sha2::{Digest, Sha256};
 
+use crate::config::{DeviceConfig, OptionValue, ResolvedParam, OPTIONS};
 use crate::io::archive::{ArchiveError, ArchiveWriter};
-use crate::io::config::{DeviceConfig, OptionValue, ResolvedParam, OPTIONS};
 use crate::model::simulate::{Recording, RunResult, CHANNELS};
 use crate::model::state::STATES;
 

@@ -19,7 +19,7 @@ mod recording;
 use std::fmt;
 use std::sync::Arc;
 
-use crate::io::config::Device;
+use crate::config::Device;
 use crate::solver::{AbsTol, Cvode, Ida, Outcome, RootDirection, SolverError, SolverOptions, Stats, VariableKind};
 
 use super::assembly::{evaluate, Evaluation};
