@@ -7,7 +7,7 @@ use std::fmt;
 use std::sync::Arc;
 
 use crate::io::config::Device;
-use crate::solver::{AbsTol, Cvode, Ida, Outcome, SolverError, SolverOptions, Stats, VariableKind};
+use crate::solver::{AbsTol, Cvode, Ida, Integrator, Outcome, SolverError, SolverOptions, Stats, VariableKind};
 
 use super::assembly::{algebraic_from_state, Evaluation, OutOfDomain};
 use super::events::{apply, event_name, root};
@@ -280,17 +280,22 @@ impl Engine {
     /// The full state (differential and algebraic) at the current time.
     fn full_state(&self, p: &ModelParams) -> Result<Vec<f64>, OutOfDomain> {
         match self {
-            Engine::Ida(s) => Ok(s.y().to_vec()),
-            Engine::Cvode(s) => full_from_diff(p, &s.system().phase, s.t(), s.y()),
+            Engine::Ida(s) => Ok(s.state().to_vec()),
+            Engine::Cvode(s) => full_from_diff(p, &s.system().phase, s.t(), s.state()),
         }
     }
     /// The full state at `t` inside the last step (dense output).
     fn full_state_at(&mut self, p: &ModelParams, t: f64) -> Result<Vec<f64>, SimError> {
         let ph = self.phase();
         match self {
-            Engine::Ida(s) => s.dky(t, 0).map_err(|e| solver_err(e, &ph)),
+            Engine::Ida(s) => {
+                let mut y = vec![0.0; N_DAE];
+                s.interpolate_into(t, 0, &mut y).map_err(|e| solver_err(e, &ph))?;
+                Ok(y)
+            }
             Engine::Cvode(s) => {
-                let x = s.dky(t, 0).map_err(|e| solver_err(e, &ph))?;
+                let mut x = vec![0.0; N_DIFF];
+                s.interpolate_into(t, 0, &mut x).map_err(|e| solver_err(e, &ph))?;
                 full_from_diff(p, &ph, t, &x).map_err(|e| SimError::InitialState(e.0))
             }
         }
@@ -307,12 +312,12 @@ impl Engine {
             Engine::Ida(s) => {
                 s.system_mut().phase = ph;
                 let (y0, yp0) = consistent_dae_start(p, &ph, t, y)?;
-                s.reinit(t, &y0, &yp0).map_err(|e| solver_err(e, &ph))?;
-                s.calc_ic(t_next).map_err(|e| solver_err(e, &ph))?;
+                s.reinit(t, &y0, Some(&yp0)).map_err(|e| solver_err(e, &ph))?;
+                s.make_consistent(t_next).map_err(|e| solver_err(e, &ph))?;
             }
             Engine::Cvode(s) => {
                 s.system_mut().phase = ph;
-                s.reinit(t, &y[..N_DIFF]).map_err(|e| solver_err(e, &ph))?;
+                s.reinit(t, &y[..N_DIFF], None).map_err(|e| solver_err(e, &ph))?;
             }
         }
         Ok(())
@@ -453,7 +458,7 @@ pub fn simulate(device: &Device, options: &RunOptions) -> Result<RunResult, SimE
             ida.set_variable_kinds(&kinds).map_err(|e| solver_err(e, &phase))?;
             ida.set_roots(&EVENTS.map(|e| e.direction())).map_err(|e| solver_err(e, &phase))?;
             ida.set_stop_time(t_end).map_err(|e| solver_err(e, &phase))?;
-            ida.calc_ic(t_first).map_err(|e| solver_err(e, &phase))?;
+            ida.make_consistent(t_first).map_err(|e| solver_err(e, &phase))?;
             Engine::Ida(Box::new(ida))
         }
         Formulation::Cvode => {

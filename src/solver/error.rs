@@ -1,23 +1,51 @@
 //! Every SUNDIALS return flag becomes a [`SolverError`] that names the flag, the function that
-//! returned it, the simulated time, what the flag means, and SUNDIALS' own message.
+//! returned it, the simulated time, what the flag means, SUNDIALS' own message and, after an
+//! error-test or convergence failure or too much work, the states with the largest weighted
+//! local errors (as Cantera's `getErrorInfo` reports them).
 
 use std::fmt;
+use std::os::raw::{c_char, c_long, c_void};
 
 use super::sys;
 
 /// Which SUNDIALS integrator raised an error.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Integrator {
+pub enum Method {
     Cvode,
     Ida,
 }
 
-impl fmt::Display for Integrator {
+impl fmt::Display for Method {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(match self {
-            Integrator::Cvode => "CVODES",
-            Integrator::Ida => "IDAS",
+            Method::Cvode => "CVODES",
+            Method::Ida => "IDAS",
         })
+    }
+}
+
+/// One state's share of the local error at a failure: the estimated local error of the last
+/// step times the state's error weight 1 / (rtol |y_i| + atol_i), so 1 is the tolerance.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LocalError {
+    /// Index of the state in the solver's vector.
+    pub index: usize,
+    /// The state's name, when the system gives one (`OdeSystem::state_name`,
+    /// `DaeSystem::state_name`).
+    pub name: Option<String>,
+    /// The state's value at the time the solver stopped.
+    pub value: f64,
+    /// |error weight x estimated local error|.
+    pub weighted_error: f64,
+}
+
+impl fmt::Display for LocalError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match &self.name {
+            Some(name) => write!(f, "{name} (y[{}] = {:.6e})", self.index, self.value)?,
+            None => write!(f, "y[{}] = {:.6e}", self.index, self.value)?,
+        }
+        write!(f, " weighted error {:.3e}", self.weighted_error)
     }
 }
 
@@ -26,7 +54,7 @@ impl fmt::Display for Integrator {
 pub enum SolverError {
     /// A SUNDIALS function returned a negative flag.
     Flag {
-        integrator: Integrator,
+        integrator: Method,
         /// The SUNDIALS function that returned the flag, e.g. `CVode`.
         function: &'static str,
         flag: i32,
@@ -41,10 +69,16 @@ pub enum SolverError {
         /// The last trial state the model rejected as out of its range before SUNDIALS gave
         /// up, if any: usually the physical reason for the failure.
         model_note: Option<String>,
+        /// After an error-test or convergence failure or too much work: the states with the
+        /// largest weighted local errors, largest first (empty for other flags).
+        largest_local_errors: Vec<LocalError>,
     },
     /// A user callback (right-hand side, residual, Jacobian, root function) failed fatally
     /// or panicked; SUNDIALS stopped and this is the callback's own report.
-    Callback { integrator: Integrator, function: &'static str, flag: i32, message: String, t_s: f64 },
+    Callback { integrator: Method, function: &'static str, flag: i32, message: String, t_s: f64 },
+    /// `enable_sensitivities` was called again with another number of parameters (SUNDIALS
+    /// re-initialises sensitivities only with the count they were created with).
+    SensitivityCount { integrator: Method, enabled: usize, requested: usize },
     /// SUNDIALS could not allocate an object (a constructor returned NULL).
     Allocation { what: &'static str },
     /// The caller gave the solver layer inconsistent input (wrong vector length, ...).
@@ -54,7 +88,17 @@ pub enum SolverError {
 impl fmt::Display for SolverError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            SolverError::Flag { integrator, function, flag, name, meaning, t_s, sundials_message, model_note } => {
+            SolverError::Flag {
+                integrator,
+                function,
+                flag,
+                name,
+                meaning,
+                t_s,
+                sundials_message,
+                model_note,
+                largest_local_errors,
+            } => {
                 write!(f, "{integrator} {function} failed at t = {t_s:.9e} s with {name} ({flag}): {meaning}")?;
                 if let Some(m) = sundials_message {
                     write!(f, " [SUNDIALS: {}]", m.trim())?;
@@ -62,11 +106,23 @@ impl fmt::Display for SolverError {
                 if let Some(m) = model_note {
                     write!(f, " [last rejected trial state: {m}]")?;
                 }
+                if let Some((first, rest)) = largest_local_errors.split_first() {
+                    write!(f, " [largest weighted local errors: {first}")?;
+                    for e in rest {
+                        write!(f, "; {e}")?;
+                    }
+                    f.write_str("]")?;
+                }
                 Ok(())
             }
             SolverError::Callback { integrator, function, flag, message, t_s } => write!(
                 f,
                 "{integrator} {function} stopped at t = {t_s:.9e} s because a model callback failed (flag {flag}): {message}"
+            ),
+            SolverError::SensitivityCount { integrator, enabled, requested } => write!(
+                f,
+                "{integrator} sensitivities are on for {enabled} parameters; enable_sensitivities again \
+                 with {requested} cannot re-initialise them (give {enabled} parameters)"
             ),
             SolverError::Allocation { what } => write!(f, "SUNDIALS could not allocate {what}"),
             SolverError::InvalidInput(m) => write!(f, "invalid solver input: {m}"),
@@ -83,6 +139,25 @@ impl SolverError {
             SolverError::Flag { flag, .. } | SolverError::Callback { flag, .. } => Some(*flag),
             _ => None,
         }
+    }
+}
+
+extern "C" {
+    fn free(p: *mut c_void);
+}
+
+/// SUNDIALS' name of a flag (the string returned by `*GetReturnFlagName` is malloc'd).
+pub(crate) fn flag_name(get: unsafe extern "C" fn(c_long) -> *mut c_char, flag: i32) -> String {
+    // SAFETY: the *GetReturnFlagName functions return a malloc'd NUL-terminated string (or NULL)
+    // that the caller owns and must free (SUNDIALS 6 docs of CVodeGetReturnFlagName).
+    unsafe {
+        let p = get(flag as c_long);
+        if p.is_null() {
+            return format!("flag {flag}");
+        }
+        let s = std::ffi::CStr::from_ptr(p).to_string_lossy().into_owned();
+        free(p as *mut c_void);
+        s
     }
 }
 

@@ -2,7 +2,7 @@
 //! must be dropped before it: the integrators hold them in fields declared before the context
 //! and free them in that order.
 
-use std::ptr;
+use std::ptr::{self, NonNull};
 
 use super::sys;
 use super::SolverError;
@@ -112,6 +112,44 @@ impl Drop for VectorArray {
     fn drop(&mut self) {
         // SAFETY: the array was made by N_VCloneVectorArray with `count` vectors.
         unsafe { sys::N_VDestroyVectorArray(self.raw, self.count as i32) }
+    }
+}
+
+/// The parameter values of forward sensitivities. CVodeSetSensParams / IDASetSensParams keep
+/// the pointer, and SUNDIALS perturbs the values in place for its difference quotients, so the
+/// block is a raw allocation that Rust and C both reach through the one pointer made by
+/// `Box::into_raw` (no Rust reference to it outlives a callback) and that never moves.
+pub(crate) struct SensParams {
+    values: NonNull<[f64]>,
+}
+
+impl SensParams {
+    pub(crate) fn new(values: &[f64]) -> Self {
+        let boxed: Box<[f64]> = values.into();
+        SensParams { values: NonNull::from(Box::leak(boxed)) }
+    }
+    /// The pointer SUNDIALS is given.
+    pub(crate) fn as_mut_ptr(&mut self) -> *mut f64 {
+        self.values.as_ptr().cast::<f64>()
+    }
+    pub(crate) fn as_slice(&self) -> &[f64] {
+        // SAFETY: the block is live until Drop; SUNDIALS writes to it only inside its own calls
+        // (before and after a callback, never during one), and Rust calls into SUNDIALS only
+        // through &mut of the owner, so no write happens while this shared borrow lives.
+        unsafe { self.values.as_ref() }
+    }
+    pub(crate) fn copy_from_slice(&mut self, values: &[f64]) {
+        // SAFETY: as in as_slice, with exclusive access through &mut self; the block keeps its
+        // address, so the pointer SUNDIALS holds stays valid.
+        unsafe { self.values.as_mut() }.copy_from_slice(values)
+    }
+}
+
+impl Drop for SensParams {
+    fn drop(&mut self) {
+        // SAFETY: the pointer came from Box::leak in new() and is freed only here; the
+        // integrator memory that held a copy of it has been freed before its user data drops.
+        drop(unsafe { Box::from_raw(self.values.as_ptr()) });
     }
 }
 
