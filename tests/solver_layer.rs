@@ -1,11 +1,60 @@
 //! Behaviour of the safe solver layer beyond SUNDIALS' examples: error mapping, callback
-//! failures and panics, re-initialisation after a root, consistent initial conditions,
-//! constraints, and forward sensitivities against analytic ones.
+//! failures and panics, failures that name the states with the largest local errors,
+//! re-initialisation after a root, consistent initial conditions, constraints, forward
+//! sensitivities against analytic ones, integrators on several threads, the one `Integrator`
+//! interface over both methods, and per-step calls that allocate nothing.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 
 use pddsim::solver::{
-    AbsTol, CallbackError, Constraint, Cvode, DaeSystem, Ida, OdeSystem, Outcome, RootDirection, SolverError,
-    SolverOptions, VariableKind,
+    AbsTol, CallbackError, Constraint, Cvode, DaeSystem, Ida, Integrator, Method, OdeSystem, Outcome, RootDirection,
+    SolverError, SolverOptions, VariableKind,
 };
+
+/// Counts the Rust heap allocations of the current thread, so that a test can check that the
+/// per-step calls allocate nothing (tests run on parallel threads: a global count would mix them).
+struct CountingAllocator;
+
+thread_local! {
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn count_allocation() {
+    // try_with: the slot may be gone while a thread exits.
+    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+}
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(|c| c.get())
+}
+
+// SAFETY: every call is forwarded to the system allocator with its own arguments; counting
+// touches only a const-initialised thread-local Cell, which does not allocate.
+unsafe impl GlobalAlloc for CountingAllocator {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        count_allocation();
+        // SAFETY: the caller's layout is passed on unchanged.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        count_allocation();
+        // SAFETY: as in alloc.
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        count_allocation();
+        // SAFETY: `ptr` was allocated by System through this allocator with `layout`.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: as in realloc.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static ALLOCATOR: CountingAllocator = CountingAllocator;
 
 /// y' = -p y with a root at y = level.
 struct Decay {
@@ -121,10 +170,12 @@ fn fatal_callback_error_is_returned_with_its_message() {
 /// Recoverable errors make SUNDIALS retry with smaller steps: y' = 1 rejected for large steps.
 struct RejectsBigJumps {
     last_t: f64,
+    rejections: usize,
 }
 impl OdeSystem for RejectsBigJumps {
     fn rhs(&mut self, t: f64, _y: &[f64], yd: &mut [f64]) -> Result<(), CallbackError> {
         if t - self.last_t > 0.3 {
+            self.rejections += 1;
             return Err(CallbackError::Recoverable("step too large for the model".into()));
         }
         self.last_t = self.last_t.max(t);
@@ -135,9 +186,14 @@ impl OdeSystem for RejectsBigJumps {
 
 #[test]
 fn recoverable_error_shrinks_the_step_and_succeeds() {
-    let mut cv = Cvode::new(RejectsBigJumps { last_t: 0.0 }, 0.0, &[0.0], &opts(1e-8, 1e-10)).unwrap();
+    let system = RejectsBigJumps { last_t: 0.0, rejections: 0 };
+    let mut cv = Cvode::new(system, 0.0, &[0.0], &opts(1e-8, 1e-10)).unwrap();
     cv.solve_to(2.0).unwrap();
-    assert!((cv.y()[0] - 2.0).abs() < 1e-8, "{}", cv.y()[0]);
+    assert!((cv.state()[0] - 2.0).abs() < 1e-8, "{}", cv.state()[0]);
+    // y' = 1 is exact at any step size, so only the rejections keep the steps below 0.3.
+    let rejections = cv.system().rejections;
+    assert!(rejections > 0, "no trial state was rejected: the test would not exercise the retry");
+    assert!(cv.stats().last_step_s <= 0.3, "last step {} s", cv.stats().last_step_s);
 }
 
 #[test]
@@ -152,7 +208,7 @@ fn reinit_after_root_restarts_the_phase() {
                 assert_eq!(info, vec![-1]);
                 roots.push(cv.t());
                 let t = cv.t();
-                cv.reinit(t, &[1.0]).unwrap();
+                cv.reinit(t, &[1.0], None).unwrap();
             }
             other => panic!("unexpected {other:?}"),
         }
@@ -195,7 +251,7 @@ fn stop_time_is_honoured_exactly() {
     assert_eq!(cv.solve_to(5.0).unwrap(), Outcome::StopTime);
     assert_eq!(cv.t(), 0.7);
     // Global error exceeds the local tolerance by an order of magnitude over 0.7 s.
-    assert!((cv.y()[0] - (-0.7f64).exp()).abs() < 1e-8);
+    assert!((cv.state()[0] - (-0.7f64).exp()).abs() < 1e-8);
 }
 
 #[test]
@@ -204,13 +260,17 @@ fn cvodes_sensitivity_matches_analytic() {
     let p = 2.0;
     // Difference-quotient sensitivities carry an error near sqrt(rtol): rtol 1e-8 proves 1e-6.
     let mut cv = Cvode::new(Decay { p, level: -1.0 }, 0.0, &[1.0], &opts(1e-8, 1e-12)).unwrap();
-    cv.enable_sensitivities(&[p], &[p], &[vec![0.0]]).unwrap();
+    cv.enable_sensitivities(&[p], &[p], &[vec![0.0]], None).unwrap();
+    assert_eq!(cv.sensitivity_count(), 1);
+    let mut s = [0.0];
     for &t in &[0.5, 1.0, 3.0] {
         cv.solve_to(t).unwrap();
-        let s = cv.sensitivities()[0][0];
+        cv.sensitivities_into(0, &mut s).unwrap();
         let exact = -t * (-p * t).exp();
-        assert!((s - exact).abs() <= 1e-6 * exact.abs(), "t = {t}: {s} vs {exact}");
+        assert!((s[0] - exact).abs() <= 1e-6 * exact.abs(), "t = {t}: {} vs {exact}", s[0]);
     }
+    assert!(matches!(cv.sensitivities_into(1, &mut s), Err(SolverError::InvalidInput(_))));
+    assert!(matches!(cv.sensitivities_into(0, &mut [0.0; 2]), Err(SolverError::InvalidInput(_))));
 }
 
 /// y1' = -p y1, 0 = y2 - y1^2: a semi-explicit index-1 DAE.
@@ -239,26 +299,28 @@ fn dae(p: f64, y2_guess: f64, rtol: f64) -> Ida<DecaySquare> {
 }
 
 #[test]
-fn ida_calc_ic_makes_inconsistent_start_consistent() {
+fn ida_make_consistent_repairs_an_inconsistent_start() {
     let mut ida = dae(2.0, 7.0, 1e-10);
-    ida.calc_ic(0.01).unwrap();
-    assert!((ida.y()[1] - 1.0).abs() < 1e-10, "algebraic state {}", ida.y()[1]);
-    assert!((ida.yp()[0] + 2.0).abs() < 1e-8, "derivative {}", ida.yp()[0]);
+    ida.make_consistent(0.01).unwrap();
+    assert!((ida.state()[1] - 1.0).abs() < 1e-10, "algebraic state {}", ida.state()[1]);
+    let yp = ida.state_derivative().expect("IDA carries y'");
+    assert!((yp[0] + 2.0).abs() < 1e-8, "derivative {}", yp[0]);
 }
 
 #[test]
 fn ida_root_and_reinit() {
     // y2 = exp(-2 p t) reaches 0.25 at t = ln 2 / p.
     let mut ida = dae(1.0, 1.0, 1e-10);
-    ida.calc_ic(0.01).unwrap();
+    ida.make_consistent(0.01).unwrap();
     ida.set_roots(&[RootDirection::Falling]).unwrap();
     assert!(matches!(ida.solve_to(5.0).unwrap(), Outcome::Root(ref v) if v == &vec![-1]));
     assert!((ida.t() - std::f64::consts::LN_2).abs() < 1e-8, "{}", ida.t());
-    // Re-initialise with an inconsistent algebraic state: calc_ic repairs it.
+    // Re-initialise with an inconsistent algebraic state: make_consistent repairs it.
     let t = ida.t();
-    ida.reinit(t, &[1.0, 0.0], &[0.0, 0.0]).unwrap();
-    ida.calc_ic(t + 0.01).unwrap();
-    assert!((ida.y()[1] - 1.0).abs() < 1e-10);
+    assert!(matches!(ida.reinit(t, &[1.0, 0.0], None), Err(SolverError::InvalidInput(m)) if m.contains("y'0")));
+    ida.reinit(t, &[1.0, 0.0], Some(&[0.0, 0.0])).unwrap();
+    ida.make_consistent(t + 0.01).unwrap();
+    assert!((ida.state()[1] - 1.0).abs() < 1e-10);
     assert!(matches!(ida.solve_to(5.0).unwrap(), Outcome::Root(_)));
     assert!((ida.t() - 2.0 * std::f64::consts::LN_2).abs() < 1e-7, "{}", ida.t());
 }
@@ -268,12 +330,13 @@ fn idas_sensitivity_matches_analytic() {
     let p = 1.5;
     let mut ida = dae(p, 1.0, 1e-8);
     // Consistent initial sensitivities: s1' = -p s1 - y1 = -1, s2 = 2 y1 s1 = 0.
-    ida.enable_sensitivities(&[p], &[p], &[vec![0.0, 0.0]], &[vec![-1.0, -2.0]]).unwrap();
-    ida.calc_ic(0.01).unwrap();
+    ida.enable_sensitivities(&[p], &[p], &[vec![0.0, 0.0]], Some(&[vec![-1.0, -2.0]])).unwrap();
+    ida.make_consistent(0.01).unwrap();
+    let mut s = [0.0; 2];
     for &t in &[0.5, 1.0, 2.0] {
         ida.solve_to(t).unwrap();
-        let s = ida.sensitivities();
-        let (s1, s2) = (s[0][0], s[0][1]);
+        ida.sensitivities_into(0, &mut s).unwrap();
+        let [s1, s2] = s;
         let e1 = -t * (-p * t).exp();
         let e2 = -2.0 * t * (-2.0 * p * t).exp();
         assert!((s1 - e1).abs() <= 1e-6 * e1.abs(), "t = {t}: dy1/dp {s1} vs {e1}");
@@ -282,9 +345,10 @@ fn idas_sensitivity_matches_analytic() {
 }
 
 #[test]
-fn ida_constraints_keep_state_non_negative() {
-    // y' = -1 from y = 1 with y >= 0 imposed: past t = 1 the solution would go negative, and
-    // IDA must fail rather than return a negative state.
+fn ida_non_negative_constraint_stops_the_state_at_its_bound() {
+    // y' = -1 from y = 1 with y >= 0 imposed: the solution would go negative past t = 1. IDA
+    // shrinks its steps to honour the constraint until it runs out of steps at the bound,
+    // and the state it returns is not negative beyond the absolute tolerance.
     struct Drain;
     impl DaeSystem for Drain {
         fn residual(&mut self, _t: f64, _y: &[f64], yp: &[f64], r: &mut [f64]) -> Result<(), CallbackError> {
@@ -292,27 +356,82 @@ fn ida_constraints_keep_state_non_negative() {
             Ok(())
         }
     }
-    let mut ida = Ida::new(Drain, 0.0, &[1.0], &[-1.0], &opts(1e-8, 1e-10)).unwrap();
+    let atol = 1e-10;
+    let mut ida = Ida::new(Drain, 0.0, &[1.0], &[-1.0], &opts(1e-8, atol)).unwrap();
     ida.set_constraints(&[Constraint::NonNegative]).unwrap();
     ida.solve_to(0.5).unwrap();
-    assert!((ida.y()[0] - 0.5).abs() < 1e-8);
+    assert!((ida.state()[0] - 0.5).abs() < 1e-8);
     match ida.solve_to(2.0) {
-        Err(SolverError::Flag { name, .. }) => assert!(name.starts_with("IDA_"), "{name}"),
-        Ok(_) => assert!(ida.y()[0] >= 0.0, "constraint violated: {}", ida.y()[0]),
-        Err(e) => panic!("unexpected {e}"),
+        Err(SolverError::Flag { name, function, t_s, .. }) => {
+            assert_eq!((name.as_str(), function), ("IDA_TOO_MUCH_WORK", "IDASolve"));
+            assert!((t_s - 1.0).abs() < 1e-6, "stopped at t = {t_s}");
+        }
+        other => panic!("expected IDA_TOO_MUCH_WORK at the bound, got {other:?}"),
+    }
+    assert!((ida.t() - 1.0).abs() < 1e-6, "t = {}", ida.t());
+    assert!(ida.state()[0] >= -atol && ida.state()[0] < 1e-6, "state at the bound {}", ida.state()[0]);
+}
+
+/// Samples y[0] at each output time through the one interface both methods implement.
+fn sample<I: Integrator>(mut integrator: I, t_out: &[f64]) -> Vec<(f64, f64)> {
+    t_out
+        .iter()
+        .map(|&t| {
+            assert_eq!(integrator.solve_to(t).unwrap(), Outcome::Reached);
+            (integrator.t(), integrator.state()[0])
+        })
+        .collect()
+}
+
+/// y' = -p y on CVODE or, as y1' = -p y1, 0 = y2 - y1^2, on IDA: both have y1 = exp(-p t).
+fn decay_to(method: Method, p: f64, t_out: &[f64]) -> Vec<(f64, f64)> {
+    let o = opts(1e-10, 1e-12);
+    match method {
+        Method::Cvode => sample(Cvode::new(Decay { p, level: -1.0 }, 0.0, &[1.0], &o).unwrap(), t_out),
+        Method::Ida => sample(Ida::new(DecaySquare { p }, 0.0, &[1.0, 1.0], &[-p, -2.0 * p], &o).unwrap(), t_out),
     }
 }
 
 #[test]
-fn integrators_are_independent() {
-    // Two integrators alive at once, each with its own context, give the same answer.
-    let mut a = Cvode::new(Decay { p: 1.0, level: -1.0 }, 0.0, &[1.0], &opts(1e-10, 1e-12)).unwrap();
-    let mut b = Cvode::new(Decay { p: 1.0, level: -1.0 }, 0.0, &[1.0], &opts(1e-10, 1e-12)).unwrap();
-    a.solve_to(1.0).unwrap();
-    b.solve_to(1.0).unwrap();
-    assert_eq!(a.y(), b.y());
-    assert!(!pddsim::solver::sundials_version().is_empty());
-    assert!(pddsim::solver::sundials_version().starts_with('6'));
+fn integrators_on_concurrent_threads_each_match_their_own_solution() {
+    // Eight integrators, CVODE and IDA, each with its own rate and its own SUNContext, run at
+    // the same time (the barrier releases them together); each must match exp(-p t) for its
+    // own p, which a shared or crossed context would break.
+    let rates = [0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0];
+    let t_out: Vec<f64> = (1..=40).map(|k| 0.05 * k as f64).collect();
+    let barrier = std::sync::Barrier::new(rates.len());
+    let results: Vec<(Method, f64, Vec<(f64, f64)>)> = std::thread::scope(|scope| {
+        let handles: Vec<_> = rates
+            .iter()
+            .enumerate()
+            .map(|(k, &p)| {
+                let (barrier, t_out) = (&barrier, &t_out);
+                let method = if k % 2 == 0 { Method::Cvode } else { Method::Ida };
+                scope.spawn(move || {
+                    barrier.wait();
+                    (method, p, decay_to(method, p, t_out))
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().expect("integrator thread panicked")).collect()
+    });
+    assert_eq!(results.len(), rates.len());
+    for (method, p, values) in results {
+        assert_eq!(values.len(), t_out.len());
+        for ((t, y), t_asked) in values.into_iter().zip(&t_out) {
+            assert_eq!(t, *t_asked);
+            let exact = (-p * t).exp();
+            // The global error of rtol 1e-10 over 2 s reaches 1e-8 relative (measured); a crossed
+            // rate would be off by 10 % or more.
+            assert!((y - exact).abs() <= 1e-7 * exact, "{method} p = {p}, t = {t}: {y} vs {exact}");
+        }
+    }
+}
+
+#[test]
+fn sundials_version_is_debians_6() {
+    let version = pddsim::solver::sundials_version();
+    assert!(version.starts_with("6."), "{version}");
 }
 
 /// A model that rejects every trial state past t = 0.5 as outside its range.
@@ -338,4 +457,295 @@ fn a_failure_after_rejected_trial_states_names_the_physical_reason() {
         other => panic!("unexpected {other:?}"),
     }
     assert!(err.to_string().contains("last rejected trial state"), "{err}");
+}
+
+/// y0' = -y0 decays; y1' = y1^2 runs away to infinity at t = 1 (y1 = 1 / (1 - t)); y2' = 0.
+struct Runaway;
+const RUNAWAY_NAMES: [&str; 3] = ["decaying", "runaway", "constant"];
+
+impl OdeSystem for Runaway {
+    fn rhs(&mut self, _t: f64, y: &[f64], yd: &mut [f64]) -> Result<(), CallbackError> {
+        yd[0] = -y[0];
+        yd[1] = y[1] * y[1];
+        yd[2] = 0.0;
+        Ok(())
+    }
+    fn state_name(&self, i: usize) -> Option<&str> {
+        RUNAWAY_NAMES.get(i).copied()
+    }
+}
+
+impl DaeSystem for Runaway {
+    fn residual(&mut self, _t: f64, y: &[f64], yp: &[f64], r: &mut [f64]) -> Result<(), CallbackError> {
+        r[0] = yp[0] + y[0];
+        r[1] = yp[1] - y[1] * y[1];
+        r[2] = yp[2];
+        Ok(())
+    }
+    fn state_name(&self, i: usize) -> Option<&str> {
+        RUNAWAY_NAMES.get(i).copied()
+    }
+}
+
+/// The failure is `expected_flag` and names the runaway state first, with its value.
+fn assert_names_the_runaway(err: &SolverError, expected_flag: &str, state: &[f64]) {
+    let SolverError::Flag { name, largest_local_errors, .. } = err else {
+        panic!("expected a flag error, got {err:?}");
+    };
+    assert_eq!(name, expected_flag);
+    let first = largest_local_errors.first().unwrap_or_else(|| panic!("no state named: {err:?}"));
+    assert_eq!((first.index, first.name.as_deref()), (1, Some("runaway")), "{err:?}");
+    assert_eq!(first.value, state[1]);
+    assert!(first.value > 1e3, "the runaway state has not run away: {}", first.value);
+    assert!(first.weighted_error.is_finite() && first.weighted_error > 0.0);
+    // Sorted, largest first, and the exactly integrated constant state carries no error.
+    assert!(largest_local_errors.windows(2).all(|w| w[0].weighted_error >= w[1].weighted_error), "{err:?}");
+    assert!(largest_local_errors.iter().all(|e| e.index != 2), "{err:?}");
+    let text = err.to_string();
+    assert!(text.contains("largest weighted local errors: runaway (y[1] = "), "{text}");
+}
+
+#[test]
+fn a_failure_names_the_state_that_blows_up() {
+    let o = opts(1e-8, 1e-10);
+    let mut cv = Cvode::new(Runaway, 0.0, &[1.0, 1.0, 1.0], &o).unwrap();
+    let err = cv.solve_to(2.0).unwrap_err();
+    assert_names_the_runaway(&err, "CV_TOO_MUCH_WORK", cv.state());
+    let mut ida = Ida::new(Runaway, 0.0, &[1.0, 1.0, 1.0], &[-1.0, 1.0, 0.0], &o).unwrap();
+    let err = ida.solve_to(2.0).unwrap_err();
+    assert_names_the_runaway(&err, "IDA_TOO_MUCH_WORK", ida.state());
+}
+
+#[test]
+fn other_failures_name_no_states() {
+    // CV_TOO_CLOSE says nothing about local errors: none are reported.
+    let mut cv = Cvode::new(Runaway, 0.0, &[1.0, 1.0, 1.0], &opts(1e-8, 1e-10)).unwrap();
+    match cv.solve_to(0.0).unwrap_err() {
+        SolverError::Flag { name, largest_local_errors, .. } => {
+            assert_eq!(name, "CV_TOO_CLOSE");
+            assert!(largest_local_errors.is_empty(), "{largest_local_errors:?}");
+        }
+        other => panic!("unexpected {other:?}"),
+    }
+}
+
+#[test]
+fn a_second_enable_sensitivities_restarts_them_with_the_new_parameters() {
+    // CVODE: y' = -p y. Run with p1 to t = 1, restart the state at y = 1 and turn the
+    // sensitivities on again with p2: afterwards y = exp(-p2 s) and dy/dp = -s exp(-p2 s) with
+    // s = t - 1, which holds only if SUNDIALS re-initialised the sensitivities and reads the
+    // new parameter value.
+    let (p1, p2) = (2.0, 0.7);
+    let mut cv = Cvode::new(Decay { p: p1, level: -1.0 }, 0.0, &[1.0], &opts(1e-8, 1e-12)).unwrap();
+    cv.enable_sensitivities(&[p1], &[p1], &[vec![0.0]], None).unwrap();
+    cv.solve_to(1.0).unwrap();
+    cv.reinit(1.0, &[1.0], None).unwrap();
+    cv.enable_sensitivities(&[p2], &[p2], &[vec![0.0]], None).unwrap();
+    assert_eq!(cv.system().p, p2);
+    let mut s = [0.0];
+    for &t in &[1.5, 2.0, 4.0] {
+        cv.solve_to(t).unwrap();
+        let tau = t - 1.0;
+        let y_exact = (-p2 * tau).exp();
+        assert!((cv.state()[0] - y_exact).abs() <= 1e-7 * y_exact, "t = {t}: y {}", cv.state()[0]);
+        cv.sensitivities_into(0, &mut s).unwrap();
+        let s_exact = -tau * y_exact;
+        assert!((s[0] - s_exact).abs() <= 1e-6 * s_exact.abs(), "t = {t}: dy/dp {} vs {s_exact}", s[0]);
+    }
+
+    // IDA: y1' = -p y1, 0 = y2 - y1^2 restarted at y = (1, 1) with its consistent sensitivity
+    // derivatives (s1' = -y1, s2' = -2 y1^2 at s = 0).
+    let mut ida = dae(p1, 1.0, 1e-8);
+    ida.enable_sensitivities(&[p1], &[p1], &[vec![0.0, 0.0]], Some(&[vec![-1.0, -2.0]])).unwrap();
+    ida.make_consistent(0.01).unwrap();
+    ida.solve_to(1.0).unwrap();
+    ida.reinit(1.0, &[1.0, 1.0], Some(&[-p2, -2.0 * p2])).unwrap();
+    ida.enable_sensitivities(&[p2], &[p2], &[vec![0.0, 0.0]], Some(&[vec![-1.0, -2.0]])).unwrap();
+    let mut s = [0.0; 2];
+    for &t in &[1.5, 2.0, 3.0] {
+        ida.solve_to(t).unwrap();
+        let tau = t - 1.0;
+        ida.sensitivities_into(0, &mut s).unwrap();
+        let e1 = -tau * (-p2 * tau).exp();
+        let e2 = -2.0 * tau * (-2.0 * p2 * tau).exp();
+        assert!((s[0] - e1).abs() <= 1e-6 * e1.abs(), "t = {t}: dy1/dp {} vs {e1}", s[0]);
+        assert!((s[1] - e2).abs() <= 1e-6 * e2.abs(), "t = {t}: dy2/dp {} vs {e2}", s[1]);
+    }
+}
+
+#[test]
+fn a_second_enable_sensitivities_with_another_count_is_a_named_error() {
+    let p = 2.0;
+    let mut cv = Cvode::new(Decay { p, level: -1.0 }, 0.0, &[1.0], &opts(1e-8, 1e-12)).unwrap();
+    cv.enable_sensitivities(&[p], &[p], &[vec![0.0]], None).unwrap();
+    let err = cv.enable_sensitivities(&[p, 1.0], &[p, 1.0], &[vec![0.0], vec![0.0]], None).unwrap_err();
+    assert_eq!(err, SolverError::SensitivityCount { integrator: Method::Cvode, enabled: 1, requested: 2 });
+    assert!(err.to_string().contains("on for 1 parameters"), "{err}");
+    // The first set stays in force.
+    assert_eq!(cv.sensitivity_count(), 1);
+    cv.solve_to(1.0).unwrap();
+    let mut s = [0.0];
+    cv.sensitivities_into(0, &mut s).unwrap();
+    let exact = -(-p).exp();
+    assert!((s[0] - exact).abs() <= 1e-6 * exact.abs(), "{} vs {exact}", s[0]);
+
+    let mut ida = dae(p, 1.0, 1e-8);
+    let (ys0, yps0) = (vec![vec![0.0, 0.0]; 2], vec![vec![-1.0, -2.0]; 2]);
+    ida.enable_sensitivities(&[p], &[p], &ys0[..1], Some(&yps0[..1])).unwrap();
+    let err = ida.enable_sensitivities(&[p, 1.0], &[p, 1.0], &ys0, Some(&yps0)).unwrap_err();
+    assert_eq!(err, SolverError::SensitivityCount { integrator: Method::Ida, enabled: 1, requested: 2 });
+    // IDA needs the derivatives of the sensitivities.
+    let err = ida.enable_sensitivities(&[p], &[p], &ys0[..1], None).unwrap_err();
+    assert!(matches!(&err, SolverError::InvalidInput(m) if m.contains("yps0")), "{err}");
+}
+
+#[test]
+fn max_order_and_options_reach_sundials() {
+    let mut cv = Cvode::new(Decay { p: 1.0, level: -1.0 }, 0.0, &[1.0], &opts(1e-6, 1e-9)).unwrap();
+    cv.set_max_order(2).unwrap();
+    cv.solve_to(1.0).unwrap();
+    assert!(cv.stats().last_order <= 2, "order {}", cv.stats().last_order);
+    match cv.set_max_order(0).unwrap_err() {
+        SolverError::Flag { name, function, .. } => {
+            assert_eq!((name.as_str(), function), ("CV_ILL_INPUT", "CVodeSetMaxOrd"))
+        }
+        other => panic!("unexpected {other:?}"),
+    }
+    // SUNDIALS takes new tolerances only before the first step after creation or reinit
+    // (CVodeSStolerances clears what CVode's initial setup prepared): refused in between.
+    let mut o = opts(1e-10, 1e-12);
+    o.max_steps = 3;
+    let refused = cv.set_options(&o).unwrap_err();
+    assert!(matches!(&refused, SolverError::InvalidInput(m) if m.contains("reinit")), "{refused}");
+    let (t, y) = (cv.t(), cv.state()[0]);
+    cv.reinit(t, &[y], None).unwrap();
+    cv.set_options(&o).unwrap();
+    assert!(matches!(cv.solve_to(100.0), Err(SolverError::Flag { name, .. }) if name == "CV_TOO_MUCH_WORK"));
+    o.atol = AbsTol::Vector(vec![1e-12; 2]);
+    assert!(matches!(cv.set_options(&o), Err(SolverError::InvalidInput(m)) if m.contains("atol has 2 entries")));
+}
+
+#[test]
+fn interpolation_matches_the_solution_and_checks_its_output_length() {
+    let p = 1.3;
+    let mut cv = Cvode::new(Decay { p, level: -1.0 }, 0.0, &[1.0], &opts(1e-10, 1e-12)).unwrap();
+    let mut ida = dae(p, 1.0, 1e-10);
+    ida.make_consistent(0.01).unwrap();
+    let (mut x, mut dx, mut y, mut dy) = ([0.0], [0.0], [0.0; 2], [0.0; 2]);
+    while cv.t() < 1.0 {
+        cv.step(1.0).unwrap();
+        let t = cv.t() - 0.5 * cv.stats().last_step_s;
+        cv.interpolate_into(t, 0, &mut x).unwrap();
+        cv.interpolate_into(t, 1, &mut dx).unwrap();
+        let exact = (-p * t).exp();
+        assert!((x[0] - exact).abs() <= 1e-8 * exact, "t = {t}: {} vs {exact}", x[0]);
+        // The derivative of the interpolant is one order less accurate (first steps: order 1).
+        assert!((dx[0] + p * exact).abs() <= 1e-4 * p * exact, "t = {t}: {} vs {}", dx[0], -p * exact);
+    }
+    while ida.t() < 1.0 {
+        ida.step(1.0).unwrap();
+        let t = ida.t() - 0.5 * ida.stats().last_step_s;
+        ida.interpolate_into(t, 0, &mut y).unwrap();
+        ida.interpolate_into(t, 1, &mut dy).unwrap();
+        let exact = (-p * t).exp();
+        assert!((y[0] - exact).abs() <= 1e-8 * exact && (y[1] - exact * exact).abs() <= 1e-8 * exact, "t = {t}: {y:?}");
+        assert!((dy[0] + p * exact).abs() <= 1e-4 * p * exact, "t = {t}: {dy:?}");
+    }
+    assert!(matches!(cv.interpolate_into(0.5, 0, &mut y), Err(SolverError::InvalidInput(_))));
+    // Before the last step (IDAGetDky checks only that side: it extrapolates forwards).
+    let before_last_step = ida.interpolate_into(ida.t() - 0.5, 0, &mut y);
+    assert!(
+        matches!(&before_last_step, Err(SolverError::Flag { name, function: "IDAGetDky", .. }) if name == "IDA_BAD_T"),
+        "{before_last_step:?}"
+    );
+}
+
+#[test]
+fn per_step_calls_allocate_nothing() {
+    let p = 2.0;
+    let mut cv = Cvode::new(Decay { p, level: -1.0 }, 0.0, &[1.0], &opts(1e-10, 1e-12)).unwrap();
+    cv.enable_sensitivities(&[p], &[p], &[vec![0.0]], None).unwrap();
+    let mut ida = dae(p, 1.0, 1e-10);
+    ida.make_consistent(0.01).unwrap();
+    let (mut x, mut s, mut y) = ([0.0], [0.0], [0.0; 2]);
+    let before = allocations();
+    let mut checksum = 0.0;
+    for _ in 0..200 {
+        assert_eq!(cv.step(10.0).unwrap(), Outcome::Step);
+        let t = cv.t();
+        cv.interpolate_into(t, 1, &mut x).unwrap();
+        cv.sensitivities_into(0, &mut s).unwrap();
+        checksum += cv.state()[0] + x[0] + s[0] + cv.stats().steps as f64;
+        assert_eq!(ida.step(10.0).unwrap(), Outcome::Step);
+        let t = ida.t();
+        ida.interpolate_into(t, 0, &mut y).unwrap();
+        checksum += ida.state()[1] + ida.state_derivative().map_or(0.0, |d| d[0]) + y[0] + ida.stats().steps as f64;
+    }
+    let allocated = allocations() - before;
+    assert!(checksum.is_finite());
+    assert_eq!(allocated, 0, "{allocated} heap allocations in 400 steps");
+}
+
+#[test]
+fn every_unsafe_block_in_the_solver_layer_says_why_it_is_sound() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src/solver");
+    let mut blocks = 0;
+    let mut missing = Vec::new();
+    for entry in std::fs::read_dir(&dir).expect("src/solver is readable") {
+        let path = entry.expect("directory entry").path();
+        let text = std::fs::read_to_string(&path).expect("source file is readable");
+        let lines: Vec<&str> = text.lines().collect();
+        for (i, line) in lines.iter().enumerate() {
+            let code = line.split("//").next().unwrap_or("");
+            if !(code.contains("unsafe {") || code.trim_start().starts_with("unsafe impl")) {
+                continue;
+            }
+            blocks += 1;
+            // The SAFETY comment sits on the line or right above the statement that opens the
+            // block (a statement may span lines: walk up through its continuation lines).
+            let mut justified = line.contains("SAFETY");
+            for above in lines[..i].iter().rev().take(12) {
+                let t = above.trim();
+                if justified {
+                    break;
+                }
+                if t.starts_with("//") {
+                    justified = t.contains("SAFETY");
+                    continue;
+                }
+                if t.is_empty() || t.ends_with(';') || t.ends_with('{') || t.ends_with('}') || t.ends_with(',') {
+                    break;
+                }
+            }
+            if !justified {
+                missing.push(format!("{}:{}: {}", path.display(), i + 1, line.trim()));
+            }
+        }
+    }
+    assert!(blocks > 30, "found only {blocks} unsafe blocks: the scan is broken");
+    assert!(missing.is_empty(), "unsafe without a SAFETY comment:\n{}", missing.join("\n"));
+}
+
+#[test]
+fn options_after_ida_calc_ic_are_refused_until_reinit() {
+    // IDACalcIC runs IDA's initial setup as the first step does; new tolerances after it
+    // would leave IDASolve without its error-weight data.
+    let mut ida = dae(2.0, 7.0, 1e-10);
+    ida.make_consistent(0.01).unwrap();
+    let refused = ida.set_options(&opts(1e-8, 1e-10)).unwrap_err();
+    assert!(
+        matches!(&refused, SolverError::InvalidInput(m) if m.starts_with("IDAS") && m.contains("reinit")),
+        "{refused}"
+    );
+    // Root functions may still be installed before the first step.
+    ida.set_roots(&[RootDirection::Falling]).unwrap();
+    assert!(matches!(ida.solve_to(5.0).unwrap(), Outcome::Root(_)));
+    assert!(matches!(ida.set_roots(&[]), Err(SolverError::InvalidInput(_))));
+    let (t, y) = (ida.t(), [1.0, 1.0]);
+    ida.reinit(t, &y, Some(&[-2.0, -4.0])).unwrap();
+    ida.set_options(&opts(1e-8, 1e-10)).unwrap();
+    ida.set_roots(&[]).unwrap();
+    assert_eq!(ida.solve_to(t + 1.0).unwrap(), Outcome::Reached);
+    let exact = (-2.0f64).exp();
+    assert!((ida.state()[0] - exact).abs() < 1e-6, "{}", ida.state()[0]);
 }

@@ -1,14 +1,16 @@
 //! SUNDIALS' own examples cvRoberts_dns and idaRoberts_dns, run through the safe solver layer
 //! with the examples' settings, against the published outputs in `tests/oracles/` (SUNDIALS
-//! 6.x; Debian's 6.4.1 reproduces them). Every number the examples print must match to the
-//! digits printed: root times, states at output times, root directions, step counts, orders,
-//! step sizes and the final statistics.
+//! 6.x; Debian's 6.4.1 reproduces them; `tests/oracles/README.md` says where they come from).
+//! Every number the examples print must match to the digits printed: root times, states at
+//! output times, root directions, step counts, orders, step sizes and the final statistics; the
+//! root times also to full precision (the README's table).
 
 mod common;
 
 use common::{c_exp, fixture};
 use pddsim::solver::{
-    AbsTol, CallbackError, Cvode, DaeSystem, DenseMatrixView, Ida, OdeSystem, Outcome, RootDirection, SolverOptions,
+    AbsTol, CallbackError, Cvode, DaeSystem, DenseMatrixView, Ida, Integrator, OdeSystem, Outcome, RootDirection,
+    SolverOptions,
 };
 
 /// Robertson kinetics as an ODE, with the example's analytic Jacobian and root functions.
@@ -111,7 +113,7 @@ fn cv_roberts_dns_matches_published_output() {
     let (mut tout, mut iout) = (0.4, 0);
     while iout < 12 {
         let outcome = cv.solve_to(tout).unwrap();
-        let y = cv.y();
+        let y = cv.state();
         got.push(format!("At t = {} y = {} {} {}", c_exp(cv.t(), 4), c_exp(y[0], 6), c_exp(y[1], 6), c_exp(y[2], 6)));
         match outcome {
             Outcome::Root(info) => got.push(format!("rootsfound[] = {} {}", info[0], info[1])),
@@ -136,10 +138,34 @@ fn cv_roberts_dns_matches_published_output() {
     assert_eq!(cv.roots_found(), 2);
 }
 
+/// The full-precision root times of `example` from the table in `tests/oracles/README.md`.
+fn full_precision_roots(example: &str) -> [f64; 2] {
+    let readme = fixture("oracles/README.md");
+    let row = readme
+        .lines()
+        .find(|l| l.starts_with(&format!("| {example} |")))
+        .unwrap_or_else(|| panic!("tests/oracles/README.md has no row for {example}"));
+    let cells: Vec<f64> = row
+        .split('|')
+        .skip(2)
+        .filter(|c| !c.trim().is_empty())
+        .map(|c| c.trim().parse().unwrap_or_else(|e| panic!("{example}: root time '{c}': {e}")))
+        .collect();
+    assert_eq!(cells.len(), 2, "{example}: expected two root times in '{row}'");
+    [cells[0], cells[1]]
+}
+
+/// Each root within 1e-15 relative (a few units in the last place) of the oracle's.
+fn assert_roots_match(roots: &[f64], oracle: [f64; 2]) {
+    assert_eq!(roots.len(), 2, "{roots:?}");
+    for (got, want) in roots.iter().zip(oracle) {
+        assert!((got - want).abs() <= 1e-15 * want, "root at {got:.17e}, oracle {want:.17e}");
+    }
+}
+
 #[test]
-#[allow(clippy::excessive_precision)] // the oracle's digits, as printed
 fn cv_roberts_root_times_full_precision() {
-    // Full-precision root times Debian's 6.4.1 gives for the example (oracle README).
+    let oracle = full_precision_roots("cvRoberts_dns");
     let opts = SolverOptions::new(1.0e-4, AbsTol::Vector(vec![1.0e-8, 1.0e-14, 1.0e-6]));
     let mut cv = Cvode::new(RobertsOde, 0.0, &[1.0, 0.0, 0.0], &opts).unwrap();
     cv.set_roots(&[RootDirection::Either, RootDirection::Either]).unwrap();
@@ -151,9 +177,7 @@ fn cv_roberts_root_times_full_precision() {
             _ => tout *= 10.0,
         }
     }
-    assert_eq!(roots.len(), 2);
-    assert!((roots[0] - 0.26390567654038205).abs() <= 1e-15 * 0.264, "{}", roots[0]);
-    assert!((roots[1] - 20790023.400326956).abs() <= 1e-15 * 2.08e7, "{}", roots[1]);
+    assert_roots_match(&roots, oracle);
 }
 
 #[test]
@@ -174,7 +198,7 @@ fn ida_roberts_dns_matches_published_output() {
     let (mut tout, mut iout) = (0.4, 0);
     while iout < 12 {
         let outcome = ida.solve_to(tout).unwrap();
-        let y = ida.y().to_vec();
+        let y = ida.state().to_vec();
         let s = ida.stats();
         got.push(format!(
             "{} {} {} {} | {} {} {}",
@@ -208,8 +232,8 @@ fn ida_roberts_dns_matches_published_output() {
 }
 
 #[test]
-#[allow(clippy::excessive_precision)] // the oracle's digits, as printed
 fn ida_roberts_root_times_full_precision() {
+    let oracle = full_precision_roots("idaRoberts_dns");
     let opts = SolverOptions::new(1.0e-4, AbsTol::Vector(vec![1.0e-8, 1.0e-6, 1.0e-6]));
     let mut ida = Ida::new(RobertsDae, 0.0, &[1.0, 0.0, 0.0], &[-0.04, 0.04, 0.0], &opts).unwrap();
     ida.set_roots(&[RootDirection::Either, RootDirection::Either]).unwrap();
@@ -221,7 +245,5 @@ fn ida_roberts_root_times_full_precision() {
             _ => tout *= 10.0,
         }
     }
-    assert_eq!(roots.len(), 2);
-    assert!((roots[0] - 0.26401600143062631).abs() <= 1e-15 * 0.264, "{}", roots[0]);
-    assert!((roots[1] - 20787968.211733352).abs() <= 1e-15 * 2.08e7, "{}", roots[1]);
+    assert_roots_match(&roots, oracle);
 }

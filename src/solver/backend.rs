@@ -241,11 +241,17 @@ pub(crate) struct Core<B: Backend> {
     yp: Option<NVector>,
     /// The persistent output of `*GetDky` (Cantera's m_dky).
     dky: NVector,
-    /// From `Box::into_raw`, freed in Drop after the memory. SUNDIALS keeps a copy; Rust
+    /// From `Box::into_raw` (through `Box::leak`), freed in Drop after the memory. SUNDIALS keeps a copy; Rust
     /// reaches the user data only through this pointer, never through a Box.
     ud: NonNull<UserData<B::System>>,
     pub(crate) ctx: Context,
     t: f64,
+    /// SUNDIALS ran its initial setup (first step, or IDACalcIC) since creation or the last
+    /// reinit: new tolerances would now break the error-weight function.
+    setup_done: bool,
+    /// A step was attempted since creation or the last reinit: new root functions would now
+    /// miss the first step's root check.
+    stepped: bool,
     roots_found: i64,
     root_info: Vec<c_int>,
 }
@@ -278,6 +284,7 @@ impl<B: Backend> Core<B> {
             return Err(SolverError::Allocation { what: B::API.memory });
         }
         let has_jac = B::has_jacobian(&system);
+        // Box::leak hands out the pointer Box::into_raw would, as a NonNull.
         let ud = NonNull::from(Box::leak(Box::new(UserData {
             system,
             n,
@@ -287,7 +294,21 @@ impl<B: Backend> Core<B> {
             params: SensParams::new(&[]),
             sens_active: false,
         })));
-        let mut core = Core { mem, sens: None, ls, y, yp, dky, ud, ctx, t: t0, roots_found: 0, root_info: Vec::new() };
+        let mut core = Core {
+            mem,
+            sens: None,
+            ls,
+            y,
+            yp,
+            dky,
+            ud,
+            ctx,
+            t: t0,
+            setup_done: false,
+            stepped: false,
+            roots_found: 0,
+            root_info: Vec::new(),
+        };
         let data = core.ud.as_ptr().cast::<c_void>();
         let yp_raw = core.yp_raw();
         let api = B::API;
@@ -312,6 +333,11 @@ impl<B: Backend> Core<B> {
 
     pub(crate) fn mem(&self) -> Mem {
         self.mem
+    }
+
+    /// Records that a SUNDIALS call outside `advance` (IDACalcIC) ran the initial setup.
+    pub(crate) fn note_setup_done(&mut self) {
+        self.setup_done = true;
     }
 
     pub(crate) fn y_raw(&self) -> sys::N_Vector {
@@ -400,7 +426,8 @@ impl<B: Backend> Core<B> {
     }
 
     /// The states with the largest |error weight x estimated local error| of the last step,
-    /// largest first (a NaN, from a state that blew up, counts as largest).
+    /// largest first. Zero and NaN estimates (a diverged Newton iteration leaves NaN in every
+    /// component) name nothing.
     fn largest_local_errors(&self) -> Vec<LocalError> {
         let api = B::API;
         let n = self.len();
@@ -417,7 +444,7 @@ impl<B: Backend> Core<B> {
         }
         let weighted: Vec<f64> =
             weights.as_mut_slice().iter().zip(errors.as_mut_slice().iter()).map(|(w, e)| (w * e).abs()).collect();
-        let mut order: Vec<usize> = (0..n).filter(|&i| weighted[i] != 0.0).collect();
+        let mut order: Vec<usize> = (0..n).filter(|&i| weighted[i] > 0.0).collect();
         order.sort_by(|&a, &b| weighted[b].total_cmp(&weighted[a]));
         let y = self.state();
         order
@@ -447,6 +474,15 @@ impl<B: Backend> Core<B> {
     /// current value).
     pub(crate) fn apply_options(&mut self, o: &SolverOptions) -> Result<(), SolverError> {
         o.validate(self.len())?;
+        if self.setup_done {
+            // *SStolerances/*SVtolerances reset the error-weight function's data, which only the
+            // initial setup of the first step after *Init/*ReInit sets again: a later step
+            // would dereference NULL.
+            return Err(SolverError::InvalidInput(format!(
+                "{} takes new options only before the first step after creation or reinit: call reinit first",
+                B::API.method
+            )));
+        }
         let api = B::API;
         let mem = self.mem;
         // SAFETY: `mem` is live; *SVtolerances copies the tolerance vector.
@@ -489,6 +525,14 @@ impl<B: Backend> Core<B> {
     }
 
     pub(crate) fn set_roots(&mut self, directions: &[RootDirection]) -> Result<(), SolverError> {
+        if self.stepped {
+            // *RootInit reallocates the root values that the first step's root check fills
+            // in; after that check the solver would compare against uninitialised values.
+            return Err(SolverError::InvalidInput(format!(
+                "{} takes new root functions only before the first step after creation or reinit: call reinit first",
+                B::API.method
+            )));
+        }
         let api = B::API;
         let n = directions.len();
         let Ok(n_c) = c_int::try_from(n) else {
@@ -518,6 +562,8 @@ impl<B: Backend> Core<B> {
         let task = if one_step { api.one_step } else { api.normal };
         let mut t = self.t;
         let (y, yp) = (self.y.raw(), self.yp_raw());
+        self.setup_done = true;
+        self.stepped = true;
         // SAFETY: `mem`, `y` and `yp` are live; the solver writes the solution into them and
         // the time reached into `t`. No Rust borrow of the user data is alive during the call.
         let flag = unsafe { B::solve(self.mem, t_out, y, yp, &mut t, task) };
@@ -592,6 +638,8 @@ impl<B: Backend> Core<B> {
         let (name, flag) = unsafe { B::reinit(self.mem, t0, y, yp) };
         self.check(name, flag)?;
         self.t = t0;
+        self.setup_done = false;
+        self.stepped = false;
         Ok(())
     }
 
@@ -775,7 +823,7 @@ impl<B: Backend> Drop for Core<B> {
         // fields, dropped after this) and before the user data it points to.
         unsafe { (B::API.free)(&mut self.mem) };
         self.mem = ptr::null_mut();
-        // SAFETY: `ud` came from Box::leak in new(); the memory that held a copy of it is gone,
+        // SAFETY: `ud` came from Box::leak (Box::into_raw) in new(); the memory that held a copy of it is gone,
         // so this is the only pointer left.
         drop(unsafe { Box::from_raw(self.ud.as_ptr()) });
     }

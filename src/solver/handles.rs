@@ -126,6 +126,7 @@ pub(crate) struct SensParams {
 impl SensParams {
     pub(crate) fn new(values: &[f64]) -> Self {
         let boxed: Box<[f64]> = values.into();
+        // Box::leak hands out the pointer Box::into_raw would, as a NonNull.
         SensParams { values: NonNull::from(Box::leak(boxed)) }
     }
     /// The pointer SUNDIALS is given.
@@ -147,7 +148,7 @@ impl SensParams {
 
 impl Drop for SensParams {
     fn drop(&mut self) {
-        // SAFETY: the pointer came from Box::leak in new() and is freed only here; the
+        // SAFETY: the pointer came from Box::leak (Box::into_raw) in new() and is freed only here; the
         // integrator memory that held a copy of it has been freed before its user data drops.
         drop(unsafe { Box::from_raw(self.values.as_ptr()) });
     }

@@ -277,6 +277,7 @@ impl<S: DaeSystem> Ida<S> {
 
     fn calc_ic(&mut self, mode: c_int, t_out1: f64) -> Result<(), SolverError> {
         let mem = self.core.mem();
+        self.core.note_setup_done();
         // SAFETY: `mem` is live.
         let flag = unsafe { sys::IDACalcIC(mem, mode, t_out1) };
         self.core.check("IDACalcIC", flag)?;

@@ -41,7 +41,8 @@ pub trait Integrator {
     /// `out` (length n), through a persistent SUNDIALS vector: no allocation per call.
     fn interpolate_into(&mut self, t: f64, k: i32, out: &mut [f64]) -> Result<(), SolverError>;
 
-    /// Installs one root function per direction (an empty slice removes them).
+    /// Installs one root function per direction (an empty slice removes them). Only before
+    /// the first step after creation or [`Integrator::reinit`]; otherwise an error.
     fn set_roots(&mut self, directions: &[RootDirection]) -> Result<(), SolverError>;
     /// Number of root returns so far.
     fn roots_found(&self) -> i64;
@@ -50,7 +51,8 @@ pub trait Integrator {
     /// Maximum BDF order, 1 to 5 (SUNDIALS refuses to raise it above the order at creation).
     fn set_max_order(&mut self, max_order: i32) -> Result<(), SolverError>;
     /// Applies tolerances and step controls as the constructor does; an option left at None
-    /// keeps its current value.
+    /// keeps its current value. Only before the first step after creation or
+    /// [`Integrator::reinit`] (SUNDIALS' rule for new tolerances); otherwise an error.
     fn set_options(&mut self, options: &SolverOptions) -> Result<(), SolverError>;
 
     /// Restarts at (t0, y0[, y'0]), keeping tolerances, roots and options (after an event
