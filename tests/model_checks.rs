@@ -19,7 +19,7 @@ use pddsim::model::state::*;
 use pddsim::model::{simulate, Formulation, RunOptions, RunResult};
 use pddsim::physics::initiators::InitiatorPhase;
 use pddsim::physics::mechanics::SlideState;
-use pddsim::solver::{AbsTol, CallbackError, Cvode, OdeSystem, SolverOptions};
+use pddsim::solver::{AbsTol, CallbackError, Cvode, Integrator, OdeSystem, SolverOptions};
 
 /// Universal gas constant, J/(mol K) (CODATA 2018, exact).
 const RU: f64 = 8.314462618;
@@ -604,7 +604,7 @@ fn constant_pressure_piston(dev: &Device, phase: Phase, stack: bool, p_pl: f64, 
     for t in [1e-4, 1e-3, 3e-3, 5e-3] {
         cv.solve_to(t).unwrap();
         let (x_an, v_an) = (0.5 * a * t * t, a * t);
-        let y = cv.y();
+        let y = cv.state();
         assert!(rel(y[0], x_an) <= 1e-8, "x({t:e}) = {:e} m vs {x_an:e} m analytic (rel {:e})", y[0], rel(y[0], x_an));
         assert!(rel(y[1], v_an) <= 1e-8, "v({t:e}) = {:e} m/s vs {v_an:e} m/s analytic", y[1]);
         eprintln!("check 6: x({t:e}) rel {:e}, v rel {:e}", rel(y[0], x_an), rel(y[1], v_an));

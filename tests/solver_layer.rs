@@ -400,7 +400,8 @@ fn integrators_on_concurrent_threads_each_match_their_own_solution() {
     let rates = [0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0];
     let t_out: Vec<f64> = (1..=40).map(|k| 0.05 * k as f64).collect();
     let barrier = std::sync::Barrier::new(rates.len());
-    let results: Vec<(Method, f64, Vec<(f64, f64)>)> = std::thread::scope(|scope| {
+    type Samples = Vec<(f64, f64)>;
+    let results: Vec<(Method, f64, Samples)> = std::thread::scope(|scope| {
         let handles: Vec<_> = rates
             .iter()
             .enumerate()

@@ -123,7 +123,6 @@ pub(crate) struct Api {
     pub(crate) method: Method,
     /// What the integrator memory is called when its allocation fails.
     pub(crate) memory: &'static str,
-    pub(crate) meaning: fn(i32) -> &'static str,
     pub(crate) flag_name: unsafe extern "C" fn(c_long) -> *mut c_char,
     /// `CV_NORMAL`/`IDA_NORMAL` and `CV_ONE_STEP`/`IDA_ONE_STEP`.
     pub(crate) normal: c_int,
@@ -417,7 +416,6 @@ impl<B: Backend> Core<B> {
             function,
             flag,
             name: flag_name(api.flag_name, flag),
-            meaning: (api.meaning)(flag),
             t_s,
             sundials_message: ud.message.take(),
             model_note: ud.log.recoverable.take(),

@@ -7,7 +7,7 @@ use std::marker::PhantomData;
 use std::os::raw::{c_int, c_void};
 
 use super::backend::{delegate_to_core, named, Api, Backend, Core, Mem, UserData};
-use super::error::{cvode_meaning, Method};
+use super::error::Method;
 use super::handles::{dense_view, guarded, slice_of, slice_of_mut};
 use super::{sys, CallbackError, DenseMatrixView, Integrator, SolverError, SolverOptions};
 
@@ -46,7 +46,6 @@ pub trait OdeSystem {
 const CVODES_API: Api = Api {
     method: Method::Cvode,
     memory: "CVODE memory",
-    meaning: cvode_meaning,
     flag_name: sys::CVodeGetReturnFlagName,
     normal: sys::CV_NORMAL,
     one_step: sys::CV_ONE_STEP,

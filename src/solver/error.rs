@@ -15,6 +15,16 @@ pub enum Method {
     Ida,
 }
 
+impl Method {
+    /// What a flag of this method means and what usually helps.
+    pub fn meaning(self, flag: i32) -> &'static str {
+        match self {
+            Method::Cvode => cvode_meaning(flag),
+            Method::Ida => ida_meaning(flag),
+        }
+    }
+}
+
 impl fmt::Display for Method {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(match self {
@@ -60,8 +70,6 @@ pub enum SolverError {
         flag: i32,
         /// SUNDIALS' name of the flag, e.g. `CV_TOO_MUCH_WORK`.
         name: String,
-        /// What the flag means and what usually helps.
-        meaning: &'static str,
         /// Simulated time the integrator had reached, in s.
         t_s: f64,
         /// The message SUNDIALS' error handler reported, if any.
@@ -93,12 +101,12 @@ impl fmt::Display for SolverError {
                 function,
                 flag,
                 name,
-                meaning,
                 t_s,
                 sundials_message,
                 model_note,
                 largest_local_errors,
             } => {
+                let meaning = integrator.meaning(*flag);
                 write!(f, "{integrator} {function} failed at t = {t_s:.9e} s with {name} ({flag}): {meaning}")?;
                 if let Some(m) = sundials_message {
                     write!(f, " [SUNDIALS: {}]", m.trim())?;
@@ -162,7 +170,7 @@ pub(crate) fn flag_name(get: unsafe extern "C" fn(c_long) -> *mut c_char, flag: 
 }
 
 /// What a CVODE(S) flag means, in words a user can act on.
-pub(crate) fn cvode_meaning(flag: i32) -> &'static str {
+fn cvode_meaning(flag: i32) -> &'static str {
     match flag {
         sys::CV_TOO_MUCH_WORK => "the solver took max_steps internal steps before reaching the output time; raise max_steps or check the model for a stiff or singular phase",
         sys::CV_TOO_MUCH_ACC => "the solver could not satisfy the accuracy demanded; the tolerances are too tight for double precision",
@@ -200,7 +208,7 @@ pub(crate) fn cvode_meaning(flag: i32) -> &'static str {
 }
 
 /// What an IDA(S) flag means, in words a user can act on.
-pub(crate) fn ida_meaning(flag: i32) -> &'static str {
+fn ida_meaning(flag: i32) -> &'static str {
     match flag {
         sys::IDA_TOO_MUCH_WORK => "the solver took max_steps internal steps before reaching the output time; raise max_steps or check the model for a stiff or singular phase",
         sys::IDA_TOO_MUCH_ACC => "the solver could not satisfy the accuracy demanded; the tolerances are too tight for double precision",

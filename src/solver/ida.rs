@@ -6,7 +6,7 @@ use std::marker::PhantomData;
 use std::os::raw::{c_int, c_void};
 
 use super::backend::{delegate_to_core, named, Api, Backend, Core, Mem, UserData};
-use super::error::{ida_meaning, Method};
+use super::error::Method;
 use super::handles::{dense_view, guarded, slice_of, slice_of_mut, NVector};
 use super::{sys, CallbackError, DenseMatrixView, Integrator, SolverError, SolverOptions};
 
@@ -75,7 +75,6 @@ impl Constraint {
 const IDAS_API: Api = Api {
     method: Method::Ida,
     memory: "IDA memory",
-    meaning: ida_meaning,
     flag_name: sys::IDAGetReturnFlagName,
     normal: sys::IDA_NORMAL,
     one_step: sys::IDA_ONE_STEP,
