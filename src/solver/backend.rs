@@ -697,17 +697,14 @@ impl<B: Backend> Core<B> {
         }
         self.check_sens_shape(ns, ys0, yps0)?;
         let first = self.sens.is_none();
-        if first {
-            let ys = VectorArray::new(&self.y, ns)?;
-            let yps = if self.yp.is_some() { Some(VectorArray::new(&self.y, ns)?) } else { None };
-            self.sens = Some(Sensitivities { ys, yps, count: ns });
-            // SUNDIALS holds no pointer to the empty block this replaces.
-            self.ud_mut().params = SensParams::new(params);
-        } else {
-            // The block keeps its address, so the pointer SUNDIALS holds stays valid.
-            self.ud_mut().params.copy_from_slice(params);
-        }
-        let s = self.sens.as_mut().expect("set above");
+        let mut s = match self.sens.take() {
+            Some(s) => s,
+            None => {
+                let ys = VectorArray::new(&self.y, ns)?;
+                let yps = if self.yp.is_some() { Some(VectorArray::new(&self.y, ns)?) } else { None };
+                Sensitivities { ys, yps, count: ns }
+            }
+        };
         for (i, v) in ys0.iter().enumerate() {
             s.ys.get_mut(i).copy_from_slice(v);
         }
@@ -717,19 +714,39 @@ impl<B: Backend> Core<B> {
             }
         }
         let (ys, yps) = (s.ys.raw(), s.yps.as_ref().map_or(ptr::null_mut(), |v| v.raw()));
+        // SAFETY: `mem` is live; `ys`/`yps` hold ns vectors shaped like y, which *SensInit and
+        // *SensReInit copy.
+        let (name, flag) = unsafe {
+            if first {
+                B::sens_init(self.mem, ns_c, ys, yps)
+            } else {
+                B::sens_reinit(self.mem, ys, yps)
+            }
+        };
+        let checked = self.check(name, flag);
+        // A failed first init leaves sensitivities off; a failed re-init leaves SUNDIALS'
+        // sensitivity memory as it was, with these vectors.
+        if !(first && checked.is_err()) {
+            self.sens = Some(s);
+        }
+        checked?;
         let ud = self.ud_mut();
+        if first {
+            // SUNDIALS holds no pointer to the empty block this replaces.
+            ud.params = SensParams::new(params);
+        } else {
+            // The block keeps its address, so the pointer SUNDIALS holds stays valid.
+            ud.params.copy_from_slice(params);
+        }
         ud.sens_active = true;
         B::set_sens_params(&mut ud.system, ud.params.as_slice());
         let p = ud.params.as_mut_ptr();
         let mut pbar = pbar.to_vec();
         let mut plist: Vec<c_int> = (0..ns_c).collect();
-        // SAFETY: `mem` is live; `ys`/`yps` hold ns vectors shaped like y. The parameter block
-        // lives in the user data until Drop and never moves (SUNDIALS keeps its pointer and
-        // copies pbar and plist).
+        // SAFETY: `mem` is live with sensitivities initialised. The parameter block lives in the
+        // user data until Drop and never moves (SUNDIALS keeps its pointer, copies pbar and
+        // plist).
         unsafe {
-            let (name, flag) =
-                if first { B::sens_init(self.mem, ns_c, ys, yps) } else { B::sens_reinit(self.mem, ys, yps) };
-            self.check(name, flag)?;
             let f = api.set_sens_params;
             self.check(f.name, (f.f)(self.mem, p, pbar.as_mut_ptr(), plist.as_mut_ptr()))?;
             let f = api.sens_ee_tolerances;

@@ -148,8 +148,8 @@ impl SensParams {
 
 impl Drop for SensParams {
     fn drop(&mut self) {
-        // SAFETY: the pointer came from Box::leak (Box::into_raw) in new() and is freed only here; the
-        // integrator memory that held a copy of it has been freed before its user data drops.
+        // SAFETY: the pointer came from Box::leak (Box::into_raw) in new() and is freed only
+        // here; the integrator memory that held a copy of it is freed before its user data drops.
         drop(unsafe { Box::from_raw(self.values.as_ptr()) });
     }
 }

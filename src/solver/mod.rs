@@ -20,6 +20,9 @@
 //!   after the solver call;
 //! - each integrator owns its own `SUNContext`, so integrators are independent and may live on
 //!   different threads (SUNDIALS forbids sharing a context between threads).
+//! - new tolerances only before SUNDIALS' initial setup (the first step, or `IDACalcIC`) and new
+//!   root functions only before the first step, after creation or a reinit: later, SUNDIALS
+//!   would step with cleared error-weight data or stale root values, so the layer refuses.
 
 mod backend;
 mod cvode;
