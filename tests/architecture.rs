@@ -64,7 +64,9 @@ fn crate_paths(text: &str) -> Vec<(usize, String)> {
         let mut rest = code;
         while let Some(k) = rest.find("crate::") {
             let tail = &rest[k + "crate::".len()..];
-            let ident = |s: &str| -> String { s.trim_start().chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect() };
+            let ident = |s: &str| -> String {
+                s.trim_start().chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect()
+            };
             if let Some(group) = tail.strip_prefix('{') {
                 // `use crate::{a::x, b}` (on one line: rustfmt keeps groups short here).
                 for item in group.split('}').next().unwrap_or("").split(',') {

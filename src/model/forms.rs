@@ -13,7 +13,7 @@ use super::assembly::{algebraic_from_state, algebraic_residuals, evaluate, Evalu
 use super::events::root_values;
 use super::params::ModelParams;
 use super::phase::Phase;
-use super::state::{Algebraic, N_DAE, N_DIFF, P_GG};
+use super::state::{Algebraic, N_DAE, N_DIFF, P_GG, STATES};
 
 fn recoverable(e: OutOfDomain) -> CallbackError {
     CallbackError::Recoverable(e.0)
@@ -42,6 +42,10 @@ impl DaeSystem for DaeForm {
         Ok(())
     }
 
+    fn state_name(&self, i: usize) -> Option<&str> {
+        STATES.get(i).map(|s| s.name)
+    }
+
     fn roots(&mut self, t: f64, y: &[f64], _yp: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
         let ev = self.evaluate(t, y).map_err(recoverable)?;
         g.copy_from_slice(&root_values(&self.params, &self.phase, t, &y[..N_DIFF], &ev));
@@ -67,6 +71,10 @@ impl OdeSystem for OdeForm {
         let ev = self.evaluate(t, x).map_err(recoverable)?;
         xdot.copy_from_slice(&ev.rates);
         Ok(())
+    }
+
+    fn state_name(&self, i: usize) -> Option<&str> {
+        STATES[..N_DIFF].get(i).map(|s| s.name)
     }
 
     fn roots(&mut self, t: f64, x: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {

@@ -1,7 +1,8 @@
-//! The two formulations behind one interface for the event loop: the integrator with its
-//! model form, read and restarted in the model's full state (differential and algebraic).
+//! The two formulations behind one interface for the event loop: any integrator of the solver
+//! layer's [`Integrator`] trait, with a model form as its system, read and restarted in the
+//! model's full state (differential and algebraic).
 
-use crate::solver::{Cvode, Ida, Outcome, SolverError, Stats};
+use crate::solver::{Integrator, Outcome, SolverError, Stats};
 
 use super::super::assembly::{algebraic_from_state, evaluate, Evaluation, OutOfDomain};
 use super::super::forms::{DaeForm, OdeForm};
@@ -21,13 +22,26 @@ pub(crate) trait Engine {
     fn step(&mut self, t_end: f64) -> Result<Outcome, SolverError>;
     fn stats(&self) -> Stats;
     /// The full state at the current time.
-    fn state_into(&self, params: &ModelParams, out: &mut FullState) -> Result<(), OutOfDomain>;
+    fn state_into(&self, out: &mut FullState) -> Result<(), OutOfDomain>;
     /// The full state at `t` inside the last step (dense output).
-    fn state_at_into(&mut self, params: &ModelParams, t: f64, out: &mut FullState) -> Result<(), SimError>;
+    fn state_at_into(&mut self, t: f64, out: &mut FullState) -> Result<(), SimError>;
     /// The balance equations at (t, full state).
     fn evaluate(&self, t: f64, y: &FullState) -> Result<Evaluation, OutOfDomain>;
     /// Restarts at (t, y) in phase `ph` with consistent initial conditions.
-    fn restart(&mut self, params: &ModelParams, ph: Phase, t: f64, y: &FullState, t_next: f64) -> Result<(), SimError>;
+    fn restart(&mut self, ph: Phase, t: f64, y: &FullState, t_next: f64) -> Result<(), SimError>;
+}
+
+/// A model form as the event loop sees it: how its integrator's state maps to the full state,
+/// and how a full state becomes the integrator's starting point.
+pub(crate) trait ModelForm {
+    fn phase(&self) -> Phase;
+    fn set_phase(&mut self, ph: Phase);
+    /// The full state from the integrator's state `y` at `t`.
+    fn full_state(&self, t: f64, y: &[f64], out: &mut FullState) -> Result<(), OutOfDomain>;
+    fn evaluate_full(&self, t: f64, y: &FullState) -> Result<Evaluation, OutOfDomain>;
+    /// The integrator's (y, y') for a restart from the full state `y`; y' only where the
+    /// integrator needs it.
+    fn restart_point(&self, t: f64, y: &FullState) -> Result<(FullState, Option<FullState>), OutOfDomain>;
 }
 
 /// Completes a differential state with its pressures and temperatures from the equation of
@@ -61,92 +75,107 @@ pub(crate) fn consistent_dae_start(
     Ok((y0, yp0))
 }
 
-fn solver_err(e: SolverError, ph: &Phase) -> SimError {
-    SimError::Solver { error: Box::new(e), phase: super::describe_phase(ph) }
-}
-
-fn domain_err(t: f64, e: OutOfDomain) -> SimError {
-    SimError::OutOfDomain { t_s: t, message: e.0 }
-}
-
-/// IDA on the DAE form: the algebraic states are the integrator's own.
-pub(crate) struct IdaEngine {
-    pub(crate) ida: Box<Ida<DaeForm>>,
-}
-
-impl Engine for IdaEngine {
+impl ModelForm for DaeForm {
     fn phase(&self) -> Phase {
-        self.ida.system().phase
+        self.phase
+    }
+    fn set_phase(&mut self, ph: Phase) {
+        self.phase = ph;
+    }
+    // The DAE's algebraic states are the integrator's own.
+    fn full_state(&self, _t: f64, y: &[f64], out: &mut FullState) -> Result<(), OutOfDomain> {
+        out.copy_from_slice(&y[..N_DAE]);
+        Ok(())
+    }
+    fn evaluate_full(&self, t: f64, y: &FullState) -> Result<Evaluation, OutOfDomain> {
+        self.evaluate(t, y)
+    }
+    fn restart_point(&self, t: f64, y: &FullState) -> Result<(FullState, Option<FullState>), OutOfDomain> {
+        let (y0, yp0) = consistent_dae_start(&self.params, &self.phase, t, y)?;
+        Ok((y0, Some(yp0)))
+    }
+}
+
+impl ModelForm for OdeForm {
+    fn phase(&self) -> Phase {
+        self.phase
+    }
+    fn set_phase(&mut self, ph: Phase) {
+        self.phase = ph;
+    }
+    // The ODE's state is the differential part; the equation of state gives the rest.
+    fn full_state(&self, t: f64, y: &[f64], out: &mut FullState) -> Result<(), OutOfDomain> {
+        full_from_diff(&self.params, &self.phase, t, y, out)
+    }
+    fn evaluate_full(&self, t: f64, y: &FullState) -> Result<Evaluation, OutOfDomain> {
+        self.evaluate(t, &y[..N_DIFF])
+    }
+    fn restart_point(&self, _t: f64, y: &FullState) -> Result<(FullState, Option<FullState>), OutOfDomain> {
+        Ok((*y, None))
+    }
+}
+
+/// An integrator of the solver layer driving a model form.
+pub(crate) struct SolverEngine<I> {
+    pub(crate) integrator: I,
+    /// Dense output of the integrator's own state (N_DAE for IDA, N_DIFF for CVODE).
+    dense: FullState,
+}
+
+impl<I: Integrator> SolverEngine<I> {
+    pub(crate) fn new(integrator: I) -> Self {
+        SolverEngine { integrator, dense: [0.0; N_DAE] }
+    }
+    fn solver_err(&self, e: SolverError) -> SimError
+    where
+        I::System: ModelForm,
+    {
+        SimError::Solver { error: Box::new(e), phase: super::describe_phase(&self.integrator.system().phase()) }
+    }
+}
+
+impl<I> Engine for SolverEngine<I>
+where
+    I: Integrator,
+    I::System: ModelForm,
+{
+    fn phase(&self) -> Phase {
+        self.integrator.system().phase()
     }
     fn t(&self) -> f64 {
-        self.ida.t()
+        self.integrator.t()
     }
     fn step(&mut self, t_end: f64) -> Result<Outcome, SolverError> {
-        self.ida.step(t_end)
+        self.integrator.step(t_end)
     }
     fn stats(&self) -> Stats {
-        self.ida.stats()
+        self.integrator.stats()
     }
-    fn state_into(&self, _params: &ModelParams, out: &mut FullState) -> Result<(), OutOfDomain> {
-        out.copy_from_slice(self.ida.y());
-        Ok(())
+    fn state_into(&self, out: &mut FullState) -> Result<(), OutOfDomain> {
+        self.integrator.system().full_state(self.integrator.t(), self.integrator.state(), out)
     }
-    fn state_at_into(&mut self, _params: &ModelParams, t: f64, out: &mut FullState) -> Result<(), SimError> {
-        let ph = self.phase();
-        let y = self.ida.dky(t, 0).map_err(|e| solver_err(e, &ph))?;
-        out.copy_from_slice(&y);
-        Ok(())
-    }
-    fn evaluate(&self, t: f64, y: &FullState) -> Result<Evaluation, OutOfDomain> {
-        self.ida.system().evaluate(t, y)
-    }
-    fn restart(&mut self, params: &ModelParams, ph: Phase, t: f64, y: &FullState, t_next: f64) -> Result<(), SimError> {
-        self.ida.system_mut().phase = ph;
-        let (y0, yp0) = consistent_dae_start(params, &ph, t, y).map_err(|e| domain_err(t, e))?;
-        self.ida.reinit(t, &y0, &yp0).map_err(|e| solver_err(e, &ph))?;
-        self.ida.calc_ic(t_next).map_err(|e| solver_err(e, &ph))?;
-        Ok(())
-    }
-}
-
-/// CVODE on the ODE form: the algebraic states follow from the equation of state.
-pub(crate) struct CvodeEngine {
-    pub(crate) cvode: Box<Cvode<OdeForm>>,
-}
-
-impl Engine for CvodeEngine {
-    fn phase(&self) -> Phase {
-        self.cvode.system().phase
-    }
-    fn t(&self) -> f64 {
-        self.cvode.t()
-    }
-    fn step(&mut self, t_end: f64) -> Result<Outcome, SolverError> {
-        self.cvode.step(t_end)
-    }
-    fn stats(&self) -> Stats {
-        self.cvode.stats()
-    }
-    fn state_into(&self, params: &ModelParams, out: &mut FullState) -> Result<(), OutOfDomain> {
-        full_from_diff(params, &self.phase(), self.cvode.t(), self.cvode.y(), out)
-    }
-    fn state_at_into(&mut self, params: &ModelParams, t: f64, out: &mut FullState) -> Result<(), SimError> {
-        let ph = self.phase();
-        let x = self.cvode.dky(t, 0).map_err(|e| solver_err(e, &ph))?;
-        full_from_diff(params, &ph, t, &x, out).map_err(|e| domain_err(t, e))
+    fn state_at_into(&mut self, t: f64, out: &mut FullState) -> Result<(), SimError> {
+        let n = self.integrator.len();
+        if let Err(e) = self.integrator.interpolate_into(t, 0, &mut self.dense[..n]) {
+            return Err(self.solver_err(e));
+        }
+        self.integrator
+            .system()
+            .full_state(t, &self.dense[..n], out)
+            .map_err(|e| SimError::OutOfDomain { t_s: t, message: e.0 })
     }
     fn evaluate(&self, t: f64, y: &FullState) -> Result<Evaluation, OutOfDomain> {
-        self.cvode.system().evaluate(t, &y[..N_DIFF])
+        self.integrator.system().evaluate_full(t, y)
     }
-    fn restart(
-        &mut self,
-        _params: &ModelParams,
-        ph: Phase,
-        t: f64,
-        y: &FullState,
-        _t_next: f64,
-    ) -> Result<(), SimError> {
-        self.cvode.system_mut().phase = ph;
-        self.cvode.reinit(t, &y[..N_DIFF]).map_err(|e| solver_err(e, &ph))
+    fn restart(&mut self, ph: Phase, t: f64, y: &FullState, t_next: f64) -> Result<(), SimError> {
+        self.integrator.system_mut().set_phase(ph);
+        let (y0, yp0) =
+            self.integrator.system().restart_point(t, y).map_err(|e| SimError::OutOfDomain { t_s: t, message: e.0 })?;
+        let n = self.integrator.len();
+        let result = self
+            .integrator
+            .reinit(t, &y0[..n], yp0.as_ref().map(|v| &v[..n]))
+            .and_then(|()| self.integrator.make_consistent(t_next));
+        result.map_err(|e| self.solver_err(e))
     }
 }

@@ -20,7 +20,9 @@ use std::fmt;
 use std::sync::Arc;
 
 use crate::config::Device;
-use crate::solver::{AbsTol, Cvode, Ida, Outcome, RootDirection, SolverError, SolverOptions, Stats, VariableKind};
+use crate::solver::{
+    AbsTol, Cvode, Ida, Integrator, Outcome, RootDirection, SolverError, SolverOptions, Stats, VariableKind,
+};
 
 use super::assembly::{evaluate, Evaluation};
 use super::events::{apply, root, EventKind};
@@ -33,7 +35,7 @@ pub use balances::{balances, initial_state};
 pub use peaks::Peak;
 pub use recording::{ChannelSpec, Recording, TracePoint, CHANNELS, MAX_GRID_POINTS};
 
-use engine::{consistent_dae_start, full_from_diff, CvodeEngine, Engine, FullState, IdaEngine};
+use engine::{consistent_dae_start, full_from_diff, Engine, FullState, SolverEngine};
 use peaks::PeakLocator;
 use recording::Recorder;
 /// Which formulation integrates the model.
@@ -313,8 +315,8 @@ impl<'a> Setup<'a> {
                 ida.set_variable_kinds(&kinds).map_err(err)?;
                 ida.set_roots(&directions).map_err(err)?;
                 ida.set_stop_time(self.t_end_s).map_err(err)?;
-                ida.calc_ic(t_first).map_err(err)?;
-                let engine = IdaEngine { ida: Box::new(ida) };
+                ida.make_consistent(t_first).map_err(err)?;
+                let engine = SolverEngine::new(ida);
                 EventLoop::new(self, engine, phase).run(recorder)
             }
             Formulation::Cvode => {
@@ -322,7 +324,7 @@ impl<'a> Setup<'a> {
                 let mut cvode = Cvode::new(form, 0.0, &x0, &solver_options).map_err(err)?;
                 cvode.set_roots(&directions).map_err(err)?;
                 cvode.set_stop_time(self.t_end_s).map_err(err)?;
-                let engine = CvodeEngine { cvode: Box::new(cvode) };
+                let engine = SolverEngine::new(cvode);
                 EventLoop::new(self, engine, phase).run(recorder)
             }
         }
@@ -374,7 +376,7 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
         let initial = |e: super::assembly::OutOfDomain| SimError::InitialState(e.0);
 
         // Record t = 0 and settle thresholds already met at the start.
-        self.engine.state_into(params, &mut self.y).map_err(initial)?;
+        self.engine.state_into(&mut self.y).map_err(initial)?;
         let ev0 = self.engine.evaluate(0.0, &self.y).map_err(initial)?;
         if let Some(rec) = recorder.as_deref_mut() {
             rec.steps.push(0.0, &ev0, &self.y);
@@ -385,19 +387,19 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
         // A terminal event at the start cannot happen with a validated device.
         settle(params, &mut phase, 0.0, &mut y, &mut self.events, &mut self.summary, &mut Vec::new())?;
         if phase != self.engine.phase() {
-            self.restart(params, phase, 0.0, &y, self.setup.first_output_time())?;
+            self.restart(phase, 0.0, &y, self.setup.first_output_time())?;
         }
         let mut t_prev = 0.0;
         loop {
             let outcome = self.engine.step(t_end).map_err(|e| self.solver_err(e))?;
             let t = self.engine.t();
             if let Some(rec) = recorder.as_deref_mut() {
-                self.record_grid(params, rec, t)?;
+                self.record_grid(rec, t)?;
             }
-            self.engine.state_into(params, &mut self.y).map_err(|e| domain(t, e))?;
+            self.engine.state_into(&mut self.y).map_err(|e| domain(t, e))?;
             let ev = self.engine.evaluate(t, &self.y).map_err(|e| domain(t, e))?;
             if options.locate_peaks {
-                self.peaks.step(&mut self.engine, params, t_prev, t, &ev)?;
+                self.peaks.step(&mut self.engine, t_prev, t, &ev)?;
             } else {
                 self.peaks.observe(t, &ev);
             }
@@ -429,9 +431,9 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
                 if terminal || t >= t_end {
                     break;
                 }
-                self.restart(params, ph, t, &y_ev, (t + options.dt_output_s).min(t_end))?;
+                self.restart(ph, t, &y_ev, (t + options.dt_output_s).min(t_end))?;
                 // The curves just after the event, in the new phase (a force jumps at E2).
-                self.engine.state_into(params, &mut self.y).map_err(|e| domain(t, e))?;
+                self.engine.state_into(&mut self.y).map_err(|e| domain(t, e))?;
                 let ev_after = self.engine.evaluate(t, &self.y).map_err(|e| domain(t, e))?;
                 self.peaks.observe(t, &ev_after);
             } else if t >= t_end {
@@ -458,15 +460,15 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
 
     /// Restarts after an event. IDAReInit and CVodeReInit reset SUNDIALS' counters: the work
     /// so far is summed first.
-    fn restart(&mut self, params: &ModelParams, ph: Phase, t: f64, y: &FullState, t_next: f64) -> Result<(), SimError> {
+    fn restart(&mut self, ph: Phase, t: f64, y: &FullState, t_next: f64) -> Result<(), SimError> {
         self.stats.accumulate(&self.engine.stats());
-        self.engine.restart(params, ph, t, y, t_next)?;
+        self.engine.restart(ph, t, y, t_next)?;
         self.reinits += 1;
         Ok(())
     }
 
     /// Uniform grid points inside the step just taken, from the dense output.
-    fn record_grid(&mut self, params: &ModelParams, rec: &mut Recorder, t: f64) -> Result<(), SimError> {
+    fn record_grid(&mut self, rec: &mut Recorder, t: f64) -> Result<(), SimError> {
         while let Some(tg) = rec.next_time_until(t) {
             if rec.next_index >= MAX_GRID_POINTS {
                 return Err(SimError::Options(format!(
@@ -475,9 +477,9 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
                 )));
             }
             if tg == t {
-                self.engine.state_into(params, &mut self.y_dense).map_err(|e| domain(tg, e))?;
+                self.engine.state_into(&mut self.y_dense).map_err(|e| domain(tg, e))?;
             } else {
-                self.engine.state_at_into(params, tg, &mut self.y_dense)?;
+                self.engine.state_at_into(tg, &mut self.y_dense)?;
             }
             let ev = self.engine.evaluate(tg, &self.y_dense).map_err(|e| domain(tg, e))?;
             rec.grid.push(tg, &ev, &self.y_dense);

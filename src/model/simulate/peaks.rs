@@ -9,7 +9,6 @@
 //! instead of a search after every step of a monotone rise.
 
 use super::super::assembly::Evaluation;
-use super::super::params::ModelParams;
 use super::super::state::N_DAE;
 use super::engine::{Engine, FullState};
 use super::SimError;
@@ -65,7 +64,6 @@ impl PeakLocator {
     pub(super) fn step<E: Engine>(
         &mut self,
         engine: &mut E,
-        params: &ModelParams,
         t0: f64,
         t1: f64,
         ev1: &Evaluation,
@@ -73,7 +71,7 @@ impl PeakLocator {
         let f1 = peak_metrics(ev1);
         if t1 > t0 {
             let tm = 0.5 * (t0 + t1);
-            let fm = self.metrics_at(engine, params, tm)?;
+            let fm = self.metrics_at(engine, tm)?;
             for m in 0..N_PEAKS {
                 let (a, mid, b) = (self.start[m], fm[m], f1[m]);
                 if mid > self.peaks[m].value {
@@ -84,7 +82,7 @@ impl PeakLocator {
                 let interior = mid > a.max(b) || (c < 0.0 && (s / (2.0 * c)).abs() < 1.0);
                 let vertex = if c < 0.0 { mid - s * s / (4.0 * c) } else { mid };
                 if interior && vertex.max(mid) > self.peaks[m].value.max(b) {
-                    self.search(engine, params, m, t0, t1)?;
+                    self.search(engine, m, t0, t1)?;
                 }
             }
         }
@@ -94,19 +92,12 @@ impl PeakLocator {
 
     /// Golden-section search for the maximum of curve `m` on [t0, t1], to the resolution of
     /// the time itself.
-    fn search<E: Engine>(
-        &mut self,
-        engine: &mut E,
-        params: &ModelParams,
-        m: usize,
-        t0: f64,
-        t1: f64,
-    ) -> Result<(), SimError> {
+    fn search<E: Engine>(&mut self, engine: &mut E, m: usize, t0: f64, t1: f64) -> Result<(), SimError> {
         self.searches += 1;
         let gr = 0.5 * (5f64.sqrt() - 1.0);
         let (mut a, mut b) = (t0, t1);
         let (mut c, mut d) = (b - gr * (b - a), a + gr * (b - a));
-        let (mut fc, mut fd) = (self.metrics_at(engine, params, c)?[m], self.metrics_at(engine, params, d)?[m]);
+        let (mut fc, mut fd) = (self.metrics_at(engine, c)?[m], self.metrics_at(engine, d)?[m]);
         for _ in 0..100 {
             if (b - a) <= 4.0 * f64::EPSILON * t1.abs().max(1e-9) {
                 break;
@@ -116,13 +107,13 @@ impl PeakLocator {
                 d = c;
                 fd = fc;
                 c = b - gr * (b - a);
-                fc = self.metrics_at(engine, params, c)?[m];
+                fc = self.metrics_at(engine, c)?[m];
             } else {
                 a = c;
                 c = d;
                 fc = fd;
                 d = a + gr * (b - a);
-                fd = self.metrics_at(engine, params, d)?[m];
+                fd = self.metrics_at(engine, d)?[m];
             }
         }
         for (t, v) in [(c, fc), (d, fd)] {
@@ -133,13 +124,8 @@ impl PeakLocator {
         Ok(())
     }
 
-    fn metrics_at<E: Engine>(
-        &mut self,
-        engine: &mut E,
-        params: &ModelParams,
-        t: f64,
-    ) -> Result<[f64; N_PEAKS], SimError> {
-        engine.state_at_into(params, t, &mut self.buffer)?;
+    fn metrics_at<E: Engine>(&mut self, engine: &mut E, t: f64) -> Result<[f64; N_PEAKS], SimError> {
+        engine.state_at_into(t, &mut self.buffer)?;
         let ev = engine.evaluate(t, &self.buffer).map_err(|e| SimError::OutOfDomain { t_s: t, message: e.0 })?;
         Ok(peak_metrics(&ev))
     }
