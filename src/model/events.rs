@@ -15,10 +15,10 @@ use super::state::*;
 const INACTIVE: f64 = 1.0;
 
 /// Values of all root functions at (t, x) with the evaluation `ev` in phase `ph`.
-pub fn root_values(p: &ModelParams, ph: &Phase, t: f64, x: &[f64], ev: &Evaluation) -> [f64; N_ROOTS] {
+pub fn root_values(params: &ModelParams, ph: &Phase, t: f64, x: &[f64], ev: &Evaluation) -> [f64; N_ROOTS] {
     let mut g = [INACTIVE; N_ROOTS];
     for (slot, event) in EVENTS.iter().enumerate() {
-        if let Some(v) = root(p, ph, *event, t, x, ev) {
+        if let Some(v) = root(params, ph, *event, t, x, ev) {
             g[slot] = v;
         }
     }
@@ -26,11 +26,11 @@ pub fn root_values(p: &ModelParams, ph: &Phase, t: f64, x: &[f64], ev: &Evaluati
 }
 
 /// The root function of one event, or None when it is inactive in this phase.
-pub fn root(p: &ModelParams, ph: &Phase, event: Event, t: f64, x: &[f64], ev: &Evaluation) -> Option<f64> {
-    let dev = &p.device;
-    let mech = !p.closed_bomb;
+pub fn root(params: &ModelParams, ph: &Phase, event: Event, t: f64, x: &[f64], ev: &Evaluation) -> Option<f64> {
+    let dev = &params.device;
+    let mech = !params.closed_bomb;
     let p_env = dev.environment.operation.pressure_pa;
-    let boundaries = p.grain.phase_boundaries_m();
+    let boundaries = params.grain.phase_boundaries_m();
     let scale_f = 1e3;
     match event {
         // E1 (eq 3.24): pressure difference across the burst disk reaches P_burst.
@@ -43,7 +43,7 @@ pub fn root(p: &ModelParams, ph: &Phase, event: Event, t: f64, x: &[f64], ev: &E
         },
         // E2 (eq 3.25): the pack spring force reaches N F_pin - F_preload.
         Event::ShearPins => (mech && !ph.pins_broken)
-            .then(|| (p.spring.force_n(x[X_PISTON]) - p.pin_break_force_n) / p.pin_break_force_n),
+            .then(|| (params.spring.force_n(x[X_PISTON]) - params.pin_break_force_n) / params.pin_break_force_n),
         Event::TopRingExit => {
             (mech && ph.rings == 2 && !ph.captured).then(|| x[X_PISTON] - dev.mortar.seals.top_exit_m)
         }
@@ -52,30 +52,30 @@ pub fn root(p: &ModelParams, ph: &Phase, event: Event, t: f64, x: &[f64], ev: &E
         }
         Event::PackOut => (mech && ph.pack_in_tube).then(|| x[X_PACK] - dev.mortar.pack.length_m),
         // E3 (eq 3.26): the piston skirt reaches the end of the stroke.
-        Event::StrokeEnd => (mech && !ph.venting).then(|| x[X_PISTON] - p.x_stroke_end_m),
+        Event::StrokeEnd => (mech && !ph.venting).then(|| x[X_PISTON] - params.x_stroke_end_m),
         Event::VentFullyOpen => (ph.venting && !ph.vent_full && !ph.captured)
-            .then(|| (ev.vent_area_eff_m2 - p.vent_bore_area_eff_m2) / p.vent_bore_area_eff_m2),
+            .then(|| (ev.vent_area_eff_m2 - params.vent_bore_area_eff_m2) / params.vent_bore_area_eff_m2),
         // E4 (eq 3.27, with a small tolerance since it is approached asymptotically).
-        Event::VentComplete => (ph.venting && !ph.vent_complete).then(|| (ev.p_pl_pa - p.p_vent_complete_pa) / p_env),
-        Event::InitiatorStart => (ph.initiator == InitiatorPhase::Waiting).then(|| t - p.initiators.t_start_s()),
-        Event::InitiatorBurnout => (ph.initiator == InitiatorPhase::Burning).then(|| t - p.initiators.t_end_s()),
+        Event::VentComplete => (ph.venting && !ph.vent_complete).then(|| (ev.p_pl_pa - params.p_vent_complete_pa) / p_env),
+        Event::InitiatorStart => (ph.initiator == InitiatorPhase::Waiting).then(|| t - params.initiators.t_start_s()),
+        Event::InitiatorBurnout => (ph.initiator == InitiatorPhase::Burning).then(|| t - params.initiators.t_end_s()),
         Event::WebBurnthrough => {
             (ph.grain == GrainPhase::PreBurnthrough).then(|| (x[WEB] - boundaries[0]) / boundaries[2])
         }
         Event::SmallSliversOut => (ph.grain == GrainPhase::Slivers).then(|| (x[WEB] - boundaries[1]) / boundaries[2]),
         Event::GrainBurnout => (ph.grain == GrainPhase::LastSlivers).then(|| (x[WEB] - boundaries[2]) / boundaries[2]),
         Event::IgnitionTemperature => {
-            let d = p.burn_law.ignition_root(ev.t_gg_k);
+            let d = params.burn_law.ignition_root(ev.t_gg_k);
             Some(if ph.ignited { -d } else { d })
         }
-        Event::PistonSlideA | Event::PistonSlideB => {
+        Event::PistonStartsUpOrStops | Event::PistonStartsDown => {
             if !mech || ph.captured {
                 return None;
             }
             let on_base = !ph.pins_broken && x[X_PISTON] <= 0.0;
             slide_root(
                 ph.piston_slide,
-                event == Event::PistonSlideA,
+                event == Event::PistonStartsUpOrStops,
                 x[V_PISTON],
                 ev.drive_piston_n,
                 ev.friction_limit_piston_n,
@@ -83,13 +83,13 @@ pub fn root(p: &ModelParams, ph: &Phase, event: Event, t: f64, x: &[f64], ev: &E
                 scale_f,
             )
         }
-        Event::PackSlideA | Event::PackSlideB => {
+        Event::PackStartsUpOrStops | Event::PackStartsDown => {
             if !mech || !ph.pins_broken {
                 return None;
             }
             slide_root(
                 ph.pack_slide,
-                event == Event::PackSlideA,
+                event == Event::PackStartsUpOrStops,
                 x[V_PACK],
                 ev.drive_pack_n,
                 ev.friction_limit_pack_n,
@@ -216,11 +216,11 @@ impl EventKind {
             Event::SmallSliversOut => EventKind::SmallSliversOut,
             Event::GrainBurnout => EventKind::GrainBurnout,
             Event::IgnitionTemperature => EventKind::IgnitionTemperature { above: after.ignited },
-            Event::PistonSlideA | Event::PistonSlideB => {
+            Event::PistonStartsUpOrStops | Event::PistonStartsDown => {
                 let body = if before.pins_broken { Body::Piston } else { Body::Stack };
                 EventKind::Slide { body, change: slide_change(before.piston_slide, after.piston_slide) }
             }
-            Event::PackSlideA | Event::PackSlideB => {
+            Event::PackStartsUpOrStops | Event::PackStartsDown => {
                 if !before.apex && after.apex {
                     EventKind::MaximumDistance
                 } else {
@@ -302,8 +302,8 @@ fn slide_change(before: SlideState, after: SlideState) -> SlideChange {
 
 /// Applies an event: changes the phase and, where the event is an impact or a stop, the
 /// state. Returns true when the run ends here.
-pub fn apply(p: &ModelParams, ph: &mut Phase, event: Event, t: f64, x: &mut [f64], ev: &Evaluation) -> bool {
-    let dev = &p.device;
+pub fn apply(params: &ModelParams, ph: &mut Phase, event: Event, t: f64, x: &mut [f64], ev: &Evaluation) -> bool {
+    let dev = &params.device;
     match event {
         Event::BurstDisk => ph.burst = BurstDisk::Opening { t_open_s: t },
         Event::BurstOpen => ph.burst = BurstDisk::Open,
@@ -342,14 +342,14 @@ pub fn apply(p: &ModelParams, ph: &mut Phase, event: Event, t: f64, x: &mut [f64
             let left = x[M_PROP];
             x[M_PROP] = 0.0;
             x[M_GG[Component::Products.index()]] += left;
-            x[U_GG] += left * p.e_products_j_kg;
+            x[U_GG] += left * params.e_products_j_kg;
         }
         Event::IgnitionTemperature => ph.ignited = !ph.ignited,
-        Event::PistonSlideA | Event::PistonSlideB => {
+        Event::PistonStartsUpOrStops | Event::PistonStartsDown => {
             let on_base = !ph.pins_broken && x[X_PISTON] <= 0.0;
             ph.piston_slide = match ph.piston_slide {
                 SlideState::Stuck => {
-                    if event == Event::PistonSlideA {
+                    if event == Event::PistonStartsUpOrStops {
                         SlideState::SlidingPositive
                     } else {
                         SlideState::SlidingNegative
@@ -367,10 +367,10 @@ pub fn apply(p: &ModelParams, ph: &mut Phase, event: Event, t: f64, x: &mut [f64
                 ph.pack_slide = ph.piston_slide;
             }
         }
-        Event::PackSlideA | Event::PackSlideB => {
+        Event::PackStartsUpOrStops | Event::PackStartsDown => {
             ph.pack_slide = match ph.pack_slide {
                 SlideState::Stuck => {
-                    if event == Event::PackSlideA {
+                    if event == Event::PackStartsUpOrStops {
                         SlideState::SlidingPositive
                     } else {
                         SlideState::SlidingNegative

@@ -68,10 +68,14 @@ pub enum Event {
     SmallSliversOut,
     GrainBurnout,
     IgnitionTemperature,
-    PistonSlideA,
-    PistonSlideB,
-    PackSlideA,
-    PackSlideB,
+    /// Stick/slip of the piston (the stack before E2): while stuck, the break-away upwards;
+    /// while sliding, the velocity reaching zero.
+    PistonStartsUpOrStops,
+    /// While stuck, the break-away downwards.
+    PistonStartsDown,
+    /// The same for the pack after E2.
+    PackStartsUpOrStops,
+    PackStartsDown,
     Contact,
     PlenumAmbient,
     Ground,
@@ -93,10 +97,10 @@ pub const EVENTS: [Event; 22] = [
     Event::SmallSliversOut,
     Event::GrainBurnout,
     Event::IgnitionTemperature,
-    Event::PistonSlideA,
-    Event::PistonSlideB,
-    Event::PackSlideA,
-    Event::PackSlideB,
+    Event::PistonStartsUpOrStops,
+    Event::PistonStartsDown,
+    Event::PackStartsUpOrStops,
+    Event::PackStartsDown,
     Event::Contact,
     Event::PlenumAmbient,
     Event::Ground,
