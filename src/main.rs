@@ -397,6 +397,8 @@ fn main() -> ExitCode {
             options.dt_output_s = dt;
             options.t_end_s = t_end;
             options.stop_at_e4 = !flight;
+            // Without an archive nothing keeps the curves: the run records none.
+            options.record = output.is_some();
             let run = match simulate(&device, &options) {
                 Ok(r) => r,
                 Err(e @ (SimError::Options(_) | SimError::Device(_))) => return input_error(e),

@@ -74,6 +74,9 @@ pub struct RunOptions {
     /// Locate the maxima of the summary's curves on the dense output. Off only to time the
     /// solve alone (`pdd bench`); the peaks are then those of the solver's step ends.
     pub locate_peaks: bool,
+    /// Record the curves ([`simulate`] fills `grid` and `steps`); false leaves them empty and
+    /// costs nothing beyond the metrics (a run whose curves nobody keeps).
+    pub record: bool,
 }
 
 impl RunOptions {
@@ -87,6 +90,7 @@ impl RunOptions {
             max_steps: 200_000,
             stop_at_e4: true,
             locate_peaks: true,
+            record: true,
         }
     }
 }
@@ -229,11 +233,11 @@ fn describe_phase(ph: &Phase) -> String {
     )
 }
 
-/// Runs a firing of `device` and records its curves.
+/// Runs a firing of `device` and records its curves (unless `options.record` is false).
 pub fn simulate(device: &Device, options: &RunOptions) -> Result<RunResult, SimError> {
     let setup = Setup::new(device, options)?;
     let mut recorder = Recorder::new(options.dt_output_s, setup.t_end_s);
-    let metrics = setup.run(Some(&mut recorder))?;
+    let metrics = setup.run(options.record.then_some(&mut recorder))?;
     Ok(RunResult {
         options: options.clone(),
         grid: recorder.grid,
