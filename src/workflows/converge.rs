@@ -7,7 +7,7 @@ use std::fmt::Write as _;
 use serde_json::{json, Value};
 
 use crate::config::Device;
-use crate::model::simulate::{simulate, Formulation, RunOptions, RunResult, SimError};
+use crate::model::simulate::{simulate_metrics, Formulation, RunMetrics, RunOptions, SimError};
 
 /// The default ladder: rtol 1e-4 down to 1e-12.
 pub const DEFAULT_RUNGS: [f64; 9] = [1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11, 1e-12];
@@ -46,7 +46,7 @@ pub struct Ladder {
 }
 
 /// The events of a run keyed by name and occurrence ("pack stops #2"), with their times.
-fn keyed_events(run: &RunResult) -> Vec<(String, f64)> {
+fn keyed_events(run: &RunMetrics) -> Vec<(String, f64)> {
     let mut seen: Vec<String> = Vec::new();
     run.events
         .iter()
@@ -60,7 +60,7 @@ fn keyed_events(run: &RunResult) -> Vec<(String, f64)> {
         .collect()
 }
 
-fn metric_values(run: &RunResult, events: &[String]) -> Vec<f64> {
+fn metric_values(run: &RunMetrics, events: &[String]) -> Vec<f64> {
     let s = &run.summary;
     let keyed = keyed_events(run);
     let mut v: Vec<f64> =
@@ -81,7 +81,7 @@ pub fn run_ladder(
         for &rtol in rungs {
             progress(formulation, rtol);
             let started = std::time::Instant::now();
-            let run = simulate(device, &RunOptions::new(formulation, rtol))?;
+            let run = simulate_metrics(device, &RunOptions::new(formulation, rtol))?;
             let wall_s = started.elapsed().as_secs_f64();
             results.push((formulation, rtol, run, wall_s));
         }
