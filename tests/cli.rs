@@ -130,10 +130,17 @@ fn missing_file_and_bad_numbers_are_usage_errors() {
     assert!(stderr(&o).contains("--rtol"));
     let o = pdd(&["run", "--rtol", "abc"]);
     assert_eq!(o.status.code(), Some(2));
-    // An output grid too fine to hold in memory is refused, naming dt, instead of exhausting it.
-    let o = pdd(&["run", "--dt", "1e-12", "--rtol", "1e-6"]);
+    // An output grid too fine to hold in memory is refused, naming dt, instead of exhausting it,
+    // and no archive is left behind.
+    let dir = scratch("fine_grid");
+    let out = dir.join("fine.h5");
+    let o = pdd(&["run", "--dt", "1e-12", "--rtol", "1e-6", "-o", out.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("dt"), "{}", stderr(&o));
+    assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0, "nothing is written");
+    // Without an archive no curve is recorded, so the same grid costs nothing.
+    let o = pdd(&["run", "--dt", "1e-12", "--rtol", "1e-6", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
     let o = pdd(&["compare", "/nonexistent/a.h5", "/nonexistent/b.csv"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("/nonexistent/a.h5"), "{}", stderr(&o));
