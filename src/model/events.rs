@@ -56,7 +56,9 @@ pub fn root(params: &ModelParams, ph: &Phase, event: Event, t: f64, x: &[f64], e
         Event::VentFullyOpen => (ph.venting && !ph.vent_full && !ph.captured)
             .then(|| (ev.vent_area_eff_m2 - params.vent_bore_area_eff_m2) / params.vent_bore_area_eff_m2),
         // E4 (eq 3.27, with a small tolerance since it is approached asymptotically).
-        Event::VentComplete => (ph.venting && !ph.vent_complete).then(|| (ev.p_pl_pa - params.p_vent_complete_pa) / p_env),
+        Event::VentComplete => {
+            (ph.venting && !ph.vent_complete).then(|| (ev.p_pl_pa - params.p_vent_complete_pa) / p_env)
+        }
         Event::InitiatorStart => (ph.initiator == InitiatorPhase::Waiting).then(|| t - params.initiators.t_start_s()),
         Event::InitiatorBurnout => (ph.initiator == InitiatorPhase::Burning).then(|| t - params.initiators.t_end_s()),
         Event::WebBurnthrough => {

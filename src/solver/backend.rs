@@ -227,6 +227,21 @@ struct Sensitivities {
     count: usize,
 }
 
+impl Sensitivities {
+    /// Copies initial sensitivities (and their derivatives, where the method has them) into the
+    /// vectors SUNDIALS is handed.
+    fn load(&mut self, ys0: &[Vec<f64>], yps0: Option<&[Vec<f64>]>) {
+        for (i, v) in ys0.iter().enumerate() {
+            self.ys.get_mut(i).copy_from_slice(v);
+        }
+        if let (Some(yps), Some(yps0)) = (self.yps.as_mut(), yps0) {
+            for (i, v) in yps0.iter().enumerate() {
+                yps.get_mut(i).copy_from_slice(v);
+            }
+        }
+    }
+}
+
 /// One integrator: its SUNDIALS memory and every SUNDIALS object it uses, its own context,
 /// and the user data the callbacks see.
 pub(crate) struct Core<B: Backend> {
@@ -705,14 +720,7 @@ impl<B: Backend> Core<B> {
                 Sensitivities { ys, yps, count: ns }
             }
         };
-        for (i, v) in ys0.iter().enumerate() {
-            s.ys.get_mut(i).copy_from_slice(v);
-        }
-        if let (Some(yps), Some(yps0)) = (s.yps.as_mut(), yps0) {
-            for (i, v) in yps0.iter().enumerate() {
-                yps.get_mut(i).copy_from_slice(v);
-            }
-        }
+        s.load(ys0, yps0);
         let (ys, yps) = (s.ys.raw(), s.yps.as_ref().map_or(ptr::null_mut(), |v| v.raw()));
         // SAFETY: `mem` is live; `ys`/`yps` hold ns vectors shaped like y, which *SensInit and
         // *SensReInit copy.
@@ -768,14 +776,7 @@ impl<B: Backend> Core<B> {
         };
         self.check_sens_shape(count, ys0, yps0)?;
         let s = self.sens.as_mut().expect("checked above");
-        for (i, v) in ys0.iter().enumerate() {
-            s.ys.get_mut(i).copy_from_slice(v);
-        }
-        if let (Some(yps), Some(yps0)) = (s.yps.as_mut(), yps0) {
-            for (i, v) in yps0.iter().enumerate() {
-                yps.get_mut(i).copy_from_slice(v);
-            }
-        }
+        s.load(ys0, yps0);
         let (ys, yps) = (s.ys.raw(), s.yps.as_ref().map_or(ptr::null_mut(), |v| v.raw()));
         // SAFETY: `mem` is live and sensitivities were initialised with this shape.
         let (name, flag) = unsafe { B::sens_reinit(self.mem, ys, yps) };

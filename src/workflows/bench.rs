@@ -23,7 +23,7 @@ use crate::model::forms::{DaeForm, OdeForm};
 use crate::model::simulate::{simulate, simulate_metrics, trace_states, RunMetrics, RunResult, SimError};
 use crate::model::state::{N_DAE, N_DIFF};
 use crate::model::{Formulation, RunOptions};
-use crate::solver::{dense_lu_seconds, DaeSystem, OdeSystem};
+use crate::solver::{dense_lu_seconds, CallbackError, DaeSystem, OdeSystem};
 
 /// The format tag of `bench.json`.
 pub const FORMAT: &str = "pddsim-bench/1";
@@ -102,6 +102,33 @@ impl UnitCosts {
     }
 }
 
+/// The two kernels SUNDIALS calls, for either form: the residual (IDA, at y' = 0) or the
+/// right-hand side (CVODE), and the root functions.
+trait Kernels {
+    fn rates(&mut self, t: f64, y: &[f64], out: &mut [f64]) -> Result<(), CallbackError>;
+    fn root_values(&mut self, t: f64, y: &[f64], g: &mut [f64]) -> Result<(), CallbackError>;
+}
+
+const ZERO_RATES: [f64; N_DAE] = [0.0; N_DAE];
+
+impl Kernels for DaeForm {
+    fn rates(&mut self, t: f64, y: &[f64], out: &mut [f64]) -> Result<(), CallbackError> {
+        self.residual(t, y, &ZERO_RATES, out)
+    }
+    fn root_values(&mut self, t: f64, y: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
+        DaeSystem::roots(self, t, y, &ZERO_RATES, g)
+    }
+}
+
+impl Kernels for OdeForm {
+    fn rates(&mut self, t: f64, y: &[f64], out: &mut [f64]) -> Result<(), CallbackError> {
+        self.rhs(t, y, out)
+    }
+    fn root_values(&mut self, t: f64, y: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
+        OdeSystem::roots(self, t, y, g)
+    }
+}
+
 /// Times the model kernels of one formulation on every `stride`-th state of a reference run.
 pub fn unit_costs(device: &Device, formulation: Formulation) -> Result<UnitCosts, SimError> {
     let options = RunOptions::new(formulation, 1e-8);
@@ -115,73 +142,46 @@ pub fn unit_costs(device: &Device, formulation: Formulation) -> Result<UnitCosts
     };
     let mut out = vec![0.0; n];
     let mut g = vec![0.0; crate::model::phase::N_ROOTS];
-    let yp = vec![0.0; n];
     let repeats = 20;
     // Each kernel call is timed in batches over all points; a failing call (not expected on
     // states the integrator accepted) is counted and reported as an error.
     let mut residual_s = 0.0;
     let mut roots_s = 0.0;
     let mut jac_s = 0.0;
-    let mut calls = 0usize;
-    let mut jac_calls = 0usize;
     let failed = |what: &str| SimError::Options(format!("the {what} failed on a state of the reference run"));
     for point in &points {
         let mut y = point.state[..n].to_vec();
-        match formulation {
-            Formulation::Ida => {
-                let mut form = DaeForm { params: params.clone(), phase: point.phase };
-                let start = Instant::now();
-                for _ in 0..repeats {
-                    form.residual(point.time_s, &y, &yp, &mut out).map_err(|_| failed("residual"))?;
-                    std::hint::black_box(&out);
-                }
-                residual_s += start.elapsed().as_secs_f64();
-                let start = Instant::now();
-                for _ in 0..repeats {
-                    form.roots(point.time_s, &y, &yp, &mut g).map_err(|_| failed("root function"))?;
-                    std::hint::black_box(&g);
-                }
-                roots_s += start.elapsed().as_secs_f64();
-                let start = Instant::now();
-                form.residual(point.time_s, &y, &yp, &mut out).map_err(|_| failed("residual"))?;
-                for j in 0..n {
-                    let h = 1e-8 * y[j].abs().max(1e-6);
-                    y[j] += h;
-                    let _ = form.residual(point.time_s, &y, &yp, &mut out);
-                    y[j] -= h;
-                }
-                std::hint::black_box(&out);
-                jac_s += start.elapsed().as_secs_f64();
-            }
-            Formulation::Cvode => {
-                let mut form = OdeForm { params: params.clone(), phase: point.phase };
-                let start = Instant::now();
-                for _ in 0..repeats {
-                    form.rhs(point.time_s, &y, &mut out).map_err(|_| failed("right-hand side"))?;
-                    std::hint::black_box(&out);
-                }
-                residual_s += start.elapsed().as_secs_f64();
-                let start = Instant::now();
-                for _ in 0..repeats {
-                    form.roots(point.time_s, &y, &mut g).map_err(|_| failed("root function"))?;
-                    std::hint::black_box(&g);
-                }
-                roots_s += start.elapsed().as_secs_f64();
-                let start = Instant::now();
-                form.rhs(point.time_s, &y, &mut out).map_err(|_| failed("right-hand side"))?;
-                for j in 0..n {
-                    let h = 1e-8 * y[j].abs().max(1e-6);
-                    y[j] += h;
-                    let _ = form.rhs(point.time_s, &y, &mut out);
-                    y[j] -= h;
-                }
-                std::hint::black_box(&out);
-                jac_s += start.elapsed().as_secs_f64();
-            }
+        let mut form: Box<dyn Kernels> = match formulation {
+            Formulation::Ida => Box::new(DaeForm { params: params.clone(), phase: point.phase }),
+            Formulation::Cvode => Box::new(OdeForm { params: params.clone(), phase: point.phase }),
+        };
+        let t = point.time_s;
+        let start = Instant::now();
+        for _ in 0..repeats {
+            form.rates(t, &y, &mut out).map_err(|_| failed("residual"))?;
+            std::hint::black_box(&out);
         }
-        calls += repeats;
-        jac_calls += 1;
+        residual_s += start.elapsed().as_secs_f64();
+        let start = Instant::now();
+        for _ in 0..repeats {
+            form.root_values(t, &y, &mut g).map_err(|_| failed("root function"))?;
+            std::hint::black_box(&g);
+        }
+        roots_s += start.elapsed().as_secs_f64();
+        // A one-sided difference-quotient Jacobian: the residual at the state and once per column.
+        let start = Instant::now();
+        form.rates(t, &y, &mut out).map_err(|_| failed("residual"))?;
+        for j in 0..n {
+            let h = 1e-8 * y[j].abs().max(1e-6);
+            y[j] += h;
+            let _ = form.rates(t, &y, &mut out);
+            y[j] -= h;
+        }
+        std::hint::black_box(&out);
+        jac_s += start.elapsed().as_secs_f64();
     }
+    let calls = (points.len() * repeats) as f64;
+    let jac_calls = points.len() as f64;
     // A well-conditioned n x n matrix of the Newton system's shape (identity-dominant).
     let mut matrix = vec![0.0; n * n];
     for j in 0..n {
@@ -192,9 +192,9 @@ pub fn unit_costs(device: &Device, formulation: Formulation) -> Result<UnitCosts
     let (lu_s, solve_s) = dense_lu_seconds(&matrix, n, 21).map_err(|e| SimError::Options(e.to_string()))?;
     Ok(UnitCosts {
         n_states: n,
-        residual_us: 1e6 * residual_s / calls as f64,
-        roots_us: 1e6 * roots_s / calls as f64,
-        dq_jacobian_us: 1e6 * jac_s / jac_calls as f64,
+        residual_us: 1e6 * residual_s / calls,
+        roots_us: 1e6 * roots_s / calls,
+        dq_jacobian_us: 1e6 * jac_s / jac_calls,
         lu_factor_us: 1e6 * lu_s,
         lu_solve_us: 1e6 * solve_s,
     })
