@@ -1,6 +1,8 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+pub mod counting_alloc;
+
 /// Formats like C's `%.{prec}e` (two-digit exponent with sign), the format SUNDIALS' examples print.
 pub fn c_exp(x: f64, prec: usize) -> String {
     let s = format!("{:.*e}", prec, x);
