@@ -1,22 +1,59 @@
-//! The two formulations of the one model. Both call [`evaluate`] for every rate and
+//! The two formulations of the one model. Both call [`evaluate_with_gas`] for every rate and
 //! [`root_values`] for every event: there is no second copy of the physics.
 //! - [`DaeForm`]: index-1 DAE in residual form for IDA, with the pressures and temperatures of
 //!   both gas volumes as algebraic states tied by the Noble-Abel equation of state;
 //! - [`OdeForm`]: the explicit ODE in the conserved states for CVODE, with the equation of
 //!   state solved explicitly inside the right-hand side.
+//!
+//! Both give the solver an exact Jacobian: the same residual evaluated once in dual numbers
+//! seeded on every state (forward-mode automatic differentiation, docs/model.md §18), in
+//! place of SUNDIALS' difference quotients. The dual numbers have a static size, so they live
+//! on the stack and the callbacks allocate nothing.
 
 use std::sync::Arc;
 
-use crate::solver::{CallbackError, DaeSystem, OdeSystem};
+use num_dual::DualSVec64;
 
-use super::assembly::{algebraic_from_state, algebraic_residuals, evaluate, Evaluation, OutOfDomain};
+use crate::solver::{CallbackError, DaeSystem, DenseMatrixView, OdeSystem};
+
+use super::assembly::{
+    algebraic_from_gas, algebraic_residuals, evaluate, evaluate_with_gas, gas_volumes, Evaluation, OutOfDomain,
+};
 use super::events::root_values;
 use super::params::ModelParams;
 use super::phase::Phase;
-use super::state::{Algebraic, N_DAE, N_DIFF, P_GG};
+use super::state::{Algebraic, N_DAE, N_DIFF};
 
 fn recoverable(e: OutOfDomain) -> CallbackError {
     CallbackError::Recoverable(e.0)
+}
+
+/// A dual number carrying the derivatives with respect to all `N` states.
+type Seeded<const N: usize> = DualSVec64<N>;
+
+/// The state `y` as dual numbers, state `j` seeded with the unit vector `e_j`.
+fn seeded<const N: usize>(y: &[f64]) -> [Seeded<N>; N] {
+    let mut out = [Seeded::<N>::from_re(0.0); N];
+    for (j, (d, &v)) in out.iter_mut().zip(y).enumerate() {
+        *d = Seeded::<N>::from_re(v).derivative(j);
+    }
+    out
+}
+
+/// The derivative of `value` with respect to state `j` (0 where it does not depend on the
+/// state: num-dual leaves the derivative part of such a value empty).
+fn partial<const N: usize>(value: &Seeded<N>, j: usize) -> f64 {
+    value.eps.0.as_ref().map_or(0.0, |d| d[j])
+}
+
+/// Rejects a Jacobian with an entry that is not finite (the solver retries with a smaller
+/// step, as for a residual outside the domain).
+fn finite(i: usize, j: usize, v: f64) -> Result<f64, OutOfDomain> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(OutOfDomain(format!("Jacobian entry ({i}, {j}) = {v} is not finite")))
+    }
 }
 
 /// The model as F(t, y, y') = 0 for IDA.
@@ -29,17 +66,65 @@ impl DaeForm {
     pub fn evaluate(&self, t: f64, y: &[f64]) -> Result<Evaluation, OutOfDomain> {
         evaluate(&self.params, &self.phase, t, &y[..N_DIFF], &Algebraic::from_dae(y))
     }
+
+    /// The exact iteration matrix `dF/dy + cj dF/dy'` at (t, y), entry (i, j) handed to `set`.
+    /// F is linear in y' with `dF/dy' = diag(1, .., 1, 0, 0, 0, 0)` (the differential states,
+    /// then the algebraic ones), and `dF/dy` comes from one evaluation of the residual in dual
+    /// numbers seeded on all 27 states. F does not depend on y' otherwise, so y' is not needed.
+    pub fn jacobian_entries(
+        &self,
+        t: f64,
+        cj: f64,
+        y: &[f64],
+        mut set: impl FnMut(usize, usize, f64),
+    ) -> Result<(), OutOfDomain> {
+        let yd = seeded::<N_DAE>(y);
+        let x = &yd[..N_DIFF];
+        let z = Algebraic::from_dae(&yd);
+        let gas = gas_volumes(&self.params, &self.phase, t, x);
+        let ev = evaluate_with_gas(&self.params, &self.phase, t, x, &z, &gas)?;
+        let mut rows = [Seeded::<N_DAE>::from_re(0.0); N_DAE];
+        for (row, rate) in rows.iter_mut().zip(&ev.rates) {
+            *row = -*rate;
+        }
+        algebraic_residuals(&gas, x, &z).write_dae(&mut rows);
+        for (i, row) in rows.iter().enumerate() {
+            for j in 0..N_DAE {
+                let yp_term = if i == j && i < N_DIFF { cj } else { 0.0 };
+                set(i, j, finite(i, j, partial(row, j) + yp_term)?);
+            }
+        }
+        Ok(())
+    }
 }
 
 impl DaeSystem for DaeForm {
     fn residual(&mut self, t: f64, y: &[f64], yp: &[f64], r: &mut [f64]) -> Result<(), CallbackError> {
-        let ev = self.evaluate(t, y).map_err(recoverable)?;
+        let x = &y[..N_DIFF];
+        let z = Algebraic::from_dae(y);
+        let gas = gas_volumes(&self.params, &self.phase, t, x);
+        let ev = evaluate_with_gas(&self.params, &self.phase, t, x, &z, &gas).map_err(recoverable)?;
         for i in 0..N_DIFF {
             r[i] = yp[i] - ev.rates[i];
         }
-        let alg = algebraic_residuals(&self.params, &self.phase, t, &y[..N_DIFF], &Algebraic::from_dae(y));
-        r[P_GG..N_DAE].copy_from_slice(&[alg[1], alg[0], alg[3], alg[2]]);
+        algebraic_residuals(&gas, x, &z).write_dae(r);
         Ok(())
+    }
+
+    fn has_jacobian(&self) -> bool {
+        false
+    }
+
+    fn jacobian(
+        &mut self,
+        t: f64,
+        cj: f64,
+        y: &[f64],
+        _yp: &[f64],
+        _r: &[f64],
+        jac: &mut DenseMatrixView<'_>,
+    ) -> Result<(), CallbackError> {
+        self.jacobian_entries(t, cj, y, |i, j, v| jac.set(i, j, v)).map_err(recoverable)
     }
 
     fn roots(&mut self, t: f64, y: &[f64], _yp: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
@@ -57,8 +142,30 @@ pub struct OdeForm {
 
 impl OdeForm {
     pub fn evaluate(&self, t: f64, x: &[f64]) -> Result<Evaluation, OutOfDomain> {
-        let z = algebraic_from_state(&self.params, &self.phase, t, x)?;
-        evaluate(&self.params, &self.phase, t, x, &z)
+        let gas = gas_volumes(&self.params, &self.phase, t, x);
+        let z = algebraic_from_gas(&gas, t, x)?;
+        evaluate_with_gas(&self.params, &self.phase, t, x, &z, &gas)
+    }
+
+    /// The exact Jacobian `df/dx` at (t, x), entry (i, j) handed to `set`: one evaluation of the
+    /// right-hand side in dual numbers seeded on the 23 differential states, the equation of
+    /// state solved inside it, so the pressures and temperatures carry their derivatives.
+    pub fn jacobian_entries(
+        &self,
+        t: f64,
+        x: &[f64],
+        mut set: impl FnMut(usize, usize, f64),
+    ) -> Result<(), OutOfDomain> {
+        let xd = seeded::<N_DIFF>(x);
+        let gas = gas_volumes(&self.params, &self.phase, t, &xd);
+        let z = algebraic_from_gas(&gas, t, &xd)?;
+        let ev = evaluate_with_gas(&self.params, &self.phase, t, &xd, &z, &gas)?;
+        for (i, rate) in ev.rates.iter().enumerate() {
+            for j in 0..N_DIFF {
+                set(i, j, finite(i, j, partial(rate, j))?);
+            }
+        }
+        Ok(())
     }
 }
 
@@ -67,6 +174,14 @@ impl OdeSystem for OdeForm {
         let ev = self.evaluate(t, x).map_err(recoverable)?;
         xdot.copy_from_slice(&ev.rates);
         Ok(())
+    }
+
+    fn has_jacobian(&self) -> bool {
+        false
+    }
+
+    fn jacobian(&mut self, t: f64, x: &[f64], _fx: &[f64], jac: &mut DenseMatrixView<'_>) -> Result<(), CallbackError> {
+        self.jacobian_entries(t, x, |i, j, v| jac.set(i, j, v)).map_err(recoverable)
     }
 
     fn roots(&mut self, t: f64, x: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {

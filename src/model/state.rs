@@ -86,20 +86,21 @@ pub fn abs_tolerances(atol_scale: f64, n: usize) -> Vec<f64> {
     STATES.iter().take(n).map(|s| atol_scale * s.2).collect()
 }
 
-/// The pressures and temperatures of the two gas volumes.
+/// The pressures and temperatures of the two gas volumes (`f64`, or a dual number that
+/// carries their derivatives for the exact Jacobian).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Algebraic {
-    pub p_gg_pa: f64,
-    pub t_gg_k: f64,
-    pub p_pl_pa: f64,
-    pub t_pl_k: f64,
+pub struct Algebraic<D = f64> {
+    pub p_gg_pa: D,
+    pub t_gg_k: D,
+    pub p_pl_pa: D,
+    pub t_pl_k: D,
 }
 
-impl Algebraic {
-    pub fn from_dae(y: &[f64]) -> Self {
+impl<D: Copy> Algebraic<D> {
+    pub fn from_dae(y: &[D]) -> Self {
         Algebraic { p_gg_pa: y[P_GG], t_gg_k: y[T_GG], p_pl_pa: y[P_PL], t_pl_k: y[T_PL] }
     }
-    pub fn write_dae(&self, y: &mut [f64]) {
+    pub fn write_dae(&self, y: &mut [D]) {
         y[P_GG] = self.p_gg_pa;
         y[T_GG] = self.t_gg_k;
         y[P_PL] = self.p_pl_pa;

@@ -15,6 +15,11 @@
 //! The masses are mixed as they are, without clamping: an absent component sits at zero and a
 //! Newton iterate moves it by the size of its tolerance to either side, where a clamp would put
 //! a kink into the Jacobian (docs/model.md §2, §12).
+//!
+//! The state functions are generic over the [`Scalar`] they are evaluated in (`f64`, or a
+//! dual number for the exact Jacobian, docs/model.md §18); the species constants are `f64`.
+
+use super::scalar::{at_least, constant, Scalar};
 
 /// Universal gas constant, J/(mol K) (CODATA 2018, exact).
 pub const RU_J_MOL_K: f64 = 8.314462618;
@@ -41,16 +46,16 @@ impl Component {
     }
 }
 
-/// A gas with constant specific heats and a Noble-Abel covolume: one species, or the
-/// mass-averaged constants of a [`Mixture`].
+/// A gas with constant specific heats and a Noble-Abel covolume: one species (`f64`), or the
+/// mass-averaged constants of a [`Mixture`], which depend on the state.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct GasSpecies {
+pub struct GasSpecies<D = f64> {
     /// Specific gas constant R, J/(kg K).
-    pub r_j_kg_k: f64,
+    pub r_j_kg_k: D,
     /// Specific heat at constant volume, J/(kg K).
-    pub cv_j_kg_k: f64,
+    pub cv_j_kg_k: D,
     /// Noble-Abel covolume b, m3/kg (0 for an ideal gas).
-    pub covolume_m3_kg: f64,
+    pub covolume_m3_kg: D,
 }
 
 impl GasSpecies {
@@ -65,20 +70,31 @@ impl GasSpecies {
         Self { r_j_kg_k, cv_j_kg_k: r_j_kg_k / gm1, covolume_m3_kg }
     }
 
+    /// The species' constants as constants of the scalar type `D`.
+    pub fn lift<D: Scalar>(&self) -> GasSpecies<D> {
+        GasSpecies {
+            r_j_kg_k: constant(self.r_j_kg_k),
+            cv_j_kg_k: constant(self.cv_j_kg_k),
+            covolume_m3_kg: constant(self.covolume_m3_kg),
+        }
+    }
+}
+
+impl<D: Scalar> GasSpecies<D> {
     /// Ratio of specific heats `(cv + R) / cv`.
-    pub fn gamma(&self) -> f64 {
+    pub fn gamma(&self) -> D {
         self.cp_j_kg_k() / self.cv_j_kg_k
     }
 
     /// Specific heat at constant pressure `cv + R`, J/(kg K) (eq 2.70).
-    pub fn cp_j_kg_k(&self) -> f64 {
+    pub fn cp_j_kg_k(&self) -> D {
         self.cv_j_kg_k + self.r_j_kg_k
     }
 
     /// Specific enthalpy `h = e + p v = cp T + b p`, J/kg: what a flow carries out of the
     /// volume it leaves (Noble-Abel: `p v = R T + b p`; the thesis' eq 3.6 and 3.16 carry
     /// `cp T`, docs/model.md §2).
-    pub fn specific_enthalpy_j_kg(&self, t_gas_k: f64, p_pa: f64) -> f64 {
+    pub fn specific_enthalpy_j_kg(&self, t_gas_k: D, p_pa: D) -> D {
         self.cp_j_kg_k() * t_gas_k + self.covolume_m3_kg * p_pa
     }
 }
@@ -88,14 +104,14 @@ pub type Composition = [GasSpecies; N_COMPONENTS];
 
 /// The gas in one volume: its total mass and the mass-averaged constants of its components.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Mixture {
+pub struct Mixture<D = f64> {
     /// Total gas mass, kg.
-    pub mass_kg: f64,
+    pub mass_kg: D,
     /// Mass-averaged R, cv and covolume (so that `b m = sum_i b_i m_i`).
-    pub gas: GasSpecies,
+    pub gas: GasSpecies<D>,
 }
 
-impl Mixture {
+impl<D: Scalar> Mixture<D> {
     /// Mixture of the three components with masses `masses_kg` (in [`Component`] order),
     /// mixed by mass as they are: a slightly negative component (a Newton iterate around an
     /// absent one) enters with its sign, so the properties stay smooth there.
@@ -103,13 +119,13 @@ impl Mixture {
     /// With a non-positive total mass the volume holds no gas: the mass is that total and the
     /// constants are those of `species[0]` (air), so that every state function stays finite
     /// and the caller sees a mass outside the physical range.
-    pub fn new(species: &Composition, masses_kg: &[f64; N_COMPONENTS]) -> Self {
-        let total: f64 = masses_kg.iter().sum();
+    pub fn new(species: &Composition, masses_kg: &[D; N_COMPONENTS]) -> Self {
+        let total: D = masses_kg.iter().copied().sum();
         if total <= 0.0 {
-            return Self { mass_kg: total, gas: species[0] };
+            return Self { mass_kg: total, gas: species[0].lift() };
         }
         let average = |property: fn(&GasSpecies) -> f64| {
-            masses_kg.iter().zip(species).map(|(mi, s)| mi * property(s)).sum::<f64>() / total
+            masses_kg.iter().zip(species).map(|(mi, s)| *mi * property(s)).sum::<D>() / total
         };
         Self {
             mass_kg: total,
@@ -123,23 +139,23 @@ impl Mixture {
 
     /// Volume not occupied by the covolume, `V - b m`, m3. Non-positive means the state is
     /// outside the EOS domain (the caller should reject the trial step).
-    pub fn free_volume_m3(&self, volume_m3: f64) -> f64 {
+    pub fn free_volume_m3(&self, volume_m3: D) -> D {
         volume_m3 - self.gas.covolume_m3_kg * self.mass_kg
     }
 
     /// Temperature from the extensive internal energy U (J): `T = U / (m cv)` (eq 2.57 with
     /// e = cv T). Zero mass or negative U give 0 K.
-    pub fn temperature_k(&self, internal_energy_j: f64) -> f64 {
+    pub fn temperature_k(&self, internal_energy_j: D) -> D {
         let heat_capacity = self.mass_kg * self.gas.cv_j_kg_k;
         if heat_capacity > 0.0 && internal_energy_j > 0.0 {
             internal_energy_j / heat_capacity
         } else {
-            0.0
+            D::zero()
         }
     }
 
     /// Extensive internal energy `U = m cv T`, J (inverse of [`Self::temperature_k`]).
-    pub fn internal_energy_j(&self, t_gas_k: f64) -> f64 {
+    pub fn internal_energy_j(&self, t_gas_k: D) -> D {
         self.mass_kg * self.gas.cv_j_kg_k * t_gas_k
     }
 
@@ -149,15 +165,15 @@ impl Mixture {
     /// Negative T counts as 0 K (p = 0). If `V - b m <= 0` the state is outside the EOS domain
     /// and `f64::INFINITY` is returned: the caller must treat a non-finite pressure as a
     /// recoverable failure.
-    pub fn pressure_pa(&self, t_gas_k: f64, volume_m3: f64) -> f64 {
+    pub fn pressure_pa(&self, t_gas_k: D, volume_m3: D) -> D {
         let free = self.free_volume_m3(volume_m3);
-        let mrt = self.mass_kg * self.gas.r_j_kg_k * t_gas_k.max(0.0);
+        let mrt = self.mass_kg * self.gas.r_j_kg_k * at_least(t_gas_k, 0.0);
         if free > 0.0 {
             mrt / free
         } else if mrt > 0.0 {
-            f64::INFINITY
+            constant(f64::INFINITY)
         } else {
-            0.0
+            D::zero()
         }
     }
 
@@ -167,25 +183,25 @@ impl Mixture {
     /// volume's pair (p, T) is unit upper-triangular, hence nonsingular: the DAE is index 1 by
     /// construction (docs/model.md §1.4). Unlike [`Self::pressure_pa`] it does not clamp T, so
     /// it stays smooth for a trial state; the caller rejects `V - b m <= 0` first.
-    pub fn eos_residual_pa(&self, p_pa: f64, t_gas_k: f64, volume_m3: f64) -> f64 {
+    pub fn eos_residual_pa(&self, p_pa: D, t_gas_k: D, volume_m3: D) -> D {
         p_pa - self.mass_kg * self.gas.r_j_kg_k * t_gas_k / self.free_volume_m3(volume_m3)
     }
 
     /// Specific enthalpy `cp T + b p` of the mixture, J/kg (see
     /// [`GasSpecies::specific_enthalpy_j_kg`]).
-    pub fn specific_enthalpy_j_kg(&self, t_gas_k: f64, p_pa: f64) -> f64 {
+    pub fn specific_enthalpy_j_kg(&self, t_gas_k: D, p_pa: D) -> D {
         self.gas.specific_enthalpy_j_kg(t_gas_k, p_pa)
     }
 }
 
 /// Mass fractions of a volume's components: what a flow out of it carries. A volume without
 /// gas (non-positive total) gives pure air, the only gas a flow can bring into an empty volume.
-pub fn mass_fractions(masses_kg: &[f64; N_COMPONENTS]) -> [f64; N_COMPONENTS] {
-    let total: f64 = masses_kg.iter().sum();
+pub fn mass_fractions<D: Scalar>(masses_kg: &[D; N_COMPONENTS]) -> [D; N_COMPONENTS] {
+    let total: D = masses_kg.iter().copied().sum();
     if total > 0.0 {
         masses_kg.map(|m| m / total)
     } else {
-        AIR_ONLY
+        AIR_ONLY.map(constant)
     }
 }
 
@@ -195,12 +211,12 @@ pub const AIR_ONLY: [f64; N_COMPONENTS] = [1.0, 0.0, 0.0];
 /// Density of a Noble-Abel gas from p and T: `rho = p / (R T + b p)`, kg/m3 (eq 3.78 with the
 /// sign of the covolume term corrected: the thesis prints `R T - b p`, docs/model.md §16).
 /// 0 if `R T + b p <= 0`.
-pub fn noble_abel_density_kg_m3(p_pa: f64, t_gas_k: f64, r_j_kg_k: f64, covolume_m3_kg: f64) -> f64 {
+pub fn noble_abel_density_kg_m3<D: Scalar>(p_pa: D, t_gas_k: D, r_j_kg_k: D, covolume_m3_kg: D) -> D {
     let denom = r_j_kg_k * t_gas_k + covolume_m3_kg * p_pa;
     if denom > 0.0 && p_pa > 0.0 {
         p_pa / denom
     } else {
-        0.0
+        D::zero()
     }
 }
 

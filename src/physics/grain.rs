@@ -38,6 +38,8 @@
 
 use std::f64::consts::PI;
 
+use super::scalar::{at_least, clamped, constant, Scalar};
+
 /// Why a grain geometry was rejected.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum GrainError {
@@ -83,9 +85,9 @@ pub enum GrainPhase {
 
 /// Cross-section of one grain at a regression distance: area (m2) and burning perimeter (m).
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct Section {
-    area_m2: f64,
-    perimeter_m: f64,
+struct Section<D> {
+    area_m2: D,
+    perimeter_m: D,
 }
 
 /// A 7-perforation grain.
@@ -107,8 +109,8 @@ const RING: f64 = 6.0;
 /// Total perforations N.
 const N_PERF: f64 = 7.0;
 
-fn clamp_cos(x: f64) -> f64 {
-    x.clamp(-1.0, 1.0)
+fn clamp_cos<D: Scalar>(x: D) -> D {
+    clamped(x, -1.0, 1.0)
 }
 
 impl Grain {
@@ -194,30 +196,30 @@ impl Grain {
     }
 
     /// Cross-section (area and burning perimeter) of one grain at regression distance e.
-    fn section(&self, e_m: f64) -> Section {
-        let e = e_m.max(0.0);
-        match self.phase(e) {
+    fn section<D: Scalar>(&self, e_m: D) -> Section<D> {
+        let e = at_least(e_m, 0.0);
+        match self.phase(e.re()) {
             GrainPhase::PreBurnthrough => {
-                let u = 2.0 * e;
-                let outer = self.outer_diameter_m - u;
-                let perf = self.perforation_diameter_m + u;
+                let u = e * 2.0;
+                let outer = constant::<D>(self.outer_diameter_m) - u;
+                let perf = u + self.perforation_diameter_m;
                 Section {
-                    area_m2: 0.25 * PI * (outer * outer - N_PERF * perf * perf),
-                    perimeter_m: PI * (outer + N_PERF * perf),
+                    area_m2: (outer * outer - perf * N_PERF * perf) * (0.25 * PI),
+                    perimeter_m: (outer + perf * N_PERF) * PI,
                 }
             }
-            GrainPhase::BurntOut => Section { area_m2: 0.0, perimeter_m: 0.0 },
+            GrainPhase::BurntOut => Section { area_m2: D::zero(), perimeter_m: D::zero() },
             _ => {
-                let mut s = Section { area_m2: 0.0, perimeter_m: 0.0 };
+                let mut s = Section { area_m2: D::zero(), perimeter_m: D::zero() };
                 if e < self.e_large_out_m {
                     let l = self.large_sliver(e);
-                    s.area_m2 += RING * l.area_m2;
-                    s.perimeter_m += RING * l.perimeter_m;
+                    s.area_m2 += l.area_m2 * RING;
+                    s.perimeter_m += l.perimeter_m * RING;
                 }
                 if e < self.e_small_out_m {
                     let sm = self.small_sliver(e);
-                    s.area_m2 += RING * sm.area_m2;
-                    s.perimeter_m += RING * sm.perimeter_m;
+                    s.area_m2 += sm.area_m2 * RING;
+                    s.perimeter_m += sm.perimeter_m * RING;
                 }
                 s
             }
@@ -227,41 +229,41 @@ impl Grain {
     /// Burning surface of one grain at regression distance e, m2: `(L - 2e) P + 2 A`
     /// (eq 2.13 before burnthrough, eq 2.28-2.32 / 3.70-3.77 after; 0 after burnout).
     /// Negative e is treated as 0.
-    pub fn surface_m2(&self, e_m: f64) -> f64 {
-        let e = e_m.max(0.0);
+    pub fn surface_m2<D: Scalar>(&self, e_m: D) -> D {
+        let e = at_least(e_m, 0.0);
         let s = self.section(e);
-        ((self.length_m - 2.0 * e) * s.perimeter_m + 2.0 * s.area_m2).max(0.0)
+        at_least((constant::<D>(self.length_m) - e * 2.0) * s.perimeter_m + s.area_m2 * 2.0, 0.0)
     }
 
     /// One large outer sliver (eq 2.21-2.25, 2.28, 2.30 corrected): bounded by the outer
     /// circle (arc OQ beta) and two ring perforations (arcs AQ chi each).
-    fn large_sliver(&self, e: f64) -> Section {
+    fn large_sliver<D: Scalar>(&self, e: D) -> Section<D> {
         let oa = 0.25 * (self.outer_diameter_m + self.perforation_diameter_m);
         let ad = oa * (PI / RING).sin();
-        let aq = 0.5 * self.perforation_diameter_m + e;
-        let oq = 0.5 * self.outer_diameter_m - e;
-        let omega = clamp_cos(ad / aq).acos();
-        let oaq = clamp_cos((oa * oa + aq * aq - oq * oq) / (2.0 * oa * aq)).acos();
-        let chi = (oaq - omega - PI * (0.5 - 1.0 / RING)).max(0.0);
-        let phi = clamp_cos((oa * oa + oq * oq - aq * aq) / (2.0 * oa * oq)).acos();
-        let beta = (2.0 * (PI / RING - phi)).max(0.0);
-        let half_chord_outer = oq * (0.5 * beta).sin();
-        let chord_perf = 2.0 * aq * (0.5 * chi).sin();
-        let height = (chord_perf * chord_perf - half_chord_outer * half_chord_outer).max(0.0).sqrt();
-        let area = half_chord_outer * height + 0.5 * oq * oq * (beta - beta.sin()) - aq * aq * (chi - chi.sin());
-        Section { area_m2: area.max(0.0), perimeter_m: beta * oq + 2.0 * chi * aq }
+        let aq = e + 0.5 * self.perforation_diameter_m;
+        let oq = constant::<D>(0.5 * self.outer_diameter_m) - e;
+        let omega = clamp_cos(constant::<D>(ad) / aq).acos();
+        let oaq = clamp_cos((aq * aq + oa * oa - oq * oq) / (aq * (2.0 * oa))).acos();
+        let chi = at_least(oaq - omega - PI * (0.5 - 1.0 / RING), 0.0);
+        let phi = clamp_cos((oq * oq + oa * oa - aq * aq) / (oq * (2.0 * oa))).acos();
+        let beta = at_least((constant::<D>(PI / RING) - phi) * 2.0, 0.0);
+        let half_chord_outer = oq * (beta * 0.5).sin();
+        let chord_perf = aq * 2.0 * (chi * 0.5).sin();
+        let height = at_least(chord_perf * chord_perf - half_chord_outer * half_chord_outer, 0.0).sqrt();
+        let area = half_chord_outer * height + oq * 0.5 * oq * (beta - beta.sin()) - aq * aq * (chi - chi.sin());
+        Section { area_m2: at_least(area, 0.0), perimeter_m: beta * oq + chi * 2.0 * aq }
     }
 
     /// One small inner sliver (eq 2.26-2.27, 2.29, 2.31 corrected): the curvilinear triangle
     /// between three circles of radius OZ whose centres are OA apart.
-    fn small_sliver(&self, e: f64) -> Section {
+    fn small_sliver<D: Scalar>(&self, e: D) -> Section<D> {
         let oa = 0.25 * (self.outer_diameter_m + self.perforation_diameter_m);
-        let oz = 0.5 * self.perforation_diameter_m + e;
-        let phi1 = clamp_cos(oa / (2.0 * oz)).acos();
-        let beta1 = (2.0 * PI / RING - 2.0 * phi1).max(0.0);
-        let s = (0.5 * beta1).sin();
-        let area = oz * oz * (3f64.sqrt() * s * s - 1.5 * (beta1 - beta1.sin()));
-        Section { area_m2: area.max(0.0), perimeter_m: 3.0 * oz * beta1 }
+        let oz = e + 0.5 * self.perforation_diameter_m;
+        let phi1 = clamp_cos(constant::<D>(oa) / (oz * 2.0)).acos();
+        let beta1 = at_least(constant::<D>(2.0 * PI / RING) - phi1 * 2.0, 0.0);
+        let s = (beta1 * 0.5).sin();
+        let area = oz * oz * (s * 3f64.sqrt() * s - (beta1 - beta1.sin()) * 1.5);
+        Section { area_m2: at_least(area, 0.0), perimeter_m: oz * 3.0 * beta1 }
     }
 }
 

@@ -18,20 +18,22 @@
 //! they bound, unclamped like them (a trial step past "burst disk fully open" sees a fraction
 //! above 1 in both, consistent with the merge rate).
 
+use super::scalar::{at_least, Scalar};
+
 /// Stefan-Boltzmann constant, W/(m2 K4) (CODATA 2018).
 pub const STEFAN_BOLTZMANN_W_M2_K4: f64 = 5.670374419e-8;
 
 /// Convective heat flow gas -> wall `h A (T_g - T_w)`, W (eq 2.35, 3.44-3.45).
-pub fn convective_heat_rate_w(h_w_m2_k: f64, area_m2: f64, t_gas_k: f64, t_wall_k: f64) -> f64 {
-    h_w_m2_k * area_m2 * (t_gas_k - t_wall_k)
+pub fn convective_heat_rate_w<D: Scalar>(h_w_m2_k: f64, area_m2: D, t_gas_k: D, t_wall_k: D) -> D {
+    area_m2 * h_w_m2_k * (t_gas_k - t_wall_k)
 }
 
 /// Radiative heat flow gas -> wall `eps_g eps_w sigma A (T_g^4 - T_w^4)`, W (eq 2.36,
 /// 3.46-3.47), with `radiation_w_m2_k4 = eps_g eps_w sigma`. Negative temperatures (a trial
 /// step) count as 0 K so the flow keeps the sign of the temperature difference.
-pub fn radiative_heat_rate_w(radiation_w_m2_k4: f64, area_m2: f64, t_gas_k: f64, t_wall_k: f64) -> f64 {
-    let (tg, tw) = (t_gas_k.max(0.0), t_wall_k.max(0.0));
-    radiation_w_m2_k4 * area_m2 * (tg.powi(4) - tw.powi(4))
+pub fn radiative_heat_rate_w<D: Scalar>(radiation_w_m2_k4: f64, area_m2: D, t_gas_k: D, t_wall_k: D) -> D {
+    let (tg, tw) = (at_least(t_gas_k, 0.0), at_least(t_wall_k, 0.0));
+    area_m2 * radiation_w_m2_k4 * (tg.powi(4) - tw.powi(4))
 }
 
 /// Parameters of the heat exchange between one gas volume and its wall.
@@ -51,7 +53,7 @@ impl WallExchange {
     }
 
     /// Total heat flow gas -> wall, W (eq 3.48-3.49).
-    pub fn heat_rate_w(&self, area_m2: f64, t_gas_k: f64, t_wall_k: f64) -> f64 {
+    pub fn heat_rate_w<D: Scalar>(&self, area_m2: D, t_gas_k: D, t_wall_k: D) -> D {
         convective_heat_rate_w(self.h_w_m2_k, area_m2, t_gas_k, t_wall_k)
             + radiative_heat_rate_w(self.radiation_w_m2_k4, area_m2, t_gas_k, t_wall_k)
     }
@@ -64,13 +66,13 @@ pub fn heat_capacity_per_area_j_km2(rho_wall_kg_m3: f64, c_wall_j_kg_k: f64, s_w
 
 /// Temperature of a lumped wall that started at `t_initial_k` and has absorbed
 /// `heat_absorbed_j` over the wetted area `area_m2`: `T_0 + Q_w / (rho_w c_w s_w A_w)`, K.
-pub fn lumped_wall_temperature_k(
+pub fn lumped_wall_temperature_k<D: Scalar>(
     t_initial_k: f64,
-    heat_absorbed_j: f64,
+    heat_absorbed_j: D,
     capacity_per_area_j_km2: f64,
-    area_m2: f64,
-) -> f64 {
-    t_initial_k + heat_absorbed_j / (capacity_per_area_j_km2 * area_m2)
+    area_m2: D,
+) -> D {
+    heat_absorbed_j / (area_m2 * capacity_per_area_j_km2) + t_initial_k
 }
 
 /// Heated GG wall area `A_cc + f_open A_pcc`, m2 (eq 3.44, 3.46): the post-combustion chamber
@@ -82,8 +84,8 @@ pub fn gas_generator_wall_area_m2(a_cc_m2: f64, a_pcc_m2: f64, f_open: f64) -> f
 
 /// Heated plenum wall area `A_PL0 + pi D_bore x`, m2 (eq 3.45, 3.47): the tube wall uncovered
 /// by the piston travel x is added; `bore_perimeter_m` is `pi D_bore`.
-pub fn plenum_wall_area_m2(a_pl0_m2: f64, bore_perimeter_m: f64, travel_m: f64) -> f64 {
-    a_pl0_m2 + bore_perimeter_m * travel_m
+pub fn plenum_wall_area_m2<D: Scalar>(a_pl0_m2: f64, bore_perimeter_m: f64, travel_m: D) -> D {
+    travel_m * bore_perimeter_m + a_pl0_m2
 }
 
 #[cfg(test)]
@@ -94,7 +96,7 @@ mod tests {
     fn convective_and_radiative_by_hand() {
         // GG baseline: h = 3.5e4, A = 4e-3, Tg = 2900, Tw = 300
         let qc = convective_heat_rate_w(3.5e4, 4e-3, 2900.0, 300.0);
-        assert!((qc - 3.5e4 * 4e-3 * 2600.0).abs() < 1e-9);
+        assert!((qc - 3.5e4 * 4e-3 * 2600.0_f64).abs() < 1e-9);
         let ex = WallExchange::new(3.5e4, 0.7, 0.1);
         let qr = radiative_heat_rate_w(ex.radiation_w_m2_k4, 4e-3, 2900.0, 300.0);
         let by_hand = 0.07 * 5.670374419e-8 * 4e-3 * (2900f64.powi(4) - 300f64.powi(4));
@@ -113,7 +115,7 @@ mod tests {
         assert!(ex.heat_rate_w(1e-2, 400.0, 500.0) < 0.0);
         let rad = WallExchange::new(0.0, 0.7, 0.1).radiation_w_m2_k4;
         assert!(radiative_heat_rate_w(rad, 1.0, -5.0, 300.0) < 0.0);
-        assert!(radiative_heat_rate_w(rad, 1.0, -5.0, 300.0).is_finite());
+        assert!(radiative_heat_rate_w(rad, 1.0, -5.0, 300.0_f64).is_finite());
     }
 
     #[test]
@@ -122,7 +124,7 @@ mod tests {
         let c = heat_capacity_per_area_j_km2(7850.0, 490.0, 0.5e-3);
         assert!((c - 1923.25).abs() < 1e-9);
         // 7.693 J absorbed over 4e-3 m2: 1 K above the start
-        assert!((lumped_wall_temperature_k(294.15, 7.693, c, 4e-3) - 295.15).abs() < 1e-12);
+        assert!((lumped_wall_temperature_k(294.15, 7.693_f64, c, 4e-3) - 295.15).abs() < 1e-12);
         assert_eq!(gas_generator_wall_area_m2(4e-3, 6e-3, 0.0), 4e-3);
         assert!((gas_generator_wall_area_m2(4e-3, 6e-3, 0.5) - 7e-3).abs() < 1e-18);
         let perimeter = std::f64::consts::PI * 0.09;
@@ -152,7 +154,7 @@ mod tests {
         let ex = WallExchange::new(3.5e4, 0.7, 0.1);
         let (cg, c, a) = (0.5, heat_capacity_per_area_j_km2(7850.0, 490.0, 0.5e-3), 4e-3);
         let t0 = 300.0;
-        let (mut tg, mut q_wall) = (2900.0, 0.0);
+        let (mut tg, mut q_wall): (f64, f64) = (2900.0, 0.0);
         let e0 = cg * tg;
         let dt = 1e-6;
         for _ in 0..200_000 {

@@ -17,6 +17,8 @@
 //! - Coulomb friction with stick / slip, for the resting stack and stops: the friction force,
 //!   the break-away margins (the root functions of a stuck body) and the state after a stop.
 
+use super::scalar::{at_least, clamped, clamped_between, Scalar};
+
 /// Normal force of one O-ring `E (delta / d_2) A`, N (eq 2.37); 0 if `d_2 <= 0`.
 pub fn o_ring_normal_force_n(e_seal_pa: f64, delta_seal_m: f64, d_seal_m: f64, a_seal_m2: f64) -> f64 {
     if d_seal_m > 0.0 {
@@ -64,11 +66,11 @@ impl PackSpring {
     /// Spring force at compression x, N (eq 2.85, 2.91, 3.83). The fit is defined for
     /// `x >= 0`; for `x < 0` (no contact) it returns 0 — whether the pack touches is the
     /// assembly's event (the force jumps from 0 to C at first contact).
-    pub fn force_n(&self, x_compression_m: f64) -> f64 {
+    pub fn force_n<D: Scalar>(&self, x_compression_m: D) -> D {
         if x_compression_m >= 0.0 {
-            self.c_pack_n * (self.k_pack_per_m * x_compression_m).exp()
+            (x_compression_m * self.k_pack_per_m).exp() * self.c_pack_n
         } else {
-            0.0
+            D::zero()
         }
     }
 
@@ -86,8 +88,8 @@ impl PackSpring {
 }
 
 /// Pack damping force `c v`, N, signed with the compression rate v (eq 2.86, 3.84).
-pub fn damper_force_n(c_pack_n_s_m: f64, compression_rate_m_s: f64) -> f64 {
-    c_pack_n_s_m * compression_rate_m_s
+pub fn damper_force_n<D: Scalar>(c_pack_n_s_m: f64, compression_rate_m_s: D) -> D {
+    compression_rate_m_s * c_pack_n_s_m
 }
 
 /// Friction between the pack and the tube wall (eq 2.93, 3.86), its constants combined once.
@@ -113,12 +115,12 @@ impl PackWallFriction {
     /// displacement (how much of it has left the tube); `(L - x)/L` is clamped to [0, 1] (0
     /// once the pack is out, at x = L, where the assembly puts a root function). A plenum below
     /// ambient gives 0: the wall cannot pull.
-    pub fn friction_n(&self, p_pl_pa: f64, p_env_pa: f64, x_pack_m: f64) -> f64 {
+    pub fn friction_n<D: Scalar>(&self, p_pl_pa: D, p_env_pa: f64, x_pack_m: D) -> D {
         if self.length_m <= 0.0 {
-            return 0.0;
+            return D::zero();
         }
-        let in_tube = ((self.length_m - x_pack_m) / self.length_m).clamp(0.0, 1.0);
-        self.mu_nu * (p_pl_pa - p_env_pa).max(0.0) * self.area_m2 * in_tube
+        let in_tube = clamped((D::from(self.length_m) - x_pack_m) / self.length_m, 0.0, 1.0);
+        at_least(p_pl_pa - p_env_pa, 0.0) * self.mu_nu * self.area_m2 * in_tube
     }
 }
 
@@ -130,8 +132,8 @@ pub fn drag_coefficient_kg_m(rho_ambient_kg_m3: f64, cd: f64, area_m2: f64) -> f
 
 /// Aerodynamic drag `0.5 rho_amb Cd A v |v|`, N, signed with v (it opposes the motion when
 /// subtracted), from the [`drag_coefficient_kg_m`].
-pub fn drag_force_n(drag_coefficient_kg_m: f64, v_m_s: f64) -> f64 {
-    drag_coefficient_kg_m * v_m_s * v_m_s.abs()
+pub fn drag_force_n<D: Scalar>(drag_coefficient_kg_m: f64, v_m_s: D) -> D {
+    v_m_s * drag_coefficient_kg_m * v_m_s.abs()
 }
 
 /// Ideal-gas ambient density `p / (R T)`, kg/m3 (0 for non-positive T).
@@ -161,7 +163,7 @@ pub fn gravity_force_n(mass_kg: f64, g_axial_m_s2: f64) -> f64 {
 /// Pressure force `(P_PL - P_env) A`, N, signed (eq 2.90, 3.52 without the thesis' clipping
 /// at 0: a plenum below ambient pulls the piston back, docs/model.md §16). On the piston while
 /// it is in the tube; on the mortar base as long as the plenum holds gas.
-pub fn pressure_force_n(p_pl_pa: f64, p_env_pa: f64, area_m2: f64) -> f64 {
+pub fn pressure_force_n<D: Scalar>(p_pl_pa: D, p_env_pa: f64, area_m2: f64) -> D {
     (p_pl_pa - p_env_pa) * area_m2
 }
 
@@ -179,22 +181,22 @@ pub enum SlideState {
 /// Coulomb friction force (signed, along +x), N. Sliding: `-+F_lim` opposing the motion
 /// (the direction is the state, fixed between events, not the sign of a velocity that may be
 /// 0 at a restart). Stuck: it cancels the net drive, clamped to `[-F_lim, F_lim]`.
-pub fn coulomb_friction_n(state: SlideState, drive_force_n: f64, friction_limit_n: f64) -> f64 {
-    let lim = friction_limit_n.max(0.0);
+pub fn coulomb_friction_n<D: Scalar>(state: SlideState, drive_force_n: D, friction_limit_n: D) -> D {
+    let lim = at_least(friction_limit_n, 0.0);
     match state {
         SlideState::SlidingPositive => -lim,
         SlideState::SlidingNegative => lim,
-        SlideState::Stuck => (-drive_force_n).clamp(-lim, lim),
+        SlideState::Stuck => clamped_between(-drive_force_n, -lim, lim),
     }
 }
 
 /// The part of a friction force carried by one of the contributions to its limit, in
 /// proportion to that contribution (`friction part / limit`); 0 when there is no limit.
-pub fn friction_share_n(friction_n: f64, part_limit_n: f64, friction_limit_n: f64) -> f64 {
+pub fn friction_share_n<D: Scalar>(friction_n: D, part_limit_n: D, friction_limit_n: D) -> D {
     if friction_limit_n > 0.0 {
         friction_n * part_limit_n / friction_limit_n
     } else {
-        0.0
+        D::zero()
     }
 }
 

@@ -20,6 +20,8 @@
 //!   (eq 2.35-2.36, 3.44-3.49).
 //! - [`mechanics`]: O-ring friction, pack spring / damper / wall friction, drag, gravity,
 //!   pressure force, Coulomb stick / slip (eq 2.37-2.53, 2.83-2.98, 3.51-3.53, 3.83-3.89).
+//! - [`scalar`]: the number type the laws are written in, `f64` or a dual number carrying
+//!   exact derivatives (docs/model.md §18).
 
 pub mod gas;
 pub mod grain;
@@ -28,3 +30,4 @@ pub mod initiators;
 pub mod mechanics;
 pub mod orifice;
 pub mod propellant;
+pub mod scalar;

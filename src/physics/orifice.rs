@@ -36,41 +36,55 @@
 //! leaves the muzzle ([`vent_curtain_area_eff_m2`]).
 
 use super::gas::{noble_abel_density_kg_m3, GasSpecies};
+use super::scalar::{at_least, constant, hypot, Scalar};
 
 /// Relative pressure difference below which the unchoked law is regularised (see module doc).
 pub const DEFAULT_DP_REGULARISATION: f64 = 1e-6;
 
-/// Gas state on one side of an orifice.
+/// Gas state on one side of an orifice (`f64`, or a [`Scalar`] carrying derivatives).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FlowState {
+pub struct FlowState<D = f64> {
     /// Static pressure, Pa.
-    pub p_pa: f64,
+    pub p_pa: D,
     /// Gas temperature, K.
-    pub t_k: f64,
+    pub t_k: D,
     /// Specific gas constant, J/(kg K).
-    pub r_j_kg_k: f64,
+    pub r_j_kg_k: D,
     /// Ratio of specific heats.
-    pub gamma: f64,
+    pub gamma: D,
     /// Noble-Abel covolume, m3/kg.
-    pub covolume_m3_kg: f64,
+    pub covolume_m3_kg: D,
 }
 
-impl FlowState {
+impl<D: Scalar> FlowState<D> {
     /// A gas (a species or a mixture's constants) at (p, T).
-    pub fn new(gas: &GasSpecies, p_pa: f64, t_k: f64) -> Self {
+    pub fn new(gas: &GasSpecies<D>, p_pa: D, t_k: D) -> Self {
         Self { p_pa, t_k, r_j_kg_k: gas.r_j_kg_k, gamma: gas.gamma(), covolume_m3_kg: gas.covolume_m3_kg }
     }
 
     /// Noble-Abel density `p / (R T + b p)`, kg/m3 (0 outside the domain).
-    pub fn density_kg_m3(&self) -> f64 {
+    pub fn density_kg_m3(&self) -> D {
         noble_abel_density_kg_m3(self.p_pa, self.t_k, self.r_j_kg_k, self.covolume_m3_kg)
     }
 }
 
+impl FlowState {
+    /// A fixed state (the surroundings) as constants of the scalar type `D`.
+    pub fn lift<D: Scalar>(&self) -> FlowState<D> {
+        FlowState {
+            p_pa: constant(self.p_pa),
+            t_k: constant(self.t_k),
+            r_j_kg_k: constant(self.r_j_kg_k),
+            gamma: constant(self.gamma),
+            covolume_m3_kg: constant(self.covolume_m3_kg),
+        }
+    }
+}
+
 /// Critical pressure ratio `(2/(gamma+1))^(gamma/(gamma-1))` (eq 2.71, 3.79).
-pub fn critical_pressure_ratio(gamma: f64) -> f64 {
-    let g = gamma.max(1.0 + 1e-9);
-    (2.0 / (g + 1.0)).powf(g / (g - 1.0))
+pub fn critical_pressure_ratio<D: Scalar>(gamma: D) -> D {
+    let g = at_least(gamma, 1.0 + 1e-9);
+    (constant::<D>(2.0) / (g + 1.0)).powd(g / (g - 1.0))
 }
 
 /// Area of one circular orifice of diameter D, m2.
@@ -97,45 +111,45 @@ pub fn annulus_area_m2(bore_diameter_m: f64, radial_gap_m: f64) -> f64 {
 /// One-way flow from `up` to a lower pressure `p_down_pa` through `effective_area_m2`, kg/s,
 /// unregularised (eq 3.78-3.82). 0 if `p_down >= p_up` or the upstream state is outside the
 /// domain (p, T <= 0); a negative downstream pressure counts as 0 (choked).
-pub fn one_way_mass_flow_kg_s(effective_area_m2: f64, up: &FlowState, p_down_pa: f64) -> f64 {
+pub fn one_way_mass_flow_kg_s<D: Scalar>(effective_area_m2: D, up: &FlowState<D>, p_down_pa: D) -> D {
     let p_u = up.p_pa;
     let rho_u = up.density_kg_m3();
     if p_u <= 0.0 || rho_u <= 0.0 || p_down_pa >= p_u || effective_area_m2 <= 0.0 {
-        return 0.0;
+        return D::zero();
     }
-    let g = up.gamma.max(1.0 + 1e-9);
-    let pr = p_down_pa.max(0.0) / p_u;
+    let g = at_least(up.gamma, 1.0 + 1e-9);
+    let pr = at_least(p_down_pa, 0.0) / p_u;
     let pr_cr = critical_pressure_ratio(g);
     let flux2 = if pr <= pr_cr {
         // van Kerckhoven function squared, eq 3.81
-        g * (2.0 / (g + 1.0)).powf((g + 1.0) / (g - 1.0))
+        g * (constant::<D>(2.0) / (g + 1.0)).powd((g + 1.0) / (g - 1.0))
     } else {
         // pr^(2/g) - pr^((g+1)/g) = pr^(2/g) (1 - pr^((g-1)/g)), with expm1/ln_1p so that the
         // bracket keeps its relative accuracy as pr -> 1
         let ln_pr = (-(p_u - p_down_pa) / p_u).ln_1p();
-        let bracket = (2.0 / g * ln_pr).exp() * -((g - 1.0) / g * ln_pr).exp_m1();
-        2.0 * g / (g - 1.0) * bracket
+        let bracket = (constant::<D>(2.0) / g * ln_pr).exp() * -((g - 1.0) / g * ln_pr).exp_m1();
+        g * 2.0 / (g - 1.0) * bracket
     };
-    effective_area_m2 * (p_u * rho_u * flux2.max(0.0)).sqrt()
+    effective_area_m2 * (p_u * rho_u * at_least(flux2, 0.0)).sqrt()
 }
 
 /// Signed flow from side a to side b (negative: from b to a), kg/s, with the upstream
 /// properties of the higher-pressure side and the default regularisation.
-pub fn mass_flow_kg_s(effective_area_m2: f64, a: &FlowState, b: &FlowState) -> f64 {
+pub fn mass_flow_kg_s<D: Scalar>(effective_area_m2: D, a: &FlowState<D>, b: &FlowState<D>) -> D {
     mass_flow_regularised_kg_s(effective_area_m2, a, b, DEFAULT_DP_REGULARISATION)
 }
 
 /// As [`mass_flow_kg_s`] with the relative regularisation scale `eps` (0 turns it off).
-pub fn mass_flow_regularised_kg_s(effective_area_m2: f64, a: &FlowState, b: &FlowState, eps: f64) -> f64 {
+pub fn mass_flow_regularised_kg_s<D: Scalar>(effective_area_m2: D, a: &FlowState<D>, b: &FlowState<D>, eps: f64) -> D {
     let (up, p_down, sign) = if a.p_pa >= b.p_pa { (a, b.p_pa, 1.0) } else { (b, a.p_pa, -1.0) };
     let raw = one_way_mass_flow_kg_s(effective_area_m2, up, p_down);
     if raw == 0.0 {
-        return 0.0;
+        return D::zero();
     }
     let dp = up.p_pa - p_down;
-    let delta = eps.max(0.0) * up.p_pa;
-    let factor = if delta > 0.0 { (dp / dp.hypot(delta)).sqrt() } else { 1.0 };
-    sign * raw * factor
+    let delta = up.p_pa * eps.max(0.0);
+    let factor = if delta > 0.0 { (dp / hypot(dp, delta)).sqrt() } else { D::one() };
+    raw * sign * factor
 }
 
 /// Effective vent area while the lower edge of the piston skirt is `lift_m` above the muzzle,
@@ -143,8 +157,8 @@ pub fn mass_flow_regularised_kg_s(effective_area_m2: f64, a: &FlowState, b: &Flo
 /// valve at lift h) between the muzzle lip and the skirt edge, which keeps the area continuous
 /// at E3 (h = 0; docs/model.md §6.2). `curtain_eff_m` is `Cd pi D`; a negative lift counts as 0.
 /// Where the curtain reaches the bore area is the caller's event.
-pub fn vent_curtain_area_eff_m2(gap_area_eff_m2: f64, curtain_eff_m: f64, lift_m: f64) -> f64 {
-    gap_area_eff_m2 + curtain_eff_m * lift_m.max(0.0)
+pub fn vent_curtain_area_eff_m2<D: Scalar>(gap_area_eff_m2: f64, curtain_eff_m: f64, lift_m: D) -> D {
+    at_least(lift_m, 0.0) * curtain_eff_m + gap_area_eff_m2
 }
 
 #[cfg(test)]

@@ -16,6 +16,7 @@
 //! ([`BurnLaw::ignition_root`]).
 
 use super::gas::RU_J_MOL_K;
+use super::scalar::{constant, Scalar};
 
 /// Burn-law constants of a propellant (thesis Table 6).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -67,13 +68,13 @@ impl BurnLaw {
 
     /// Ignition factor: `exp(-(Ea/Ru)(1/T_gas - 1/T_ig))` below T_ig (<= 1), 1 at or above;
     /// 0 for `T_gas <= 0` (its limit).
-    pub fn ignition_factor(&self, t_gas_k: f64) -> f64 {
+    pub fn ignition_factor<D: Scalar>(&self, t_gas_k: D) -> D {
         if t_gas_k >= self.t_ig_k {
-            1.0
+            D::one()
         } else if t_gas_k > 0.0 {
-            (-self.activation_temperature_k * (1.0 / t_gas_k - 1.0 / self.t_ig_k)).exp()
+            ((constant::<D>(1.0) / t_gas_k - 1.0 / self.t_ig_k) * -self.activation_temperature_k).exp()
         } else {
-            0.0
+            D::zero()
         }
     }
 
@@ -83,18 +84,18 @@ impl BurnLaw {
     }
 
     /// Regression rate r, m/s (eq 2.33 / 3.60-3.61 corrected). `p_gg_pa <= 0` gives 0.
-    pub fn rate_m_s(&self, p_gg_pa: f64, t_gas_k: f64) -> f64 {
+    pub fn rate_m_s<D: Scalar>(&self, p_gg_pa: D, t_gas_k: D) -> D {
         if p_gg_pa <= 0.0 || self.p_ref_pa <= 0.0 {
-            return 0.0;
+            return D::zero();
         }
-        self.beta_m_s * (p_gg_pa / self.p_ref_pa).powf(self.alpha) * self.ignition_factor(t_gas_k)
+        (p_gg_pa / self.p_ref_pa).powf(self.alpha) * self.beta_m_s * self.ignition_factor(t_gas_k)
     }
 }
 
 /// Gas generation rate `rho_p S_total r`, kg/s (eq 3.41), with the total burning surface of
 /// all grains (m2, never negative) and the regression rate (m/s, never negative).
-pub fn mass_generation_rate_kg_s(rho_prop_kg_m3: f64, surface_total_m2: f64, rate_m_s: f64) -> f64 {
-    rho_prop_kg_m3 * surface_total_m2 * rate_m_s
+pub fn mass_generation_rate_kg_s<D: Scalar>(rho_prop_kg_m3: f64, surface_total_m2: D, rate_m_s: D) -> D {
+    surface_total_m2 * rho_prop_kg_m3 * rate_m_s
 }
 
 #[cfg(test)]
@@ -116,13 +117,13 @@ mod tests {
         let law = BurnLaw::new(&THESIS, 294.15);
         // at T_cond = T0, p = P_ref, T_gas >= T_ig: r = beta0 exactly
         assert_eq!(law.beta_m_s(), 0.0023);
-        assert!((law.rate_m_s(1e6, 500.0) - 0.0023).abs() < 1e-18);
+        assert!((law.rate_m_s(1e6, 500.0_f64) - 0.0023).abs() < 1e-18);
         // 10 MPa: 0.0023 * 10^0.78 = 0.0023 * 6.025595861 = 0.013858870 m/s
-        let r = law.rate_m_s(10e6, 2900.0);
+        let r = law.rate_m_s(10e6, 2900.0_f64);
         assert!((r / 0.013_858_870_5 - 1.0).abs() < 1e-8, "r = {r}");
         // hot conditioning +50 K: beta = 0.0023 * 1.075
         let hot = BurnLaw::new(&THESIS, 344.15);
-        assert!((hot.rate_m_s(1e6, 2900.0) - 0.0023 * 1.075).abs() < 1e-15);
+        assert!((hot.rate_m_s(1e6, 2900.0_f64) - 0.0023 * 1.075).abs() < 1e-15);
         // absurdly cold conditioning: no negative rate
         assert_eq!(BurnLaw::new(&THESIS, -500.0).rate_m_s(1e6, 2900.0), 0.0);
     }
@@ -138,7 +139,7 @@ mod tests {
         // the rate carries the factor
         assert!((law.rate_m_s(1e6, 294.15) / 0.0023 - f).abs() < 1e-15);
         // continuity at T_ig and monotonic increase below it
-        let below = law.ignition_factor(463.15 - 1e-9);
+        let below = law.ignition_factor(463.15_f64 - 1e-9);
         assert!((below - 1.0).abs() < 1e-10);
         assert!(law.ignition_factor(300.0) < law.ignition_factor(400.0));
         assert_eq!(law.ignition_factor(0.0), 0.0);
@@ -164,7 +165,7 @@ mod tests {
 
     #[test]
     fn mass_rate() {
-        assert!((mass_generation_rate_kg_s(1600.0, 1e-3, 0.01) - 0.016).abs() < 1e-16);
+        assert!((mass_generation_rate_kg_s(1600.0, 1e-3_f64, 0.01) - 0.016).abs() < 1e-16);
         assert_eq!(mass_generation_rate_kg_s(1600.0, 0.0, 0.01), 0.0);
     }
 }
