@@ -112,7 +112,7 @@ impl DaeSystem for DaeForm {
     }
 
     fn has_jacobian(&self) -> bool {
-        false
+        true
     }
 
     fn jacobian(
@@ -177,7 +177,7 @@ impl OdeSystem for OdeForm {
     }
 
     fn has_jacobian(&self) -> bool {
-        false
+        true
     }
 
     fn jacobian(&mut self, t: f64, x: &[f64], _fx: &[f64], jac: &mut DenseMatrixView<'_>) -> Result<(), CallbackError> {

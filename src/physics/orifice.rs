@@ -142,12 +142,24 @@ pub fn mass_flow_kg_s<D: Scalar>(effective_area_m2: D, a: &FlowState<D>, b: &Flo
 /// As [`mass_flow_kg_s`] with the relative regularisation scale `eps` (0 turns it off).
 pub fn mass_flow_regularised_kg_s<D: Scalar>(effective_area_m2: D, a: &FlowState<D>, b: &FlowState<D>, eps: f64) -> D {
     let (up, p_down, sign) = if a.p_pa >= b.p_pa { (a, b.p_pa, 1.0) } else { (b, a.p_pa, -1.0) };
+    let dp = up.p_pa - p_down;
+    let delta = up.p_pa * eps.max(0.0);
+    if dp == 0.0 {
+        // Equal pressures: no flow, where the regularised law is linear in dp with the slope
+        // Cd n A_o sqrt(2 rho_u / delta) (module doc). Written as dp times that slope, the value
+        // is exactly 0 and the derivative is the law's (upstream side a, as for p_a > p_b),
+        // which a constant 0 would drop from the Jacobian.
+        let rho_u = up.density_kg_m3();
+        return if delta > 0.0 && rho_u > 0.0 && effective_area_m2 > 0.0 {
+            dp * effective_area_m2 * (rho_u * 2.0 / delta).sqrt()
+        } else {
+            D::zero()
+        };
+    }
     let raw = one_way_mass_flow_kg_s(effective_area_m2, up, p_down);
     if raw == 0.0 {
         return D::zero();
     }
-    let dp = up.p_pa - p_down;
-    let delta = up.p_pa * eps.max(0.0);
     let factor = if delta > 0.0 { (dp / hypot(dp, delta)).sqrt() } else { D::one() };
     raw * sign * factor
 }
@@ -262,6 +274,36 @@ mod tests {
             worst = worst.max((f(dp) - raw(dp)).abs() / choked);
         }
         assert!(worst < 1e-3 && worst > 3e-4, "worst change {worst:e} of choked flow");
+    }
+
+    #[test]
+    fn derivatives_follow_the_law_and_keep_the_slope_at_equal_pressures() {
+        use num_dual::Dual64;
+        let a = 1e-5;
+        // the downstream pressure as the variable, everything else constant
+        let with_p =
+            |s: FlowState, dp_seed: f64| FlowState { p_pa: Dual64::new(s.p_pa, dp_seed), ..s.lift::<Dual64>() };
+        let area = Dual64::from_re(a);
+        // unchoked and choked: the dual slope is the central difference of the f64 law
+        for p_down in [1.5e6, 0.3e6] {
+            let m = mass_flow_kg_s(area, &gg(2e6).lift(), &with_p(plenum(p_down), 1.0));
+            let h = 1.0;
+            let fd = (mass_flow_kg_s(a, &gg(2e6), &plenum(p_down + h))
+                - mass_flow_kg_s(a, &gg(2e6), &plenum(p_down - h)))
+                / (2.0 * h);
+            assert!(rel(m.re, mass_flow_kg_s(a, &gg(2e6), &plenum(p_down))) < 1e-14);
+            assert!((m.eps - fd).abs() <= 1e-6 * fd.abs().max(1e-12), "{p_down}: {} vs {fd}", m.eps);
+        }
+        // equal pressures: no flow, and the regularised slope Cd n A sqrt(2 rho_u / delta)
+        let p = 1e6;
+        let m = mass_flow_kg_s(area, &with_p(plenum(p), 1.0), &plenum(p).lift());
+        assert_eq!(m.re, 0.0);
+        assert_eq!(m.re.to_bits(), mass_flow_kg_s(a, &plenum(p), &plenum(p)).to_bits());
+        let slope0 = a * (2.0 * plenum(p).density_kg_m3() / (DEFAULT_DP_REGULARISATION * p)).sqrt();
+        assert!((m.eps - slope0).abs() < 1e-12 * slope0, "{} vs {slope0}", m.eps);
+        let fd = (mass_flow_kg_s(a, &plenum(p + 1e-4), &plenum(p)) - mass_flow_kg_s(a, &plenum(p - 1e-4), &plenum(p)))
+            / 2e-4;
+        assert!((m.eps - fd).abs() < 1e-3 * slope0, "{} vs {fd}", m.eps);
     }
 
     #[test]
