@@ -6,7 +6,12 @@
 //! - a run that fails never leaves a truncated file under the final name, and never
 //!   clobbers a previous good archive before the new one is complete: the file is written
 //!   under a temporary name in the same directory and renamed atomically by
-//!   [`ArchiveWriter::finish`];
+//!   [`ArchiveWriter::finish`], and the temporary file is removed on every failure path
+//!   (an error while writing, closing, syncing or renaming; only a killed process leaves
+//!   it, and never under the final name);
+//! - [`check_can_create`] says before any work whether an archive can be written at a path
+//!   (a file name, in an existing folder the process may write), so a long run is not lost
+//!   to a typo in `-o`;
 //! - HDF5 object modification times are switched off (file root group, groups and
 //!   datasets), so the same sequence of calls gives the same bytes.
 //!
@@ -52,6 +57,8 @@ pub enum ArchiveError {
     Shape { file: PathBuf, object: String, expected: usize, found: usize },
     /// A string cannot be stored (interior NUL byte) or read.
     InvalidString { file: PathBuf, object: String, reason: String },
+    /// No archive can be created at this path (a folder, a missing folder, no permission).
+    CannotCreate { file: PathBuf, reason: String },
 }
 
 impl fmt::Display for ArchiveError {
@@ -80,6 +87,9 @@ impl fmt::Display for ArchiveError {
                 write!(f, "{}: {object}: shape needs {expected} values, got {found}", file.display())
             }
             Self::InvalidString { file, object, reason } => write!(f, "{}: {object}: {reason}", file.display()),
+            Self::CannotCreate { file, reason } => {
+                write!(f, "{}: cannot write an archive there: {reason}", file.display())
+            }
         }
     }
 }
@@ -166,6 +176,49 @@ fn kind_name(kind: LocationType) -> &'static str {
 /// Distinguishes temporary files of several writers in one process.
 static TMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 
+/// The temporary name of an archive on its way to `final_path` (same folder, so that the
+/// rename stays on one file system and is atomic).
+fn temporary_path(final_path: &Path) -> Result<PathBuf> {
+    let name = final_path
+        .file_name()
+        .ok_or_else(|| ArchiveError::CannotCreate {
+            file: final_path.to_path_buf(),
+            reason: "the path has no file name".to_string(),
+        })?
+        .to_string_lossy()
+        .into_owned();
+    let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
+    Ok(final_path.with_file_name(format!("{name}.tmp-{}-{n}", std::process::id())))
+}
+
+/// Checks that an archive can be created at `final_path`, before any work is done for it:
+/// the path names a file, not a folder, in a folder that exists and that this process may
+/// write. The check creates and removes an empty file under the temporary name the writer
+/// would use. A file already at `final_path` is fine: [`ArchiveWriter::finish`] replaces it.
+pub fn check_can_create(final_path: impl AsRef<Path>) -> Result<()> {
+    let final_path = final_path.as_ref();
+    let cannot = |reason: String| Err(ArchiveError::CannotCreate { file: final_path.to_path_buf(), reason });
+    if final_path.is_dir() {
+        return cannot("it is a folder; give a file name, e.g. run.h5 inside it".to_string());
+    }
+    let folder = match final_path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    if !folder.is_dir() {
+        return cannot(format!("the folder {} does not exist", folder.display()));
+    }
+    let probe = temporary_path(final_path)?;
+    match std::fs::OpenOptions::new().write(true).create_new(true).open(&probe) {
+        Ok(file) => {
+            drop(file);
+            let _ = std::fs::remove_file(&probe);
+            Ok(())
+        }
+        Err(e) => cannot(format!("cannot create a file in {}: {e}", folder.display())),
+    }
+}
+
 /// Writes one archive. See the module documentation for the guarantees.
 ///
 /// All methods take object paths from the root (`"/timeseries/p_gg"`); parent groups are
@@ -175,31 +228,21 @@ pub struct ArchiveWriter {
     file: Option<File>,
     final_path: PathBuf,
     tmp_path: PathBuf,
+    /// The temporary file now has the final name; until then, dropping the writer removes it.
+    renamed: bool,
 }
 
 impl ArchiveWriter {
     /// Starts an archive that [`finish`](Self::finish) will move to `final_path`.
     pub fn create(final_path: impl AsRef<Path>) -> Result<Self> {
         let final_path = final_path.as_ref().to_path_buf();
-        let name = final_path
-            .file_name()
-            .ok_or_else(|| ArchiveError::InvalidPath {
-                file: final_path.clone(),
-                object: String::new(),
-                reason: "archive path has no file name",
-            })?
-            .to_string_lossy()
-            .into_owned();
-        let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
-        // Same directory as the final file, so that the rename stays on one file system and
-        // is atomic.
-        let tmp_path = final_path.with_file_name(format!("{name}.tmp-{}-{n}", std::process::id()));
+        let tmp_path = temporary_path(&final_path)?;
         let file = File::with_options().with_fcpl(|p| p.obj_track_times(false)).create(&tmp_path).map_err(hdf5_err(
             &tmp_path,
             "/",
             "create archive file",
         ))?;
-        Ok(Self { file: Some(file), final_path, tmp_path })
+        Ok(Self { file: Some(file), final_path, tmp_path, renamed: false })
     }
 
     /// The name the archive will have after [`finish`](Self::finish).
@@ -435,9 +478,8 @@ impl ArchiveWriter {
         let Some(file) = self.file.take() else {
             return Ok(self.final_path.clone());
         };
-        let closed = file.close().map_err(hdf5_err(&self.tmp_path, "/", "close archive file"));
-        // On error `self` drops here and removes the temporary file.
-        closed?;
+        // On any error below `self` drops and removes the temporary file.
+        file.close().map_err(hdf5_err(&self.tmp_path, "/", "close archive file"))?;
         let io = |action| {
             let file = self.tmp_path.clone();
             move |source| ArchiveError::Io { file, action, source }
@@ -450,6 +492,7 @@ impl ArchiveWriter {
             action: "rename temporary archive to final name",
             source,
         })?;
+        self.renamed = true;
         if let Some(dir) = self.final_path.parent() {
             let dir = if dir.as_os_str().is_empty() { Path::new(".") } else { dir };
             // Best effort: persists the rename itself; some file systems refuse fsync on a
@@ -462,9 +505,12 @@ impl ArchiveWriter {
 
 impl Drop for ArchiveWriter {
     fn drop(&mut self) {
+        // Abandoned archive (an error while writing, closing, syncing or renaming, or an early
+        // return): close and remove, never rename.
         if let Some(file) = self.file.take() {
-            // Abandoned archive (error or early return): close and remove, never rename.
             let _ = file.close();
+        }
+        if !self.renamed {
             let _ = std::fs::remove_file(&self.tmp_path);
         }
     }
@@ -873,6 +919,44 @@ mod tests {
         assert!(matches!(e, ArchiveError::NotFound { .. }), "{e}");
         let e = ArchiveReader::open(dir.join("absent.h5")).unwrap_err();
         assert!(e.to_string().contains("absent.h5"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// Names of the files in `dir`.
+    fn listing(dir: &Path) -> Vec<String> {
+        let mut names: Vec<String> =
+            std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        names.sort();
+        names
+    }
+
+    #[test]
+    fn a_failed_rename_onto_a_folder_leaves_no_temporary_file() {
+        // Broke: `pdd run -o adir` wrote the whole archive, failed to rename it onto the folder
+        // and left `adir.tmp-<pid>-0` behind.
+        let dir = tmp_dir("rename");
+        let target = dir.join("adir");
+        std::fs::create_dir(&target).unwrap();
+        let mut w = ArchiveWriter::create(&target).unwrap();
+        w.write_f64_1d("/t", &[1.0, 2.0], "s", "time").unwrap();
+        let e = w.finish().unwrap_err();
+        assert!(e.to_string().contains("adir"), "{e}");
+        assert_eq!(listing(&dir), ["adir"], "only the folder remains");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn check_can_create_refuses_a_folder_and_a_missing_folder_and_leaves_nothing() {
+        let dir = tmp_dir("check");
+        let e = check_can_create(&dir).unwrap_err();
+        assert!(matches!(e, ArchiveError::CannotCreate { .. }) && e.to_string().contains("folder"), "{e}");
+        let e = check_can_create(dir.join("missing_dir/x.h5")).unwrap_err();
+        assert!(e.to_string().contains("missing_dir") && e.to_string().contains("does not exist"), "{e}");
+        assert!(!e.to_string().contains("HDF5"), "a plain message: {e}");
+        check_can_create(dir.join("x.h5")).unwrap();
+        std::fs::write(dir.join("old.h5"), b"previous").unwrap();
+        check_can_create(dir.join("old.h5")).unwrap();
+        assert_eq!(listing(&dir), ["old.h5"], "the probe is removed and an existing file kept");
         let _ = std::fs::remove_dir_all(&dir);
     }
 
