@@ -112,6 +112,9 @@ pub fn root(params: &ModelParams, ph: &Phase, event: Event, t: f64, x: &[f64], e
         }),
         // E6 (eq 3.29 with ground at the start level): the pack falls back to the ground.
         Event::Ground => (mech && dev.test.ground && ph.apex && !ph.ground).then(|| x[X_PACK]),
+        // The closed bomb's end: after burnout the gas generator falls to the tank pressure.
+        Event::TankSettled => (params.closed_bomb && ph.grain == GrainPhase::BurntOut && ph.burst != BurstDisk::Closed)
+            .then(|| (ev.p_gg_pa - ev.p_pl_pa) / ev.p_pl_pa),
     }
 }
 
@@ -197,6 +200,8 @@ pub enum EventKind {
     },
     /// E6 (eq 3.29 with the ground at the start level).
     Ground,
+    /// The closed bomb's end (no thesis code).
+    TankSettled,
 }
 
 impl EventKind {
@@ -232,6 +237,7 @@ impl EventKind {
             Event::Contact => EventKind::Contact { touching: after.contact },
             Event::PlenumAmbient => EventKind::PlenumAmbient { above: after.plenum_above_ambient },
             Event::Ground => EventKind::Ground,
+            Event::TankSettled => EventKind::TankSettled,
         }
     }
 
@@ -273,6 +279,7 @@ impl EventKind {
             EventKind::PlenumAmbient { above: true } => "plenum above ambient",
             EventKind::PlenumAmbient { above: false } => "plenum below ambient",
             EventKind::Ground => "E6 ground",
+            EventKind::TankSettled => "tank settled (GG down to tank pressure)",
             EventKind::Slide { body, change } => {
                 let verb = match change {
                     SlideChange::StartsMoving => "starts moving",
@@ -393,6 +400,7 @@ pub fn apply(params: &ModelParams, ph: &mut Phase, event: Event, t: f64, x: &mut
             ph.ground = true;
             return true;
         }
+        Event::TankSettled => return true,
     }
     false
 }

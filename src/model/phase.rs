@@ -79,9 +79,13 @@ pub enum Event {
     Contact,
     PlenumAmbient,
     Ground,
+    /// The closed bomb's end: after grain burnout the gas generator has fallen to the tank
+    /// pressure, so the flow into the tank has stopped and the tank pressure no longer rises
+    /// (it has passed its peak; from here the walls only cool the gas).
+    TankSettled,
 }
 
-pub const EVENTS: [Event; 22] = [
+pub const EVENTS: [Event; 23] = [
     Event::BurstDisk,
     Event::BurstOpen,
     Event::ShearPins,
@@ -104,6 +108,7 @@ pub const EVENTS: [Event; 22] = [
     Event::Contact,
     Event::PlenumAmbient,
     Event::Ground,
+    Event::TankSettled,
 ];
 
 pub const N_ROOTS: usize = EVENTS.len();
@@ -113,7 +118,7 @@ impl Event {
     /// the crossing the event waits for is always in this direction.
     pub fn direction(self) -> RootDirection {
         match self {
-            Event::VentComplete | Event::Ground => RootDirection::Falling,
+            Event::VentComplete | Event::Ground | Event::TankSettled => RootDirection::Falling,
             _ => RootDirection::Rising,
         }
     }

@@ -141,16 +141,29 @@ pub fn write_run_archive(path: &Path, run: &RunResult, input: &RunInput<'_>) -> 
 
     // /summary
     let s = &run.summary;
-    let scalars: [(&str, f64, &str, &str); 12] = [
+    // A closed bomb has no mechanism: its forces are not zero, they do not exist.
+    let mechanism = |v: f64| if run.params.closed_bomb { f64::NAN } else { v };
+    let scalars: [(&str, f64, &str, &str); 15] = [
         ("p_gg_max", s.p_gg_max.value, "Pa", "peak gas-generator pressure"),
         ("t_p_gg_max", s.p_gg_max.time_s, "s", "time of the peak gas-generator pressure"),
-        ("p_pl_max", s.p_pl_max.value, "Pa", "peak plenum pressure"),
-        ("t_p_pl_max", s.p_pl_max.time_s, "s", "time of the peak plenum pressure"),
+        ("p_pl_max", s.p_pl_max.value, "Pa", "peak plenum (closed bomb: tank) pressure"),
+        ("t_p_pl_max", s.p_pl_max.time_s, "s", "time of the peak plenum (closed bomb: tank) pressure"),
+        ("p_pl_end", s.p_pl_end_pa, "Pa", "plenum (closed bomb: tank) pressure at the end of the run"),
         ("v_exit", s.v_exit_m_s.unwrap_or(f64::NAN), "m/s", "pack velocity as it leaves the tube (NaN: it did not)"),
-        ("force_max", s.force_max.value, "N", "peak reaction force (kinematic form)"),
-        ("t_force_max", s.force_max.time_s, "s", "time of the peak reaction force"),
-        ("force_pressure_max", s.force_pressure_max.value, "N", "peak reaction force (pressure form)"),
-        ("t_force_pressure_max", s.force_pressure_max.time_s, "s", "time of the peak pressure-form reaction force"),
+        ("force_max", mechanism(s.force_max.value), "N", "peak reaction force (kinematic form; NaN: closed bomb)"),
+        ("t_force_max", mechanism(s.force_max.time_s), "s", "time of the peak reaction force"),
+        (
+            "force_pressure_max",
+            mechanism(s.force_pressure_max.value),
+            "N",
+            "peak reaction force (pressure form; NaN: closed bomb)",
+        ),
+        (
+            "t_force_pressure_max",
+            mechanism(s.force_pressure_max.time_s),
+            "s",
+            "time of the peak pressure-form reaction force",
+        ),
         (
             "compression_at_break",
             s.compression_at_break_m.unwrap_or(f64::NAN),
@@ -159,10 +172,41 @@ pub fn write_run_archive(path: &Path, run: &RunResult, input: &RunInput<'_>) -> 
         ),
         ("mass_residual", s.mass_residual, "1", "largest relative mass-balance residual over the run"),
         ("energy_residual", s.energy_residual, "1", "largest relative energy-balance residual over the run"),
+        (
+            "balance_bound",
+            run.balance_bound(),
+            "1",
+            "largest residual the run may have: max(100 max(rtol, atol_scale), 1e-9)",
+        ),
+        ("t_end", run.t_final_s, "s", "simulated time at which the run ended"),
     ];
     for (name, v, unit, desc) in scalars {
         w.write_scalar_f64(&format!("/summary/{name}"), v, unit, desc)?;
     }
+    let flags: [(&str, bool, &str); 2] = [
+        (
+            "complete",
+            run.outcome.complete(),
+            "1: the run reached its terminal event (or a flight its end time); 0: see outcome and reason",
+        ),
+        (
+            "balances_within_bound",
+            run.balances_within_bound(),
+            "1: both residuals are within balance_bound; 0: the balances failed",
+        ),
+    ];
+    for (name, v, desc) in flags {
+        w.write_scalar_i64(&format!("/summary/{name}"), i64::from(v), "1", desc)?;
+    }
+    w.write_scalar_str(
+        "/summary/outcome",
+        run.outcome.kind_name(),
+        "-",
+        "how the run ended: terminal_event, flight_to_end_time, end_time or time_limit",
+    )?;
+    w.write_scalar_str("/summary/reason", &run.outcome.reason(), "-", "how the run ended, in words")?;
+    let missing: Vec<String> = run.outcome.missing().iter().map(|k| k.name()).collect();
+    w.write_str_1d("/summary/missing_events", &missing, "-", "events of the sequence the run did not reach")?;
 
     // /solver
     w.write_scalar_str(
@@ -184,7 +228,18 @@ pub fn write_run_archive(path: &Path, run: &RunResult, input: &RunInput<'_>) -> 
         "1",
         "absolute tolerances are this times each state's typical magnitude",
     )?;
-    w.write_scalar_f64("/solver/dt_output", run.options.dt_output_s, "s", "spacing of the uniform output grid")?;
+    w.write_scalar_f64(
+        "/solver/dt_output",
+        run.options.dt_output_s,
+        "s",
+        "spacing of the output grid from the firing command to E4",
+    )?;
+    w.write_scalar_f64(
+        "/solver/dt_output_flight",
+        run.options.dt_flight_s,
+        "s",
+        "spacing of the output grid after E4, in flight (on its multiples)",
+    )?;
     let st = &run.stats;
     let counters: [(&str, i64, &str); 8] = [
         ("steps", st.steps, "internal steps"),

@@ -1,5 +1,5 @@
-//! The initial state and the mass and energy balances checked at every step
-//! (docs/model.md, balances).
+//! The initial state, the mass and energy balances checked at every step (docs/model.md,
+//! balances), and the bound a run's residuals must stay within.
 
 use crate::physics::gas::N_COMPONENTS;
 
@@ -70,4 +70,20 @@ pub fn balances(params: &ModelParams, ph: &Phase, t: f64, y: &[f64]) -> (f64, f6
         + potential
         + spring;
     (mass, accounted, supplied)
+}
+
+/// A balance residual fails when it exceeds this many times the tolerance asked: on the
+/// reference device the energy residual is 0.06 to 1.5 times rtol from rtol 1e-3 to 1e-12, with
+/// IDA and CVODE, to E4 and in flight, and the thesis' chapter-5 scenarios stay below 2 times.
+pub const BALANCE_BOUND_FACTOR: f64 = 100.0;
+
+/// ... or this floor, the round-off level of the sums: the energy balance adds terms up to
+/// 1e4 times the smallest, and at rtol 1e-13 CVODE's residual is 4.6e-12.
+pub const BALANCE_BOUND_FLOOR: f64 = 1e-9;
+
+/// The largest relative mass or energy residual a run with these tolerances may have:
+/// `max(BALANCE_BOUND_FACTOR * max(rtol, atol_scale), BALANCE_BOUND_FLOOR)`. Beyond it the run
+/// has not solved the model it was given (a pack of 1e300 kg gives an energy residual of 1e272).
+pub fn balance_bound(rtol: f64, atol_scale: f64) -> f64 {
+    (BALANCE_BOUND_FACTOR * rtol.max(atol_scale)).max(BALANCE_BOUND_FLOOR)
 }

@@ -8,8 +8,13 @@
 //! - [`simulate_metrics`]: the same run without any time series (events, peaks, exit velocity,
 //!   balances, solver work): the path sweeps, fitting and Monte Carlo use.
 //!
+//! Every run says how it ended ([`RunOutcome`]): at its terminal event, or cut short by the
+//! end time or the wall-clock limit with the events it did not reach; and whether its balances
+//! stayed within [`balance_bound`] of the tolerance asked.
+//!
 //! The parts: `engine` (the two formulations behind one interface), `peaks` (maxima on the
-//! dense output), `recording` (the channels), `balances` (initial state, mass and energy).
+//! dense output), `recording` (the channels and the output grid), `balances` (initial state,
+//! mass and energy, and their bound).
 
 mod balances;
 mod engine;
@@ -18,22 +23,23 @@ mod recording;
 
 use std::fmt;
 use std::sync::Arc;
+use std::time::Instant;
 
 use crate::config::Device;
 use crate::solver::{
     AbsTol, Cvode, Ida, Integrator, Outcome, RootDirection, SolverError, SolverOptions, Stats, VariableKind,
 };
 
-use super::assembly::{evaluate, Evaluation};
+use super::assembly::{algebraic_from_state, evaluate, Evaluation};
 use super::events::{apply, root, EventKind};
 use super::forms::{DaeForm, OdeForm};
 use super::params::ModelParams;
 use super::phase::{Event, Phase, EVENTS};
 use super::state::*;
 
-pub use balances::{balances, initial_state};
+pub use balances::{balance_bound, balances, initial_state, BALANCE_BOUND_FACTOR, BALANCE_BOUND_FLOOR};
 pub use peaks::Peak;
-pub use recording::{ChannelSpec, Recording, TracePoint, CHANNELS, MAX_GRID_POINTS};
+pub use recording::{ChannelSpec, Recording, TracePoint, CHANNELS, DT_FLIGHT_DEFAULT_S, MAX_GRID_POINTS};
 
 use engine::{consistent_dae_start, full_from_diff, Engine, FullState, SolverEngine};
 use peaks::PeakLocator;
@@ -63,8 +69,13 @@ pub struct RunOptions {
     pub rtol: f64,
     /// Absolute tolerances are this times each state's typical magnitude (see [`STATES`]).
     pub atol_scale: f64,
-    /// Spacing of the uniform output grid, s.
+    /// Spacing of the output grid through the interior ballistics (from the firing command to
+    /// E4), s.
     pub dt_output_s: f64,
+    /// Spacing of the output grid after E4, in the pack's flight (`stop_at_e4` false), s: the
+    /// flight is slow beside the ballistics, and the fine spacing would hold a million points
+    /// per 10 s of flight.
+    pub dt_flight_s: f64,
     /// End of the run, s (default: the device's numerics.t_max).
     pub t_end_s: Option<f64>,
     pub max_steps: i64,
@@ -77,6 +88,9 @@ pub struct RunOptions {
     /// Record the curves ([`simulate`] fills `grid` and `steps`); false leaves them empty and
     /// costs nothing beyond the metrics (a run whose curves nobody keeps).
     pub record: bool,
+    /// Wall-clock limit, s: when it has passed, the run stops after the step in progress with
+    /// the outcome [`RunOutcome::TimeLimit`], keeping what it has computed.
+    pub time_limit_s: Option<f64>,
 }
 
 impl RunOptions {
@@ -86,11 +100,13 @@ impl RunOptions {
             rtol,
             atol_scale: rtol,
             dt_output_s: 1e-5,
+            dt_flight_s: DT_FLIGHT_DEFAULT_S,
             t_end_s: None,
             max_steps: 200_000,
             stop_at_e4: true,
             locate_peaks: true,
             record: true,
+            time_limit_s: None,
         }
     }
 }
@@ -127,6 +143,74 @@ impl fmt::Display for SimError {
 
 impl std::error::Error for SimError {}
 
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunOutcome {
+    /// The terminal event ended the run: E4 vent complete, E6 ground (a flight followed to the
+    /// ground), or the closed bomb's tank settled.
+    Terminal(EventKind),
+    /// A flight (`stop_at_e4` false) followed past E4 up to the end time the run was given.
+    FlightToEndTime { t_end_s: f64 },
+    /// The end time came before the terminal event: not a normal finish. `missing` are the
+    /// events of the test kind's sequence the run did not reach.
+    EndTime { t_end_s: f64, missing: Vec<EventKind> },
+    /// The wall-clock limit stopped the run at the simulated time `t_s`.
+    TimeLimit { limit_s: f64, t_s: f64, missing: Vec<EventKind> },
+}
+
+impl RunOutcome {
+    /// True when the run finished normally (its terminal event, or a flight to its end time).
+    pub fn complete(&self) -> bool {
+        matches!(self, RunOutcome::Terminal(_) | RunOutcome::FlightToEndTime { .. })
+    }
+
+    /// The outcome's name in the JSON summary and the archive.
+    pub fn kind_name(&self) -> &'static str {
+        match self {
+            RunOutcome::Terminal(_) => "terminal_event",
+            RunOutcome::FlightToEndTime { .. } => "flight_to_end_time",
+            RunOutcome::EndTime { .. } => "end_time",
+            RunOutcome::TimeLimit { .. } => "time_limit",
+        }
+    }
+
+    /// The events of the test kind's sequence the run did not reach.
+    pub fn missing(&self) -> &[EventKind] {
+        match self {
+            RunOutcome::EndTime { missing, .. } | RunOutcome::TimeLimit { missing, .. } => missing,
+            _ => &[],
+        }
+    }
+
+    /// How the run ended, in words.
+    pub fn reason(&self) -> String {
+        let names = |missing: &[EventKind]| missing.iter().map(|k| k.name()).collect::<Vec<_>>().join(", ");
+        match self {
+            RunOutcome::Terminal(kind) => format!("reached {}", kind.name()),
+            RunOutcome::FlightToEndTime { t_end_s } => {
+                format!("followed the flight past E4 to the end time {t_end_s} s")
+            }
+            RunOutcome::EndTime { t_end_s, missing } => {
+                format!("the end time {t_end_s} s came before {}", names(missing))
+            }
+            RunOutcome::TimeLimit { limit_s, t_s, missing } => {
+                let before = if missing.is_empty() { String::new() } else { format!(", before {}", names(missing)) };
+                format!("the wall-clock limit of {limit_s} s stopped the run at t = {t_s:.6e} s{before}")
+            }
+        }
+    }
+}
+
+/// The events a run of this device must reach, in order: E1 to E4, or for a closed bomb the
+/// burst, the grain burnout and the settled tank.
+fn expected_events(params: &ModelParams) -> &'static [EventKind] {
+    if params.closed_bomb {
+        &[EventKind::BurstDisk, EventKind::GrainBurnout, EventKind::TankSettled]
+    } else {
+        &[EventKind::BurstDisk, EventKind::ShearPins, EventKind::StrokeEnd, EventKind::VentComplete]
+    }
+}
+
 /// One event of a run with the full state at its time (before the event changes it).
 #[derive(Debug, Clone, PartialEq)]
 pub struct EventRecord {
@@ -159,6 +243,8 @@ pub struct Summary {
     pub mass_residual: f64,
     /// Largest relative energy-balance residual over the run.
     pub energy_residual: f64,
+    /// Plenum (closed bomb: tank) pressure at the end of the run, Pa.
+    pub p_pl_end_pa: f64,
 }
 
 /// What every run produces, with or without curves.
@@ -173,6 +259,7 @@ pub struct RunMetrics {
     /// Golden-section searches the peak location ran.
     pub peak_searches: usize,
     pub t_final_s: f64,
+    pub outcome: RunOutcome,
 }
 
 impl RunMetrics {
@@ -197,10 +284,20 @@ pub struct RunResult {
     pub stats: Stats,
     pub reinits: usize,
     pub t_final_s: f64,
+    pub outcome: RunOutcome,
     pub params: Arc<ModelParams>,
 }
 
 impl RunResult {
+    /// The largest balance residual this run may have (see [`balance_bound`]).
+    pub fn balance_bound(&self) -> f64 {
+        balance_bound(self.options.rtol, self.options.atol_scale)
+    }
+    /// Both balance residuals are within [`RunResult::balance_bound`] (a NaN residual is not).
+    pub fn balances_within_bound(&self) -> bool {
+        let bound = self.balance_bound();
+        self.summary.mass_residual <= bound && self.summary.energy_residual <= bound
+    }
     /// Time of the first event of this kind.
     pub fn event_time(&self, kind: EventKind) -> Option<f64> {
         event_time(&self.events, kind)
@@ -236,7 +333,17 @@ fn describe_phase(ph: &Phase) -> String {
 /// Runs a firing of `device` and records its curves (unless `options.record` is false).
 pub fn simulate(device: &Device, options: &RunOptions) -> Result<RunResult, SimError> {
     let setup = Setup::new(device, options)?;
-    let mut recorder = Recorder::new(options.dt_output_s, setup.t_end_s);
+    if options.record && !options.stop_at_e4 {
+        // The flight grid's size is known before the run: refuse it now rather than at the end.
+        let points = setup.t_end_s / options.dt_flight_s;
+        if points > MAX_GRID_POINTS as f64 {
+            return Err(SimError::Options(format!(
+                "the flight grid (dt_flight = {:e} s to the end time {} s) would hold {points:.3e} points, more than {MAX_GRID_POINTS}; choose a larger dt_flight or an earlier end time",
+                options.dt_flight_s, setup.t_end_s
+            )));
+        }
+    }
+    let mut recorder = Recorder::new(options.dt_output_s, options.dt_flight_s, setup.t_end_s);
     let metrics = setup.run(options.record.then_some(&mut recorder))?;
     Ok(RunResult {
         options: options.clone(),
@@ -247,6 +354,7 @@ pub fn simulate(device: &Device, options: &RunOptions) -> Result<RunResult, SimE
         stats: metrics.stats,
         reinits: metrics.reinits,
         t_final_s: metrics.t_final_s,
+        outcome: metrics.outcome,
         params: setup.params,
     })
 }
@@ -261,7 +369,7 @@ pub fn simulate_metrics(device: &Device, options: &RunOptions) -> Result<RunMetr
 /// cost measurement evaluates the model at). No curves are recorded.
 pub fn trace_states(device: &Device, options: &RunOptions) -> Result<Vec<TracePoint>, SimError> {
     let setup = Setup::new(device, options)?;
-    let mut recorder = Recorder::new(setup.t_end_s, setup.t_end_s);
+    let mut recorder = Recorder::new(setup.t_end_s, setup.t_end_s, setup.t_end_s);
     recorder.trace = Some(Vec::new());
     setup.run(Some(&mut recorder))?;
     Ok(recorder.trace.unwrap_or_default())
@@ -276,14 +384,29 @@ struct Setup<'a> {
 
 impl<'a> Setup<'a> {
     fn new(device: &Device, options: &'a RunOptions) -> Result<Self, SimError> {
-        if !(options.rtol > 0.0 && options.rtol < 1.0 && options.atol_scale > 0.0) {
-            return Err(SimError::Options(format!(
-                "rtol = {} and atol = {} must be in (0, 1) and > 0",
-                options.rtol, options.atol_scale
-            )));
+        // The tolerances take the ranges of the file's numerics.rtol and numerics.atol.
+        for (name, path, v) in [("rtol", "numerics.rtol", options.rtol), ("atol", "numerics.atol", options.atol_scale)]
+        {
+            if let Some(range) = crate::config::spec(path).map(|s| s.range) {
+                if !range.contains(v) {
+                    return Err(SimError::Options(format!(
+                        "{name} = {v} is out of range (allowed: {}, as {path})",
+                        range.describe()
+                    )));
+                }
+            }
         }
-        if !(options.dt_output_s > 0.0 && options.dt_output_s.is_finite()) {
-            return Err(SimError::Options(format!("output step dt = {} s must be > 0", options.dt_output_s)));
+        for (name, v) in
+            [("output step dt", options.dt_output_s), ("flight output step dt_flight", options.dt_flight_s)]
+        {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(SimError::Options(format!("{name} = {v} s must be > 0")));
+            }
+        }
+        if let Some(limit) = options.time_limit_s {
+            if !(limit > 0.0 && limit.is_finite()) {
+                return Err(SimError::Options(format!("wall-clock limit {limit} s must be > 0")));
+            }
         }
         let params = Arc::new(ModelParams::new(device).map_err(SimError::Device)?);
         let t_end_s = options.t_end_s.unwrap_or(device.numerics.t_max_s);
@@ -373,6 +496,7 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
     }
 
     fn run(mut self, mut recorder: Option<&mut Recorder>) -> Result<RunMetrics, SimError> {
+        let started = Instant::now();
         let params = self.setup.params.clone();
         let params = params.as_ref();
         let options = self.setup.options;
@@ -386,6 +510,7 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
             rec.steps.push(0.0, &ev0, &self.y);
         }
         self.peaks.observe(0.0, &ev0);
+        self.summary.p_pl_end_pa = ev0.p_pl_pa;
         let mut phase = self.phase;
         let mut y = self.y;
         // A terminal event at the start cannot happen with a validated device.
@@ -394,6 +519,8 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
             self.restart(phase, 0.0, &y, self.setup.first_output_time())?;
         }
         let mut t_prev = 0.0;
+        let mut terminal = false;
+        let mut timed_out = false;
         loop {
             let outcome = self.engine.step(t_end).map_err(|e| self.solver_err(e))?;
             let t = self.engine.t();
@@ -414,6 +541,7 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
                 }
             }
             self.check_balances(params, t);
+            self.summary.p_pl_end_pa = ev.p_pl_pa;
             t_prev = t;
             if let Outcome::Root(info) = outcome {
                 let mut ph = self.engine.phase();
@@ -421,7 +549,6 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
                 // pressures and temperatures of the conserved states exactly.
                 let mut y_ev = [0.0; N_DAE];
                 full_from_diff(params, &ph, t, &self.y[..N_DIFF], &mut y_ev).map_err(|e| domain(t, e))?;
-                let mut terminal = false;
                 let mut fired = Vec::new();
                 for (slot, flag) in info.iter().enumerate() {
                     if *flag != 0 {
@@ -432,6 +559,12 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
                 }
                 terminal |= settle(params, &mut ph, t, &mut y_ev, &mut self.events, &mut self.summary, &mut fired)?;
                 terminal |= options.stop_at_e4 && ph.vent_complete;
+                if ph.vent_complete {
+                    // Past the interior ballistics: the flight's coarser grid.
+                    if let Some(rec) = recorder.as_deref_mut() {
+                        rec.start_flight();
+                    }
+                }
                 if terminal || t >= t_end {
                     break;
                 }
@@ -443,8 +576,30 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
             } else if t >= t_end {
                 break;
             }
+            if options.time_limit_s.is_some_and(|limit| started.elapsed().as_secs_f64() > limit) {
+                timed_out = true;
+                break;
+            }
         }
         let t_final_s = self.engine.t();
+        let missing: Vec<EventKind> = expected_events(params)
+            .iter()
+            .copied()
+            .filter(|kind| !self.events.iter().any(|e| e.kind == *kind))
+            .collect();
+        let outcome = if terminal {
+            let ended_by = [EventKind::Ground, EventKind::TankSettled, EventKind::VentComplete]
+                .into_iter()
+                .find(|kind| self.events.iter().any(|e| e.kind == *kind))
+                .unwrap_or(EventKind::VentComplete);
+            RunOutcome::Terminal(ended_by)
+        } else if timed_out {
+            RunOutcome::TimeLimit { limit_s: options.time_limit_s.unwrap_or(0.0), t_s: t_final_s, missing }
+        } else if missing.is_empty() && !options.stop_at_e4 {
+            RunOutcome::FlightToEndTime { t_end_s: t_end }
+        } else {
+            RunOutcome::EndTime { t_end_s: t_end, missing }
+        };
         self.stats.accumulate(&self.engine.stats());
         [self.summary.p_gg_max, self.summary.p_pl_max, self.summary.force_max, self.summary.force_pressure_max] =
             self.peaks.peaks;
@@ -455,6 +610,7 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
             reinits: self.reinits,
             peak_searches: self.peaks.searches,
             t_final_s,
+            outcome,
         })
     }
 
@@ -471,12 +627,13 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
         Ok(())
     }
 
-    /// Uniform grid points inside the step just taken, from the dense output.
+    /// Output grid points inside the step just taken, from the dense output.
     fn record_grid(&mut self, rec: &mut Recorder, t: f64) -> Result<(), SimError> {
         while let Some(tg) = rec.next_time_until(t) {
-            if rec.next_index >= MAX_GRID_POINTS {
+            // The flight grid was bounded before the run; the fine one ends at E4, unknown then.
+            if !rec.in_flight() && rec.grid.len() >= MAX_GRID_POINTS {
                 return Err(SimError::Options(format!(
-                    "the output grid (dt = {:e} s) passed {MAX_GRID_POINTS} points at t = {t:e} s; choose a larger dt",
+                    "the output grid (dt = {:e} s) passed {MAX_GRID_POINTS} points at t = {t:e} s, before E4; choose a larger dt",
                     rec.dt_s
                 )));
             }
@@ -487,7 +644,7 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
             }
             let ev = self.engine.evaluate(tg, &self.y_dense).map_err(|e| domain(tg, e))?;
             rec.grid.push(tg, &ev, &self.y_dense);
-            rec.next_index += 1;
+            rec.advance();
         }
         Ok(())
     }
@@ -528,9 +685,52 @@ fn fire(
     terminal
 }
 
+/// Root values this close to zero sit on their threshold: round-off decides their sign (p_pl(0)
+/// = 600.0000000000001 Pa against P_op = 600 Pa), so the direction the state is about to move
+/// decides instead. The root functions are of order one where they matter (relative pressures,
+/// forces in kN, positions in m, velocities in m/s, times in s).
+const ON_THRESHOLD: f64 = 1e-12;
+
+/// The short step along the rates that tells where a state on a threshold is going, s: a
+/// relative rate of 1 %/s moves a root by 1e-12 in it, far beyond round-off, while no other
+/// threshold is reached.
+const DIRECTION_STEP_S: f64 = 1e-10;
+
+/// Whether `event` is due at (t, x): its threshold is passed in the event's direction, or the
+/// state sits on it (within [`ON_THRESHOLD`]) and its rates carry it across.
+fn is_due(params: &ModelParams, ph: &Phase, event: Event, t: f64, x: &[f64], ev: &Evaluation) -> bool {
+    let Some(g) = root(params, ph, event, t, x, ev) else {
+        return false;
+    };
+    let sign = match event.direction() {
+        RootDirection::Falling => -1.0,
+        _ => 1.0,
+    };
+    if g.abs() > ON_THRESHOLD {
+        return sign * g > 0.0;
+    }
+    // On the threshold: the sign of the root's time derivative, from one short explicit step
+    // with the rates of this evaluation (the phase's own equations).
+    let h = DIRECTION_STEP_S;
+    let mut ahead = [0.0; N_DIFF];
+    for (a, (xi, ri)) in ahead.iter_mut().zip(x.iter().zip(&ev.rates)) {
+        *a = xi + h * ri;
+    }
+    let Ok(z) = algebraic_from_state(params, ph, t + h, &ahead) else {
+        return false;
+    };
+    let Ok(ev_ahead) = evaluate(params, ph, t + h, &ahead, &z) else {
+        return false;
+    };
+    root(params, ph, event, t + h, &ahead, &ev_ahead).is_some_and(|g_ahead| sign * (g_ahead - g) > ON_THRESHOLD)
+}
+
 /// Fires every event whose threshold is already past after the events just applied (several
-/// thresholds crossed at the same instant fire together instead of one being missed). An event
-/// fires at most once per instant, so toggles (contact, ignition) cannot chatter on round-off.
+/// thresholds crossed at the same instant fire together instead of one being missed), and every
+/// event whose threshold the state sits on and is about to cross ([`is_due`]): at t = 0 and at
+/// an event, a threshold met exactly is decided by the direction of motion, not by the last
+/// bit. An event fires at most once per instant, so toggles (contact, ignition) cannot chatter
+/// on round-off.
 fn settle(
     params: &ModelParams,
     ph: &mut Phase,
@@ -542,15 +742,10 @@ fn settle(
 ) -> Result<bool, SimError> {
     let mut terminal = false;
     for _ in 0..4 * EVENTS.len() {
-        let z = super::assembly::algebraic_from_state(params, ph, t, &y[..N_DIFF]).map_err(|e| domain(t, e))?;
+        let z = algebraic_from_state(params, ph, t, &y[..N_DIFF]).map_err(|e| domain(t, e))?;
         let ev = evaluate(params, ph, t, &y[..N_DIFF], &z).map_err(|e| domain(t, e))?;
-        let due = EVENTS.iter().find(|event| {
-            !fired.contains(event)
-                && root(params, ph, **event, t, &y[..N_DIFF], &ev).is_some_and(|g| match event.direction() {
-                    RootDirection::Falling => g < 0.0,
-                    _ => g > 0.0,
-                })
-        });
+        let due =
+            EVENTS.iter().find(|event| !fired.contains(event) && is_due(params, ph, **event, t, &y[..N_DIFF], &ev));
         match due {
             Some(event) => {
                 terminal |= fire(params, ph, *event, t, y, &ev, events, summary);

@@ -3,7 +3,8 @@
 use super::super::assembly::Evaluation;
 use super::super::state::*;
 
-/// Most points of the uniform output grid (each holds every channel: about 300 bytes).
+/// Most points of the output grid through the interior ballistics, and of the flight grid
+/// after E4 (each point holds every channel: about 300 bytes).
 pub const MAX_GRID_POINTS: usize = 2_000_000;
 
 /// A recorded channel: name, unit, description, and the archive group it belongs to.
@@ -108,33 +109,72 @@ pub struct TracePoint {
     pub state: Vec<f64>,
 }
 
-/// What a run records: a uniform grid from the dense output (one interpolation per point)
-/// and every solver step.
+/// Default spacing of the output grid in the pack's flight (after E4), s: 4 cm of travel at
+/// 43 m/s, and 10 s of flight in 10,000 points (3 MB) instead of a million.
+pub const DT_FLIGHT_DEFAULT_S: f64 = 1e-3;
+
+/// What a run records: an output grid from the dense output (one interpolation per point) and
+/// every solver step. The grid is uniform at `dt_s` from t = 0 to E4 (the interior
+/// ballistics), then at the flight spacing on the multiples of `dt_flight_s` after the last
+/// fine point.
 #[derive(Debug)]
 pub(super) struct Recorder {
     pub(super) grid: Recording,
     pub(super) steps: Recording,
     /// Every step's phase and full state, when asked for (verification and benchmarks).
     pub(super) trace: Option<Vec<TracePoint>>,
+    /// The spacing in use.
     pub(super) dt_s: f64,
-    pub(super) next_index: usize,
-    pub(super) last_index: usize,
+    dt_flight_s: f64,
+    t_end_s: f64,
+    in_flight: bool,
+    /// The next grid time is `next_index * dt_s`, up to `last_index`.
+    next_index: usize,
+    last_index: usize,
 }
 
 impl Recorder {
-    pub(super) fn new(dt_s: f64, t_end_s: f64) -> Self {
+    pub(super) fn new(dt_s: f64, dt_flight_s: f64, t_end_s: f64) -> Self {
         Recorder {
             grid: Recording::new(),
             steps: Recording::new(),
             trace: None,
             dt_s,
+            dt_flight_s,
+            t_end_s,
+            in_flight: false,
             next_index: 0,
             last_index: (t_end_s / dt_s).floor() as usize,
         }
     }
+
     /// The next grid time not later than `t`, if any.
     pub(super) fn next_time_until(&self, t: f64) -> Option<f64> {
         let tg = self.next_index as f64 * self.dt_s;
         (self.next_index <= self.last_index && tg <= t).then_some(tg)
+    }
+
+    /// True once the flight spacing is in use.
+    pub(super) fn in_flight(&self) -> bool {
+        self.in_flight
+    }
+
+    /// The grid point at the time `next_time_until` gave has been recorded.
+    pub(super) fn advance(&mut self) {
+        self.next_index += 1;
+    }
+
+    /// From now on the flight spacing (once; later calls change nothing).
+    pub(super) fn start_flight(&mut self) {
+        if self.in_flight {
+            return;
+        }
+        self.in_flight = true;
+        self.dt_s = self.dt_flight_s;
+        self.next_index = match self.grid.time_s.last() {
+            Some(&t_last) => (t_last / self.dt_s).floor() as usize + 1,
+            None => 0,
+        };
+        self.last_index = (self.t_end_s / self.dt_s).floor() as usize;
     }
 }
