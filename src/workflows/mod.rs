@@ -1,9 +1,11 @@
-//! Workflows on top of the model, apart from the physics: a single run with its summary
-//! ([`run`]), the tolerance ladder ([`converge`]), comparison with another run or with measured
+//! Workflows on top of the model, apart from the physics: a device file checked and edited
+//! from the command line ([`check`]), a single run with its summary ([`run`]), the tolerance
+//! ladder ([`converge`]), comparison with another run or with measured
 //! data ([`compare`]), figures ([`plot`]) and the qualification report ([`report`]). The last
 //! three read archives and CSV files through [`crate::io`] and share one [`Error`].
 
 pub mod bench;
+pub mod check;
 pub mod compare;
 pub mod converge;
 pub mod error;
