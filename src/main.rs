@@ -9,14 +9,16 @@ use clap::{Parser, Subcommand, ValueEnum};
 
 use pddsim::config::{Device, DeviceConfig, REFERENCE_JSON, REFERENCE_SOURCE};
 use pddsim::io::run_archive::{write_run_archive, RunInput};
-use pddsim::model::simulate::SimError;
+use pddsim::model::simulate::{SimError, DT_FLIGHT_DEFAULT_S};
 use pddsim::model::{simulate, Formulation, RunOptions};
-use pddsim::workflows::run::{summary_json, summary_text};
+use pddsim::workflows::run::{failure_lines, summary_json, summary_text};
 
 /// Exit codes (also in the README).
 const EXIT_DISCREPANCY: u8 = 1;
 const EXIT_INPUT: u8 = 2;
 const EXIT_RUN: u8 = 3;
+const EXIT_BALANCE: u8 = 4;
+const EXIT_INCOMPLETE: u8 = 5;
 
 #[derive(Parser)]
 #[command(
@@ -28,7 +30,10 @@ parachute pack, lid and shear pins) as an index-1 DAE on SUNDIALS IDA, with ever
 (E1 burst disk, E2 shear pins, E3 stroke end, E4 vent complete, ...) located by rootfinding. \
 The same equations run as an explicit ODE on CVODE for cross-checks.\n\n\
 Without a CONFIG file every command uses the embedded reference device (data/reference.json).\n\n\
-Exit codes: 0 success, 1 a comparison found a discrepancy, 2 bad input or usage, 3 the run failed."
+Exit codes: 0 success, 1 a comparison found a discrepancy, 2 bad input or usage, 3 the run failed, \
+4 a run's mass or energy balance residual exceeded its bound (100 times the tolerance, at least 1e-9), \
+5 a run ended before its terminal event (the end time or the --time-limit came before E4, or before \
+a closed bomb's tank settled)."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -47,34 +52,59 @@ enum SolverChoice {
 enum Command {
     /// Simulate one firing: print the event table and key metrics, write an HDF5 archive.
     ///
-    /// Example: pdd run data/reference.json -o out/reference.h5 --rtol 1e-10
+    /// The run ends at E4 vent complete (a closed bomb: when, after grain burnout, the gas
+    /// generator has fallen to the tank pressure). A run whose end time comes first is
+    /// incomplete: its summary names the events it missed and pdd exits with code 5; a
+    /// mass or energy residual beyond its bound exits with code 4 (the summary and the archive
+    /// are written all the same, marked). The output path is checked before the run.
+    ///
+    /// Example: pdd run data/reference.json -o out/reference.h5 --rtol 1e-10 --set mortar.pack.m_pack=3kg
     Run {
         /// Device input file (JSON, format pddsim-device/1); default: the embedded reference device
         config: Option<PathBuf>,
-        /// HDF5 archive to write (layout: docs/hdf5-layout.md)
+        /// HDF5 archive to write (layout: docs/hdf5-layout.md); without it no curve is recorded
         #[arg(short, long, value_name = "OUT.h5")]
         output: Option<PathBuf>,
-        /// Relative tolerance of the integrator (default: the file's numerics.rtol)
-        #[arg(long)]
+        /// Replace a parameter or switch of the file, by its dotted path (repeatable); a value without a unit is in the parameter's SI unit, e.g. --set gas_generator.orifices.D_orifice=2.5mm
+        #[arg(long = "set", value_name = "PATH=VALUE[UNIT]")]
+        set: Vec<String>,
+        /// Relative tolerance of the integrator, in the range of numerics.rtol (default: the file's numerics.rtol)
+        #[arg(long, allow_negative_numbers = true)]
         rtol: Option<f64>,
-        /// Absolute-tolerance scale: each state's tolerance is this times its typical size (default: --rtol if given, else the file's numerics.atol)
-        #[arg(long)]
+        /// Absolute-tolerance scale: each state's tolerance is this times its typical size, in the range of numerics.atol (default: --rtol if given, else the file's numerics.atol)
+        #[arg(long, allow_negative_numbers = true)]
         atol: Option<f64>,
         /// Formulation and integrator
         #[arg(long, value_enum, default_value = "ida")]
         solver: SolverChoice,
-        /// Spacing of the uniform output grid, s
-        #[arg(long, default_value_t = 1e-5)]
+        /// Spacing of the recorded output grid from the firing command to E4, s
+        #[arg(long, default_value_t = 1e-5, allow_negative_numbers = true)]
         dt: f64,
-        /// End time, s (default: the file's numerics.t_max)
-        #[arg(long)]
+        /// Spacing of the recorded output grid after E4 (--flight), s
+        #[arg(long, default_value_t = DT_FLIGHT_DEFAULT_S, allow_negative_numbers = true)]
+        dt_flight: f64,
+        /// End time, s, in the range of numerics.t_max (default: the file's numerics.t_max)
+        #[arg(long, allow_negative_numbers = true)]
         t_end: Option<f64>,
+        /// Wall-clock limit, s: the run stops there, marked incomplete (exit code 5)
+        #[arg(long, value_name = "S", allow_negative_numbers = true)]
+        time_limit: Option<f64>,
         /// Print the summary as JSON instead of a table
         #[arg(long)]
         json: bool,
         /// Follow the pack's flight past E4 vent complete (to E5, E6 or the end time)
         #[arg(long)]
         flight: bool,
+    },
+    /// Validate a device file without running it: every error at once, exit code 2 on any.
+    ///
+    /// Example: pdd check data/reference.json --set mortar.pack.m_pack=3kg
+    Check {
+        /// Device input file (JSON, format pddsim-device/1)
+        config: PathBuf,
+        /// Replace a parameter or switch first, as for pdd run (repeatable)
+        #[arg(long = "set", value_name = "PATH=VALUE[UNIT]")]
+        set: Vec<String>,
     },
     /// Measure what one run costs and where the time goes; write bench.json.
     ///
@@ -345,6 +375,153 @@ fn compare(
     }
 }
 
+/// The options of `pdd run` besides the input and the output.
+struct RunArgs {
+    set: Vec<String>,
+    rtol: Option<f64>,
+    atol: Option<f64>,
+    solver: SolverChoice,
+    dt: f64,
+    dt_flight: f64,
+    t_end: Option<f64>,
+    time_limit: Option<f64>,
+    json: bool,
+    flight: bool,
+}
+
+/// The device file's text and name (the embedded reference without a file).
+fn read_input(config: &Option<PathBuf>) -> Result<(String, String), String> {
+    match config {
+        None => Ok((REFERENCE_JSON.to_string(), REFERENCE_SOURCE.to_string())),
+        Some(path) => {
+            let text = std::fs::read_to_string(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+            Ok((text, path.display().to_string()))
+        }
+    }
+}
+
+/// An option that takes the range of a device-file parameter: the same values are allowed on
+/// the command line as in the file.
+fn check_in_schema_range(option: &str, path: &str, v: Option<f64>) -> Result<(), String> {
+    let (Some(x), Some(spec)) = (v, pddsim::config::spec(path)) else {
+        return Ok(());
+    };
+    if x.is_finite() && spec.range.contains(x) {
+        Ok(())
+    } else {
+        Err(format!("--{option} {x}: out of range (allowed: {}, as {path} in a device file)", spec.range.describe()))
+    }
+}
+
+fn run(config: &Option<PathBuf>, output: Option<PathBuf>, args: &RunArgs) -> ExitCode {
+    let input =
+        read_input(config).and_then(|(text, source)| pddsim::workflows::check::load_edited(&text, &source, &args.set));
+    let input = match input {
+        Ok(x) => x,
+        Err(e) => return input_error(e),
+    };
+    let device = match Device::from_config(&input.config) {
+        Ok(d) => d,
+        Err(e) => return input_error(e),
+    };
+    let checks = [
+        check_in_schema_range("rtol", "numerics.rtol", args.rtol),
+        check_in_schema_range("atol", "numerics.atol", args.atol),
+        check_in_schema_range("t-end", "numerics.t_max", args.t_end),
+        check_positive("dt", Some(args.dt)),
+        check_positive("dt-flight", Some(args.dt_flight)),
+        check_positive("time-limit", args.time_limit),
+    ];
+    if let Some(e) = checks.into_iter().find_map(Result::err) {
+        return input_error(e);
+    }
+    // Before any work: a run is not lost to an output path that cannot be written.
+    if let Some(out) = &output {
+        if let Err(e) = pddsim::io::archive::check_can_create(out) {
+            return input_error(e);
+        }
+    }
+    let formulation = match args.solver {
+        SolverChoice::Ida => Formulation::Ida,
+        SolverChoice::Cvode => Formulation::Cvode,
+    };
+    let mut options = RunOptions::new(formulation, args.rtol.unwrap_or(device.numerics.rtol));
+    options.atol_scale = args.atol.or(args.rtol).unwrap_or(device.numerics.atol);
+    options.dt_output_s = args.dt;
+    options.dt_flight_s = args.dt_flight;
+    options.t_end_s = args.t_end;
+    options.stop_at_e4 = !args.flight;
+    options.time_limit_s = args.time_limit;
+    // Without an archive nothing keeps the curves: the run records none.
+    options.record = output.is_some();
+    let run = match simulate(&device, &options) {
+        Ok(r) => r,
+        Err(e @ (SimError::Options(_) | SimError::Device(_))) => return input_error(e),
+        Err(e) => {
+            eprintln!("error: the run failed: {e}");
+            return ExitCode::from(EXIT_RUN);
+        }
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary_json(&run)).unwrap_or_default());
+    } else {
+        print!("{}", summary_text(&run));
+    }
+    if let Some(out) = output {
+        let parameters = match input.config.resolved() {
+            Ok(p) => p,
+            Err(e) => return input_error(e),
+        };
+        let command_line = std::env::args().collect::<Vec<_>>().join(" ");
+        let archive_input = RunInput {
+            input_json: &input.json,
+            input_source: &input.source,
+            config: &input.config,
+            parameters,
+            command_line: &command_line,
+        };
+        match write_run_archive(&out, &run, &archive_input) {
+            Ok(p) => eprintln!("wrote {}", p.display()),
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(EXIT_RUN);
+            }
+        }
+    }
+    for line in failure_lines(&run) {
+        eprintln!("error: {line}");
+    }
+    if !run.balances_within_bound() {
+        ExitCode::from(EXIT_BALANCE)
+    } else if !run.outcome.complete() {
+        ExitCode::from(EXIT_INCOMPLETE)
+    } else {
+        ExitCode::SUCCESS
+    }
+}
+
+fn check(config: &std::path::Path, set: &[String]) -> ExitCode {
+    let text = match std::fs::read_to_string(config) {
+        Ok(t) => t,
+        Err(e) => return input_error(format!("{}: cannot read: {e}", config.display())),
+    };
+    let source = config.display().to_string();
+    let errors = match pddsim::workflows::check::check_text(&text, &source, set) {
+        Ok(errors) => errors,
+        Err(e) => return input_error(e),
+    };
+    if errors.is_empty() {
+        println!("{source}: valid");
+        return ExitCode::SUCCESS;
+    }
+    for e in &errors {
+        eprintln!("error: {e}");
+    }
+    let n = errors.len();
+    eprintln!("{source}: {n} error{}", if n == 1 { "" } else { "s" });
+    ExitCode::from(EXIT_INPUT)
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
@@ -376,67 +553,10 @@ fn main() -> ExitCode {
                 Err(e) => input_error(e),
             }
         }
-        Command::Run { config, output, rtol, atol, solver, dt, t_end, json, flight } => {
-            let (text, source, cfg, device) = match load_device(&config) {
-                Ok(x) => x,
-                Err(code) => return code,
-            };
-            for (name, v) in [("rtol", rtol), ("atol", atol), ("dt", Some(dt)), ("t-end", t_end)] {
-                if let Err(e) = check_positive(name, v) {
-                    return input_error(e);
-                }
-            }
-            let formulation = match solver {
-                SolverChoice::Ida => Formulation::Ida,
-                SolverChoice::Cvode => Formulation::Cvode,
-            };
-            let atol = atol.or(rtol).unwrap_or(device.numerics.atol);
-            let rtol = rtol.unwrap_or(device.numerics.rtol);
-            let mut options = RunOptions::new(formulation, rtol);
-            options.atol_scale = atol;
-            options.dt_output_s = dt;
-            options.t_end_s = t_end;
-            options.stop_at_e4 = !flight;
-            // Without an archive nothing keeps the curves: the run records none.
-            options.record = output.is_some();
-            let run = match simulate(&device, &options) {
-                Ok(r) => r,
-                Err(e @ (SimError::Options(_) | SimError::Device(_))) => return input_error(e),
-                Err(e) => {
-                    eprintln!("error: the run failed: {e}");
-                    return ExitCode::from(EXIT_RUN);
-                }
-            };
-            if json {
-                println!("{}", serde_json::to_string_pretty(&summary_json(&run)).unwrap_or_default());
-            } else {
-                print!("{}", summary_text(&run));
-            }
-            if let Some(out) = output {
-                let parameters = match cfg.resolved() {
-                    Ok(p) => p,
-                    Err(e) => {
-                        eprintln!("error: {e}");
-                        return ExitCode::from(EXIT_INPUT);
-                    }
-                };
-                let command_line = std::env::args().collect::<Vec<_>>().join(" ");
-                let input = RunInput {
-                    input_json: &text,
-                    input_source: &source,
-                    config: &cfg,
-                    parameters,
-                    command_line: &command_line,
-                };
-                match write_run_archive(&out, &run, &input) {
-                    Ok(p) => eprintln!("wrote {}", p.display()),
-                    Err(e) => {
-                        eprintln!("error: {e}");
-                        return ExitCode::from(EXIT_RUN);
-                    }
-                }
-            }
-            ExitCode::SUCCESS
+        Command::Run { config, output, set, rtol, atol, solver, dt, dt_flight, t_end, time_limit, json, flight } => {
+            let args = RunArgs { set, rtol, atol, solver, dt, dt_flight, t_end, time_limit, json, flight };
+            run(&config, output, &args)
         }
+        Command::Check { config, set } => check(&config, &set),
     }
 }

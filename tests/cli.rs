@@ -1,7 +1,10 @@
 //! The `pdd` command line, end to end: summaries, archives, and errors a user can cause.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use pddsim::io::archive::ArchiveReader;
 
 fn pdd(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_pdd")).args(args).output().expect("pdd runs")
@@ -152,8 +155,9 @@ fn missing_file_and_bad_numbers_are_usage_errors() {
 
 #[test]
 fn archive_into_a_missing_folder_fails_cleanly() {
+    // Was exit 3 after the whole run; the folder is now checked before the run (exit 2).
     let o = pdd(&["run", "-o", "/nonexistent-dir/x.h5", "--rtol", "1e-6"]);
-    assert_eq!(o.status.code(), Some(3));
+    assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("nonexistent-dir"), "{}", stderr(&o));
 }
 
@@ -235,4 +239,287 @@ fn bench_writes_the_documented_format_with_the_solver_counts_of_a_run() {
     let targets = v["targets"].as_array().expect("targets");
     assert_eq!(targets.len(), 2);
     assert!(targets.iter().all(|t| t["met"].is_boolean() && t["median_ms"].as_f64().unwrap() > 0.0));
+}
+
+/// Writes the reference device with `edit` applied to `dir/name`.
+fn device_file(dir: &Path, name: &str, edit: impl FnOnce(&mut serde_json::Value)) -> PathBuf {
+    let mut v: serde_json::Value = serde_json::from_str(pddsim::config::REFERENCE_JSON).unwrap();
+    edit(&mut v);
+    let path = dir.join(name);
+    std::fs::write(&path, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+    path
+}
+
+fn json(o: &Output) -> serde_json::Value {
+    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("stdout is not JSON ({e}): {}", stderr(o)))
+}
+
+/// The Mars device of the first-hour report, from the reference by `--set`.
+const MARS: [&str; 10] = [
+    "--set",
+    "environment.gravity.g=3.71",
+    "--set",
+    "environment.operation.P_op=600Pa",
+    "--set",
+    "environment.operation.T_op=220K",
+    "--set",
+    "test.kind=flight",
+    "--set",
+    "test.ground=false",
+];
+
+#[test]
+fn long_mars_flight_without_an_archive_records_nothing_and_reaches_its_end_time() {
+    // Broke: stopped after 6 s on the 2e6-point grid cap although no -o was given.
+    let mut args = vec!["run", "--flight", "--t-end", "30", "--json", "--rtol", "1e-8"];
+    args.extend(MARS);
+    let o = pdd(&args);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v = json(&o);
+    assert_eq!(v["solver"]["t_final_s"], 30.0);
+    assert_eq!(v["outcome"], "flight_to_end_time");
+    assert_eq!(v["complete"], true);
+    let events: Vec<&str> = v["events"].as_array().unwrap().iter().map(|e| e["name"].as_str().unwrap()).collect();
+    assert!(events.contains(&"E5 maximum distance"), "{events:?}");
+}
+
+#[test]
+fn long_flight_archive_holds_megabytes_not_hundreds() {
+    // Broke: `pdd run --flight --t-end 10 -o flight.h5` wrote 242 MB (the flight on the 10 us grid).
+    let dir = scratch("flight_archive");
+    let out = dir.join("flight.h5");
+    let o = pdd(&["run", "--flight", "--t-end", "10", "--rtol", "1e-8", "-o", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let bytes = std::fs::metadata(&out).unwrap().len();
+    assert!(bytes < 10_000_000, "{bytes} bytes");
+    let r = ArchiveReader::open(&out).unwrap();
+    assert_eq!(r.read_scalar_f64("/solver/dt_output").unwrap(), 1e-5);
+    assert_eq!(r.read_scalar_f64("/solver/dt_output_flight").unwrap(), 1e-3);
+    let t = r.read_f64_1d("/timeseries/time").unwrap().values;
+    assert!(t.len() > 3000 && t.len() < 13_000, "{} grid points", t.len());
+    assert_eq!(r.read_scalar_str("/summary/outcome").unwrap(), "terminal_event");
+    assert_eq!(r.read_scalar_str("/summary/reason").unwrap(), "reached E6 ground");
+}
+
+#[test]
+fn a_failed_balance_exits_4_and_marks_the_summary_and_the_archive() {
+    // Broke: a 1e300 kg pack ran with exit 0 and an energy residual of 2.4e272.
+    let dir = scratch("balance");
+    let path = device_file(&dir, "heavy.json", |v| v["mortar"]["pack"]["m_pack"]["value"] = 1e300.into());
+    let out = dir.join("heavy.h5");
+    let o = pdd(&["run", path.to_str().unwrap(), "-o", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(4), "{}", stderr(&o));
+    assert!(stderr(&o).contains("BALANCE FAILED") && stderr(&o).contains("1.000e-8"), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("BALANCE FAILED"));
+    let r = ArchiveReader::open(&out).expect("the archive of a failed balance is kept, marked");
+    assert_eq!(r.read_scalar_i64("/summary/balances_within_bound").unwrap(), 0);
+    assert_eq!(r.read_scalar_f64("/summary/balance_bound").unwrap(), 1e-8);
+    let o = pdd(&["run", path.to_str().unwrap(), "--json"]);
+    assert_eq!(o.status.code(), Some(4));
+    assert_eq!(json(&o)["balances_within_bound"], false);
+}
+
+#[test]
+fn tolerances_and_times_outside_the_files_ranges_are_refused() {
+    // Broke: --rtol 0.5 was accepted (numerics.rtol allows (0, 0.1]) and gave 4.8e-3.
+    for (args, needle) in [
+        (&["run", "--rtol", "0.5"][..], "(0, 0.1]"),
+        (&["run", "--rtol", "-1"][..], "out of range"),
+        (&["run", "--atol", "0"][..], "numerics.atol"),
+        (&["run", "--t-end", "-2"][..], "numerics.t_max"),
+        (&["run", "--dt-flight", "0"][..], "--dt-flight"),
+        (&["run", "--time-limit", "-1"][..], "--time-limit"),
+    ] {
+        let o = pdd(args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(needle), "{args:?}: {}", stderr(&o));
+        assert!(o.stdout.is_empty(), "{args:?}: nothing is run");
+    }
+}
+
+#[test]
+fn run_that_never_reaches_e2_exits_5_and_says_so_in_the_summary_the_json_and_the_archive() {
+    // Broke: F_pin 1e6 N ran to t_max with exit 0.
+    let dir = scratch("incomplete");
+    let out = dir.join("pins.h5");
+    let o = pdd(&["run", "--set", "mortar.shear_pins.F_pin=1e6N", "--rtol", "1e-8", "-o", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(5), "{}", stderr(&o));
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(table.contains("INCOMPLETE: the end time 1 s came before E2 shear pins"), "{table}");
+    let r = ArchiveReader::open(&out).unwrap();
+    assert_eq!(r.read_scalar_i64("/summary/complete").unwrap(), 0);
+    assert_eq!(r.read_scalar_str("/summary/outcome").unwrap(), "end_time");
+    assert!(r.read_scalar_str("/summary/reason").unwrap().contains("E2 shear pins"));
+    assert_eq!(
+        r.read_str_1d("/summary/missing_events").unwrap(),
+        ["E2 shear pins", "E3 stroke end, vent start", "E4 vent complete"]
+    );
+    let o = pdd(&["run", "--set", "gas_generator.orifices.D_orifice=0.01mm", "--rtol", "1e-8", "--json"]);
+    assert_eq!(o.status.code(), Some(5), "{}", stderr(&o));
+    let v = json(&o);
+    assert_eq!(v["complete"], false);
+    assert!(v["reason"].as_str().unwrap().contains("E2 shear pins"), "{}", v["reason"]);
+    // A complete run says so too.
+    let v = json(&pdd(&["run", "--json", "--rtol", "1e-8"]));
+    assert_eq!((v["complete"].as_bool(), v["outcome"].as_str()), (Some(true), Some("terminal_event")));
+}
+
+#[test]
+fn an_output_path_that_cannot_be_written_is_refused_before_the_run_and_leaves_nothing() {
+    // Broke: `-o adir` ran, exited 3 and left a full `adir.tmp-<pid>-0`; `-o missing_dir/x.h5`
+    // integrated fully and then failed with raw HDF5 text.
+    let dir = scratch("outpath");
+    let folder = dir.join("adir");
+    std::fs::create_dir(&folder).unwrap();
+    let o = pdd(&["run", "-o", folder.to_str().unwrap(), "--rtol", "1e-8"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("is a folder"), "{}", stderr(&o));
+    assert!(o.stdout.is_empty(), "refused before the run");
+    let names: Vec<String> =
+        std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    assert_eq!(names, ["adir"], "no temporary file is left");
+    let missing = dir.join("missing_dir/x.h5");
+    let started = Instant::now();
+    let o = pdd(&["run", "--rtol", "1e-12", "-o", missing.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("missing_dir does not exist") && !stderr(&o).contains("HDF5"), "{}", stderr(&o));
+    assert!(o.stdout.is_empty(), "refused before the run ({:?})", started.elapsed());
+}
+
+#[test]
+fn closed_bomb_has_a_summary_of_its_tank_and_no_mechanism() {
+    // Broke: it ran to t_max = 1 s and printed `pack exit velocity not reached m/s` and `peak
+    // reaction force 0.000000 kN`.
+    let dir = scratch("closed_bomb");
+    let path = device_file(&dir, "bomb.json", |v| {
+        v["test"]["kind"] = "closed_bomb".into();
+        v["test"]["ground"] = false.into();
+        v["test"]["closed_bomb"] = serde_json::json!({
+            "V_tank": {"value": 100.0, "unit": "cm3"}, "A_tank": {"value": 0.012, "unit": "m2"}
+        });
+    });
+    let o = pdd(&["run", path.to_str().unwrap(), "--rtol", "1e-8"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let table = String::from_utf8_lossy(&o.stdout);
+    for line in ["peak tank pressure", "grain burnout", "tank pressure at the end", "tank settled"] {
+        assert!(table.contains(line), "{line} missing:\n{table}");
+    }
+    for line in ["pack exit velocity", "reaction force", "pack compression", "peak plenum pressure"] {
+        assert!(!table.contains(line), "{line} in a closed bomb:\n{table}");
+    }
+    let v = json(&pdd(&["run", path.to_str().unwrap(), "--rtol", "1e-8", "--json"]));
+    assert!(v["force_max_n"].is_null() && v["v_exit_m_s"].is_null(), "{v}");
+    assert!(v["t_grain_burnout_s"].as_f64().unwrap() < v["solver"]["t_final_s"].as_f64().unwrap());
+    assert!(v["solver"]["t_final_s"].as_f64().unwrap() < 0.1);
+}
+
+#[test]
+fn set_replaces_a_value_validated_as_in_the_file_and_the_archive_records_the_edit() {
+    let dir = scratch("set");
+    let out = dir.join("set.h5");
+    let o =
+        pdd(&["run", "--set", "gas_generator.orifices.D_orifice=1.3mm", "--rtol", "1e-8", "-o", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let r = ArchiveReader::open(&out).unwrap();
+    let input: serde_json::Value = serde_json::from_str(&r.read_scalar_str("/config/input_json").unwrap()).unwrap();
+    let node = &input["gas_generator"]["orifices"]["D_orifice"];
+    assert_eq!((node["value"].as_f64(), node["unit"].as_str()), (Some(1.3), Some("mm")), "{node}");
+    assert!(r
+        .read_scalar_str("/config/input_source")
+        .unwrap()
+        .contains("--set gas_generator.orifices.D_orifice=1.3mm"));
+    let paths = r.read_str_1d("/config/parameters/path").unwrap();
+    let values = r.read_f64_1d("/config/parameters/value").unwrap().values;
+    let k = paths.iter().position(|p| p == "gas_generator.orifices.D_orifice").unwrap();
+    assert!((values[k] - 1.3e-3).abs() < 1e-15, "{}", values[k]);
+    // The same validation and messages as in a file.
+    for (set, needle) in [
+        ("mortar.pack.m_pack=-1kg", "field `mortar.pack.m_pack`: -1 kg is out of range"),
+        ("gas_generator.orifices.D_orifce=1mm", "did you mean `gas_generator.orifices.D_orifice`"),
+        ("mortar.pack.m_pack=3parsec", "`parsec` cannot be converted to `kg`"),
+        ("mortar.pack.m_pack", "PATH=VALUE"),
+    ] {
+        let o = pdd(&["run", "--set", set]);
+        assert_eq!(o.status.code(), Some(2), "{set}: {}", stderr(&o));
+        assert!(stderr(&o).contains(needle), "{set}: {}", stderr(&o));
+    }
+}
+
+#[test]
+fn check_reports_every_error_of_a_file_at_once() {
+    let dir = scratch("check");
+    let bad = device_file(&dir, "bad.json", |v| {
+        v["mortar"]["pack"]["m_pack"]["value"] = (-2.5).into();
+        v["gas_generator"]["orifices"]["Cd"]["value"] = 1.5.into();
+        v["model"]["radiation"] = "yes".into();
+    });
+    let o = pdd(&["check", bad.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let msg = stderr(&o);
+    for needle in ["mortar.pack.m_pack", "gas_generator.orifices.Cd", "model.radiation", "3 errors"] {
+        assert!(msg.contains(needle), "{needle}: {msg}");
+    }
+    let good = device_file(&dir, "good.json", |_| {});
+    let o = pdd(&["check", good.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("valid"));
+    let o = pdd(&["check", good.to_str().unwrap(), "--set", "mortar.pack.m_pack=-1kg"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}
+
+#[test]
+fn a_wall_clock_limit_stops_the_run_with_exit_5() {
+    let o = pdd(&["run", "--flight", "--t-end", "30", "--time-limit", "1e-6", "--json"]);
+    assert_eq!(o.status.code(), Some(5), "{}", stderr(&o));
+    let v = json(&o);
+    assert_eq!(v["outcome"], "time_limit");
+    assert!(v["reason"].as_str().unwrap().contains("wall-clock limit of 0.000001 s"), "{}", v["reason"]);
+}
+
+#[test]
+fn kill_9_in_the_middle_of_a_run_leaves_no_file_under_the_final_name() {
+    let dir = scratch("kill");
+    let out = dir.join("killed.h5");
+    // Once during the integration, and once while the archive is being written (a fine grid
+    // makes that take long enough to be caught: about 70 MB).
+    for (args, wait_for_writing) in [
+        (vec!["run", "--rtol", "1e-12", "--dt", "2e-7"], false),
+        (vec!["run", "--rtol", "1e-6", "--dt", "1.5e-7"], true),
+    ] {
+        let mut args = args;
+        args.extend(["-o", out.to_str().unwrap()]);
+        let mut child = Command::new(env!("CARGO_BIN_EXE_pdd"))
+            .args(&args)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("pdd starts");
+        let started = Instant::now();
+        // The archive being written: its temporary file, past its first megabyte (the output
+        // check before the run creates and removes an empty one).
+        let writing = || {
+            std::fs::read_dir(&dir).unwrap().any(|e| {
+                let e = e.unwrap();
+                e.file_name().to_string_lossy().contains(".tmp-") && e.metadata().is_ok_and(|m| m.len() > 1_000_000)
+            })
+        };
+        if wait_for_writing {
+            while !writing() && started.elapsed() < Duration::from_secs(300) {
+                assert!(child.try_wait().unwrap().is_none(), "the run ended before it was killed");
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            assert!(writing(), "the archive was never started");
+        } else {
+            std::thread::sleep(Duration::from_millis(150));
+        }
+        assert!(child.try_wait().unwrap().is_none(), "{args:?} ended before it was killed");
+        // SIGKILL: no handler runs, no destructor; only the atomic rename protects the name.
+        let status = Command::new("kill").args(["-9", &child.id().to_string()]).status().unwrap();
+        assert!(status.success());
+        let _ = child.wait();
+        assert!(!out.exists(), "{args:?}: a killed run left {}", out.display());
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let _ = std::fs::remove_file(e.unwrap().path());
+        }
+    }
 }
