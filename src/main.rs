@@ -511,8 +511,18 @@ fn check(config: &std::path::Path, set: &[String]) -> ExitCode {
         Err(e) => return input_error(e),
     };
     if errors.is_empty() {
-        println!("{source}: valid");
-        return ExitCode::SUCCESS;
+        // What only the model can judge (e.g. a grain geometry it cannot burn), as a run would.
+        let model = pddsim::workflows::check::load_edited(&text, &source, set).and_then(|input| {
+            let device = Device::from_config(&input.config).map_err(|e| e.to_string())?;
+            pddsim::model::params::ModelParams::new(&device).map_err(|e| format!("{}: device: {e}", input.source))
+        });
+        return match model {
+            Ok(_) => {
+                println!("{source}: valid");
+                ExitCode::SUCCESS
+            }
+            Err(e) => input_error(e),
+        };
     }
     for e in &errors {
         eprintln!("error: {e}");
