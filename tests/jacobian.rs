@@ -49,6 +49,7 @@ use pddsim::model::simulate::{trace_states, TracePoint};
 use pddsim::model::state::{M_GG, M_PL, M_PROP, N_DAE, N_DIFF, P_GG, P_PL, STATES, U_GG, U_PL, WEB, X_PISTON};
 use pddsim::model::{Formulation, RunOptions};
 use pddsim::physics::grain::GrainPhase;
+use pddsim::physics::orifice::DEFAULT_DP_REGULARISATION;
 use pddsim::solver::{DaeSystem, OdeSystem};
 
 /// A dense square matrix, row-major.
@@ -335,8 +336,12 @@ fn singular_columns(params: &ModelParams, phase: &Phase, y: &[f64], form: Form) 
         out.push(WEB);
     }
     let orifice_open = phase.burst != BurstDisk::Closed;
-    let equal = (orifice_open && (y[P_GG] - y[P_PL]).abs() < DP_RESOLUTION_PA)
-        || (phase.venting && (y[P_PL] - params.ambient.p_pa).abs() < DP_RESOLUTION_PA);
+    // Within a few regularisation widths of equal pressures the regularised law bends on the
+    // scale of that width (about 0.1 Pa at ambient pressure), finer than the step h of the
+    // quotients (about 0.6 Pa there): only the finest steps resolve it, and they cross the kink.
+    let band = |pa: f64, pb: f64| DP_RESOLUTION_PA.max(10.0 * DEFAULT_DP_REGULARISATION * pa.abs().max(pb.abs()));
+    let equal = (orifice_open && (y[P_GG] - y[P_PL]).abs() < band(y[P_GG], y[P_PL]))
+        || (phase.venting && (y[P_PL] - params.ambient.p_pa).abs() < band(y[P_PL], params.ambient.p_pa));
     if equal {
         match form {
             Form::Dae => out.extend([P_GG, P_PL]),
@@ -465,7 +470,10 @@ fn exact_jacobians_match_difference_quotients_in_flight_and_the_model_options() 
         o.stop_at_e4 = false;
         o.t_end_s = Some(30.0);
     });
-    check_trace(&d, &flight, "flight to the ground", 0.1);
+    // After E4 the gas volumes sit at ambient pressure within the orifice law's regularisation
+    // band for most of the flight; the ODE form leaves out the 12 columns those pressures
+    // follow from there (about 12 % of its entries).
+    check_trace(&d, &flight, "flight to the ground", 0.15);
     let captured = edited(|v| v["model"]["piston_capture"] = serde_json::json!(true));
     check_trace(&captured, &trace(&captured, Formulation::Ida, 1e-6, |_| {}), "captured piston", 2e-3);
     let bomb = edited(|v| {
@@ -476,7 +484,9 @@ fn exact_jacobians_match_difference_quotients_in_flight_and_the_model_options() 
             "A_tank": {"value": 0.012, "unit": "m2"}
         });
     });
-    check_trace(&bomb, &trace(&bomb, Formulation::Ida, 1e-8, |o| o.t_end_s = Some(0.05)), "closed bomb", 2e-3);
+    // The closed bomb ends when the gas generator has fallen to the tank pressure: its last
+    // steps sit at equal pressures across the open orifices.
+    check_trace(&bomb, &trace(&bomb, Formulation::Ida, 1e-8, |o| o.t_end_s = Some(0.05)), "closed bomb", 3e-3);
     let mut cfg = DeviceConfig::reference();
     cfg.set_option("model.initiator_model", OptionValue::Choice("legacy_pressure".into())).unwrap();
     let legacy = Device::from_config(&cfg).unwrap();
