@@ -204,10 +204,13 @@ fn bench_writes_the_documented_format_with_the_solver_counts_of_a_run() {
     assert_eq!(v["format"], "pddsim-bench/1");
     for form in ["ida", "cvode"] {
         let c = &v["unit_costs"][form];
-        for key in ["residual_us", "root_functions_us", "dq_jacobian_us", "lu_factor_us", "lu_solve_us"] {
+        let keys = ["residual_us", "root_functions_us", "dq_jacobian_us", "lu_factor_us", "lu_solve_us"];
+        for key in keys.iter().chain(&["sundials_lu_factor_us", "sundials_lu_solve_us"]) {
             let x = c[key].as_f64().unwrap_or_else(|| panic!("unit_costs.{form}.{key} missing"));
             assert!(x > 0.0 && x < 1e4, "unit_costs.{form}.{key} = {x} us");
         }
+        // The runs' linear solver, whose costs lu_factor_us and lu_solve_us are.
+        assert_eq!(c["linear_solver"], pddsim::model::simulate::NEWTON_LINEAR_SOLVER.name(), "unit_costs.{form}");
     }
     let runs = v["runs"].as_array().expect("runs");
     assert_eq!(runs.len(), 6, "IDA and CVODE at three tolerances");

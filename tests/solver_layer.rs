@@ -2,14 +2,17 @@
 //! failures and panics, failures that name the states with the largest local errors,
 //! re-initialisation after a root, consistent initial conditions, constraints, forward
 //! sensitivities against analytic ones, integrators on several threads, the one `Integrator`
-//! interface over both methods, and per-step calls that allocate nothing.
+//! interface over both methods, and per-step calls that allocate nothing. The two dense linear
+//! solvers (SUNDIALS' and the Rust LU): the same factors to the bit, backward stability on well-
+//! and ill-conditioned matrices, the recoverable flag of a singular matrix, no allocation in
+//! setup and solve, and the Robertson examples on the Rust solver.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 use pddsim::solver::{
-    AbsTol, CallbackError, Constraint, Cvode, DaeSystem, Ida, Integrator, Method, OdeSystem, Outcome, RootDirection,
-    SolverError, SolverOptions, VariableKind,
+    AbsTol, CallbackError, Constraint, Cvode, DaeSystem, DenseLinearSystem, DenseMatrixView, Ida, Integrator,
+    LinearSolverKind, Method, OdeSystem, Outcome, RootDirection, SolverError, SolverOptions, VariableKind,
 };
 
 /// Counts the Rust heap allocations of the current thread, so that a test can check that the
@@ -749,4 +752,396 @@ fn options_after_ida_calc_ic_are_refused_until_reinit() {
     assert_eq!(ida.solve_to(t + 1.0).unwrap(), Outcome::Reached);
     let exact = (-2.0f64).exp();
     assert!((ida.state()[0] - exact).abs() < 1e-6, "{}", ida.state()[0]);
+}
+
+/// splitmix64: a reproducible stream of test values without a random-number crate.
+struct Stream(u64);
+
+impl Stream {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [-1, 1).
+    fn uniform(&mut self) -> f64 {
+        2.0 * ((self.next_u64() >> 11) as f64 / (1u64 << 53) as f64) - 1.0
+    }
+}
+
+/// A random n x n orthogonal matrix (Q of the QR factorisation of a random matrix).
+fn orthogonal(n: usize, stream: &mut Stream) -> nalgebra::DMatrix<f64> {
+    nalgebra::DMatrix::from_fn(n, n, |_, _| stream.uniform()).qr().q()
+}
+
+/// Column-major test matrices, named: random dense and sparse ones at the model's sizes and
+/// others, and ill-conditioned ones (U diag(s) V^T with s from 1 down to 1e-12, and Hilbert).
+fn test_matrices() -> Vec<(String, usize, Vec<f64>)> {
+    let mut stream = Stream(20_240_611);
+    let mut out = Vec::new();
+    for n in [1, 2, 3, 7, 23, 27, 40] {
+        let dense: Vec<f64> = (0..n * n).map(|_| stream.uniform()).collect();
+        out.push((format!("random dense {n}x{n}"), n, dense));
+        // Mostly zeros, as in the model's Newton matrix, with a full diagonal so it is regular.
+        let sparse: Vec<f64> = (0..n * n)
+            .map(|k| {
+                let v = stream.uniform();
+                if k % (n + 1) == 0 {
+                    1.0 + v.abs()
+                } else if v.abs() < 0.25 {
+                    4.0 * v
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        out.push((format!("random sparse {n}x{n}"), n, sparse));
+    }
+    for n in [10, 27] {
+        let (u, v) = (orthogonal(n, &mut stream), orthogonal(n, &mut stream));
+        let s = nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_fn(n, |i, _| {
+            10f64.powf(-12.0 * i as f64 / (n - 1) as f64)
+        }));
+        let a = u * s * v.transpose();
+        out.push((format!("condition 1e12 {n}x{n}"), n, a.as_slice().to_vec()));
+    }
+    let hilbert: Vec<f64> = (0..100).map(|k| 1.0 / ((k / 10 + k % 10 + 1) as f64)).collect();
+    out.push(("Hilbert 10x10 (condition 1.6e13)".into(), 10, hilbert));
+    out
+}
+
+fn solve_with(kind: LinearSolverKind, n: usize, a: &[f64], b: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let mut system = DenseLinearSystem::new(kind, n).unwrap();
+    system.factor(a).unwrap_or_else(|e| panic!("{kind}: {e}"));
+    let mut x = vec![0.0; n];
+    system.solve(b, &mut x).unwrap();
+    (system.factors().to_vec(), x)
+}
+
+#[test]
+fn the_rust_lu_gives_sundials_factors_and_solutions_to_the_bit() {
+    // dense_lu.rs performs SUNDIALS' operations on the same operands in the same order (no
+    // fused multiply-add on either side): any difference at all is a change of algorithm.
+    for (name, n, a) in test_matrices() {
+        let b: Vec<f64> = (0..n).map(|i| 1.0 + (i as f64).sin()).collect();
+        let (lu_c, x_c) = solve_with(LinearSolverKind::SundialsDense, n, &a, &b);
+        let (lu_r, x_r) = solve_with(LinearSolverKind::Dense, n, &a, &b);
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&lu_r), bits(&lu_c), "{name}: factors differ");
+        assert_eq!(bits(&x_r), bits(&x_c), "{name}: solutions differ");
+    }
+}
+
+#[test]
+fn both_dense_solvers_are_backward_stable_on_well_and_ill_conditioned_matrices() {
+    // Partial pivoting is backward stable (Higham, Accuracy and Stability of Numerical
+    // Algorithms, 2nd ed., Thm 9.4): the computed x solves (A + dA) x = b with
+    // |dA| <= gamma(3n) |L| |U|, gamma(k) = k u / (1 - k u), u = 2^-53, whatever the condition of
+    // A. With the residual itself evaluated in floating point (another gamma(n + 1) (|A| |x| + |b|)),
+    // ||b - A x|| / (||A|| ||x||) <= gamma(3n) rho + gamma(n + 1) (1 + ||b|| / (||A|| ||x||)) in the
+    // infinity norm, with rho = || |L| |U| || / ||A||, computed from the factors. A wrong factor
+    // or solve leaves a residual of the order of ||b||, many orders above the bound.
+    let u = f64::EPSILON / 2.0;
+    let gamma = |k: usize| k as f64 * u / (1.0 - k as f64 * u);
+    let norm = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    for kind in [LinearSolverKind::SundialsDense, LinearSolverKind::Dense] {
+        for (name, n, a) in test_matrices() {
+            let x_true: Vec<f64> = (0..n).map(|i| 1.0 - 0.5 * (i % 3) as f64).collect();
+            let mut b = vec![0.0; n];
+            for (col, &xj) in a.chunks_exact(n).zip(&x_true) {
+                for (bi, &aij) in b.iter_mut().zip(col) {
+                    *bi += aij * xj;
+                }
+            }
+            let (lu, x) = solve_with(kind, n, &a, &b);
+            let mut r = b.clone();
+            for (col, &xj) in a.chunks_exact(n).zip(&x) {
+                for (ri, &aij) in r.iter_mut().zip(col) {
+                    *ri -= aij * xj;
+                }
+            }
+            // ||A||, and || |L| |U| || (L unit lower, U upper, both in `lu`), as max row sums.
+            let row_sums = |entry: &dyn Fn(usize, usize) -> f64| {
+                (0..n).map(|i| (0..n).map(|j| entry(i, j)).sum::<f64>()).fold(0.0, f64::max)
+            };
+            let a_norm = row_sums(&|i, j| a[j * n + i].abs());
+            let l = |i: usize, k: usize| {
+                if i == k {
+                    1.0
+                } else if i > k {
+                    lu[k * n + i].abs()
+                } else {
+                    0.0
+                }
+            };
+            let u_ = |k: usize, j: usize| if k <= j { lu[j * n + k].abs() } else { 0.0 };
+            let lu_norm = row_sums(&|i, j| (0..n).map(|k| l(i, k) * u_(k, j)).sum());
+            let rho = lu_norm / a_norm;
+            let scale = a_norm * norm(&x);
+            let eta = norm(&r) / scale;
+            let bound = gamma(3 * n) * rho + gamma(n + 1) * (1.0 + norm(&b) / scale);
+            assert!(
+                eta <= bound,
+                "{kind}, {name}: relative residual {eta:.3e} above the bound {bound:.3e} (rho {rho:.2})"
+            );
+            // Partial pivoting keeps the multipliers at most 1 and, on these matrices, the growth
+            // small: rho far from its worst case 2^(n-1).
+            assert!(rho <= n as f64, "{kind}, {name}: growth rho = {rho}");
+        }
+    }
+}
+
+#[test]
+fn a_singular_matrix_is_the_recoverable_lufact_fail_with_the_column_of_the_zero_pivot() {
+    // [[1, 2], [2, 4]]: after the row swap the multiplier is 0.5 and the second pivot
+    // 2 - 4 * 0.5 = 0 exactly. A zero column 2 of a 4 x 4 matrix: the third pivot is zero.
+    let mut zero_column: Vec<f64> = (0..16).map(|k| if k % 5 == 0 { 3.0 } else { 1.0 }).collect();
+    zero_column[8..12].fill(0.0);
+    for kind in [LinearSolverKind::SundialsDense, LinearSolverKind::Dense] {
+        for (n, a, column) in [(2, vec![1.0, 2.0, 2.0, 4.0], 2), (4, zero_column.clone(), 3)] {
+            let mut system = DenseLinearSystem::new(kind, n).unwrap();
+            let err = system.factor(&a).unwrap_err();
+            match &err {
+                SolverError::LinearSolver { solver, function, flag, last_flag } => {
+                    assert_eq!((*solver, *function), (kind, "SUNLinSolSetup"));
+                    // Positive: CVODE and IDA retry with a new Jacobian or a smaller step.
+                    assert_eq!(*flag, 808, "{err}");
+                    assert_eq!(*last_flag, column, "{err}");
+                }
+                other => panic!("{kind}: expected SUNLS_LUFACT_FAIL, got {other:?}"),
+            }
+            assert!(err.to_string().contains("SUNLS_LUFACT_FAIL") && err.to_string().contains("singular"), "{err}");
+            // No solve with the half-finished factors; a regular matrix factors again.
+            let mut x = vec![0.0; n];
+            assert!(matches!(system.solve(&vec![1.0; n], &mut x), Err(SolverError::InvalidInput(_))));
+            let identity: Vec<f64> = (0..n * n).map(|k| if k % (n + 1) == 0 { 1.0 } else { 0.0 }).collect();
+            system.factor(&identity).unwrap();
+            system.solve(&vec![2.0; n], &mut x).unwrap();
+            assert_eq!(x, vec![2.0; n]);
+        }
+    }
+}
+
+#[test]
+fn linear_systems_refuse_mismatched_sizes() {
+    assert!(matches!(DenseLinearSystem::new(LinearSolverKind::Dense, 0), Err(SolverError::InvalidInput(_))));
+    let mut system = DenseLinearSystem::new(LinearSolverKind::Dense, 3).unwrap();
+    assert!(matches!(system.factor(&[1.0; 8]), Err(SolverError::InvalidInput(m)) if m.contains("8 values")));
+    system.factor(&[2.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 2.0]).unwrap();
+    let mut x = [0.0; 2];
+    assert!(matches!(system.solve(&[1.0; 3], &mut x), Err(SolverError::InvalidInput(_))));
+}
+
+/// y0' = -y0 with y1 algebraic but absent from every equation: the Newton matrix has a zero
+/// column at every step.
+struct SingularNewtonMatrix;
+impl DaeSystem for SingularNewtonMatrix {
+    fn residual(&mut self, t: f64, y: &[f64], yp: &[f64], r: &mut [f64]) -> Result<(), CallbackError> {
+        r[0] = yp[0] + y[0];
+        r[1] = y[0] - (-t).exp();
+        Ok(())
+    }
+}
+
+#[test]
+fn a_singular_newton_matrix_makes_ida_retry_with_either_solver() {
+    // A recoverable setup failure makes IDA retry with smaller steps until it gives up on the
+    // corrector (IDA_CONV_FAIL) or, in IDACalcIC, on recovering (IDA_NO_RECOVERY); an
+    // unrecoverable flag would stop it at once with IDA_LSETUP_FAIL.
+    for kind in [LinearSolverKind::SundialsDense, LinearSolverKind::Dense] {
+        let mut o = opts(1e-6, 1e-9);
+        o.linear_solver = kind;
+        let new = || {
+            let mut ida = Ida::new(SingularNewtonMatrix, 0.0, &[1.0, 0.0], &[-1.0, 0.0], &o).unwrap();
+            ida.set_variable_kinds(&[VariableKind::Differential, VariableKind::Algebraic]).unwrap();
+            ida
+        };
+        let flag_of = |r: Result<_, SolverError>| match r {
+            Err(SolverError::Flag { name, function, .. }) => (function, name),
+            other => panic!("{kind}: expected a flag error, got {other:?}"),
+        };
+        assert_eq!(flag_of(new().solve_to(1.0).map(|_| ())), ("IDASolve", "IDA_CONV_FAIL".to_string()));
+        assert_eq!(flag_of(new().make_consistent(0.01)), ("IDACalcIC", "IDA_NO_RECOVERY".to_string()));
+    }
+}
+
+#[test]
+fn the_linear_solver_is_fixed_at_creation() {
+    let mut o = opts(1e-8, 1e-10);
+    o.linear_solver = LinearSolverKind::Dense;
+    let mut cv = Cvode::new(Decay { p: 1.0, level: -1.0 }, 0.0, &[1.0], &o).unwrap();
+    cv.set_options(&o).unwrap();
+    let refused = cv.set_options(&opts(1e-8, 1e-10)).unwrap_err();
+    assert!(
+        matches!(&refused, SolverError::InvalidInput(m) if m.contains("dense linear solver") && m.contains("sundials-dense")),
+        "{refused}"
+    );
+    cv.solve_to(1.0).unwrap();
+    assert!((cv.state()[0] - (-1.0f64).exp()).abs() < 1e-7, "{}", cv.state()[0]);
+}
+
+#[test]
+fn setup_solve_and_steps_with_the_rust_solver_allocate_nothing() {
+    let n = 27;
+    let (_, _, a) = test_matrices().into_iter().find(|(name, ..)| name == "random dense 27x27").expect("test matrix");
+    let mut system = DenseLinearSystem::new(LinearSolverKind::Dense, n).unwrap();
+    let (b, mut x) = (vec![1.0; n], vec![0.0; n]);
+    let mut o = opts(1e-10, 1e-12);
+    o.linear_solver = LinearSolverKind::Dense;
+    let mut cv = Cvode::new(Decay { p: 2.0, level: -1.0 }, 0.0, &[1.0], &o).unwrap();
+    let mut ida = Ida::new(DecaySquare { p: 2.0 }, 0.0, &[1.0, 1.0], &[-2.0, -4.0], &o).unwrap();
+    let before = allocations();
+    for _ in 0..50 {
+        system.factor(&a).unwrap();
+        system.solve(&b, &mut x).unwrap();
+    }
+    // Every step runs the Newton iteration's solves, and many steps a new factorisation.
+    for _ in 0..200 {
+        assert_eq!(cv.step(10.0).unwrap(), Outcome::Step);
+        assert_eq!(ida.step(10.0).unwrap(), Outcome::Step);
+    }
+    let allocated = allocations() - before;
+    assert!(x.iter().all(|v| v.is_finite()));
+    assert!(cv.stats().lin_setups > 10 && ida.stats().lin_setups > 10, "{:?} {:?}", cv.stats(), ida.stats());
+    assert_eq!(allocated, 0, "{allocated} heap allocations in 50 factorisations and 400 steps");
+}
+
+/// Robertson kinetics as an ODE with cvRoberts_dns' analytic Jacobian and root functions.
+struct RobertsOde;
+impl OdeSystem for RobertsOde {
+    fn rhs(&mut self, _t: f64, y: &[f64], yd: &mut [f64]) -> Result<(), CallbackError> {
+        yd[0] = -0.04 * y[0] + 1.0e4 * y[1] * y[2];
+        yd[2] = 3.0e7 * y[1] * y[1];
+        yd[1] = -yd[0] - yd[2];
+        Ok(())
+    }
+    fn has_jacobian(&self) -> bool {
+        true
+    }
+    fn jacobian(&mut self, _t: f64, y: &[f64], _fy: &[f64], j: &mut DenseMatrixView<'_>) -> Result<(), CallbackError> {
+        j.fill(0.0);
+        j.set(0, 0, -0.04);
+        j.set(0, 1, 1.0e4 * y[2]);
+        j.set(0, 2, 1.0e4 * y[1]);
+        j.set(1, 0, 0.04);
+        j.set(1, 1, -1.0e4 * y[2] - 6.0e7 * y[1]);
+        j.set(1, 2, -1.0e4 * y[1]);
+        j.set(2, 1, 6.0e7 * y[1]);
+        Ok(())
+    }
+    fn roots(&mut self, _t: f64, y: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
+        g[0] = y[0] - 1.0e-4;
+        g[1] = y[2] - 0.01;
+        Ok(())
+    }
+}
+
+/// Robertson kinetics as idaRoberts_dns' DAE, with its analytic Jacobian and root functions.
+struct RobertsDae;
+impl DaeSystem for RobertsDae {
+    fn residual(&mut self, _t: f64, y: &[f64], yp: &[f64], r: &mut [f64]) -> Result<(), CallbackError> {
+        r[0] = -0.04 * y[0] + 1.0e4 * y[1] * y[2];
+        r[1] = -r[0] - 3.0e7 * y[1] * y[1] - yp[1];
+        r[0] -= yp[0];
+        r[2] = y[0] + y[1] + y[2] - 1.0;
+        Ok(())
+    }
+    fn has_jacobian(&self) -> bool {
+        true
+    }
+    fn jacobian(
+        &mut self,
+        _t: f64,
+        cj: f64,
+        y: &[f64],
+        _yp: &[f64],
+        _r: &[f64],
+        j: &mut DenseMatrixView<'_>,
+    ) -> Result<(), CallbackError> {
+        j.set(0, 0, -0.04 - cj);
+        j.set(1, 0, 0.04);
+        j.set(2, 0, 1.0);
+        j.set(0, 1, 1.0e4 * y[2]);
+        j.set(1, 1, -1.0e4 * y[2] - 6.0e7 * y[1] - cj);
+        j.set(2, 1, 1.0);
+        j.set(0, 2, 1.0e4 * y[1]);
+        j.set(1, 2, -1.0e4 * y[1]);
+        j.set(2, 2, 1.0);
+        Ok(())
+    }
+    fn roots(&mut self, _t: f64, y: &[f64], _yp: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
+        g[0] = y[0] - 1.0e-4;
+        g[1] = y[2] - 0.01;
+        Ok(())
+    }
+}
+
+/// The examples' outputs (t, y) at the twelve output times 0.4, 4, ..., 4e10 and the root times.
+fn roberts_outputs<I: Integrator>(mut integrator: I) -> (Vec<(f64, Vec<f64>)>, Vec<f64>) {
+    integrator.set_roots(&[RootDirection::Either, RootDirection::Either]).unwrap();
+    let (mut outputs, mut roots, mut tout) = (Vec::new(), Vec::new(), 0.4);
+    while outputs.len() < 12 {
+        match integrator.solve_to(tout).unwrap() {
+            Outcome::Root(_) => roots.push(integrator.t()),
+            Outcome::Reached => {
+                outputs.push((integrator.t(), integrator.state().to_vec()));
+                tout *= 10.0;
+            }
+            other => panic!("unexpected outcome {other:?}"),
+        }
+    }
+    (outputs, roots)
+}
+
+#[test]
+fn the_robertson_examples_with_the_rust_solver_reach_the_roots_and_states_within_their_tolerances() {
+    // cvRoberts_dns and idaRoberts_dns with the examples' settings (rtol 1e-4), on each linear
+    // solver, against a reference run of the same problem at rtol 1e-11 and atol / 1e5. A
+    // linear solver that differs at round-off may flip a step-size decision, and from there the
+    // run differs by its global error, not by round-off; so each run is held to the global
+    // error BDF keeps at this tolerance: every state within 10 error weights rtol |y| + atol of
+    // the reference at every output time, every root time within 10 rtol. SUNDIALS' own run, the
+    // published output, comes to 6.9 weights (y2 of cvRoberts at t = 4e10) and 4.3 rtol (its
+    // first root): a broken solve is off by orders of magnitude more, or fails.
+    let rtol = 1.0e-4;
+    let cv_atol = [1.0e-8, 1.0e-14, 1.0e-6];
+    let ida_atol = [1.0e-8, 1.0e-6, 1.0e-6];
+    let cases: [(&str, [f64; 3]); 2] = [("cvRoberts_dns", cv_atol), ("idaRoberts_dns", ida_atol)];
+    for (example, atol) in cases {
+        let run = |kind, rtol: f64, atol_scale: f64| {
+            let mut o = SolverOptions::new(rtol, AbsTol::Vector(atol.iter().map(|a| a * atol_scale).collect()));
+            o.linear_solver = kind;
+            o.max_steps = 100_000;
+            if example == "cvRoberts_dns" {
+                roberts_outputs(Cvode::new(RobertsOde, 0.0, &[1.0, 0.0, 0.0], &o).unwrap())
+            } else {
+                roberts_outputs(Ida::new(RobertsDae, 0.0, &[1.0, 0.0, 0.0], &[-0.04, 0.04, 0.0], &o).unwrap())
+            }
+        };
+        let (reference, reference_roots) = run(LinearSolverKind::SundialsDense, 1.0e-11, 1.0e-5);
+        for kind in [LinearSolverKind::SundialsDense, LinearSolverKind::Dense] {
+            let (outputs, roots) = run(kind, rtol, 1.0);
+            assert_eq!(roots.len(), 2, "{example}, {kind}: {roots:?}");
+            for (got, want) in roots.iter().zip(&reference_roots) {
+                assert!(
+                    (got - want).abs() <= 10.0 * rtol * want,
+                    "{example}, {kind}: root at {got:.17e}, reference {want:.17e}"
+                );
+            }
+            for ((t, y), (t_ref, y_ref)) in outputs.iter().zip(&reference) {
+                assert_eq!(t, t_ref, "{example}, {kind}: output times");
+                for i in 0..3 {
+                    let weight = rtol * y_ref[i].abs() + atol[i];
+                    assert!(
+                        (y[i] - y_ref[i]).abs() <= 10.0 * weight,
+                        "{example}, {kind}, t = {t}: y[{i}] = {} vs reference {}",
+                        y[i],
+                        y_ref[i]
+                    );
+                }
+            }
+        }
+    }
 }

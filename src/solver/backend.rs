@@ -256,7 +256,8 @@ pub(crate) struct Core<B: Backend> {
 }
 
 impl<B: Backend> Core<B> {
-    /// Creates the integrator at (t0, y0[, y'0]) with a dense linear solver and `options`.
+    /// Creates the integrator at (t0, y0[, y'0]) with the dense linear solver
+    /// `options.linear_solver` and the other `options`.
     pub(crate) fn new(
         system: B::System,
         t0: f64,
@@ -276,7 +277,7 @@ impl<B: Backend> Core<B> {
         let y = NVector::from_slice(&ctx, y0)?;
         let yp = yp0.map(|v| NVector::from_slice(&ctx, v)).transpose()?;
         let dky = NVector::new(&ctx, n)?;
-        let ls = DenseLinearSolver::new(&ctx, &y)?;
+        let ls = DenseLinearSolver::new(&ctx, &y, options.linear_solver)?;
         // SAFETY: the context is live; `create` only allocates memory in it.
         let mem = unsafe { B::create(ctx.raw()) };
         if mem.is_null() {
@@ -472,6 +473,15 @@ impl<B: Backend> Core<B> {
     /// current value).
     pub(crate) fn apply_options(&mut self, o: &SolverOptions) -> Result<(), SolverError> {
         o.validate(self.len())?;
+        if o.linear_solver != self.ls.kind() {
+            // The solver is attached to the integrator memory at creation, once.
+            return Err(SolverError::InvalidInput(format!(
+                "{} was created with the {} linear solver; options ask for {}: create a new integrator",
+                B::API.method,
+                self.ls.kind(),
+                o.linear_solver
+            )));
+        }
         if self.setup_done {
             // *SStolerances/*SVtolerances reset the error-weight function's data, which only the
             // initial setup of the first step after *Init/*ReInit sets again: a later step

@@ -1,14 +1,29 @@
-//! The cost of SUNDIALS' dense LU factorisation and back-solve at a given size: the two
-//! kernels the dense linear solver runs inside every Newton iteration, timed on their own so a
-//! benchmark can separate them from the rest of a step.
+//! The cost of a dense LU factorisation and back-solve at a given size, for either linear
+//! solver: the two kernels the Newton iterations run, timed on their own through the same
+//! `SUNLinSolSetup`/`SUNLinSolSolve` calls CVODE and IDA make, so a benchmark can separate them
+//! from the rest of a step.
 
 use std::time::Instant;
 
-use super::{sys, SolverError};
+use super::linear_solver::{DenseLinearSystem, LinearSolverKind};
+use super::SolverError;
 
-/// Seconds per call of `SUNDlsMat_denseGETRF` (factor) and `SUNDlsMat_denseGETRS` (solve) on
-/// the n x n column-major `matrix`, each the median of `repeats` timed batches.
-pub fn dense_lu_seconds(matrix: &[f64], n: usize, repeats: usize) -> Result<(f64, f64), SolverError> {
+/// Seconds per call, each the median of the timed batches.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LuTiming {
+    /// One `SUNLinSolSetup`: the LU factorisation of the matrix in place.
+    pub factor_s: f64,
+    /// One `SUNLinSolSolve`: copying b into x and the two triangular solves.
+    pub solve_s: f64,
+}
+
+/// Times the `kind` solver on the n x n column-major `matrix` in `repeats` batches.
+pub fn dense_lu_seconds(
+    kind: LinearSolverKind,
+    matrix: &[f64],
+    n: usize,
+    repeats: usize,
+) -> Result<LuTiming, SolverError> {
     if n == 0 || matrix.len() != n * n || repeats == 0 {
         return Err(SolverError::InvalidInput(format!(
             "dense timing needs an n x n matrix ({} values for n = {n}) and repeats > 0",
@@ -16,47 +31,35 @@ pub fn dense_lu_seconds(matrix: &[f64], n: usize, repeats: usize) -> Result<(f64
         )));
     }
     let batch = 200usize;
-    let mut work = matrix.to_vec();
-    let mut pivots = vec![0 as sys::sunindextype; n];
-    let mut rhs = vec![1.0; n];
+    let mut system = DenseLinearSystem::new(kind, n)?;
     let (mut t_lu, mut t_solve) = (Vec::with_capacity(repeats), Vec::with_capacity(repeats));
-    // Column pointers into `work`, which is never reallocated (only overwritten in place).
-    let mut cols: Vec<*mut f64> = work.chunks_mut(n).map(|c| c.as_mut_ptr()).collect();
     for _ in 0..repeats {
         let start = Instant::now();
         for _ in 0..batch {
-            // SAFETY: `work` is written only through `cols` here; nothing else borrows it.
-            unsafe { std::ptr::copy_nonoverlapping(matrix.as_ptr(), cols[0], n * n) };
-            // SAFETY: `cols` holds n pointers to the n columns of n reals of `work`, which lives
-            // and is not otherwise borrowed during the call; `pivots` has n entries (the layout
-            // SUNDlsMat_denseGETRF documents for an n x n matrix).
-            let flag = unsafe { sys::SUNDlsMat_denseGETRF(cols.as_mut_ptr(), n as _, n as _, pivots.as_mut_ptr()) };
-            if flag != 0 {
-                return Err(SolverError::InvalidInput(format!("the matrix is singular (zero pivot in column {flag})")));
-            }
+            // Setup factors in place: every factorisation starts from a fresh copy.
+            system.load(matrix)?;
+            system.setup()?;
         }
         let factor_and_copy = start.elapsed().as_secs_f64();
         // The copy is part of every factorisation above; time it alone and take it off.
         let copy_start = Instant::now();
         for _ in 0..batch {
-            // SAFETY: as above.
-            unsafe { std::ptr::copy_nonoverlapping(matrix.as_ptr(), cols[0], n * n) };
-            std::hint::black_box(cols[0]);
+            system.load(matrix)?;
+            std::hint::black_box(&mut system);
         }
         let copy = copy_start.elapsed().as_secs_f64();
         t_lu.push((factor_and_copy - copy).max(0.0) / batch as f64);
-        // `work` holds a fresh copy of the matrix now: factor it once, then time the solves.
-        // SAFETY: as above.
-        unsafe { sys::SUNDlsMat_denseGETRF(cols.as_mut_ptr(), n as _, n as _, pivots.as_mut_ptr()) };
+        // The matrix holds a fresh copy now: factor it once, then time the solves.
+        system.setup()?;
+        system.rhs_mut().fill(1.0);
         let start = Instant::now();
         for _ in 0..batch {
-            // SAFETY: `cols` addresses the factored matrix with its pivots; `rhs` has n reals.
-            unsafe { sys::SUNDlsMat_denseGETRS(cols.as_mut_ptr(), n as _, pivots.as_mut_ptr(), rhs.as_mut_ptr()) };
-            std::hint::black_box(&mut rhs);
+            system.solve_loaded()?;
+            std::hint::black_box(&mut system);
         }
         t_solve.push(start.elapsed().as_secs_f64() / batch as f64);
     }
-    Ok((median(&mut t_lu), median(&mut t_solve)))
+    Ok(LuTiming { factor_s: median(&mut t_lu), solve_s: median(&mut t_solve) })
 }
 
 fn median(v: &mut [f64]) -> f64 {

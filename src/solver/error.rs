@@ -6,7 +6,8 @@
 use std::fmt;
 use std::os::raw::{c_char, c_long, c_void};
 
-use super::sys;
+use super::linear_solver::linear_solver_flag;
+use super::{sys, LinearSolverKind};
 
 /// Which SUNDIALS integrator raised an error.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -87,6 +88,11 @@ pub enum SolverError {
     /// `enable_sensitivities` was called again with another number of parameters (SUNDIALS
     /// re-initialises sensitivities only with the count they were created with).
     SensitivityCount { integrator: Method, enabled: usize, requested: usize },
+    /// A linear solver's `SUNLinSolSetup` or `SUNLinSolSolve`, called directly (not by an
+    /// integrator, which handles these flags itself), returned a flag other than success. A
+    /// positive flag is recoverable: `SUNLS_LUFACT_FAIL` (808) is a singular matrix, with the
+    /// 1-based column of the zero pivot in `last_flag`.
+    LinearSolver { solver: LinearSolverKind, function: &'static str, flag: i32, last_flag: i64 },
     /// SUNDIALS could not allocate an object (a constructor returned NULL).
     Allocation { what: &'static str },
     /// The caller gave the solver layer inconsistent input (wrong vector length, ...).
@@ -132,6 +138,13 @@ impl fmt::Display for SolverError {
                 "{integrator} sensitivities are on for {enabled} parameters; enable_sensitivities again \
                  with {requested} cannot re-initialise them (give {enabled} parameters)"
             ),
+            SolverError::LinearSolver { solver, function, flag, last_flag } => {
+                let (name, meaning) = linear_solver_flag(*flag);
+                write!(
+                    f,
+                    "the {solver} linear solver's {function} returned {name} ({flag}, last flag {last_flag}): {meaning}"
+                )
+            }
             SolverError::Allocation { what } => write!(f, "SUNDIALS could not allocate {what}"),
             SolverError::InvalidInput(m) => write!(f, "invalid solver input: {m}"),
         }

@@ -4,8 +4,9 @@
 
 use std::ptr::{self, NonNull};
 
+use super::linear_solver::new_dense_lu;
 use super::sys;
-use super::SolverError;
+use super::{LinearSolverKind, SolverError};
 
 /// A `SUNContext`: SUNDIALS' per-simulation state (profiling, logging). One per integrator.
 pub(crate) struct Context(sys::SUNContext);
@@ -154,28 +155,43 @@ impl Drop for SensParams {
     }
 }
 
-/// A dense square `SUNMatrix` and the dense direct linear solver that factors it.
+/// A dense square `SUNMatrix` and the dense direct linear solver that factors it: SUNDIALS'
+/// `SUNLinSol_Dense` or the Rust LU of `linear_solver.rs`, as `kind` says.
 pub(crate) struct DenseLinearSolver {
     matrix: sys::SUNMatrix,
     solver: sys::SUNLinearSolver,
+    kind: LinearSolverKind,
 }
 
 impl DenseLinearSolver {
-    pub(crate) fn new(ctx: &Context, template: &NVector) -> Result<Self, SolverError> {
+    pub(crate) fn new(ctx: &Context, template: &NVector, kind: LinearSolverKind) -> Result<Self, SolverError> {
         let n = template.len as sys::sunindextype;
         // SAFETY: SUNDenseMatrix allocates an n x n matrix in the live context.
         let matrix = unsafe { sys::SUNDenseMatrix(n, n, ctx.raw()) };
         if matrix.is_null() {
             return Err(SolverError::Allocation { what: "a dense SUNMatrix" });
         }
-        // SAFETY: template and matrix are live and of matching size, as SUNLinSol_Dense needs.
-        let solver = unsafe { sys::SUNLinSol_Dense(template.raw(), matrix, ctx.raw()) };
-        if solver.is_null() {
-            // SAFETY: the matrix was just created and is not attached to anything.
-            unsafe { sys::SUNMatDestroy(matrix) };
-            return Err(SolverError::Allocation { what: "a dense SUNLinearSolver" });
+        let solver = match kind {
+            LinearSolverKind::SundialsDense => {
+                // SAFETY: template and matrix are live and of matching size, as SUNLinSol_Dense
+                // needs.
+                let solver = unsafe { sys::SUNLinSol_Dense(template.raw(), matrix, ctx.raw()) };
+                if solver.is_null() {
+                    Err(SolverError::Allocation { what: "a dense SUNLinearSolver" })
+                } else {
+                    Ok(solver)
+                }
+            }
+            LinearSolverKind::Dense => new_dense_lu(ctx, template.len),
+        };
+        match solver {
+            Ok(solver) => Ok(DenseLinearSolver { matrix, solver, kind }),
+            Err(e) => {
+                // SAFETY: the matrix was just created and is not attached to anything.
+                unsafe { sys::SUNMatDestroy(matrix) };
+                Err(e)
+            }
         }
-        Ok(DenseLinearSolver { matrix, solver })
     }
     pub(crate) fn matrix(&self) -> sys::SUNMatrix {
         self.matrix
@@ -183,12 +199,16 @@ impl DenseLinearSolver {
     pub(crate) fn solver(&self) -> sys::SUNLinearSolver {
         self.solver
     }
+    pub(crate) fn kind(&self) -> LinearSolverKind {
+        self.kind
+    }
 }
 
 impl Drop for DenseLinearSolver {
     fn drop(&mut self) {
         // SAFETY: both objects were created in new() and the integrator that used them has been
-        // freed before this runs (the integrators free their memory first).
+        // freed before this runs (the integrators free their memory first). SUNLinSolFree calls
+        // the solver's own free operation (for the Rust LU: linear_solver::free).
         unsafe {
             sys::SUNLinSolFree(self.solver);
             sys::SUNMatDestroy(self.matrix);

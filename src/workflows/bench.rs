@@ -11,7 +11,9 @@
 //! The unit costs (one residual, one set of root functions, one difference-quotient Jacobian,
 //! one dense LU and back-solve at the system's size) are timed on the states of a reference
 //! run, and multiplied by the solver's counters they give the floor each run is made of; what
-//! is left is SUNDIALS' own work per step (predictor, error test, vector operations).
+//! is left is SUNDIALS' own work per step (predictor, error test, vector operations). The LU
+//! and back-solve are timed for the linear solver the runs use and, beside it, for SUNDIALS'
+//! dense solver.
 //! `docs/performance.md` documents the `pddsim-bench/1` format and the figures.
 
 use std::time::Instant;
@@ -20,10 +22,12 @@ use serde_json::{json, Value};
 
 use crate::config::Device;
 use crate::model::forms::{DaeForm, OdeForm};
-use crate::model::simulate::{simulate, simulate_metrics, trace_states, RunMetrics, RunResult, SimError};
+use crate::model::simulate::{
+    simulate, simulate_metrics, trace_states, RunMetrics, RunResult, SimError, NEWTON_LINEAR_SOLVER,
+};
 use crate::model::state::{N_DAE, N_DIFF};
 use crate::model::{Formulation, RunOptions};
-use crate::solver::{dense_lu_seconds, DaeSystem, OdeSystem};
+use crate::solver::{dense_lu_seconds, DaeSystem, LinearSolverKind, OdeSystem};
 
 /// The format tag of `bench.json`.
 pub const FORMAT: &str = "pddsim-bench/1";
@@ -85,8 +89,15 @@ pub struct UnitCosts {
     pub roots_us: f64,
     /// A difference-quotient Jacobian: one residual per column and one at the state.
     pub dq_jacobian_us: f64,
+    /// The linear solver of the model's runs, whose costs `lu_factor_us` and `lu_solve_us` are.
+    pub linear_solver: LinearSolverKind,
+    /// One factorisation (`SUNLinSolSetup`) and one back-solve (`SUNLinSolSolve`) of the runs'
+    /// linear solver.
     pub lu_factor_us: f64,
     pub lu_solve_us: f64,
+    /// The same with SUNDIALS' dense solver, for comparison.
+    pub sundials_lu_factor_us: f64,
+    pub sundials_lu_solve_us: f64,
 }
 
 impl UnitCosts {
@@ -96,8 +107,11 @@ impl UnitCosts {
             "residual_us": self.residual_us,
             "root_functions_us": self.roots_us,
             "dq_jacobian_us": self.dq_jacobian_us,
+            "linear_solver": self.linear_solver.name(),
             "lu_factor_us": self.lu_factor_us,
             "lu_solve_us": self.lu_solve_us,
+            "sundials_lu_factor_us": self.sundials_lu_factor_us,
+            "sundials_lu_solve_us": self.sundials_lu_solve_us,
         })
     }
 }
@@ -189,14 +203,18 @@ pub fn unit_costs(device: &Device, formulation: Formulation) -> Result<UnitCosts
             matrix[j * n + i] = if i == j { 2.0 + i as f64 } else { 1.0 / (1.0 + (i + 2 * j) as f64) };
         }
     }
-    let (lu_s, solve_s) = dense_lu_seconds(&matrix, n, 21).map_err(|e| SimError::Options(e.to_string()))?;
+    let lu = |kind| dense_lu_seconds(kind, &matrix, n, 21).map_err(|e| SimError::Options(e.to_string()));
+    let (runs_lu, sundials_lu) = (lu(NEWTON_LINEAR_SOLVER)?, lu(LinearSolverKind::SundialsDense)?);
     Ok(UnitCosts {
         n_states: n,
         residual_us: 1e6 * residual_s / calls as f64,
         roots_us: 1e6 * roots_s / calls as f64,
         dq_jacobian_us: 1e6 * jac_s / jac_calls as f64,
-        lu_factor_us: 1e6 * lu_s,
-        lu_solve_us: 1e6 * solve_s,
+        linear_solver: NEWTON_LINEAR_SOLVER,
+        lu_factor_us: 1e6 * runs_lu.factor_s,
+        lu_solve_us: 1e6 * runs_lu.solve_s,
+        sundials_lu_factor_us: 1e6 * sundials_lu.factor_s,
+        sundials_lu_solve_us: 1e6 * sundials_lu.solve_s,
     })
 }
 
@@ -370,13 +388,23 @@ pub fn bench(
 pub fn bench_text(runs: &[BenchRun], costs: &[UnitCosts; 2]) -> String {
     use std::fmt::Write as _;
     let mut out = String::new();
-    let _ = writeln!(out, "Unit costs (us)            residual   roots  DQ Jacobian  LU factor  back-solve");
+    let _ =
+        writeln!(out, "Unit costs (us)            residual   roots  DQ Jacobian  LU factor  back-solve  linear solver");
     for (name, c) in [("ida", &costs[0]), ("cvode", &costs[1])] {
         let _ = writeln!(
             out,
-            "  {name:<5} ({:>2} states)       {:>8.3} {:>7.3} {:>12.2} {:>10.3} {:>11.3}",
-            c.n_states, c.residual_us, c.roots_us, c.dq_jacobian_us, c.lu_factor_us, c.lu_solve_us
+            "  {name:<5} ({:>2} states)       {:>8.3} {:>7.3} {:>12.2} {:>10.3} {:>11.3}  {}",
+            c.n_states, c.residual_us, c.roots_us, c.dq_jacobian_us, c.lu_factor_us, c.lu_solve_us, c.linear_solver
         );
+        if c.linear_solver != LinearSolverKind::SundialsDense {
+            let _ = writeln!(
+                out,
+                "{:>66.3} {:>11.3}  {} (for comparison)",
+                c.sundials_lu_factor_us,
+                c.sundials_lu_solve_us,
+                LinearSolverKind::SundialsDense
+            );
+        }
     }
     let _ = writeln!(out);
     let _ = writeln!(

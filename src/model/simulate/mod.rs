@@ -21,7 +21,8 @@ use std::sync::Arc;
 
 use crate::config::Device;
 use crate::solver::{
-    AbsTol, Cvode, Ida, Integrator, Outcome, RootDirection, SolverError, SolverOptions, Stats, VariableKind,
+    AbsTol, Cvode, Ida, Integrator, LinearSolverKind, Outcome, RootDirection, SolverError, SolverOptions, Stats,
+    VariableKind,
 };
 
 use super::assembly::{evaluate, Evaluation};
@@ -38,6 +39,11 @@ pub use recording::{ChannelSpec, Recording, TracePoint, CHANNELS, MAX_GRID_POINT
 use engine::{consistent_dae_start, full_from_diff, Engine, FullState, SolverEngine};
 use peaks::PeakLocator;
 use recording::Recorder;
+
+/// The dense solver of both formulations' Newton iterations: the Rust LU gives SUNDIALS' dense
+/// results to the bit at a fraction of its cost (`pdd bench`'s unit costs compare the two).
+pub const NEWTON_LINEAR_SOLVER: LinearSolverKind = LinearSolverKind::Dense;
+
 /// Which formulation integrates the model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Formulation {
@@ -301,6 +307,7 @@ impl<'a> Setup<'a> {
             SolverOptions::new(self.options.rtol, AbsTol::Vector(abs_tolerances(self.options.atol_scale, n)));
         solver_options.max_steps = self.options.max_steps;
         solver_options.max_step = Some((self.t_end_s / 50.0).max(1e-6));
+        solver_options.linear_solver = NEWTON_LINEAR_SOLVER;
         let t_first = self.first_output_time();
         let err = |e: SolverError| SimError::Solver { error: Box::new(e), phase: describe_phase(&phase) };
         let directions = EVENTS.map(|e| e.direction());
