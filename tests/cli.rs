@@ -215,7 +215,7 @@ fn bench_writes_the_documented_format_with_the_solver_counts_of_a_run() {
     assert_eq!(v["format"], "pddsim-bench/1");
     for form in ["ida", "cvode"] {
         let c = &v["unit_costs"][form];
-        let keys = ["residual_us", "root_functions_us", "dq_jacobian_us", "lu_factor_us", "lu_solve_us"];
+        let keys = ["residual_us", "root_functions_us", "dq_jacobian_us", "jacobian_us", "lu_factor_us", "lu_solve_us"];
         for key in keys.iter().chain(&["sundials_lu_factor_us", "sundials_lu_solve_us"]) {
             let x = c[key].as_f64().unwrap_or_else(|| panic!("unit_costs.{form}.{key} missing"));
             assert!(x > 0.0 && x < 1e4, "unit_costs.{form}.{key} = {x} us");

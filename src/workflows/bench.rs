@@ -89,6 +89,8 @@ pub struct UnitCosts {
     pub roots_us: f64,
     /// A difference-quotient Jacobian: one residual per column and one at the state.
     pub dq_jacobian_us: f64,
+    /// The exact Jacobian the runs use (the residual in dual numbers, docs/model.md §18).
+    pub jacobian_us: f64,
     /// The linear solver of the model's runs, whose costs `lu_factor_us` and `lu_solve_us` are.
     pub linear_solver: LinearSolverKind,
     /// One factorisation (`SUNLinSolSetup`) and one back-solve (`SUNLinSolSolve`) of the runs'
@@ -107,6 +109,7 @@ impl UnitCosts {
             "residual_us": self.residual_us,
             "root_functions_us": self.roots_us,
             "dq_jacobian_us": self.dq_jacobian_us,
+            "jacobian_us": self.jacobian_us,
             "linear_solver": self.linear_solver.name(),
             "lu_factor_us": self.lu_factor_us,
             "lu_solve_us": self.lu_solve_us,
@@ -121,6 +124,8 @@ impl UnitCosts {
 trait Kernels {
     fn rates(&mut self, t: f64, y: &[f64], out: &mut [f64]) -> Result<(), CallbackError>;
     fn root_values(&mut self, t: f64, y: &[f64], g: &mut [f64]) -> Result<(), CallbackError>;
+    /// The exact Jacobian into a column-major n x n buffer (IDA: cj = 1).
+    fn exact_jacobian(&mut self, t: f64, y: &[f64], jac: &mut [f64]) -> Result<(), CallbackError>;
 }
 
 const ZERO_RATES: [f64; N_DAE] = [0.0; N_DAE];
@@ -132,6 +137,9 @@ impl Kernels for DaeForm {
     fn root_values(&mut self, t: f64, y: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
         DaeSystem::roots(self, t, y, &ZERO_RATES, g)
     }
+    fn exact_jacobian(&mut self, t: f64, y: &[f64], jac: &mut [f64]) -> Result<(), CallbackError> {
+        self.jacobian_entries(t, 1.0, y, |i, j, v| jac[j * N_DAE + i] = v).map_err(|e| CallbackError::Recoverable(e.0))
+    }
 }
 
 impl Kernels for OdeForm {
@@ -140,6 +148,9 @@ impl Kernels for OdeForm {
     }
     fn root_values(&mut self, t: f64, y: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
         OdeSystem::roots(self, t, y, g)
+    }
+    fn exact_jacobian(&mut self, t: f64, y: &[f64], jac: &mut [f64]) -> Result<(), CallbackError> {
+        self.jacobian_entries(t, y, |i, j, v| jac[j * N_DIFF + i] = v).map_err(|e| CallbackError::Recoverable(e.0))
     }
 }
 
@@ -156,12 +167,14 @@ pub fn unit_costs(device: &Device, formulation: Formulation) -> Result<UnitCosts
     };
     let mut out = vec![0.0; n];
     let mut g = vec![0.0; crate::model::phase::N_ROOTS];
+    let mut jac = vec![0.0; n * n];
     let repeats = 20;
     // Each kernel call is timed in batches over all points; a failing call (not expected on
     // states the integrator accepted) is counted and reported as an error.
     let mut residual_s = 0.0;
     let mut roots_s = 0.0;
     let mut jac_s = 0.0;
+    let mut exact_s = 0.0;
     let failed = |what: &str| SimError::Options(format!("the {what} failed on a state of the reference run"));
     for point in &points {
         let mut y = point.state[..n].to_vec();
@@ -193,6 +206,12 @@ pub fn unit_costs(device: &Device, formulation: Formulation) -> Result<UnitCosts
         }
         std::hint::black_box(&out);
         jac_s += start.elapsed().as_secs_f64();
+        let start = Instant::now();
+        for _ in 0..repeats {
+            form.exact_jacobian(t, &y, &mut jac).map_err(|_| failed("Jacobian"))?;
+            std::hint::black_box(&jac);
+        }
+        exact_s += start.elapsed().as_secs_f64();
     }
     let calls = (points.len() * repeats) as f64;
     let jac_calls = points.len() as f64;
@@ -210,6 +229,7 @@ pub fn unit_costs(device: &Device, formulation: Formulation) -> Result<UnitCosts
         residual_us: 1e6 * residual_s / calls,
         roots_us: 1e6 * roots_s / calls,
         dq_jacobian_us: 1e6 * jac_s / jac_calls,
+        jacobian_us: 1e6 * exact_s / calls,
         linear_solver: NEWTON_LINEAR_SOLVER,
         lu_factor_us: 1e6 * runs_lu.factor_s,
         lu_solve_us: 1e6 * runs_lu.solve_s,
@@ -239,7 +259,8 @@ pub struct BenchRun {
 fn floor_json(run: &BenchRun, costs: &UnitCosts) -> Value {
     let s = &run.metrics.stats;
     let residual_ms = 1e-3 * costs.residual_us * s.fn_evals as f64;
-    let jacobian_ms = 1e-3 * costs.dq_jacobian_us * s.jac_evals as f64;
+    // The runs hand SUNDIALS the exact Jacobian.
+    let jacobian_ms = 1e-3 * costs.jacobian_us * s.jac_evals as f64;
     let roots_ms = 1e-3 * costs.roots_us * s.root_fn_evals as f64;
     let lu_ms = 1e-3 * costs.lu_factor_us * s.lin_setups as f64;
     let solves_ms = 1e-3 * costs.lu_solve_us * s.nonlin_iters as f64;
@@ -247,7 +268,7 @@ fn floor_json(run: &BenchRun, costs: &UnitCosts) -> Value {
     let rest = run.solve.median_ms - kernels;
     json!({
         "residuals_ms": residual_ms,
-        "dq_jacobians_ms": jacobian_ms,
+        "jacobians_ms": jacobian_ms,
         "root_functions_ms": roots_ms,
         "lu_factorisations_ms": lu_ms,
         "back_solves_ms": solves_ms,
@@ -388,13 +409,22 @@ pub fn bench(
 pub fn bench_text(runs: &[BenchRun], costs: &[UnitCosts; 2]) -> String {
     use std::fmt::Write as _;
     let mut out = String::new();
-    let _ =
-        writeln!(out, "Unit costs (us)            residual   roots  DQ Jacobian  LU factor  back-solve  linear solver");
+    let _ = writeln!(
+        out,
+        "Unit costs (us)            residual   roots  Jacobian (DQ)  LU factor  back-solve  linear solver"
+    );
     for (name, c) in [("ida", &costs[0]), ("cvode", &costs[1])] {
         let _ = writeln!(
             out,
-            "  {name:<5} ({:>2} states)       {:>8.3} {:>7.3} {:>12.2} {:>10.3} {:>11.3}  {}",
-            c.n_states, c.residual_us, c.roots_us, c.dq_jacobian_us, c.lu_factor_us, c.lu_solve_us, c.linear_solver
+            "  {name:<5} ({:>2} states)       {:>8.3} {:>7.3} {:>6.2} ({:>5.2}) {:>10.3} {:>11.3}  {}",
+            c.n_states,
+            c.residual_us,
+            c.roots_us,
+            c.jacobian_us,
+            c.dq_jacobian_us,
+            c.lu_factor_us,
+            c.lu_solve_us,
+            c.linear_solver
         );
         if c.linear_solver != LinearSolverKind::SundialsDense {
             let _ = writeln!(
