@@ -5,9 +5,11 @@
 //! comments), so a file round-trips exactly and an archive stores what was written; `get`/`set`
 //! read and write a parameter in SI by path, which fitting and sweeps use.
 
+use std::cell::RefCell;
 use std::path::Path;
 
-use serde_json::{Map, Value};
+use serde::de::{DeserializeSeed, Deserializer, MapAccess, SeqAccess, Visitor};
+use serde_json::{Map, Number, Value};
 
 use super::device::TestKind;
 use super::error::{suggest, suggest_path, type_name, ConfigError};
@@ -114,13 +116,12 @@ pub struct DeviceConfig {
 impl DeviceConfig {
     /// Parses and validates a device file; `source` names it in messages (a path, or
     /// [`REFERENCE_SOURCE`]).
+    ///
+    /// A UTF-8 byte-order mark at the start (which some Windows editors write) is skipped, and
+    /// an object that gives a key twice is refused: JSON leaves open which one counts.
     pub fn from_json_str(text: &str, source: &str) -> Result<DeviceConfig, ConfigError> {
-        let root: Value = serde_json::from_str(text).map_err(|e| ConfigError::Syntax {
-            file: source.to_string(),
-            line: e.line(),
-            column: e.column(),
-            message: strip_position(&e.to_string()),
-        })?;
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+        let root = parse_json_without_duplicate_keys(text, source)?;
         DeviceConfig::from_value(root, source)
     }
 
@@ -210,7 +211,7 @@ impl DeviceConfig {
     /// pass through intermediate states.
     pub fn set(&mut self, path: &str, value_si: f64) -> Result<(), ConfigError> {
         let s = spec(path).ok_or_else(|| self.unknown_parameter(path))?;
-        self.check_value(s, value_si)?;
+        self.check_value(s, value_si, None)?;
         if !self.applies(s) {
             return Err(ConfigError::Missing { file: self.source.clone(), path: path.to_string() });
         }
@@ -407,16 +408,24 @@ impl DeviceConfig {
         Ok(())
     }
 
-    fn check_value(&self, s: &'static ParamSpec, si: f64) -> Result<(), ConfigError> {
+    /// Checks an SI value against the parameter's range; `written` is the value and unit as the
+    /// file gives them, named in the message when the unit is not the SI unit.
+    fn check_value(&self, s: &'static ParamSpec, si: f64, written: Option<(f64, &str)>) -> Result<(), ConfigError> {
         if !si.is_finite() {
             return Err(ConfigError::NonFinite { file: self.source.clone(), path: s.path });
         }
         if !s.range.contains(si) {
+            let written = written
+                .filter(|(_, unit)| {
+                    units::to_si(1.0, unit, s.unit) != Some(1.0) || units::to_si(0.0, unit, s.unit) != Some(0.0)
+                })
+                .map(|(v, unit)| (v, unit.to_string()));
             return Err(ConfigError::OutOfRange {
                 file: self.source.clone(),
                 path: s.path,
                 value: si,
                 unit: s.unit,
+                written,
                 allowed: s.range.describe(),
                 description: s.description,
             });
@@ -458,7 +467,7 @@ impl DeviceConfig {
             unit: written_unit.to_string(),
             expected: s.unit,
         })?;
-        self.check_value(s, si)?;
+        self.check_value(s, si, Some((written_value, written_unit)))?;
         Ok(ParamValue { written_value, written_unit: written_unit.to_string(), si })
     }
 
@@ -495,6 +504,108 @@ impl DeviceConfig {
             Value::Bool(b) => OptionValue::Bool(*b),
             other => OptionValue::Choice(other.as_str().unwrap_or("").to_string()),
         })
+    }
+}
+
+/// Parses JSON like `serde_json::from_str::<Value>`, but refuses an object with a repeated
+/// key, naming its dotted path and the line and column where the repeat is.
+fn parse_json_without_duplicate_keys(text: &str, source: &str) -> Result<Value, ConfigError> {
+    let duplicate = RefCell::new(None);
+    let mut de = serde_json::Deserializer::from_str(text);
+    let parsed = JsonNode { path: String::new(), duplicate: &duplicate }.deserialize(&mut de).and_then(|v| {
+        de.end()?;
+        Ok(v)
+    });
+    parsed.map_err(|e| match duplicate.into_inner() {
+        Some(path) => ConfigError::DuplicateKey { file: source.to_string(), path, line: e.line(), column: e.column() },
+        None => ConfigError::Syntax {
+            file: source.to_string(),
+            line: e.line(),
+            column: e.column(),
+            message: strip_position(&e.to_string()),
+        },
+    })
+}
+
+/// One JSON value at `path` (dotted, `[i]` for array items); records the path of a repeated
+/// key in `duplicate` and stops there.
+struct JsonNode<'a> {
+    path: String,
+    duplicate: &'a RefCell<Option<String>>,
+}
+
+impl JsonNode<'_> {
+    fn child(&self, path: String) -> Self {
+        JsonNode { path, duplicate: self.duplicate }
+    }
+}
+
+impl<'de> DeserializeSeed<'de> for JsonNode<'_> {
+    type Value = Value;
+
+    fn deserialize<D: Deserializer<'de>>(self, deserializer: D) -> Result<Value, D::Error> {
+        deserializer.deserialize_any(self)
+    }
+}
+
+// The conversions are those of serde_json's own `Value` visitor, so a file parses to the very
+// value it did before duplicate keys were checked.
+impl<'de> Visitor<'de> for JsonNode<'_> {
+    type Value = Value;
+
+    fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("a JSON value")
+    }
+
+    fn visit_bool<E>(self, v: bool) -> Result<Value, E> {
+        Ok(Value::Bool(v))
+    }
+
+    fn visit_i64<E>(self, v: i64) -> Result<Value, E> {
+        Ok(Value::from(v))
+    }
+
+    fn visit_u64<E>(self, v: u64) -> Result<Value, E> {
+        Ok(Value::from(v))
+    }
+
+    fn visit_f64<E>(self, v: f64) -> Result<Value, E> {
+        Ok(Number::from_f64(v).map_or(Value::Null, Value::Number))
+    }
+
+    fn visit_str<E>(self, v: &str) -> Result<Value, E> {
+        Ok(Value::String(v.to_string()))
+    }
+
+    fn visit_string<E>(self, v: String) -> Result<Value, E> {
+        Ok(Value::String(v))
+    }
+
+    fn visit_unit<E>(self) -> Result<Value, E> {
+        Ok(Value::Null)
+    }
+
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Value, A::Error> {
+        let mut items = Vec::new();
+        while let Some(item) = seq.next_element_seed(self.child(format!("{}[{}]", self.path, items.len())))? {
+            items.push(item);
+        }
+        Ok(Value::Array(items))
+    }
+
+    fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Value, A::Error> {
+        let mut out = Map::new();
+        while let Some(key) = map.next_key::<String>()? {
+            let path = join(&self.path, &key);
+            if out.contains_key(&key) {
+                let message = format!("duplicate key `{path}`");
+                *self.duplicate.borrow_mut() = Some(path);
+                return Err(serde::de::Error::custom(message));
+            }
+            let value = map.next_value_seed(self.child(path))?;
+            out.insert(key, value);
+        }
+        Ok(Value::Object(out))
     }
 }
 

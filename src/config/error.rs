@@ -20,6 +20,14 @@ pub enum ConfigError {
         column: usize,
         message: String,
     },
+    /// An object gives the same key twice; JSON readers disagree on which one wins, so
+    /// neither is taken.
+    DuplicateKey {
+        file: String,
+        path: String,
+        line: usize,
+        column: usize,
+    },
     Missing {
         file: String,
         path: String,
@@ -42,8 +50,11 @@ pub enum ConfigError {
     OutOfRange {
         file: String,
         path: &'static str,
+        /// In the SI unit `unit`.
         value: f64,
         unit: &'static str,
+        /// The value and unit as written, when the unit is not the SI unit.
+        written: Option<(f64, String)>,
         allowed: String,
         description: &'static str,
     },
@@ -79,6 +90,7 @@ impl ConfigError {
         match self {
             ConfigError::Io { .. } | ConfigError::Syntax { .. } => None,
             ConfigError::Missing { path, .. }
+            | ConfigError::DuplicateKey { path, .. }
             | ConfigError::Unknown { path, .. }
             | ConfigError::WrongType { path, .. }
             | ConfigError::BadValue { path, .. }
@@ -96,6 +108,7 @@ impl ConfigError {
             ConfigError::Io { file, .. }
             | ConfigError::Syntax { file, .. }
             | ConfigError::Missing { file, .. }
+            | ConfigError::DuplicateKey { file, .. }
             | ConfigError::Unknown { file, .. }
             | ConfigError::WrongType { file, .. }
             | ConfigError::NonFinite { file, .. }
@@ -122,6 +135,9 @@ impl fmt::Display for ConfigError {
             ConfigError::Syntax { file, line, column, message } => {
                 write!(f, "{file}:{line}:{column}: JSON syntax error at line {line}, column {column}: {message}")
             }
+            ConfigError::DuplicateKey { file, path, line, column } => {
+                write!(f, "{file}:{line}:{column}: duplicate key `{path}` (a key may appear once in an object)")
+            }
             ConfigError::Missing { file, path } => write!(f, "{file}: missing field `{path}`"),
             ConfigError::Unknown { file, path, suggestion } => {
                 write!(f, "{file}: unknown field `{path}`")?;
@@ -133,10 +149,16 @@ impl fmt::Display for ConfigError {
             ConfigError::NonFinite { file, path } => {
                 write!(f, "{file}: field `{path}`: value is not finite")
             }
-            ConfigError::OutOfRange { file, path, value, unit, allowed, description } => write!(
-                f,
-                "{file}: field `{path}`: {value} {unit} is out of range (allowed: {allowed} {unit}); {description}"
-            ),
+            ConfigError::OutOfRange { file, path, value, unit, written, allowed, description } => {
+                write!(f, "{file}: field `{path}`: ")?;
+                match written {
+                    Some((w, written_unit)) => {
+                        write!(f, "{} ({})", with_unit(&shortest(*w), written_unit), with_unit(&rounded(*value), unit))?
+                    }
+                    None => f.write_str(&with_unit(&shortest(*value), unit))?,
+                }
+                write!(f, " is out of range (allowed: {}); {description}", with_unit(allowed, unit))
+            }
             ConfigError::BadUnit { file, path, unit, expected } => write!(
                 f,
                 "{file}: field `{path}.unit`: `{unit}` cannot be converted to `{expected}` (accepted: {})",
@@ -157,6 +179,36 @@ impl fmt::Display for ConfigError {
 }
 
 impl std::error::Error for ConfigError {}
+
+/// `text unit`, or `text` alone for a dimensionless unit (`-`, `1`, empty): "0 -" reads as a
+/// subtraction.
+fn with_unit(text: &str, unit: &str) -> String {
+    if matches!(unit.trim(), "" | "-" | "1") {
+        text.to_string()
+    } else {
+        format!("{text} {unit}")
+    }
+}
+
+/// The shortest text that reads back as `v` (as the user wrote it), with an exponent only
+/// where plain digits would be long.
+fn shortest(v: f64) -> String {
+    let a = v.abs();
+    if a == 0.0 || (1e-5..1e15).contains(&a) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
+/// `v` to 12 significant digits: a converted value without the round-off of the conversion
+/// (-300 degC is -26.85 K, not -26.850000000000023 K).
+fn rounded(v: f64) -> String {
+    if !v.is_finite() {
+        return format!("{v}");
+    }
+    shortest(format!("{v:.11e}").parse().unwrap_or(v))
+}
 
 /// Edit distance, for "did you mean" suggestions.
 fn levenshtein(a: &str, b: &str) -> usize {

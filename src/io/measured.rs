@@ -205,10 +205,11 @@ pub enum ErrorKind {
         previous_line: usize,
         now: f64,
     },
-    /// A channel sampled twice at the same time.
+    /// A row repeats the previous row's time and samples a channel that row sampled too.
     DuplicateSample {
         time: f64,
         previous_line: usize,
+        channel: String,
     },
     CommentAfterHeader,
     BlankLineInData,
@@ -251,6 +252,7 @@ impl fmt::Display for MeasuredError {
         }
         f.write_str(": ")?;
         match &*self.kind {
+            ErrorKind::Io(e) if e.kind() == std::io::ErrorKind::NotFound => f.write_str("no such file"),
             ErrorKind::Io(e) => write!(f, "cannot read: {e}"),
             ErrorKind::NoHeader => write!(f, "no header row (expected `{TIME_COLUMN},...`)"),
             ErrorKind::MissingTime { found } => {
@@ -275,9 +277,11 @@ impl fmt::Display for MeasuredError {
             ErrorKind::TimeBackwards { previous, previous_line, now } => {
                 write!(f, "time goes backwards: {now} s after {previous} s at line {previous_line}")
             }
-            ErrorKind::DuplicateSample { time, previous_line } => {
-                write!(f, "second sample at time {time} s (first at line {previous_line})")
-            }
+            ErrorKind::DuplicateSample { time, previous_line, channel } => write!(
+                f,
+                "time {time} s repeats line {previous_line}, and both rows sample `{channel}` (rows may share a \
+                 time only when they sample different channels)"
+            ),
             ErrorKind::CommentAfterHeader => {
                 write!(f, "comment lines must come before the header row")
             }
@@ -488,10 +492,15 @@ impl MeasuredRun {
                 }
                 let v = parse_num(n, ch.info.name, cell)?;
                 if ch.times.last() == Some(&t) {
+                    // The repeated time is the mistake (a duplicated row), not the value.
                     return Err(p.err(
                         n,
-                        Some(ch.info.name),
-                        ErrorKind::DuplicateSample { time: t, previous_line: *ch.lines.last().unwrap_or(&0) },
+                        Some(TIME_COLUMN),
+                        ErrorKind::DuplicateSample {
+                            time: t,
+                            previous_line: *ch.lines.last().unwrap_or(&0),
+                            channel: ch.info.name.to_string(),
+                        },
                     ));
                 }
                 ch.times.push(t);
@@ -833,7 +842,7 @@ mod tests {
         assert!(matches!(*e.kind, ErrorKind::TimeBackwards { previous_line: 4, .. }), "{e}");
 
         let e = err(&format!("{head}0,1e6,2000\n0,1.1e6,\n"));
-        assert_at(&e, 4, Some("p_pl_pa"));
+        assert_at(&e, 4, Some("time_s"));
         assert!(matches!(*e.kind, ErrorKind::DuplicateSample { previous_line: 3, .. }));
 
         let e = err(&format!("{head}0,1e6,2000\n,1e6,2000\n"));

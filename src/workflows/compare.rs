@@ -20,13 +20,12 @@
 
 use std::collections::BTreeMap;
 use std::fmt;
-use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use serde_json::{json, Value};
 
 use crate::io::measured::{self, archive_channel_for, MeasuredRun};
-use crate::io::run_archive::RunData;
+use crate::io::run_archive::{is_hdf5_file, RunData};
 use crate::io::series;
 use crate::workflows::plot::{self, display_unit, Figure, Mark, Panel, Series, SeriesKind};
 use crate::workflows::Error;
@@ -419,14 +418,6 @@ fn check_time(file: &Path, channel: &str, t: &[f64]) -> Result<(), Error> {
     Ok(())
 }
 
-fn is_hdf5(path: &Path) -> Result<bool, Error> {
-    let mut f =
-        std::fs::File::open(path).map_err(|source| Error::Io { file: path.to_path_buf(), action: "read", source })?;
-    let mut magic = [0u8; 8];
-    let n = f.read(&mut magic).map_err(|source| Error::Io { file: path.to_path_buf(), action: "read", source })?;
-    Ok(n == 8 && &magic == b"\x89HDF\r\n\x1a\n")
-}
-
 /// OTHER's curves by archive channel name, and its events (none for a CSV).
 struct OtherData {
     kind: OtherKind,
@@ -435,7 +426,7 @@ struct OtherData {
 }
 
 fn other_curves(other: &Path) -> Result<OtherData, Error> {
-    if is_hdf5(other)? {
+    if is_hdf5_file(other)? {
         let run = RunData::load(other)?;
         check_time(other, "/timeseries/time", &run.time)?;
         let curves = run

@@ -7,11 +7,14 @@ use std::path::PathBuf;
 
 use crate::io::archive::ArchiveError;
 use crate::io::measured::MeasuredError;
+use crate::io::run_archive::ReadError;
 
 /// An error of `pdd compare`, `plot` or `report`.
 #[derive(Debug)]
 pub enum Error {
     Archive(ArchiveError),
+    /// A run archive that cannot be read, or a file that is not one.
+    RunArchive(ReadError),
     Measured(MeasuredError),
     /// Reading, writing or creating a file or directory failed.
     Io {
@@ -72,6 +75,7 @@ impl fmt::Display for Error {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::Archive(e) => write!(f, "{e}"),
+            Self::RunArchive(e) => write!(f, "{e}"),
             Self::Measured(e) => write!(f, "{e}"),
             Self::Io { file, action, source } => write!(f, "{}: cannot {action}: {source}", file.display()),
             Self::NoRuns => write!(f, "no run archive given"),
@@ -109,6 +113,7 @@ impl std::error::Error for Error {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             Self::Archive(e) => Some(e),
+            Self::RunArchive(e) => Some(e),
             Self::Measured(e) => Some(e),
             Self::Io { source, .. } => Some(source),
             _ => None,
@@ -119,6 +124,12 @@ impl std::error::Error for Error {
 impl From<ArchiveError> for Error {
     fn from(e: ArchiveError) -> Self {
         Self::Archive(e)
+    }
+}
+
+impl From<ReadError> for Error {
+    fn from(e: ReadError) -> Self {
+        Self::RunArchive(e)
     }
 }
 

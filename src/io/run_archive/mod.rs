@@ -8,5 +8,5 @@ pub mod write;
 #[cfg(test)]
 pub(crate) mod test_support;
 
-pub use read::{event_code, Parameter, RunChannel, RunData};
+pub use read::{event_code, is_hdf5_file, Parameter, ReadError, RunChannel, RunData};
 pub use write::{sha256_hex, utc_now, write_run_archive, RunInput, FORMAT};

@@ -2,9 +2,122 @@
 //! written by [`super::write`]) for the workflows that compare, draw and report runs.
 
 use std::collections::BTreeMap;
+use std::fmt;
+use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
+use super::write::FORMAT;
 use crate::io::archive::{ArchiveError, ArchiveReader, SeriesF64};
+
+/// Why a file is not a run archive that can be read. The first variants say what the file is
+/// instead, because "/timeseries/time: not found" does not tell a user that they passed the
+/// wrong file.
+#[derive(Debug)]
+pub enum ReadError {
+    NoSuchFile {
+        file: PathBuf,
+    },
+    IsDirectory {
+        file: PathBuf,
+    },
+    /// The file cannot be opened or read (permissions, I/O).
+    Io {
+        file: PathBuf,
+        source: std::io::Error,
+    },
+    /// No HDF5 signature: a CSV, a device file, anything else.
+    NotHdf5 {
+        file: PathBuf,
+    },
+    /// An HDF5 archive of another kind, by its root attribute `format`.
+    OtherFormat {
+        file: PathBuf,
+        format: String,
+    },
+    /// HDF5 without a `format` attribute and without `/timeseries/time`.
+    NotARunArchive {
+        file: PathBuf,
+    },
+    /// A run archive whose contents cannot be read.
+    Archive(ArchiveError),
+}
+
+/// The command that writes an archive of a known `format`, for messages.
+fn writer_of(format: &str) -> Option<&'static str> {
+    match format {
+        FORMAT => Some("pdd run -o"),
+        "pddsim-converge/1" => Some("pdd converge -o"),
+        _ => None,
+    }
+}
+
+impl fmt::Display for ReadError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let expected = format!("a run archive ({FORMAT}) is written by `pdd run -o`");
+        match self {
+            Self::NoSuchFile { file } => write!(f, "{}: no such file", file.display()),
+            Self::IsDirectory { file } => write!(f, "{}: is a directory, not a run archive", file.display()),
+            Self::Io { file, source } => write!(f, "{}: cannot read: {source}", file.display()),
+            Self::NotHdf5 { file } => write!(f, "{}: not an HDF5 file; {expected}", file.display()),
+            Self::OtherFormat { file, format } => {
+                write!(f, "{} is a {format} archive", file.display())?;
+                if let Some(command) = writer_of(format) {
+                    write!(f, " (written by `{command}`)")?;
+                }
+                write!(f, "; {expected}")
+            }
+            Self::NotARunArchive { file } => write!(
+                f,
+                "{}: an HDF5 file without the attribute `format` and without /timeseries/time, not a run \
+                 archive; {expected}",
+                file.display()
+            ),
+            Self::Archive(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl std::error::Error for ReadError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Io { source, .. } => Some(source),
+            Self::Archive(e) => Some(e),
+            _ => None,
+        }
+    }
+}
+
+impl From<ArchiveError> for ReadError {
+    fn from(e: ArchiveError) -> Self {
+        Self::Archive(e)
+    }
+}
+
+/// Whether `path` is an HDF5 file: its signature at offset 0, or at 512, 1024, 2048, ... where a
+/// user block precedes it (HDF5 file format specification, superblock). Errors name the file.
+pub fn is_hdf5_file(path: &Path) -> Result<bool, ReadError> {
+    const SIGNATURE: &[u8; 8] = b"\x89HDF\r\n\x1a\n";
+    let io = |source: std::io::Error| match source.kind() {
+        std::io::ErrorKind::NotFound => ReadError::NoSuchFile { file: path.to_path_buf() },
+        _ => ReadError::Io { file: path.to_path_buf(), source },
+    };
+    let meta = std::fs::metadata(path).map_err(io)?;
+    if meta.is_dir() {
+        return Err(ReadError::IsDirectory { file: path.to_path_buf() });
+    }
+    let mut f = std::fs::File::open(path).map_err(io)?;
+    let mut offset = 0u64;
+    while offset + 8 <= meta.len() {
+        let mut magic = [0u8; 8];
+        f.seek(SeekFrom::Start(offset)).map_err(io)?;
+        f.read_exact(&mut magic).map_err(io)?;
+        if &magic == SIGNATURE {
+            return Ok(true);
+        }
+        offset = if offset == 0 { 512 } else { offset * 2 };
+    }
+    Ok(false)
+}
 
 /// One curve of a run, with the group it came from (`timeseries` or `derived`).
 #[derive(Debug, Clone, PartialEq)]
@@ -42,12 +155,23 @@ pub struct RunData {
 }
 
 impl RunData {
-    /// Loads an archive of layout `pddsim-archive/1`. Only `/timeseries/time` is required;
-    /// a channel whose length differs from `time` is an error (it cannot be drawn against
-    /// it), non-float datasets are skipped.
-    pub fn load(path: impl AsRef<Path>) -> Result<Self, ArchiveError> {
+    /// Loads an archive of layout `pddsim-archive/1`. A file that is missing, not HDF5, or an
+    /// archive of another `format` is refused saying so. Only `/timeseries/time` is required (an
+    /// HDF5 file without a `format` attribute that has it is read as a run archive); a channel
+    /// whose length differs from `time` is an error (it cannot be drawn against it), non-float
+    /// datasets are skipped.
+    pub fn load(path: impl AsRef<Path>) -> Result<Self, ReadError> {
         let path = path.as_ref().to_path_buf();
+        if !is_hdf5_file(&path)? {
+            return Err(ReadError::NotHdf5 { file: path });
+        }
         let r = ArchiveReader::open(&path)?;
+        match r.attr_str("/", "format") {
+            Ok(format) if format != FORMAT => return Err(ReadError::OtherFormat { file: path, format }),
+            Ok(_) => {}
+            Err(_) if !r.exists("/timeseries/time")? => return Err(ReadError::NotARunArchive { file: path }),
+            Err(_) => {}
+        }
         let time = r.read_f64_1d("/timeseries/time")?.values;
         let mut channels = BTreeMap::new();
         for group in ["timeseries", "derived"] {
@@ -62,7 +186,7 @@ impl RunData {
                 let series = match r.read_f64_1d(&object) {
                     Ok(s) => s,
                     Err(ArchiveError::WrongKind { .. }) => continue,
-                    Err(e) => return Err(e),
+                    Err(e) => return Err(e.into()),
                 };
                 if series.values.len() != time.len() {
                     return Err(ArchiveError::Shape {
@@ -70,7 +194,8 @@ impl RunData {
                         object,
                         expected: time.len(),
                         found: series.values.len(),
-                    });
+                    }
+                    .into());
                 }
                 channels.entry(name).or_insert(RunChannel { group, series });
             }
@@ -240,7 +365,7 @@ mod tests {
             w.finish().unwrap();
         }
         let e = RunData::load(&short).unwrap_err();
-        assert!(matches!(e, ArchiveError::Shape { expected: 3, found: 2, .. }), "{e}");
+        assert!(matches!(e, ReadError::Archive(ArchiveError::Shape { expected: 3, found: 2, .. })), "{e}");
         let msg = e.to_string();
         assert!(msg.contains("short.h5") && msg.contains("/derived/heat_gg"), "{msg}");
 
