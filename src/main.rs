@@ -131,14 +131,16 @@ enum Command {
         reference: PathBuf,
         /// Run archive or measured-format CSV to compare
         other: PathBuf,
-        /// Relative tolerance, a fraction of the reference channel's peak
-        #[arg(long, default_value_t = 1e-3)]
+        // Values may start with `-` so that a negative one reaches the check that names the
+        // option, instead of clap's "unexpected argument" (its negative-number test misses -1e-5).
+        /// Relative tolerance, a fraction of the reference channel's peak |value|
+        #[arg(long, default_value_t = 1e-3, allow_hyphen_values = true)]
         rtol: f64,
         /// Absolute tolerance in each channel's SI unit: VALUE for all, or CHANNEL=VALUE[,...] (repeatable)
-        #[arg(long)]
+        #[arg(long, long_help = pddsim::workflows::compare::default_atol_help(), allow_hyphen_values = true)]
         atol: Vec<String>,
         /// Allowed difference of event times, s
-        #[arg(long, default_value_t = 1e-5)]
+        #[arg(long, default_value_t = 1e-5, allow_hyphen_values = true)]
         event_tol: f64,
         /// Folder for one overlay figure (PNG and SVG) per channel
         #[arg(short, long, value_name = "DIR")]
@@ -319,9 +321,8 @@ fn compare(
     json: bool,
 ) -> ExitCode {
     use pddsim::workflows::compare::{compare, CompareOptions};
-    if !(rtol >= 0.0 && rtol.is_finite() && event_tol >= 0.0 && event_tol.is_finite()) {
-        return input_error(format!("--rtol {rtol} and --event-tol {event_tol} must be finite and >= 0"));
-    }
+    // The values are checked (finite, >= 0, channels that exist) by `compare`, each error
+    // naming its option.
     let mut opts = CompareOptions { rtol, event_tol_s: event_tol, out_dir: output, ..CompareOptions::default() };
     for a in atol {
         if let Err(e) = opts.add_atol_arg(a) {

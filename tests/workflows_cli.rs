@@ -248,3 +248,47 @@ fn report_stands_alone_with_its_figure_inline() {
         assert!(rep.join(f).is_file(), "{f} missing beside report.md");
     }
 }
+
+#[test]
+fn a_misspelled_channel_in_atol_is_an_error_with_a_suggestion() {
+    let (reference, _) = runs();
+    let r = reference.to_str().unwrap();
+    let o = pdd(&["compare", r, r, "--atol", "friction_sealz=5"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    let msg = text(&o);
+    assert!(msg.contains("--atol friction_sealz=5"), "{msg}");
+    assert!(msg.contains("no channel `friction_sealz`"), "{msg}");
+    assert!(msg.contains("did you mean `friction_seals`?"), "{msg}");
+    assert!(o.stdout.is_empty(), "no comparison is printed: {}", String::from_utf8_lossy(&o.stdout));
+    // A measured column name is a channel too.
+    let o = pdd(&["compare", r, r, "--atol", "p_gg_pa=5,friction_seals=30"]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+}
+
+#[test]
+fn negative_tolerances_are_refused_naming_the_option() {
+    let (reference, _) = runs();
+    let r = reference.to_str().unwrap();
+    for (option, value) in [("--rtol", "-1"), ("--event-tol", "-1e-5"), ("--atol", "-2")] {
+        let o = pdd(&["compare", r, r, option, value]);
+        assert_eq!(o.status.code(), Some(2), "{option} {value}: {}", text(&o));
+        let msg = text(&o);
+        assert!(msg.contains(&format!("error: {option} {value}: ")), "{option} {value}: {msg}");
+        assert!(msg.contains(">= 0"), "{msg}");
+        assert!(!msg.contains("unexpected argument"), "{msg}");
+    }
+}
+
+#[test]
+fn compare_help_lists_the_default_tolerance_of_every_unit() {
+    let o = pdd(&["compare", "--help"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let help = String::from_utf8_lossy(&o.stdout);
+    for (unit, atol, _) in pddsim::workflows::compare::DEFAULT_ATOL {
+        let listed = help.lines().any(|l| {
+            let mut words = l.split_whitespace();
+            words.next().and_then(|w| w.parse::<f64>().ok()) == Some(atol) && words.next() == Some(unit)
+        });
+        assert!(listed, "--help lacks the default for {unit}:\n{help}");
+    }
+}

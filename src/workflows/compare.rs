@@ -30,23 +30,58 @@ use crate::io::series;
 use crate::workflows::plot::{self, display_unit, Figure, Mark, Panel, Series, SeriesKind};
 use crate::workflows::Error;
 
-/// Default absolute tolerance, in the SI unit given, for channels the user set none for:
-/// roughly the resolution of a good measurement of that quantity, so that `--rtol` alone
-/// is not defeated by curves that sit at zero for part of the run.
-pub fn default_atol(si_unit: &str) -> f64 {
-    match si_unit {
-        "Pa" => 1e3,
-        "K" => 0.1,
-        "kg/m3" => 1e-3,
-        "kg" => 1e-9,
-        "m" => 1e-5,
-        "m/s" => 1e-3,
-        "N" => 1.0,
-        "W" => 1e-3,
-        "kg/s" => 1e-6,
-        "m2" => 1e-9,
-        _ => 0.0,
+/// Default absolute tolerance of a channel by its SI unit, for channels the user set none for:
+/// roughly the resolution of a good measurement of that quantity, so that `--rtol` alone is
+/// not defeated by curves that sit at zero for part of the run. (unit, atol in that unit,
+/// what has the unit); units not listed get 0.
+pub const DEFAULT_ATOL: [(&str, f64, &str); 10] = [
+    ("Pa", 1e3, "pressures"),
+    ("K", 0.1, "temperatures"),
+    ("kg/m3", 1e-3, "densities"),
+    ("kg", 1e-9, "masses"),
+    ("m", 1e-5, "displacements, compression, regressed web"),
+    ("m/s", 1e-3, "velocities"),
+    ("N", 1.0, "forces"),
+    ("W", 1e-3, "heat flows"),
+    ("kg/s", 1e-6, "mass flows"),
+    ("m2", 1e-9, "burning surface"),
+];
+
+/// A tolerance as the user would type it: plain digits from 1e-3 to 1e5, else with an exponent.
+fn tol_text(v: f64) -> String {
+    if v == 0.0 || (1e-3..1e5).contains(&v.abs()) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
     }
+}
+
+/// The default absolute tolerance for a channel in `si_unit` ([`DEFAULT_ATOL`]; 0 if unlisted).
+pub fn default_atol(si_unit: &str) -> f64 {
+    DEFAULT_ATOL.iter().find(|(unit, _, _)| *unit == si_unit).map_or(0.0, |(_, atol, _)| *atol)
+}
+
+/// The default tolerances as the lines `pdd compare --help` shows under `--atol`.
+pub fn default_atol_help() -> String {
+    let mut s = String::from(
+        "Absolute tolerance in each channel's SI unit: VALUE for all channels, or CHANNEL=VALUE[,...] \
+         (repeatable; a channel is an archive name such as p_gg or a measured column such as p_gg_pa). \
+         Channels without one get the default of their unit:",
+    );
+    for (unit, atol, what) in DEFAULT_ATOL {
+        s.push_str(&format!("\n  {} {unit}  ({what})", tol_text(atol)));
+    }
+    s.push_str("\n  0 for any other unit");
+    s
+}
+
+/// The default tolerances as the Markdown table of `docs/compare.md`.
+pub fn default_atol_markdown() -> String {
+    let mut s = String::from("| unit | default atol | channels |\n|---|---|---|\n");
+    for (unit, atol, what) in DEFAULT_ATOL {
+        s.push_str(&format!("| `{unit}` | {} | {what} |\n", tol_text(atol)));
+    }
+    s
 }
 
 /// Options of `pdd compare`.
@@ -108,6 +143,23 @@ impl CompareOptions {
         Ok(())
     }
 
+    /// Refuses an `--atol CHANNEL=VALUE` whose channel neither input has, with the closest
+    /// name: a misspelled channel would otherwise keep its default tolerance unnoticed.
+    fn check_channels<'a>(&self, file: &Path, known: impl Iterator<Item = &'a str> + Clone) -> Result<(), Error> {
+        for (name, value) in &self.atol {
+            if known.clone().any(|k| k == name) {
+                continue;
+            }
+            let candidates = known.clone().chain(measured::CHANNELS.iter().map(|c| c.name));
+            let mut reason = format!("no channel `{name}` in {}", file.display());
+            if let Some(s) = crate::config::suggest(name, candidates) {
+                reason.push_str(&format!("; did you mean `{s}`?"));
+            }
+            return Err(Error::BadOption { option: "--atol", value: format!("{name}={value}"), reason });
+        }
+        Ok(())
+    }
+
     fn atol_for(&self, channel: &str, unit: &str) -> f64 {
         self.atol.get(channel).copied().or(self.atol_all).unwrap_or_else(|| default_atol(unit))
     }
@@ -115,7 +167,7 @@ impl CompareOptions {
     fn check(&self) -> Result<(), Error> {
         let bad = |option: &'static str, v: f64| Error::BadOption {
             option,
-            value: v.to_string(),
+            value: tol_text(v),
             reason: "expected a finite number >= 0".into(),
         };
         if !(self.rtol.is_finite() && self.rtol >= 0.0) {
@@ -471,6 +523,10 @@ pub fn compare(reference: &Path, other: &Path, opts: &CompareOptions) -> Result<
     let run = RunData::load(reference)?;
     check_time(reference, "/timeseries/time", &run.time)?;
     let OtherData { kind: other_kind, curves, events: other_events } = other_curves(other)?;
+    opts.check_channels(
+        reference,
+        run.channels.keys().map(String::as_str).chain(curves.iter().map(|c| c.name.as_str())),
+    )?;
 
     let ref_span = span(&run.time);
     let mut channels = Vec::new();

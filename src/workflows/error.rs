@@ -29,6 +29,8 @@ pub enum Error {
     UnknownChannel {
         channel: String,
         file: PathBuf,
+        /// The closest channel name, when one is close enough to be a typo.
+        suggestion: Option<String>,
         available: Vec<String>,
     },
     /// plotters failed to draw or encode a figure.
@@ -79,12 +81,13 @@ impl fmt::Display for Error {
             Self::Measured(e) => write!(f, "{e}"),
             Self::Io { file, action, source } => write!(f, "{}: cannot {action}: {source}", file.display()),
             Self::NoRuns => write!(f, "no run archive given"),
-            Self::UnknownChannel { channel, file, available } => write!(
-                f,
-                "{}: unknown channel `{channel}` (not in /timeseries or /derived); available: {}",
-                file.display(),
-                available.join(", ")
-            ),
+            Self::UnknownChannel { channel, file, suggestion, available } => {
+                write!(f, "{}: unknown channel `{channel}` (not in /timeseries or /derived)", file.display())?;
+                if let Some(s) = suggestion {
+                    write!(f, "; did you mean `{s}`?")?;
+                }
+                write!(f, "; available: {}", available.join(", "))
+            }
             Self::Render { file, message } => {
                 write!(f, "{}: cannot draw figure: {message}", file.display())
             }
@@ -155,10 +158,21 @@ mod tests {
                 Error::UnknownChannel {
                     channel: "p_nope".into(),
                     file: "a.h5".into(),
+                    suggestion: None,
                     available: vec!["timeseries/p_gg".into(), "derived/heat_gg".into()],
                 },
                 "a.h5: unknown channel `p_nope` (not in /timeseries or /derived); available: timeseries/p_gg, \
                  derived/heat_gg",
+            ),
+            (
+                Error::UnknownChannel {
+                    channel: "p_gx".into(),
+                    file: "a.h5".into(),
+                    suggestion: Some("p_gg".into()),
+                    available: vec!["timeseries/p_gg".into()],
+                },
+                "a.h5: unknown channel `p_gx` (not in /timeseries or /derived); did you mean `p_gg`?; available: \
+                 timeseries/p_gg",
             ),
             (
                 Error::Render { file: "fig/x.png".into(), message: "full disk".into() },

@@ -256,9 +256,11 @@ pub(super) fn resolve_channel(runs: &[RunData], name: &str) -> Result<String, Er
         return Ok(bare.to_string());
     }
     let first = runs.first().ok_or(Error::NoRuns)?;
+    let names = first.channels.keys().map(String::as_str).chain(crate::io::measured::CHANNELS.iter().map(|c| c.name));
     Err(Error::UnknownChannel {
         channel: name.to_string(),
         file: first.path.clone(),
+        suggestion: crate::config::suggest(name.trim_start_matches('/').rsplit('/').next().unwrap_or(name), names),
         available: first.channels.iter().map(|(n, c)| format!("{}/{n}", c.group)).collect(),
     })
 }
@@ -269,6 +271,7 @@ pub fn channel_figure(runs: &[RunData], measured: &[MeasuredData], name: &str) -
     let ch = runs.iter().find_map(|r| r.channel(&channel)).ok_or_else(|| Error::UnknownChannel {
         channel: name.to_string(),
         file: runs.first().map(|r| r.path.clone()).unwrap_or_default(),
+        suggestion: None,
         available: Vec::new(),
     })?;
     let (_, unit) = display_unit(&ch.series.units);

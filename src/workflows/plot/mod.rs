@@ -144,6 +144,16 @@ mod tests {
         let msg = e.to_string();
         assert!(msg.contains("p_nope") && msg.contains("a.h5"), "{msg}");
         assert!(msg.contains("timeseries/p_gg"), "{msg}");
+        // A slip of one letter gets the channel it was meant to be.
+        let e = plot(
+            &[dir.join("a.h5")],
+            &PlotOptions { channels: vec!["p_gx".into()], out_dir: dir.join("fig"), ..Default::default() },
+        )
+        .unwrap_err();
+        assert!(
+            e.to_string().contains("unknown channel `p_gx` (not in /timeseries or /derived); did you mean `p_gg`?"),
+            "{e}"
+        );
         // Nothing drawn before the check.
         assert!(!dir.join("fig").exists());
         let e = plot(&[], &PlotOptions::default()).unwrap_err();
