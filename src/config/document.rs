@@ -419,7 +419,7 @@ impl DeviceConfig {
                 .filter(|(_, unit)| {
                     units::to_si(1.0, unit, s.unit) != Some(1.0) || units::to_si(0.0, unit, s.unit) != Some(0.0)
                 })
-                .map(|(v, unit)| (v, unit.to_string()));
+                .map(|(v, unit)| Box::new((v, unit.to_string())));
             return Err(ConfigError::OutOfRange {
                 file: self.source.clone(),
                 path: s.path,

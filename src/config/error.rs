@@ -53,8 +53,9 @@ pub enum ConfigError {
         /// In the SI unit `unit`.
         value: f64,
         unit: &'static str,
-        /// The value and unit as written, when the unit is not the SI unit.
-        written: Option<(f64, String)>,
+        /// The value and unit as written, when the unit is not the SI unit (boxed: it is rare,
+        /// and keeps every `Result<_, ConfigError>` small).
+        written: Option<Box<(f64, String)>>,
         allowed: String,
         description: &'static str,
     },
@@ -151,7 +152,7 @@ impl fmt::Display for ConfigError {
             }
             ConfigError::OutOfRange { file, path, value, unit, written, allowed, description } => {
                 write!(f, "{file}: field `{path}`: ")?;
-                match written {
+                match written.as_deref() {
                     Some((w, written_unit)) => {
                         write!(f, "{} ({})", with_unit(&shortest(*w), written_unit), with_unit(&rounded(*value), unit))?
                     }
