@@ -13,6 +13,7 @@ use crate::io::archive::{ArchiveError, ArchiveReader};
 use crate::io::measured::MeasuredError;
 use crate::io::run_archive::{event_code, RunData};
 use crate::io::series::interpolate;
+use crate::model::events::EventKind;
 use crate::workflows::plot::{self, display_unit, figure_svg, overview_figure, MeasuredData};
 use crate::workflows::Error;
 
@@ -143,8 +144,8 @@ fn percent(sim: Option<f64>, meas: Option<f64>) -> Option<f64> {
 ///
 /// - Peak pressures and force: `/summary` (`p_gg_max`, `p_pl_max`, `force_max`), else the
 ///   curve maximum, vs the maximum of the measured column.
-/// - Ejection velocity: peak of `/timeseries/v_pack` (else `/summary/v_exit`) vs the
-///   maximum of `v_pack_m_s`.
+/// - Ejection velocity: the pack's exit velocity at pack-out in both columns, see
+///   [`exit_velocity_row`].
 /// - Compressibility: `/summary/compression_at_break` vs the measured pack compression at
 ///   the simulated pin-break time E2 (a CSV has no events): x_piston_m(t_E2), minus
 ///   x_pack_m(t_E2) if that column exists (until E2 the pins hold the pack, so the piston's
@@ -209,10 +210,60 @@ pub fn percent_table(run: &RunData, summary: &[Entry], m: &MeasuredData) -> Vec<
         note: if sim_c.is_none() { "n/a: the archive has no /summary/compression_at_break".into() } else { note },
     });
 
-    let sim_v =
-        run.channel("v_pack").and_then(|c| max_of(&c.series.values)).or_else(|| summary_value(summary, "v_exit"));
-    rows.push(row("Ejection velocity (peak v_pack)", "m/s", sim_v, "v_pack_m_s", "maximum of v_pack / v_pack_m_s"));
+    rows.push(exit_velocity_row(run, summary, m));
     rows
+}
+
+/// The ejection velocity of the thesis' tables, one definition for both columns: the pack's
+/// velocity as it leaves the tube (the "pack out of the tube" event, x_pack = L_pack).
+///
+/// Simulated: `/summary/v_exit`. Measured: `v_pack_m_s` where the measured `x_pack_m` reaches
+/// `mortar.pack.L_pack` (the measured pack-out), else at the simulated pack-out time (a CSV has
+/// no events). Not the peak of v_pack, which comes after the pack has left when the gas keeps
+/// pushing, and is another quantity.
+fn exit_velocity_row(run: &RunData, summary: &[Entry], m: &MeasuredData) -> PercentRow {
+    let quantity = "Ejection velocity (pack exit velocity, at pack-out)";
+    let simulated = summary_value(summary, "v_exit");
+    let t_out_sim = run.events.iter().find(|(n, _)| *n == EventKind::PackOut.name()).map(|(_, t)| *t);
+    let measured_out = match (m.run.channel("x_pack_m"), run.parameter("mortar.pack.L_pack")) {
+        (Some(x), Some(l_pack)) => first_crossing(&x.times_s, &x.values, l_pack).map(|t| (t, l_pack)),
+        _ => None,
+    };
+    let (measured, how) = match (m.run.channel("v_pack_m_s"), measured_out, t_out_sim) {
+        (None, _, _) => (None, format!("n/a: {} has no `v_pack_m_s` column", m.label)),
+        (Some(v), Some((t, l_pack)), _) => match interpolate(&v.times_s, &v.values, t) {
+            Some(v) => (
+                Some(v),
+                format!(
+                    "/summary/v_exit vs v_pack_m_s where x_pack_m reaches L_pack = {} mm, {} ms (measured pack-out)",
+                    fmt_num(l_pack * 1e3),
+                    fmt_num(t * 1e3)
+                ),
+            ),
+            None => (None, format!("n/a: v_pack_m_s does not cover the measured pack-out, {} ms", fmt_num(t * 1e3))),
+        },
+        (Some(_), None, None) => {
+            (None, "n/a: neither the CSV's x_pack_m nor the run shows the pack leave the tube".into())
+        }
+        (Some(v), None, Some(t)) => match interpolate(&v.times_s, &v.values, t) {
+            Some(v) => {
+                (Some(v), format!("/summary/v_exit vs v_pack_m_s at the simulated pack-out, {} ms", fmt_num(t * 1e3)))
+            }
+            None => (None, format!("n/a: v_pack_m_s does not cover the simulated pack-out, {} ms", fmt_num(t * 1e3))),
+        },
+    };
+    let note = if simulated.is_none() { "n/a: in the run the pack did not leave the tube".to_string() } else { how };
+    PercentRow { quantity, unit: "m/s", simulated, measured, diff_percent: percent(simulated, measured), note }
+}
+
+/// The first time the sampled curve reaches `level` from below, linearly interpolated.
+fn first_crossing(times_s: &[f64], values: &[f64], level: f64) -> Option<f64> {
+    let i = values.iter().position(|v| *v >= level)?;
+    if i == 0 {
+        return times_s.first().copied();
+    }
+    let (t0, t1, v0, v1) = (times_s[i - 1], times_s[i], values[i - 1], values[i]);
+    Some(t0 + (t1 - t0) * (level - v0) / (v1 - v0))
 }
 
 /// Unit and factor the percent table shows a quantity in.
@@ -567,6 +618,7 @@ pub fn percent_table_for(run: &Path, measured: &Path) -> Result<Vec<PercentRow>,
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::io::measured::MeasuredRun;
     use crate::io::run_archive::test_support::*;
 
     fn shot_csv(dir: &Path) -> PathBuf {
@@ -587,10 +639,17 @@ mod tests {
         csv
     }
 
+    /// The fake run with the pack leaving the tube at 11 ms.
+    fn run_with_pack_out(path: &Path) -> PathBuf {
+        let mut spec = FakeRun::default();
+        spec.events.push(("pack out of the tube", 0.011));
+        write_run(path, &spec)
+    }
+
     #[test]
     fn html_has_metrics_events_parameters_and_percent_table() {
         let dir = tmp_dir("report");
-        let run = write_run(&dir.join("run.h5"), &FakeRun::default());
+        let run = run_with_pack_out(&dir.join("run.h5"));
         let csv = shot_csv(&dir);
         let out_dir = dir.join("out");
         let out = report(&run, &ReportOptions { measured: vec![csv.clone()], out_dir: out_dir.clone() }).unwrap();
@@ -616,9 +675,10 @@ mod tests {
             assert!(html.contains(needle), "missing {needle}");
         }
         // (32.101325 - 30) / 30 * 100 = +7.00 %; force (25000 - 20000) / 20000 = +25 %;
-        // compression (2 mm - 2.5 mm) / 2.5 mm = -20 %; v_pack peak 4000 m/s2 * 16 ms =
-        // 64 m/s vs 50 m/s = +28 %; no plenum column.
-        for needle in ["+7.00 %", "+25.00 %", "-20.00 %", "+28.00 %"] {
+        // compression (2 mm - 2.5 mm) / 2.5 mm = -20 %; exit velocity: /summary/v_exit 32 m/s
+        // vs the measured v_pack at the pack-out event, 11 ms, halfway from 20 to 50 m/s:
+        // (32 - 35) / 35 = -8.57 %; no plenum column.
+        for needle in ["+7.00 %", "+25.00 %", "-20.00 %", "-8.57 %"] {
             assert!(html.contains(needle), "missing {needle}");
         }
         assert!(html.contains("has no `p_pl_pa` column"));
@@ -636,8 +696,11 @@ mod tests {
         assert!(close(by("Maximum reaction").diff_percent, 25.0));
         assert!(close(by("Compressibility").measured, 0.0025));
         assert!(close(by("Compressibility").diff_percent, -20.0));
-        assert!(close(by("Ejection").simulated, 64.0));
-        assert!(close(by("Ejection").diff_percent, 28.0));
+        assert!(close(by("Ejection").simulated, 32.0));
+        assert!(close(by("Ejection").measured, 35.0));
+        assert!(close(by("Ejection").diff_percent, -300.0 / 35.0));
+        assert_eq!(by("Ejection").quantity, "Ejection velocity (pack exit velocity, at pack-out)");
+        assert!(by("Ejection").note.contains("at the simulated pack-out, 11 ms"), "{}", by("Ejection").note);
         assert_eq!(by("Plenum").diff_percent, None);
         let _ = std::fs::remove_dir_all(&dir);
     }
@@ -660,6 +723,48 @@ mod tests {
         assert!(e.to_string().contains("none.h5"), "{e}");
         let e = percent_table_for(&run, &dir.join("none.csv")).unwrap_err();
         assert!(e.to_string().contains("none.csv"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn the_ejection_velocity_is_the_exit_velocity_at_pack_out_in_both_columns() {
+        let dir = tmp_dir("report-exit");
+        let mut run = RunData::load(run_with_pack_out(&dir.join("run.h5"))).unwrap();
+        let summary = [Entry {
+            name: "v_exit".into(),
+            number: Some(32.0),
+            text: "32".into(),
+            units: "m/s".into(),
+            description: String::new(),
+        }];
+        // The video sees the pack pass x = 0.1 m at 9 ms, earlier than the simulation's 11 ms;
+        // its peak velocity (60 m/s, after the pack left) is not the exit velocity.
+        let csv = "time_s,v_pack_m_s,x_pack_m\n0,0,0\n0.008,20,0.05\n0.010,40,0.15\n0.014,60,0.3\n";
+        let shot = || MeasuredData { label: "shot.csv".into(), run: MeasuredRun::parse(csv, "shot.csv").unwrap() };
+        let exit = |run: &RunData| {
+            percent_table(run, &summary, &shot()).into_iter().find(|r| r.quantity.starts_with("Ejection")).unwrap()
+        };
+        // Without L_pack in the archive: at the simulated pack-out time, 11 ms: 45 m/s.
+        // Linear interpolation: exact up to round-off.
+        let near = |v: Option<f64>, want: f64| v.is_some_and(|v| (v - want).abs() < 1e-12 * want);
+        let row = exit(&run);
+        assert!(row.simulated == Some(32.0) && near(row.measured, 45.0), "{row:?}");
+        // With it: where the measured x_pack reaches L_pack (9 ms), 30 m/s.
+        run.parameters.push(crate::io::run_archive::Parameter {
+            path: "mortar.pack.L_pack".into(),
+            value: 0.1,
+            unit: "m".into(),
+            description: String::new(),
+            source: String::new(),
+        });
+        let row = exit(&run);
+        assert!(row.simulated == Some(32.0) && near(row.measured, 30.0), "{row:?}");
+        assert!(row.note.contains("x_pack_m reaches L_pack = 100 mm, 9 ms"), "{}", row.note);
+        // A run whose pack never left the tube has no exit velocity: n/a, not a peak.
+        let never = [Entry { number: Some(f64::NAN), ..summary[0].clone() }];
+        let row =
+            percent_table(&run, &never, &shot()).into_iter().find(|r| r.quantity.starts_with("Ejection")).unwrap();
+        assert_eq!((row.simulated, row.diff_percent), (None, None), "{row:?}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 
