@@ -145,29 +145,36 @@ const PANEL_TITLES: [&str; 6] =
 #[test]
 fn plot_draws_the_six_panels_with_the_event_markers() {
     let (reference, coarse) = runs();
-    // The figure model: six panels, each with the curves of both runs and the reference's
-    // coded events at their archived times.
+    // The figure model: six panels, each with the curves of both runs and the coded events of
+    // both: one marker where the two runs agree (within 0.2 % of the time span), one per run,
+    // named by its file, where they do not (the coarse run's E4 is 0.1 ms early).
     let loaded = [RunData::load(reference).unwrap(), RunData::load(coarse).unwrap()];
     let fig = overview_figure(&loaded, &[]);
     let titles: Vec<&str> = fig.panels.iter().map(|p| p.title.as_str()).collect();
     assert_eq!(titles, PANEL_TITLES);
-    let coded: Vec<(&str, f64)> = ["E1", "E2", "E3", "E4"]
-        .iter()
-        .map(|c| (*c, loaded[0].event_time(c).unwrap_or_else(|| panic!("{c} not in the archive")) * 1e3))
-        .collect();
+    let t_end_ms = loaded[0].time.last().unwrap() * 1e3;
+    let mut coded: Vec<(String, f64)> = Vec::new();
+    for c in ["E1", "E2", "E3", "E4"] {
+        let t = |r: &RunData| r.event_time(c).unwrap_or_else(|| panic!("{c} not in {}", r.label)) * 1e3;
+        let (t_ref, t_coarse) = (t(&loaded[0]), t(&loaded[1]));
+        if (t_ref - t_coarse).abs() <= 2e-3 * t_end_ms {
+            coded.push((c.to_string(), t_ref));
+        } else {
+            coded.push((format!("{c} (ref.h5)"), t_ref));
+            coded.push((format!("{c} (coarse.h5)"), t_coarse));
+        }
+    }
+    coded.sort_by(|a, b| a.1.total_cmp(&b.1));
+    assert!(coded.iter().any(|(l, _)| l == "E4 (coarse.h5)"), "{coded:?}");
     for panel in &fig.panels {
         assert!(panel.series.iter().any(|s| s.label.ends_with("(ref.h5)")), "{}", panel.title);
         assert!(panel.series.iter().any(|s| s.label.ends_with("(coarse.h5)")), "{}", panel.title);
-        let markers: Vec<(&str, f64)> = panel.markers.iter().map(|m| (m.label.as_str(), m.at)).collect();
+        let markers: Vec<(String, f64)> = panel.markers.iter().map(|m| (m.label.clone(), m.at)).collect();
         assert_eq!(markers, coded, "{}", panel.title);
-    }
-    // Drawn are the markers inside the time axis, which ends at the last grid sample.
-    let t_end_ms = loaded.iter().flat_map(|r| r.time.last()).fold(f64::NEG_INFINITY, |a, t| a.max(t * 1e3));
-    let visible: Vec<&str> = coded.iter().filter(|(_, t)| *t <= t_end_ms).map(|(c, _)| *c).collect();
-    assert!(visible.starts_with(&["E1", "E2", "E3"]), "{visible:?}");
-    for panel in &fig.panels {
+        // Every marker is drawn: E4 falls just past the last sample of the output grid, and the
+        // time axis reaches it.
         let shown: Vec<&str> = panel.visible_markers().map(|m| m.label.as_str()).collect();
-        assert_eq!(shown, visible, "{}", panel.title);
+        assert_eq!(shown, coded.iter().map(|(l, _)| l.as_str()).collect::<Vec<_>>(), "{}", panel.title);
     }
 
     let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("workflows/figures");
@@ -195,9 +202,8 @@ fn plot_draws_the_six_panels_with_the_event_markers() {
     for title in PANEL_TITLES {
         assert_eq!(count(title), 1, "overview.svg: panel {title}");
     }
-    for (code, _) in &coded {
-        let expected = if visible.contains(code) { PANEL_TITLES.len() } else { 0 };
-        assert_eq!(count(code), expected, "overview.svg: marker {code} on every panel");
+    for (label, _) in &coded {
+        assert_eq!(count(label), PANEL_TITLES.len(), "overview.svg: marker {label} on every panel");
     }
     assert!(texts.iter().any(|t| t.starts_with("P_burst ")), "overview.svg: burst level");
     let svg = std::fs::read_to_string(dir.join("channel_mdot_orifices.svg")).unwrap();

@@ -27,7 +27,7 @@ use serde_json::{json, Value};
 use crate::io::measured::{self, archive_channel_for, MeasuredRun};
 use crate::io::run_archive::{is_hdf5_file, RunData};
 use crate::io::series;
-use crate::workflows::plot::{self, display_unit, Figure, Mark, Panel, Series, SeriesKind};
+use crate::workflows::plot::{self, display_unit, Axis, Figure, Level, LineStyle, Panel, Series, SeriesKind};
 use crate::workflows::Error;
 
 /// Default absolute tolerance of a channel by its SI unit, for channels the user set none for:
@@ -579,7 +579,14 @@ pub fn compare(reference: &Path, other: &Path, opts: &CompareOptions) -> Result<
         let d = channel_diff(name, other_name, &rc.series.units, &common_t, &ref_v, &oth_v, atol, opts.rtol);
         if let Some(dir) = &opts.out_dir {
             let mut fig = overlay_figure(&d, &run.label, &file_label(other), &common_t, &ref_v, &oth_v);
-            let marks = plot::event_marks(&run);
+            // Both runs' events (a CSV has none): where they differ, each has its marker, named
+            // by its file.
+            let other_label = file_label(other);
+            let mut sets = vec![(run.label.as_str(), run.events.as_slice())];
+            if other_kind == OtherKind::Archive {
+                sets.push((other_label.as_str(), other_events.as_slice()));
+            }
+            let marks = plot::merged_event_marks(&sets, 2e-3 * (ref_span.1 - ref_span.0) * 1e3);
             for panel in &mut fig.panels {
                 panel.markers = marks.clone();
             }
@@ -735,8 +742,22 @@ fn overlay_figure(d: &ChannelDiff, ref_label: &str, other_label: &str, t: &[f64]
         x_label: x_label.clone(),
         y_label: format!("{} ({unit})", d.name),
         series: vec![
-            Series { label: format!("reference ({ref_label})"), points: pts(r), color: 0, kind: SeriesKind::Line },
-            Series { label: format!("other ({other_label})"), points: pts(o), color: 1, kind: SeriesKind::Line },
+            Series {
+                label: format!("reference ({ref_label})"),
+                points: pts(r),
+                color: 0,
+                kind: SeriesKind::Line,
+                style: LineStyle::Solid,
+                axis: Axis::Left,
+            },
+            Series {
+                label: format!("other ({other_label})"),
+                points: pts(o),
+                color: 1,
+                kind: SeriesKind::Line,
+                style: LineStyle::Solid,
+                axis: Axis::Left,
+            },
         ],
         ..Default::default()
     };
@@ -748,12 +769,19 @@ fn overlay_figure(d: &ChannelDiff, ref_label: &str, other_label: &str, t: &[f64]
         ),
         x_label,
         y_label: format!("diff ({unit})"),
-        series: vec![Series { label: String::new(), points: pts(&diff), color: 2, kind: SeriesKind::Line }],
+        series: vec![Series {
+            label: String::new(),
+            points: pts(&diff),
+            color: 2,
+            kind: SeriesKind::Line,
+            style: LineStyle::Solid,
+            axis: Axis::Left,
+        }],
         levels: vec![
-            Mark { at: d.bound * k, label: "+bound".into() },
-            Mark { at: -d.bound * k, label: "-bound".into() },
+            Level { at: d.bound * k, label: "+bound".into(), axis: Axis::Left },
+            Level { at: -d.bound * k, label: "-bound".into(), axis: Axis::Left },
         ],
-        markers: Vec::new(),
+        ..Default::default()
     };
     Figure { title: String::new(), rows: 2, cols: 1, size: (1100, 900), panels: vec![top, bottom] }
 }

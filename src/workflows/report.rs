@@ -598,7 +598,7 @@ pub fn report(run: &Path, opts: &ReportOptions) -> Result<ReportOutput, Error> {
     let html_path = opts.out_dir.join("index.html");
     let md_path = opts.out_dir.join("report.md");
     let write = |path: &Path, text: String| {
-        std::fs::write(path, text).map_err(|source| Error::Io {
+        crate::io::write_atomically(path, text.as_bytes()).map_err(|source| Error::Io {
             file: path.to_path_buf(),
             action: "write report",
             source,

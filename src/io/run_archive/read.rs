@@ -152,6 +152,9 @@ pub struct RunData {
     pub events: Vec<(String, f64)>,
     /// `/config/parameters`; empty if absent.
     pub parameters: Vec<Parameter>,
+    /// `/config/options` as (switch, value) text pairs (`test.kind`, `deployment`); empty if
+    /// absent.
+    pub options: Vec<(String, String)>,
 }
 
 impl RunData {
@@ -202,10 +205,11 @@ impl RunData {
         }
         let events = read_events(&r)?;
         let parameters = read_parameters(&r)?;
+        let options = read_options(&r)?;
         let title = r.attr_str("/", "title").unwrap_or_default();
         let label =
             path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| path.display().to_string());
-        Ok(Self { path, label, title, time, channels, events, parameters })
+        Ok(Self { path, label, title, time, channels, events, parameters, options })
     }
 
     /// A channel by bare name (`p_gg`) or group path (`/derived/heat_gg`, `timeseries/p_gg`).
@@ -220,6 +224,11 @@ impl RunData {
     /// SI value of a resolved parameter by dotted path.
     pub fn parameter(&self, path: &str) -> Option<f64> {
         self.parameters.iter().find(|p| p.path == path).map(|p| p.value)
+    }
+
+    /// A switch of `/config/options` by path (`test.kind`), as text.
+    pub fn option(&self, path: &str) -> Option<&str> {
+        self.options.iter().find(|(n, _)| n == path).map(|(_, v)| v.as_str())
     }
 
     /// Time of the first event whose code (first word of its name) is `code`, e.g. `E2`.
@@ -243,6 +252,23 @@ fn read_events(r: &ArchiveReader) -> Result<Vec<(String, f64)>, ArchiveError> {
         });
     }
     Ok(names.into_iter().zip(times).collect())
+}
+
+fn read_options(r: &ArchiveReader) -> Result<Vec<(String, String)>, ArchiveError> {
+    if !r.exists("/config/options/name")? || !r.exists("/config/options/value")? {
+        return Ok(Vec::new());
+    }
+    let names = r.read_str_1d("/config/options/name")?;
+    let values = r.read_str_1d("/config/options/value")?;
+    if names.len() != values.len() {
+        return Err(ArchiveError::Shape {
+            file: r.path().to_path_buf(),
+            object: "/config/options/value".into(),
+            expected: names.len(),
+            found: values.len(),
+        });
+    }
+    Ok(names.into_iter().zip(values).collect())
 }
 
 fn read_parameters(r: &ArchiveReader) -> Result<Vec<Parameter>, ArchiveError> {

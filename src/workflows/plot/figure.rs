@@ -1,9 +1,12 @@
 //! What is drawn, as plain data: the panels of a figure with their titles, axis labels and
 //! units, the curves of every run and measured file, the event markers and level lines, and
-//! the axis limits. Nothing here knows plotters; [`super::render`] draws a [`Figure`].
+//! the axis limits; and the rules that keep labels off the curves and tick labels short.
+//! Nothing here knows plotters; [`super::render`] draws a [`Figure`].
 //!
 //! Display units: time in ms and pressures in MPa (the SI values of pascal-sized pressures
 //! and second-sized times are unreadable on an axis); every other channel in its SI unit.
+//! A panel has a right-hand axis where two curves differ by tens of times in size (the plenum
+//! beside the gas generator): on one linear axis the smaller one is a flat line.
 
 use std::path::Path;
 
@@ -29,6 +32,31 @@ pub enum SeriesKind {
     Points,
 }
 
+/// The dash pattern of a line: one per overlaid run, so that a run lying on top of another
+/// leaves the other visible.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LineStyle {
+    #[default]
+    Solid,
+    Dashed,
+    Dotted,
+}
+
+impl LineStyle {
+    /// The style of the `run`-th overlaid run.
+    pub fn of_run(run: usize) -> Self {
+        [LineStyle::Solid, LineStyle::Dashed, LineStyle::Dotted][run % 3]
+    }
+}
+
+/// The y axis a series or level is drawn against.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Axis {
+    #[default]
+    Left,
+    Right,
+}
+
 /// One curve in display units.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Series {
@@ -37,13 +65,24 @@ pub struct Series {
     /// Index into the palette.
     pub color: usize,
     pub kind: SeriesKind,
+    /// Dash pattern of a [`SeriesKind::Line`].
+    pub style: LineStyle,
+    pub axis: Axis,
 }
 
-/// A labelled level or instant drawn as a dashed line.
+/// A labelled instant drawn as a vertical dashed line (an event).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Mark {
     pub at: f64,
     pub label: String,
+}
+
+/// A labelled level drawn as a horizontal dashed line against one of the y axes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Level {
+    pub at: f64,
+    pub label: String,
+    pub axis: Axis,
 }
 
 /// One chart.
@@ -52,9 +91,11 @@ pub struct Panel {
     pub title: String,
     pub x_label: String,
     pub y_label: String,
+    /// Label of the right-hand axis; drawn when a series or level is on it.
+    pub y2_label: String,
     pub series: Vec<Series>,
-    /// Horizontal dashed lines at y.
-    pub levels: Vec<Mark>,
+    /// Horizontal dashed lines.
+    pub levels: Vec<Level>,
     /// Vertical dashed lines at x (events).
     pub markers: Vec<Mark>,
 }
@@ -75,29 +116,90 @@ pub struct Figure {
 pub struct Limits {
     pub x: (f64, f64),
     pub y: (f64, f64),
+    /// The right-hand axis, if the panel has one.
+    pub y2: Option<(f64, f64)>,
     /// False when no point has both coordinates finite; the panel then says "no data".
     pub has_data: bool,
 }
 
+impl Limits {
+    fn y_of(&self, axis: Axis) -> (f64, f64) {
+        match axis {
+            Axis::Left => self.y,
+            Axis::Right => self.y2.unwrap_or(self.y),
+        }
+    }
+
+    /// A point of a curve on `axis` in the unit square of the plotting area (x to the
+    /// right, y up).
+    pub fn normalize(&self, axis: Axis, (x, y): (f64, f64)) -> (f64, f64) {
+        let (y0, y1) = self.y_of(axis);
+        ((x - self.x.0) / (self.x.1 - self.x.0), (y - y0) / (y1 - y0))
+    }
+}
+
 impl Panel {
-    /// The axis ranges the panel is drawn with: x spans the curves exactly, y spans the
-    /// curves and the levels with a 6 % margin, so that no curve touches the frame and a
-    /// level line stays visible.
+    /// Whether anything is drawn against the right-hand axis.
+    pub fn has_right_axis(&self) -> bool {
+        self.series.iter().any(|s| s.axis == Axis::Right) || self.levels.iter().any(|l| l.axis == Axis::Right)
+    }
+
+    /// The axis ranges the panel is drawn with: x spans the curves, and an event just past
+    /// their end (E4 falls between the last two samples of the output grid, within 1 % of the
+    /// span); each y axis spans its curves and levels with a 6 % margin, so that no curve
+    /// touches the frame and a level line stays visible.
     pub fn limits(&self) -> Limits {
         let xs = self.series.iter().flat_map(|s| s.points.iter().filter(|p| p.1.is_finite()).map(|p| p.0));
-        let x_range = finite_range(xs);
-        let ys = self
-            .series
-            .iter()
-            .flat_map(|s| s.points.iter().filter(|p| p.0.is_finite()).map(|p| p.1))
-            .chain(self.levels.iter().map(|l| l.at));
-        Limits { x: padded(x_range, 0.0), y: padded(finite_range(ys), 0.06), has_data: x_range.is_some() }
+        let x_range = finite_range(xs).map(|(lo, hi)| {
+            let reach = 0.01 * (hi - lo);
+            let near = |m: &&Mark| m.at.is_finite() && m.at >= lo - reach && m.at <= hi + reach;
+            self.markers.iter().filter(near).fold((lo, hi), |(a, b), m| (a.min(m.at), b.max(m.at)))
+        });
+        let ys = |axis: Axis| {
+            let curves = self
+                .series
+                .iter()
+                .filter(move |s| s.axis == axis)
+                .flat_map(|s| s.points.iter().filter(|p| p.0.is_finite()).map(|p| p.1));
+            finite_range(curves.chain(self.levels.iter().filter(move |l| l.axis == axis).map(|l| l.at)))
+        };
+        let y2 = self.has_right_axis().then(|| padded(ys(Axis::Right), 0.06));
+        Limits { x: padded(x_range, 0.0), y: padded(ys(Axis::Left), 0.06), y2, has_data: x_range.is_some() }
     }
 
     /// The event markers inside the x range, in the order they are labelled.
     pub fn visible_markers(&self) -> impl Iterator<Item = &Mark> {
         let (x0, x1) = self.limits().x;
         self.markers.iter().filter(move |m| m.at.is_finite() && (x0..=x1).contains(&m.at))
+    }
+
+    /// Every curve as points in the unit square of the plotting area (see
+    /// [`Limits::normalize`]), lines filled in every 1/200 of the square, so that a line that
+    /// crosses a label's box between two samples (a step) still counts as covering it.
+    pub fn covered_points(&self, limits: &Limits) -> Vec<(f64, f64)> {
+        const STEP: f64 = 0.005;
+        let mut out = Vec::new();
+        for s in &self.series {
+            let mut previous: Option<(f64, f64)> = None;
+            for &p in &s.points {
+                let q = limits.normalize(s.axis, p);
+                if !(q.0.is_finite() && q.1.is_finite()) {
+                    previous = None;
+                    continue;
+                }
+                if let (Some(a), SeriesKind::Line | SeriesKind::Points) = (previous, s.kind) {
+                    let gap = (q.0 - a.0).abs().max((q.1 - a.1).abs());
+                    let n = (gap / STEP).ceil().min(400.0) as usize;
+                    out.extend((1..n).map(|k| {
+                        let f = k as f64 / n as f64;
+                        (a.0 + f * (q.0 - a.0), a.1 + f * (q.1 - a.1))
+                    }));
+                }
+                out.push(q);
+                previous = Some(q);
+            }
+        }
+        out
     }
 }
 
@@ -117,6 +219,89 @@ fn padded(range: Option<(f64, f64)>, pad: f64) -> (f64, f64) {
         return (lo - half, hi + half);
     }
     (lo - pad * span, hi + pad * span)
+}
+
+/// A tick label on an axis spanning `span`: as many decimals as a tick step of about a tenth
+/// of the span needs and no trailing zeros (`14000`, `0.2`, not `14000.0`), never `-0`, and
+/// an exponent for axes of very small or very large numbers (`1.5e-9`).
+pub fn tick_label(value: f64, span: f64) -> String {
+    if !value.is_finite() {
+        return format!("{value}");
+    }
+    let step = (span.abs() / 10.0).max(f64::MIN_POSITIVE);
+    // A value that is zero up to the step's round-off is zero (plotters' ticks are sums).
+    if value.abs() < step * 1e-6 {
+        return "0".into();
+    }
+    let step_exp = step.log10().floor() as i32;
+    // The fewest digits that show the value to a millionth of the step (a tick at 37.5 on
+    // an axis stepped by 2.5 keeps its decimal).
+    let exact = |text: &str| text.parse::<f64>().is_ok_and(|t| (t - value).abs() <= step * 1e-6);
+    let text = if span.abs() < 1e-3 || value.abs() >= 1e6 || (value.abs() < 1e-3 && step_exp < -4) {
+        let first = (value.abs().log10().floor() as i32 - step_exp).clamp(0, 12) as usize;
+        let s =
+            (first..=15).map(|d| format!("{value:.d$e}")).find(|s| exact(s)).unwrap_or_else(|| format!("{value:e}"));
+        match s.split_once('e') {
+            Some((m, e)) if m.contains('.') => format!("{}e{e}", m.trim_end_matches('0').trim_end_matches('.')),
+            _ => s,
+        }
+    } else {
+        let first = (-step_exp).clamp(0, 12) as usize;
+        let s = (first..=15).map(|d| format!("{value:.d$}")).find(|s| exact(s)).unwrap_or_else(|| format!("{value}"));
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
+    };
+    if text.trim_start_matches('-').chars().all(|c| c == '0' || c == '.') {
+        "0".into()
+    } else {
+        text
+    }
+}
+
+/// A rectangle in the unit square of a plotting area (x to the right, y up): where a label,
+/// the legend or any other box is put.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rect {
+    pub x0: f64,
+    pub y0: f64,
+    pub x1: f64,
+    pub y1: f64,
+}
+
+impl Rect {
+    pub fn contains(&self, (x, y): (f64, f64)) -> bool {
+        (self.x0..=self.x1).contains(&x) && (self.y0..=self.y1).contains(&y)
+    }
+
+    pub fn overlaps(&self, other: &Rect) -> bool {
+        self.x0 < other.x1 && other.x0 < self.x1 && self.y0 < other.y1 && other.y0 < self.y1
+    }
+
+    /// Inside the unit square (the plotting area).
+    pub fn inside(&self) -> bool {
+        self.x0 >= 0.0 && self.y0 >= 0.0 && self.x1 <= 1.0 && self.y1 <= 1.0
+    }
+}
+
+/// The candidate box a label covers the least with: inside the plotting area, the fewest curve
+/// points under it, and no box already taken by another label if that can be had; the first
+/// of equal candidates (they come in order of preference). `None` only for no candidate
+/// inside the area.
+pub fn least_covered(points: &[(f64, f64)], taken: &[Rect], candidates: &[Rect]) -> Option<usize> {
+    candidates
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| r.inside())
+        .map(|(i, r)| {
+            let clashes = taken.iter().filter(|t| t.overlaps(r)).count();
+            let covered = points.iter().filter(|p| r.contains(**p)).count();
+            (i, (clashes, covered))
+        })
+        .min_by_key(|(i, cost)| (*cost, *i))
+        .map(|(i, _)| i)
 }
 
 /// A measured run with the label used in legends.
@@ -140,8 +325,12 @@ impl MeasuredData {
 /// breaks the pins (event E2, thesis eq 3.25): p_op + (N_pins F_pin - F_preload) /
 /// (pi D_bore^2 / 4), in Pa.
 /// Quasi-static: seal friction and the inertia of the piston are left out, so the plenum
-/// pressure at E2 is somewhat above this line. `None` if a parameter is missing.
+/// pressure at E2 is somewhat above this line. `None` if a parameter is missing, and for a
+/// closed bomb, which has no pins.
 pub fn pin_break_pressure(run: &RunData) -> Option<f64> {
+    if is_closed_bomb(run) {
+        return None;
+    }
     let n = run.parameter("mortar.shear_pins.N_pins")?;
     let f_pin = run.parameter("mortar.shear_pins.F_pin")?;
     let f_pre = run.parameter("mortar.shear_pins.F_preload").unwrap_or(0.0);
@@ -152,16 +341,88 @@ pub fn pin_break_pressure(run: &RunData) -> Option<f64> {
     (area > 0.0 && p.is_finite()).then_some(p)
 }
 
-/// Dashed markers for the coded events (E1, E2, ...) of a run, at times in ms.
-pub fn event_marks(run: &RunData) -> Vec<Mark> {
-    run.events
-        .iter()
-        .filter(|(name, _)| !event_code(name).is_empty())
-        .map(|(name, t)| Mark { at: t * 1e3, label: event_code(name).to_string() })
-        .collect()
+/// A closed-bomb test (the gas generator fired into a tank: no piston, pack or pins).
+fn is_closed_bomb(run: &RunData) -> bool {
+    run.option("test.kind") == Some(crate::config::TestKind::ClosedBomb.name())
 }
 
-fn run_series(run: &RunData, channel: &str, label: String, color: usize) -> Option<Series> {
+/// Dashed markers for the coded events (E1, E2, ...) of a run, at times in ms.
+pub fn event_marks(run: &RunData) -> Vec<Mark> {
+    merged_event_marks(&[(run.label.as_str(), run.events.as_slice())], 0.0)
+}
+
+/// The coded events of several runs (label, events in s) as markers in ms. The k-th
+/// occurrence of a code is one marker labelled by the code when every run has it within
+/// `tol_ms` of the first run's; otherwise each run's gets its own marker, labelled
+/// `E2 (b.h5)`, so that no run's events are silently left out.
+pub fn merged_event_marks(runs: &[(&str, &[(String, f64)])], tol_ms: f64) -> Vec<Mark> {
+    let coded: Vec<Vec<(&str, f64)>> = runs
+        .iter()
+        .map(|(_, events)| {
+            events.iter().map(|(n, t)| (event_code(n), t * 1e3)).filter(|(c, _)| !c.is_empty()).collect()
+        })
+        .collect();
+    let mut out = Vec::new();
+    let mut done: Vec<(usize, usize)> = Vec::new();
+    for (r, events) in coded.iter().enumerate() {
+        for (i, &(code, t)) in events.iter().enumerate() {
+            if done.contains(&(r, i)) {
+                continue;
+            }
+            let k = events[..i].iter().filter(|(c, _)| *c == code).count();
+            // The same occurrence of the code in every run.
+            let same: Vec<Option<(usize, usize, f64)>> = coded
+                .iter()
+                .enumerate()
+                .map(|(q, ev)| {
+                    ev.iter().enumerate().filter(|(_, (c, _))| *c == code).nth(k).map(|(j, (_, tq))| (q, j, *tq))
+                })
+                .collect();
+            let together = same.iter().all(|m| m.is_some_and(|(_, _, tq)| (tq - t).abs() <= tol_ms));
+            if together || runs.len() == 1 {
+                done.extend(same.iter().flatten().map(|(q, j, _)| (*q, *j)));
+                out.push(Mark { at: t, label: code.to_string() });
+            } else {
+                done.push((r, i));
+                out.push(Mark { at: t, label: format!("{code} ({})", runs[r].0) });
+            }
+        }
+    }
+    out.sort_by(|a, b| a.at.total_cmp(&b.at));
+    out
+}
+
+/// The markers of every run of a figure: events within 0.2 % of the runs' common time span
+/// are one marker.
+fn runs_event_marks(runs: &[RunData]) -> Vec<Mark> {
+    let span_ms = runs.iter().flat_map(|r| r.time.last()).fold(0.0_f64, |a, t| a.max(t * 1e3))
+        - runs.iter().flat_map(|r| r.time.first()).fold(f64::INFINITY, |a, t| a.min(t * 1e3));
+    let sets: Vec<(&str, &[(String, f64)])> = runs.iter().map(|r| (r.label.as_str(), r.events.as_slice())).collect();
+    merged_event_marks(&sets, 2e-3 * span_ms.max(0.0))
+}
+
+/// A legend label: the channel, then the file when runs are overlaid and the axis when it is
+/// the right-hand one.
+fn series_label(base: &str, file: Option<&str>, axis: Axis) -> String {
+    let mut notes: Vec<&str> = file.into_iter().collect();
+    if axis == Axis::Right {
+        notes.push("right axis");
+    }
+    if notes.is_empty() {
+        base.to_string()
+    } else {
+        format!("{base} ({})", notes.join(", "))
+    }
+}
+
+fn run_series(
+    run: &RunData,
+    channel: &str,
+    label: String,
+    color: usize,
+    style: LineStyle,
+    axis: Axis,
+) -> Option<Series> {
     let ch = run.channel(channel)?;
     let (k, _) = display_unit(&ch.series.units);
     Some(Series {
@@ -169,82 +430,173 @@ fn run_series(run: &RunData, channel: &str, label: String, color: usize) -> Opti
         points: run.time.iter().zip(&ch.series.values).map(|(t, v)| (t * 1e3, v * k)).collect(),
         color,
         kind: SeriesKind::Line,
+        style,
+        axis,
     })
 }
 
-fn measured_series(m: &MeasuredData, archive_channel: &str, color: usize) -> Option<Series> {
+fn measured_series(m: &MeasuredData, archive_channel: &str, color: usize, axis: Axis) -> Option<Series> {
     let col = measured_channel_for(archive_channel)?;
     let ch = m.run.channel(col)?;
     let (k, _) = display_unit(&ch.unit);
     Some(Series {
-        label: format!("{archive_channel} measured ({})", m.label),
+        label: series_label(&format!("{archive_channel} measured"), Some(&m.label), axis),
         points: ch.times_s.iter().zip(&ch.values).map(|(t, v)| (t * 1e3, v * k)).collect(),
         color,
         kind: SeriesKind::Points,
+        style: LineStyle::Solid,
+        axis,
     })
 }
 
-/// A panel of `channels` (same unit) from every run and matching measured column.
-fn channel_panel(title: &str, y_label: &str, channels: &[&str], runs: &[RunData], measured: &[MeasuredData]) -> Panel {
+/// What one panel shows: its channels on the left axis and, optionally, on the right.
+struct PanelSpec<'a> {
+    title: &'a str,
+    y_label: String,
+    left: &'a [&'a str],
+    y2_label: String,
+    right: &'a [&'a str],
+}
+
+/// A panel of `spec`'s channels from every run, and the matching measured columns. A channel
+/// has one colour in every run, each run its own dash pattern; measured points have colours
+/// of their own: sharing one with the simulated curve made the two hard to tell apart where
+/// they meet.
+fn channel_panel(spec: &PanelSpec<'_>, runs: &[RunData], measured: &[MeasuredData]) -> Panel {
     let several = runs.len() > 1;
     let mut panel = Panel {
-        title: title.into(),
+        title: spec.title.into(),
         x_label: "time since firing (ms)".into(),
-        y_label: y_label.into(),
+        y_label: spec.y_label.clone(),
+        y2_label: spec.y2_label.clone(),
         ..Default::default()
     };
-    let mut color = 0;
-    for run in runs {
-        for ch in channels {
-            let label = if several { format!("{ch} ({})", run.label) } else { (*ch).to_string() };
-            if let Some(s) = run_series(run, ch, label, color) {
+    let channels: Vec<(&str, Axis)> =
+        spec.left.iter().map(|c| (*c, Axis::Left)).chain(spec.right.iter().map(|c| (*c, Axis::Right))).collect();
+    for (r, run) in runs.iter().enumerate() {
+        for (color, &(ch, axis)) in channels.iter().enumerate() {
+            let label = series_label(ch, several.then_some(run.label.as_str()), axis);
+            if let Some(s) = run_series(run, ch, label, color, LineStyle::of_run(r), axis) {
                 panel.series.push(s);
             }
-            color += 1;
         }
     }
-    // Measured points take the colour of the simulated channel they measure (of the first
-    // run), so that the eye pairs them; the legend tells the files apart.
+    let mut color = channels.len();
     for m in measured {
-        for (i, ch) in channels.iter().enumerate() {
-            if let Some(s) = measured_series(m, ch, i) {
+        for &(ch, axis) in &channels {
+            if let Some(s) = measured_series(m, ch, color, axis) {
                 panel.series.push(s);
+                color += 1;
             }
         }
     }
-    if let Some(first) = runs.first() {
-        panel.markers = event_marks(first);
-    }
+    panel.markers = runs_event_marks(runs);
     panel
 }
 
-/// The thesis' six panels: densities, pressures (with burst and pin-break levels),
-/// temperatures, velocities, displacements, reaction force. Events of the first run are
-/// marked on every panel.
+/// The figure title: the run's title, or for several runs their files (and titles, when they
+/// differ), so that an overlay does not look like the first run alone.
+fn figure_title(runs: &[RunData]) -> String {
+    let title = |r: &RunData| if r.title.is_empty() { r.label.clone() } else { r.title.clone() };
+    match runs {
+        [] => String::new(),
+        [one] => title(one),
+        [first, rest @ ..] if rest.iter().all(|r| r.title == first.title) && !first.title.is_empty() => {
+            format!("{}: {}", first.title, runs.iter().map(|r| r.label.as_str()).collect::<Vec<_>>().join(" vs "))
+        }
+        _ => runs.iter().map(|r| format!("{}: {}", r.label, title(r))).collect::<Vec<_>>().join(" | "),
+    }
+}
+
+/// The overview: the thesis' six panels for a device with a mortar (densities, pressures with
+/// the burst and pin-break levels, temperatures, velocities, displacements, reaction force),
+/// or for a closed bomb the six that it has (densities, pressures, temperatures, mass flows,
+/// propellant, heat flows). The gas generator is on the left axis and the plenum (the tank)
+/// on the right, each in its own scale. Events of every run are marked on every panel.
 pub fn overview_figure(runs: &[RunData], measured: &[MeasuredData]) -> Figure {
-    let mut pressures = channel_panel("Pressures", "pressure (MPa)", &["p_gg", "p_pl"], runs, measured);
+    let closed_bomb = runs.first().is_some_and(is_closed_bomb);
+    let volume = if closed_bomb { "tank" } else { "plenum" };
+    let mut panels = vec![
+        channel_panel(
+            &PanelSpec {
+                title: "Gas densities",
+                y_label: "rho_gg, gas generator (kg/m3)".into(),
+                left: &["rho_gg"],
+                y2_label: format!("rho_pl, {volume} (kg/m3)"),
+                right: &["rho_pl"],
+            },
+            runs,
+            measured,
+        ),
+        channel_panel(
+            &PanelSpec {
+                title: "Pressures",
+                y_label: "p_gg, gas generator (MPa)".into(),
+                left: &["p_gg"],
+                y2_label: format!("p_pl, {volume} (MPa)"),
+                right: &["p_pl"],
+            },
+            runs,
+            measured,
+        ),
+        channel_panel(
+            &PanelSpec {
+                title: "Temperatures",
+                y_label: "temperature (K)".into(),
+                left: &["t_gg", "t_pl", "t_wall_gg", "t_wall_pl"],
+                y2_label: String::new(),
+                right: &[],
+            },
+            runs,
+            measured,
+        ),
+    ];
+    let single = |title: &'static str, y_label: &str, left: &'static [&'static str]| {
+        channel_panel(
+            &PanelSpec { title, y_label: y_label.into(), left, y2_label: String::new(), right: &[] },
+            runs,
+            measured,
+        )
+    };
+    if closed_bomb {
+        panels.push(single("Mass flows", "mass flow (kg/s)", &["mdot_propellant", "mdot_orifices"]));
+        panels.push(channel_panel(
+            &PanelSpec {
+                title: "Propellant",
+                y_label: "propellant_mass, unburnt (kg)".into(),
+                left: &["propellant_mass"],
+                y2_label: "burning_surface (m2)".into(),
+                right: &["burning_surface"],
+            },
+            runs,
+            measured,
+        ));
+        panels.push(single("Heat flows to the walls", "heat flow (W)", &["heat_gg", "heat_pl"]));
+    } else {
+        panels.push(single("Velocities", "velocity (m/s)", &["v_piston", "v_pack"]));
+        panels.push(single("Displacements", "displacement (m)", &["x_piston", "x_pack"]));
+        panels.push(single("Reaction force", "force (N)", &["reaction_force"]));
+    }
     if let Some(first) = runs.first() {
+        let pressures = &mut panels[1];
+        // E1 opens the disk at a difference p_gg - p_pl = P_burst, p_pl still near ambient:
+        // a gas-generator level.
         if let Some(p) = first.parameter("gas_generator.chamber.P_burst") {
-            pressures.levels.push(Mark { at: p * 1e-6, label: format!("P_burst {:.3} MPa", p * 1e-6) });
+            pressures.levels.push(Level {
+                at: p * 1e-6,
+                label: format!("P_burst {:.3} MPa", p * 1e-6),
+                axis: Axis::Left,
+            });
         }
         if let Some(p) = pin_break_pressure(first) {
-            pressures.levels.push(Mark {
+            pressures.levels.push(Level {
                 at: p * 1e-6,
-                label: format!("pin break p_op + (N F_pin - F_preload)/A_bore {:.3} MPa", p * 1e-6),
+                label: format!("pin break {:.3} MPa", p * 1e-6),
+                axis: Axis::Right,
             });
         }
     }
-    let panels = vec![
-        channel_panel("Gas densities", "density (kg/m3)", &["rho_gg", "rho_pl"], runs, measured),
-        pressures,
-        channel_panel("Temperatures", "temperature (K)", &["t_gg", "t_pl", "t_wall_gg", "t_wall_pl"], runs, measured),
-        channel_panel("Velocities", "velocity (m/s)", &["v_piston", "v_pack"], runs, measured),
-        channel_panel("Displacements", "displacement (m)", &["x_piston", "x_pack"], runs, measured),
-        channel_panel("Reaction force", "force (N)", &["reaction_force"], runs, measured),
-    ];
-    let title =
-        runs.first().map(|r| if r.title.is_empty() { r.label.clone() } else { r.title.clone() }).unwrap_or_default();
-    Figure { title, rows: 3, cols: 2, size: (1600, 1500), panels }
+    Figure { title: figure_title(runs), rows: 3, cols: 2, size: (1600, 1500), panels }
 }
 
 /// Resolves a `--channel` argument to an archive channel name, accepting measured column
@@ -276,7 +628,14 @@ pub fn channel_figure(runs: &[RunData], measured: &[MeasuredData], name: &str) -
     })?;
     let (_, unit) = display_unit(&ch.series.units);
     let title = format!("{}/{channel}: {}", ch.group, ch.series.description);
-    let panel = channel_panel(&title, &format!("{channel} ({unit})"), &[channel.as_str()], runs, measured);
+    let spec = PanelSpec {
+        title: &title,
+        y_label: format!("{channel} ({unit})"),
+        left: &[channel.as_str()],
+        y2_label: String::new(),
+        right: &[],
+    };
+    let panel = channel_panel(&spec, runs, measured);
     Ok(Figure { title: String::new(), rows: 1, cols: 1, size: (1200, 700), panels: vec![panel] })
 }
 
@@ -305,13 +664,20 @@ mod tests {
         let fig = overview_figure(std::slice::from_ref(&run), &[]);
         assert_eq!(fig.title, "reference (deployment)");
         assert_eq!((fig.rows, fig.cols, fig.size), (3, 2, (1600, 1500)));
-        let expected: [(&str, &str, &[&str]); 6] = [
-            ("Gas densities", "density (kg/m3)", &["rho_gg", "rho_pl"]),
-            ("Pressures", "pressure (MPa)", &["p_gg", "p_pl"]),
-            ("Temperatures", "temperature (K)", &["t_gg", "t_pl", "t_wall_gg", "t_wall_pl"]),
-            ("Velocities", "velocity (m/s)", &["v_piston", "v_pack"]),
-            ("Displacements", "displacement (m)", &["x_piston", "x_pack"]),
-            ("Reaction force", "force (N)", &["reaction_force"]),
+        type Expected<'a> = (&'a str, &'a str, &'a [&'a str], &'a str, &'a [&'a str]);
+        let expected: [Expected; 6] = [
+            (
+                "Gas densities",
+                "rho_gg, gas generator (kg/m3)",
+                &["rho_gg"],
+                "rho_pl, plenum (kg/m3)",
+                &["rho_pl (right axis)"],
+            ),
+            ("Pressures", "p_gg, gas generator (MPa)", &["p_gg"], "p_pl, plenum (MPa)", &["p_pl (right axis)"]),
+            ("Temperatures", "temperature (K)", &["t_gg", "t_pl", "t_wall_gg", "t_wall_pl"], "", &[]),
+            ("Velocities", "velocity (m/s)", &["v_piston", "v_pack"], "", &[]),
+            ("Displacements", "displacement (m)", &["x_piston", "x_pack"], "", &[]),
+            ("Reaction force", "force (N)", &["reaction_force"], "", &[]),
         ];
         assert_eq!(fig.panels.len(), expected.len());
         let events = [
@@ -319,11 +685,14 @@ mod tests {
             Mark { at: 4.0, label: "E2".into() },
             Mark { at: 12.0, label: "E3".into() },
         ];
-        for (panel, (title, y_label, channels)) in fig.panels.iter().zip(expected) {
+        for (panel, (title, y_label, left, y2_label, right)) in fig.panels.iter().zip(expected) {
             assert_eq!(panel.title, title);
-            assert_eq!(panel.y_label, y_label, "{title}");
+            assert_eq!((panel.y_label.as_str(), panel.y2_label.as_str()), (y_label, y2_label), "{title}");
             assert_eq!(panel.x_label, "time since firing (ms)", "{title}");
-            assert_eq!(labels(panel), channels, "{title}");
+            let on =
+                |axis| panel.series.iter().filter(|s| s.axis == axis).map(|s| s.label.as_str()).collect::<Vec<_>>();
+            assert_eq!((on(Axis::Left), on(Axis::Right)), (left.to_vec(), right.to_vec()), "{title}");
+            assert_eq!(panel.has_right_axis(), !right.is_empty(), "{title}");
             assert!(panel.series.iter().all(|s| s.kind == SeriesKind::Line && s.points.len() == run.time.len()));
             assert_eq!(panel.markers.len(), 3, "{title}");
             for (m, e) in panel.markers.iter().zip(&events) {
@@ -340,28 +709,65 @@ mod tests {
         assert_eq!(t_ms, 3.0);
         assert!((p_mpa - curve("p_gg", 0.003) * 1e-6).abs() < 1e-12, "{p_mpa}");
         assert_eq!(fig.panels[3].series[1].points[k].1, curve("v_pack", 0.003));
-        // The burst level (thesis eq 3.24) and the quasi-static pin-break level (eq 3.25):
-        // p_op + (4 * 1250 N - 300 N) / (pi 0.09^2 / 4 m2) = 0.101325 + 0.738787 MPa.
+        // The burst level (thesis eq 3.24) against the gas generator, the quasi-static
+        // pin-break level (eq 3.25) against the plenum: p_op + (4 * 1250 N - 300 N) /
+        // (pi 0.09^2 / 4 m2) = 0.101325 + 0.738787 MPa.
         let levels = &fig.panels[1].levels;
         assert_eq!(levels.len(), 2);
-        assert_eq!(levels[0].label, "P_burst 30.000 MPa");
+        assert_eq!((levels[0].label.as_str(), levels[0].axis), ("P_burst 30.000 MPa", Axis::Left));
         assert!((levels[0].at - 30.0).abs() < 1e-12);
         let pin = 0.101325 + 4700.0 / (std::f64::consts::PI * 0.09 * 0.09 / 4.0) * 1e-6;
         assert!((levels[1].at - pin).abs() < 1e-12, "{}", levels[1].at);
-        assert_eq!(levels[1].label, "pin break p_op + (N F_pin - F_preload)/A_bore 0.840 MPa");
+        assert_eq!((levels[1].label.as_str(), levels[1].axis), ("pin break 0.840 MPa", Axis::Right));
+        // The plenum pulse (4 MPa) is a flat line on the gas generator's 32 MPa axis; on its
+        // own it spans its axis.
+        let limits = fig.panels[1].limits();
+        let y2 = limits.y2.expect("a right axis");
+        assert!(y2.1 < 0.2 * limits.y.1, "{limits:?}");
+        assert!(y2.1 > 4.0, "{limits:?}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
-    fn several_runs_are_labelled_by_file_and_measured_points_take_their_channel_colour() {
+    fn a_closed_bomb_gets_panels_of_its_own_channels_and_no_pin_level() {
+        let dir = tmp_dir("figure-bomb");
+        let mut run = fake(&dir, "a.h5", &FakeRun::default());
+        run.options.push(("test.kind".into(), "closed_bomb".into()));
+        let fig = overview_figure(std::slice::from_ref(&run), &[]);
+        let titles: Vec<&str> = fig.panels.iter().map(|p| p.title.as_str()).collect();
+        assert_eq!(
+            titles,
+            ["Gas densities", "Pressures", "Temperatures", "Mass flows", "Propellant", "Heat flows to the walls"]
+        );
+        assert_eq!(fig.panels[1].y2_label, "p_pl, tank (MPa)");
+        let levels: Vec<&str> = fig.panels[1].levels.iter().map(|l| l.label.as_str()).collect();
+        assert_eq!(levels, ["P_burst 30.000 MPa"]);
+        assert_eq!(pin_break_pressure(&run), None);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn overlaid_runs_share_channel_colours_differ_in_dashes_and_measured_points_have_colours_of_their_own() {
         let dir = tmp_dir("figure-runs");
         let a = fake(&dir, "a.h5", &FakeRun::default());
         let b = fake(&dir, "b.h5", &FakeRun { event_shift: 1e-3, ..Default::default() });
         let fig = overview_figure(&[a, b], &[shot()]);
+        assert_eq!(fig.title, "reference (deployment): a.h5 vs b.h5");
         let p = &fig.panels[1];
-        assert_eq!(labels(p), ["p_gg (a.h5)", "p_pl (a.h5)", "p_gg (b.h5)", "p_pl (b.h5)", "p_gg measured (shot.csv)"]);
+        assert_eq!(
+            labels(p),
+            [
+                "p_gg (a.h5)",
+                "p_pl (a.h5, right axis)",
+                "p_gg (b.h5)",
+                "p_pl (b.h5, right axis)",
+                "p_gg measured (shot.csv)"
+            ]
+        );
         let colors: Vec<usize> = p.series.iter().map(|s| s.color).collect();
-        assert_eq!(colors, [0, 1, 2, 3, 0]);
+        assert_eq!(colors, [0, 1, 0, 1, 2]);
+        let styles: Vec<LineStyle> = p.series[..4].iter().map(|s| s.style).collect();
+        assert_eq!(styles, [LineStyle::Solid, LineStyle::Solid, LineStyle::Dashed, LineStyle::Dashed]);
         let measured = &p.series[4];
         assert_eq!(measured.kind, SeriesKind::Points);
         assert_eq!(measured.points, [(0.0, 0.101325), (3.0, 30.0), (6.0, 15.0)]);
@@ -369,9 +775,85 @@ mod tests {
             labels(&fig.panels[5]),
             ["reaction_force (a.h5)", "reaction_force (b.h5)", "reaction_force measured (shot.csv)"]
         );
-        // Markers are the first run's events only.
-        assert_eq!(p.markers[0].at, 2.0);
+        assert_eq!(fig.panels[5].series.iter().map(|s| s.color).collect::<Vec<_>>(), [0, 0, 1]);
+        // Every run's events: b's are 1 ms later, so each run has its own, named by its file.
+        let marks: Vec<(f64, &str)> = p.markers.iter().map(|m| (m.at, m.label.as_str())).collect();
+        let expected = [
+            (2.0, "E1 (a.h5)"),
+            (3.0, "E1 (b.h5)"),
+            (4.0, "E2 (a.h5)"),
+            (5.0, "E2 (b.h5)"),
+            (12.0, "E3 (a.h5)"),
+            (13.0, "E3 (b.h5)"),
+        ];
+        assert_eq!(marks.len(), expected.len(), "{marks:?}");
+        for ((at, label), (want_at, want_label)) in marks.iter().zip(expected) {
+            assert!((at - want_at).abs() < 1e-9 && *label == want_label, "{marks:?}");
+        }
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn events_of_overlaid_runs_that_coincide_are_one_marker() {
+        let ev = |t: &[f64]| -> Vec<(String, f64)> {
+            ["E1 burst disk", "web burnthrough", "E2 shear pins"]
+                .iter()
+                .zip(t)
+                .map(|(n, t)| (n.to_string(), *t))
+                .collect()
+        };
+        let (a, b) = (ev(&[0.002, 0.003, 0.004]), ev(&[0.002_000_1, 0.0031, 0.0045]));
+        let marks = merged_event_marks(&[("a.h5", &a), ("b.h5", &b)], 1e-3);
+        let got: Vec<(f64, &str)> = marks.iter().map(|m| (m.at, m.label.as_str())).collect();
+        assert_eq!(got, [(2.0, "E1"), (4.0, "E2 (a.h5)"), (4.5, "E2 (b.h5)")]);
+        // An event that one run lacks is that run's own.
+        let c: Vec<(String, f64)> = a[..1].to_vec();
+        let marks = merged_event_marks(&[("a.h5", &a), ("c.h5", &c)], 1e-3);
+        let got: Vec<&str> = marks.iter().map(|m| m.label.as_str()).collect();
+        assert_eq!(got, ["E1", "E2 (a.h5)"]);
+    }
+
+    #[test]
+    fn tick_labels_carry_no_spurious_decimals_and_no_negative_zero() {
+        assert_eq!(tick_label(14000.0, 14000.0), "14000");
+        assert_eq!(tick_label(2000.0, 14000.0), "2000");
+        assert_eq!(tick_label(-0.0, 14000.0), "0");
+        assert_eq!(tick_label(-1e-17, 1.2), "0");
+        assert_eq!(tick_label(0.2, 1.2), "0.2");
+        assert_eq!(tick_label(1.0, 1.2), "1");
+        assert_eq!(tick_label(0.0015, 0.004), "0.0015");
+        assert_eq!(tick_label(-0.003, 0.007), "-0.003");
+        assert_eq!(tick_label(37.5, 37.0), "37.5");
+        assert_eq!(tick_label(1.5e-9, 2e-9), "1.5e-9");
+        assert_eq!(tick_label(2.5e6, 5e6), "2.5e6");
+    }
+
+    #[test]
+    fn a_label_goes_where_it_covers_the_fewest_points_and_no_other_label() {
+        let square = |x0: f64, y0: f64| Rect { x0, y0, x1: x0 + 0.2, y1: y0 + 0.1 };
+        // A curve along the bottom left.
+        let points: Vec<(f64, f64)> = (0..50).map(|i| (i as f64 / 100.0, 0.05)).collect();
+        let candidates = [square(0.0, 0.0), square(0.7, 0.0), square(0.0, 0.8), square(1.5, 0.0)];
+        assert_eq!(least_covered(&points, &[], &candidates), Some(1));
+        // The clear spot is taken by another label: the next clear one.
+        assert_eq!(least_covered(&points, &[square(0.75, 0.02)], &candidates), Some(2));
+        // A box outside the plotting area is never chosen.
+        assert_eq!(least_covered(&points, &[], &candidates[3..]), None);
+        // Between two samples far apart a step still covers the box it crosses.
+        let panel = Panel {
+            series: vec![Series {
+                label: String::new(),
+                points: vec![(0.0, 0.0), (0.5, 0.0), (0.5, 10.0), (1.0, 10.0)],
+                color: 0,
+                kind: SeriesKind::Line,
+                style: LineStyle::Solid,
+                axis: Axis::Left,
+            }],
+            ..Default::default()
+        };
+        let covered = panel.covered_points(&panel.limits());
+        assert!(Rect { x0: 0.45, y0: 0.4, x1: 0.55, y1: 0.6 }
+            .contains(*covered.iter().find(|p| p.1 > 0.4 && p.1 < 0.6).unwrap()));
     }
 
     #[test]
@@ -397,7 +879,14 @@ mod tests {
 
     #[test]
     fn limits_span_the_finite_points_and_the_levels() {
-        let line = |points: Vec<(f64, f64)>| Series { label: String::new(), points, color: 0, kind: SeriesKind::Line };
+        let line = |points: Vec<(f64, f64)>| Series {
+            label: String::new(),
+            points,
+            color: 0,
+            kind: SeriesKind::Line,
+            style: LineStyle::Solid,
+            axis: Axis::Left,
+        };
         let mut panel = Panel {
             series: vec![line(vec![(0.0, 1.0), (1.0, f64::NAN), (2.0, 3.0), (f64::NAN, 100.0)])],
             ..Default::default()
@@ -406,7 +895,7 @@ mod tests {
         assert!(l.has_data);
         assert_eq!(l.x, (0.0, 2.0));
         assert_eq!(l.y, (1.0 - 0.06 * 2.0, 3.0 + 0.06 * 2.0));
-        panel.levels.push(Mark { at: 5.0, label: "level".into() });
+        panel.levels.push(Level { at: 5.0, label: "level".into(), axis: Axis::Left });
         assert_eq!(panel.limits().y, (1.0 - 0.06 * 4.0, 5.0 + 0.06 * 4.0));
         panel.markers = vec![
             Mark { at: 1.5, label: "E1".into() },
@@ -419,7 +908,13 @@ mod tests {
         let flat = Panel { series: vec![line(vec![(0.0, 2.0), (1.0, 2.0)])], ..Default::default() };
         assert_eq!(flat.limits().y, (2.0 - 0.1, 2.0 + 0.1));
         let empty = Panel { series: vec![line(vec![(0.0, f64::NAN)])], ..Default::default() };
-        assert_eq!(empty.limits(), Limits { x: (0.0, 1.0), y: (0.0 - 0.06, 1.0 + 0.06), has_data: false });
+        assert_eq!(empty.limits(), Limits { x: (0.0, 1.0), y: (0.0 - 0.06, 1.0 + 0.06), y2: None, has_data: false });
+        // A marker just past the last sample (E4 between two grid points) widens the time axis
+        // to show it; one far past does not.
+        let mut ending = Panel { series: vec![line(vec![(0.0, 1.0), (10.0, 2.0)])], ..Default::default() };
+        ending.markers = vec![Mark { at: 10.05, label: "E4".into() }, Mark { at: 30.0, label: "E5".into() }];
+        assert_eq!(ending.limits().x, (0.0, 10.05));
+        assert_eq!(ending.visible_markers().map(|m| m.label.as_str()).collect::<Vec<_>>(), ["E4"]);
     }
 
     #[test]

@@ -11,8 +11,8 @@ pub mod render;
 use std::path::PathBuf;
 
 pub use figure::{
-    channel_figure, display_unit, event_marks, overview_figure, pin_break_pressure, Figure, Limits, Mark, MeasuredData,
-    Panel, Series, SeriesKind,
+    channel_figure, display_unit, event_marks, least_covered, merged_event_marks, overview_figure, pin_break_pressure,
+    tick_label, Axis, Figure, Level, Limits, LineStyle, Mark, MeasuredData, Panel, Rect, Series, SeriesKind,
 };
 pub use render::{figure_svg, write_figure};
 
@@ -111,6 +111,8 @@ mod tests {
                 "channel_reaction_force.svg",
             ]
         );
+        // Drawn under temporary names and renamed: nothing else is left in the folder.
+        assert_eq!(std::fs::read_dir(&out).unwrap().count(), files.len());
         for f in &files {
             assert!(f.starts_with(&out));
             if f.extension().unwrap() == "png" {
@@ -120,7 +122,9 @@ mod tests {
             }
         }
         let svg = std::fs::read_to_string(out.join("overview.svg")).unwrap();
-        for needle in ["E1", "E2", "E3", "pressure (MPa)", "time since firing (ms)", "a.h5"] {
+        for needle in
+            ["E1", "E2", "E3", "p_gg, gas generator (MPa)", "p_pl, plenum (MPa)", "time since firing (ms)", "a.h5"]
+        {
             assert!(svg.contains(needle), "{needle}");
         }
         assert!(svg.contains("P_burst 30.000 MPa"));
