@@ -43,6 +43,14 @@ enum SolverChoice {
     Cvode,
 }
 
+#[derive(Clone, Copy, ValueEnum)]
+enum ExportUnits {
+    /// The archive's SI units (s, Pa, N, m, K, kg, ...), numbers as stored
+    Si,
+    /// ms, MPa, kN, mm, degC, g, g/s, kW, mm2 (m/s and kg/m3 as they are), 12 significant digits
+    Engineering,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Simulate one firing: print the event table and key metrics, write an HDF5 archive.
@@ -170,6 +178,24 @@ enum Command {
         /// Output folder
         #[arg(short, long, value_name = "DIR", default_value = "out/plots")]
         output: PathBuf,
+    },
+    /// The curves of a run archive as one CSV table, for spreadsheets.
+    ///
+    /// One header row with each column's unit (`p_gg (MPa)`), one row per sample of the
+    /// archive's output grid: time, then every /timeseries and /derived channel. Empty cells
+    /// where a value is not finite. Events are not rows; they are in the archive's /events.
+    /// The file is written whole or not at all.
+    ///
+    /// Example: pdd export out/reference.h5 --csv out/reference.csv --units engineering
+    Export {
+        /// Run archive (pdd run -o)
+        run: PathBuf,
+        /// CSV file to write
+        #[arg(long, value_name = "OUT.csv")]
+        csv: PathBuf,
+        /// Units of the columns
+        #[arg(long, value_enum, default_value = "si")]
+        units: ExportUnits,
     },
     /// A qualification summary (HTML and Markdown) that stands without the input file.
     ///
@@ -361,6 +387,20 @@ fn main() -> ExitCode {
                     for f in files {
                         println!("{}", f.display());
                     }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => input_error(e),
+            }
+        }
+        Command::Export { run, csv, units } => {
+            use pddsim::workflows::export::{export_csv, Units};
+            let units = match units {
+                ExportUnits::Si => Units::Si,
+                ExportUnits::Engineering => Units::Engineering,
+            };
+            match export_csv(&run, &csv, units) {
+                Ok(path) => {
+                    eprintln!("wrote {}", path.display());
                     ExitCode::SUCCESS
                 }
                 Err(e) => input_error(e),

@@ -298,3 +298,48 @@ fn compare_help_lists_the_default_tolerance_of_every_unit() {
         assert!(listed, "--help lacks the default for {unit}:\n{help}");
     }
 }
+
+#[test]
+fn export_writes_the_curves_as_a_csv_table_in_si_or_engineering_units() {
+    let (reference, _) = runs();
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("workflows/export");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let r = ArchiveReader::open(reference).unwrap();
+    let time = r.read_f64_1d("/timeseries/time").unwrap().values;
+    let p_gg = r.read_f64_1d("/timeseries/p_gg").unwrap().values;
+    let t_gg = r.read_f64_1d("/timeseries/t_gg").unwrap().values;
+    let read = |units: &str| {
+        let out = dir.join(format!("{units}.csv"));
+        let o = pdd(&["export", reference.to_str().unwrap(), "--csv", out.to_str().unwrap(), "--units", units]);
+        assert!(o.status.success(), "{}", text(&o));
+        let csv = std::fs::read_to_string(&out).unwrap();
+        let mut lines = csv.lines();
+        let head: Vec<String> = lines.next().unwrap().split(',').map(str::to_string).collect();
+        let rows: Vec<Vec<f64>> =
+            lines.map(|l| l.split(',').map(|c| c.parse::<f64>().unwrap_or(f64::NAN)).collect()).collect();
+        (head, rows)
+    };
+    let (head, rows) = read("si");
+    assert_eq!(&head[..3], ["time (s)", "p_gg (Pa)", "p_pl (Pa)"]);
+    assert_eq!(rows.len(), time.len());
+    for (i, row) in rows.iter().enumerate() {
+        assert_eq!((row[0], row[1]), (time[i], p_gg[i]), "row {i}: SI numbers are the archive's, exactly");
+    }
+    let (head, rows) = read("engineering");
+    let col = |h: &str| head.iter().position(|x| x == h).unwrap_or_else(|| panic!("{h} in {head:?}"));
+    let (t_ms, p_mpa, t_c) = (col("time (ms)"), col("p_gg (MPa)"), col("t_gg (degC)"));
+    col("reaction_force (kN)");
+    col("x_pack (mm)");
+    for (i, row) in rows.iter().enumerate() {
+        assert!((row[t_ms] - time[i] * 1e3).abs() <= 1e-11 * (time[i] * 1e3).abs().max(1.0), "row {i}");
+        assert!((row[p_mpa] - p_gg[i] * 1e-6).abs() <= 1e-11 * (p_gg[i] * 1e-6).abs(), "row {i}");
+        assert!((row[t_c] - (t_gg[i] - 273.15)).abs() <= 1e-8, "row {i}");
+    }
+    // Nothing else is left in the folder, and a wrong file is refused saying what it is.
+    assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 2);
+    let o = pdd(&["export", dir.join("si.csv").to_str().unwrap(), "--csv", dir.join("x.csv").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("not an HDF5 file"), "{}", text(&o));
+    assert!(!dir.join("x.csv").exists());
+}

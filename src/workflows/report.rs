@@ -511,10 +511,12 @@ figure svg{max-width:100%;height:auto}pre{background:#f6f6f6;padding:0.5em;overf
 
 fn figure_caption(c: &Contents) -> String {
     let mut s = String::from(
-        "Time in ms since the firing command, pressures in MPa. Dashed vertical lines: events. \
-         Dashed horizontal lines in the pressure panel: the burst pressure \
-         gas_generator.chamber.P_burst, and the quasi-static pin-break level \
-         p_op + (N_pins F_pin - F_preload) / A_bore (seal friction and piston inertia left out).",
+        "Time in ms since the firing command, pressures in MPa. Densities and pressures: the gas \
+         generator on the left axis, the plenum (a closed bomb's tank) on the right axis, each in \
+         its own scale. Dashed vertical lines: events. Dashed horizontal lines in the pressure \
+         panel: the burst pressure gas_generator.chamber.P_burst (left axis), and the \
+         quasi-static pin-break level p_op + (N_pins F_pin - F_preload) / A_bore (right axis; \
+         seal friction and piston inertia left out).",
     );
     if !c.measured.is_empty() {
         s.push_str(" Points: measured data.");
