@@ -25,7 +25,7 @@ fn config(cases: u32) -> Config {
     Config {
         cases,
         max_shrink_iters: 256,
-        rng_seed: RngSeed::Fixed(0x5eed_0f_7dd),
+        rng_seed: RngSeed::Fixed(20_240_601),
         failure_persistence: Some(Box::new(FileFailurePersistence::Off)),
         ..Config::default()
     }
