@@ -131,7 +131,8 @@ enum Command {
     /// output, or a firing). Both are interpolated onto the reference grid where their times
     /// overlap. A channel passes when |other - ref| <= atol + rtol * peak|ref| at every common
     /// time; an event present in both passes when the times differ by at most --event-tol.
-    /// Exit code 1 when anything fails.
+    /// Exit code 1 when anything fails. Definitions and the default tolerances: docs/compare.md;
+    /// the CSV format: docs/measured-data.md.
     ///
     /// Example: pdd compare out/ref.h5 out/coarse.h5 --rtol 1e-6 -o out/compare
     Compare {
@@ -161,8 +162,11 @@ enum Command {
     ///
     /// The panels: gas densities, pressures (with the burst and pin-break levels),
     /// temperatures of gas and walls, piston and pack velocities, displacements, reaction
-    /// force, each with the events as vertical markers. Several runs and measured CSV data
-    /// are overlaid; each --channel gets a figure of its own.
+    /// force (a closed bomb: densities, pressures, temperatures, mass flows, propellant, heat
+    /// flows), each with the events as vertical markers. Densities and pressures show the gas
+    /// generator on the left axis and the plenum on the right, each in its own scale. Several
+    /// runs (one dash pattern each) and measured CSV data (docs/measured-data.md) are
+    /// overlaid; each --channel gets a figure of its own.
     ///
     /// Example: pdd plot out/reference.h5 --measured firing.csv --channel mdot_orifices -o out/plots
     Plot {
@@ -202,7 +206,8 @@ enum Command {
     /// It holds the device and test, the key metrics, the event table, the figures, every
     /// resolved parameter with its source, the solver settings and statistics, and the
     /// provenance; with measured data, the thesis' percent-difference table (GG peak, plenum
-    /// peak, maximum reaction force, compressibility, ejection velocity).
+    /// peak, maximum reaction force, compressibility, ejection velocity: the pack's exit
+    /// velocity at pack-out).
     ///
     /// Example: pdd report out/reference.h5 --measured firing.csv -o out/report
     Report {

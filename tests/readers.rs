@@ -7,6 +7,8 @@ use pddsim::config::{ConfigError, DeviceConfig, REFERENCE_JSON};
 use pddsim::io::measured::MeasuredRun;
 use pddsim::io::run_archive::RunData;
 
+mod common;
+
 fn scratch(name: &str) -> PathBuf {
     let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("readers").join(name);
     let _ = std::fs::remove_dir_all(&dir);
@@ -145,4 +147,46 @@ fn a_converge_archive_is_named_for_what_it_is() {
             path.display()
         )
     );
+}
+
+/// The error lines `docs/measured-data.md` shows are the reader's own, for the inputs below.
+#[test]
+fn the_errors_shown_in_the_measured_data_doc_are_the_readers_own() {
+    let doc = common::fixture("../docs/measured-data.md");
+    let head = "# test: deployment\ntime_s,p_gg_pa,p_pl_pa,force_n\n";
+    let rows: String = (0..10).map(|i| format!("{}e-4,1e6,2e5,{}\n", i, 100 * i)).collect();
+    let cases = [
+        format!("{head}{rows}0.001,1e6,2e5,12.5kN\n"),
+        format!(
+            "{head}{}",
+            (0..13).map(|i| format!("{}e-4,1e6,{},100\n", i, 0.1 + 0.25 * i as f64)).collect::<String>()
+        ),
+        "time_s,p_gg_pa,force_n\n0,1e6,2000\n0.001,2e6,2500\n0.001,2.1e6,2600\n".to_string(),
+    ];
+    for text in cases {
+        let e = MeasuredRun::parse(&text, "shot.csv").unwrap_err();
+        let line = format!("error: {e}");
+        assert!(doc.contains(&line), "docs/measured-data.md should show\n{line}");
+    }
+}
+
+/// The error lines `docs/input-format.md` shows are the reader's own.
+#[test]
+fn the_errors_shown_in_the_input_format_doc_are_the_readers_own() {
+    let doc = common::fixture("../docs/input-format.md");
+    let doubled = {
+        let text = reference_with("mortar.pack.m_pack", 2.5.into(), "kg");
+        let needle = "\"value\": 2.5,";
+        let at = text.find(needle).unwrap();
+        format!("{}{needle}\n      \"value\": 25,{}", &text[..at], &text[at + needle.len()..])
+    };
+    let cases = [
+        ("pins.json", reference_with("mortar.shear_pins.N_pins", 0.into(), "-")),
+        ("cold.json", reference_with("environment.operation.T_op", (-300).into(), "degC")),
+        ("dup.json", doubled),
+    ];
+    for (name, text) in cases {
+        let line = format!("error: {}", DeviceConfig::from_json_str(&text, name).unwrap_err());
+        assert!(doc.contains(&line), "docs/input-format.md should show\n{line}");
+    }
 }

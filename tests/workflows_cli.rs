@@ -343,3 +343,55 @@ fn export_writes_the_curves_as_a_csv_table_in_si_or_engineering_units() {
     assert!(text(&o).contains("not an HDF5 file"), "{}", text(&o));
     assert!(!dir.join("x.csv").exists());
 }
+
+/// Every dataset the program writes is named in docs/hdf5-layout.md, in the section of its
+/// format.
+#[test]
+fn the_archive_layout_doc_names_every_dataset_the_program_writes() {
+    use pddsim::model::Formulation;
+    use pddsim::workflows::converge::{Ladder, Rung};
+    let doc = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/hdf5-layout.md")).unwrap();
+    let (run_section, ladder_section) = doc.split_once("# Convergence ladder").expect("a section for each format");
+    let documented = |section: &str, name: &str| section.contains(&format!("{name}`"));
+    let (reference, _) = runs();
+    let r = ArchiveReader::open(reference).unwrap();
+    let groups = [
+        "/config",
+        "/config/parameters",
+        "/config/options",
+        "/timeseries",
+        "/timeseries/steps",
+        "/derived",
+        "/events",
+        "/summary",
+        "/solver",
+        "/provenance",
+    ];
+    for group in groups {
+        for name in r.list_datasets(group).unwrap() {
+            assert!(documented(run_section, &name), "docs/hdf5-layout.md does not name {group}/{name}");
+        }
+    }
+    assert_eq!(r.attr_str("/", "format").unwrap(), "pddsim-archive/1");
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("workflows/ladder");
+    std::fs::create_dir_all(&dir).unwrap();
+    let rung = |formulation, rtol| Rung {
+        formulation,
+        rtol,
+        values: vec![1.6e-3, 8.9e7],
+        steps: 10,
+        fn_evals: 20,
+        wall_s: 0.1,
+    };
+    let ladder = Ladder {
+        metrics: vec![("E1 burst disk time".into(), "s"), ("p_gg max".into(), "Pa")],
+        rungs: vec![rung(Formulation::Ida, 1e-4), rung(Formulation::Ida, 1e-6), rung(Formulation::Cvode, 1e-4)],
+    };
+    let path = ladder.write_archive(&dir.join("ladder.h5")).unwrap();
+    let r = ArchiveReader::open(&path).unwrap();
+    assert_eq!(r.attr_str("/", "format").unwrap(), "pddsim-converge/1");
+    assert!(ladder_section.contains("`pddsim-converge/1`"));
+    for name in r.list_datasets("/ladder").unwrap() {
+        assert!(documented(ladder_section, &name), "docs/hdf5-layout.md does not name /ladder/{name}");
+    }
+}

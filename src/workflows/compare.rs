@@ -793,6 +793,18 @@ mod tests {
     use crate::io::run_archive::test_support::*;
 
     #[test]
+    fn the_docs_list_the_default_tolerance_of_every_unit() {
+        let doc = include_str!("../../docs/compare.md");
+        assert!(
+            doc.contains(&default_atol_markdown()),
+            "docs/compare.md is out of date; its table of default tolerances should read:\n{}",
+            default_atol_markdown()
+        );
+        assert_eq!(default_atol("Pa"), 1e3);
+        assert_eq!(default_atol("1"), 0.0);
+    }
+
+    #[test]
     fn run_against_itself_is_exactly_zero() {
         let dir = tmp_dir("cmp-self");
         let a = write_run(&dir.join("a.h5"), &FakeRun::default());

@@ -174,6 +174,14 @@ mod tests {
     }
 
     #[test]
+    fn the_docs_list_every_engineering_unit() {
+        let doc = include_str!("../../docs/export.md");
+        for (si, engineering, ..) in ENGINEERING_UNITS {
+            assert!(doc.contains(&format!("| {si} | {engineering} |")), "docs/export.md lacks {si} -> {engineering}");
+        }
+    }
+
+    #[test]
     fn the_file_is_written_whole_and_errors_name_the_file() {
         let dir = tmp_dir("export-file");
         let a = write_run(&dir.join("a.h5"), &FakeRun::default());
