@@ -48,6 +48,14 @@ enum SolverChoice {
     Cvode,
 }
 
+#[derive(Clone, Copy, ValueEnum)]
+enum ExportUnits {
+    /// The archive's SI units (s, Pa, N, m, K, kg, ...), numbers as stored
+    Si,
+    /// ms, MPa, kN, mm, degC, g, g/s, kW, mm2 (m/s and kg/m3 as they are), 12 significant digits
+    Engineering,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Simulate one firing: print the event table and key metrics, write an HDF5 archive.
@@ -153,7 +161,8 @@ enum Command {
     /// output, or a firing). Both are interpolated onto the reference grid where their times
     /// overlap. A channel passes when |other - ref| <= atol + rtol * peak|ref| at every common
     /// time; an event present in both passes when the times differ by at most --event-tol.
-    /// Exit code 1 when anything fails.
+    /// Exit code 1 when anything fails. Definitions and the default tolerances: docs/compare.md;
+    /// the CSV format: docs/measured-data.md.
     ///
     /// Example: pdd compare out/ref.h5 out/coarse.h5 --rtol 1e-6 -o out/compare
     Compare {
@@ -161,14 +170,16 @@ enum Command {
         reference: PathBuf,
         /// Run archive or measured-format CSV to compare
         other: PathBuf,
-        /// Relative tolerance, a fraction of the reference channel's peak
-        #[arg(long, default_value_t = 1e-3)]
+        // Values may start with `-` so that a negative one reaches the check that names the
+        // option, instead of clap's "unexpected argument" (its negative-number test misses -1e-5).
+        /// Relative tolerance, a fraction of the reference channel's peak |value|
+        #[arg(long, default_value_t = 1e-3, allow_hyphen_values = true)]
         rtol: f64,
         /// Absolute tolerance in each channel's SI unit: VALUE for all, or CHANNEL=VALUE[,...] (repeatable)
-        #[arg(long)]
+        #[arg(long, long_help = pddsim::workflows::compare::default_atol_help(), allow_hyphen_values = true)]
         atol: Vec<String>,
         /// Allowed difference of event times, s
-        #[arg(long, default_value_t = 1e-5)]
+        #[arg(long, default_value_t = 1e-5, allow_hyphen_values = true)]
         event_tol: f64,
         /// Folder for one overlay figure (PNG and SVG) per channel
         #[arg(short, long, value_name = "DIR")]
@@ -181,8 +192,11 @@ enum Command {
     ///
     /// The panels: gas densities, pressures (with the burst and pin-break levels),
     /// temperatures of gas and walls, piston and pack velocities, displacements, reaction
-    /// force, each with the events as vertical markers. Several runs and measured CSV data
-    /// are overlaid; each --channel gets a figure of its own.
+    /// force (a closed bomb: densities, pressures, temperatures, mass flows, propellant, heat
+    /// flows), each with the events as vertical markers. Densities and pressures show the gas
+    /// generator on the left axis and the plenum on the right, each in its own scale. Several
+    /// runs (one dash pattern each) and measured CSV data (docs/measured-data.md) are
+    /// overlaid; each --channel gets a figure of its own.
     ///
     /// Example: pdd plot out/reference.h5 --measured firing.csv --channel mdot_orifices -o out/plots
     Plot {
@@ -199,12 +213,31 @@ enum Command {
         #[arg(short, long, value_name = "DIR", default_value = "out/plots")]
         output: PathBuf,
     },
+    /// The curves of a run archive as one CSV table, for spreadsheets.
+    ///
+    /// One header row with each column's unit (`p_gg (MPa)`), one row per sample of the
+    /// archive's output grid: time, then every /timeseries and /derived channel. Empty cells
+    /// where a value is not finite. Events are not rows; they are in the archive's /events.
+    /// The file is written whole or not at all.
+    ///
+    /// Example: pdd export out/reference.h5 --csv out/reference.csv --units engineering
+    Export {
+        /// Run archive (pdd run -o)
+        run: PathBuf,
+        /// CSV file to write
+        #[arg(long, value_name = "OUT.csv")]
+        csv: PathBuf,
+        /// Units of the columns
+        #[arg(long, value_enum, default_value = "si")]
+        units: ExportUnits,
+    },
     /// A qualification summary (HTML and Markdown) that stands without the input file.
     ///
     /// It holds the device and test, the key metrics, the event table, the figures, every
     /// resolved parameter with its source, the solver settings and statistics, and the
     /// provenance; with measured data, the thesis' percent-difference table (GG peak, plenum
-    /// peak, maximum reaction force, compressibility, ejection velocity).
+    /// peak, maximum reaction force, compressibility, ejection velocity: the pack's exit
+    /// velocity at pack-out).
     ///
     /// Example: pdd report out/reference.h5 --measured firing.csv -o out/report
     Report {
@@ -349,9 +382,8 @@ fn compare(
     json: bool,
 ) -> ExitCode {
     use pddsim::workflows::compare::{compare, CompareOptions};
-    if !(rtol >= 0.0 && rtol.is_finite() && event_tol >= 0.0 && event_tol.is_finite()) {
-        return input_error(format!("--rtol {rtol} and --event-tol {event_tol} must be finite and >= 0"));
-    }
+    // The values are checked (finite, >= 0, channels that exist) by `compare`, each error
+    // naming its option.
     let mut opts = CompareOptions { rtol, event_tol_s: event_tol, out_dir: output, ..CompareOptions::default() };
     for a in atol {
         if let Err(e) = opts.add_atol_arg(a) {
@@ -547,6 +579,20 @@ fn main() -> ExitCode {
                     for f in files {
                         println!("{}", f.display());
                     }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => input_error(e),
+            }
+        }
+        Command::Export { run, csv, units } => {
+            use pddsim::workflows::export::{export_csv, Units};
+            let units = match units {
+                ExportUnits::Si => Units::Si,
+                ExportUnits::Engineering => Units::Engineering,
+            };
+            match export_csv(&run, &csv, units) {
+                Ok(path) => {
+                    eprintln!("wrote {}", path.display());
                     ExitCode::SUCCESS
                 }
                 Err(e) => input_error(e),

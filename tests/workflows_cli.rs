@@ -145,29 +145,36 @@ const PANEL_TITLES: [&str; 6] =
 #[test]
 fn plot_draws_the_six_panels_with_the_event_markers() {
     let (reference, coarse) = runs();
-    // The figure model: six panels, each with the curves of both runs and the reference's
-    // coded events at their archived times.
+    // The figure model: six panels, each with the curves of both runs and the coded events of
+    // both: one marker where the two runs agree (within 0.2 % of the time span), one per run,
+    // named by its file, where they do not (the coarse run's E4 is 0.1 ms early).
     let loaded = [RunData::load(reference).unwrap(), RunData::load(coarse).unwrap()];
     let fig = overview_figure(&loaded, &[]);
     let titles: Vec<&str> = fig.panels.iter().map(|p| p.title.as_str()).collect();
     assert_eq!(titles, PANEL_TITLES);
-    let coded: Vec<(&str, f64)> = ["E1", "E2", "E3", "E4"]
-        .iter()
-        .map(|c| (*c, loaded[0].event_time(c).unwrap_or_else(|| panic!("{c} not in the archive")) * 1e3))
-        .collect();
+    let t_end_ms = loaded[0].time.last().unwrap() * 1e3;
+    let mut coded: Vec<(String, f64)> = Vec::new();
+    for c in ["E1", "E2", "E3", "E4"] {
+        let t = |r: &RunData| r.event_time(c).unwrap_or_else(|| panic!("{c} not in {}", r.label)) * 1e3;
+        let (t_ref, t_coarse) = (t(&loaded[0]), t(&loaded[1]));
+        if (t_ref - t_coarse).abs() <= 2e-3 * t_end_ms {
+            coded.push((c.to_string(), t_ref));
+        } else {
+            coded.push((format!("{c} (ref.h5)"), t_ref));
+            coded.push((format!("{c} (coarse.h5)"), t_coarse));
+        }
+    }
+    coded.sort_by(|a, b| a.1.total_cmp(&b.1));
+    assert!(coded.iter().any(|(l, _)| l == "E4 (coarse.h5)"), "{coded:?}");
     for panel in &fig.panels {
         assert!(panel.series.iter().any(|s| s.label.ends_with("(ref.h5)")), "{}", panel.title);
         assert!(panel.series.iter().any(|s| s.label.ends_with("(coarse.h5)")), "{}", panel.title);
-        let markers: Vec<(&str, f64)> = panel.markers.iter().map(|m| (m.label.as_str(), m.at)).collect();
+        let markers: Vec<(String, f64)> = panel.markers.iter().map(|m| (m.label.clone(), m.at)).collect();
         assert_eq!(markers, coded, "{}", panel.title);
-    }
-    // Drawn are the markers inside the time axis, which ends at the last grid sample.
-    let t_end_ms = loaded.iter().flat_map(|r| r.time.last()).fold(f64::NEG_INFINITY, |a, t| a.max(t * 1e3));
-    let visible: Vec<&str> = coded.iter().filter(|(_, t)| *t <= t_end_ms).map(|(c, _)| *c).collect();
-    assert!(visible.starts_with(&["E1", "E2", "E3"]), "{visible:?}");
-    for panel in &fig.panels {
+        // Every marker is drawn: E4 falls just past the last sample of the output grid, and the
+        // time axis reaches it.
         let shown: Vec<&str> = panel.visible_markers().map(|m| m.label.as_str()).collect();
-        assert_eq!(shown, visible, "{}", panel.title);
+        assert_eq!(shown, coded.iter().map(|(l, _)| l.as_str()).collect::<Vec<_>>(), "{}", panel.title);
     }
 
     let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("workflows/figures");
@@ -195,9 +202,8 @@ fn plot_draws_the_six_panels_with_the_event_markers() {
     for title in PANEL_TITLES {
         assert_eq!(count(title), 1, "overview.svg: panel {title}");
     }
-    for (code, _) in &coded {
-        let expected = if visible.contains(code) { PANEL_TITLES.len() } else { 0 };
-        assert_eq!(count(code), expected, "overview.svg: marker {code} on every panel");
+    for (label, _) in &coded {
+        assert_eq!(count(label), PANEL_TITLES.len(), "overview.svg: marker {label} on every panel");
     }
     assert!(texts.iter().any(|t| t.starts_with("P_burst ")), "overview.svg: burst level");
     let svg = std::fs::read_to_string(dir.join("channel_mdot_orifices.svg")).unwrap();
@@ -246,5 +252,146 @@ fn report_stands_alone_with_its_figure_inline() {
     for f in ["overview.svg", "overview.png"] {
         assert!(md.contains(&format!("({f})")), "report.md does not link {f}");
         assert!(rep.join(f).is_file(), "{f} missing beside report.md");
+    }
+}
+
+#[test]
+fn a_misspelled_channel_in_atol_is_an_error_with_a_suggestion() {
+    let (reference, _) = runs();
+    let r = reference.to_str().unwrap();
+    let o = pdd(&["compare", r, r, "--atol", "friction_sealz=5"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    let msg = text(&o);
+    assert!(msg.contains("--atol friction_sealz=5"), "{msg}");
+    assert!(msg.contains("no channel `friction_sealz`"), "{msg}");
+    assert!(msg.contains("did you mean `friction_seals`?"), "{msg}");
+    assert!(o.stdout.is_empty(), "no comparison is printed: {}", String::from_utf8_lossy(&o.stdout));
+    // A measured column name is a channel too.
+    let o = pdd(&["compare", r, r, "--atol", "p_gg_pa=5,friction_seals=30"]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+}
+
+#[test]
+fn negative_tolerances_are_refused_naming_the_option() {
+    let (reference, _) = runs();
+    let r = reference.to_str().unwrap();
+    for (option, value) in [("--rtol", "-1"), ("--event-tol", "-1e-5"), ("--atol", "-2")] {
+        let o = pdd(&["compare", r, r, option, value]);
+        assert_eq!(o.status.code(), Some(2), "{option} {value}: {}", text(&o));
+        let msg = text(&o);
+        assert!(msg.contains(&format!("error: {option} {value}: ")), "{option} {value}: {msg}");
+        assert!(msg.contains(">= 0"), "{msg}");
+        assert!(!msg.contains("unexpected argument"), "{msg}");
+    }
+}
+
+#[test]
+fn compare_help_lists_the_default_tolerance_of_every_unit() {
+    let o = pdd(&["compare", "--help"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let help = String::from_utf8_lossy(&o.stdout);
+    for (unit, atol, _) in pddsim::workflows::compare::DEFAULT_ATOL {
+        let listed = help.lines().any(|l| {
+            let mut words = l.split_whitespace();
+            words.next().and_then(|w| w.parse::<f64>().ok()) == Some(atol) && words.next() == Some(unit)
+        });
+        assert!(listed, "--help lacks the default for {unit}:\n{help}");
+    }
+}
+
+#[test]
+fn export_writes_the_curves_as_a_csv_table_in_si_or_engineering_units() {
+    let (reference, _) = runs();
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("workflows/export");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let r = ArchiveReader::open(reference).unwrap();
+    let time = r.read_f64_1d("/timeseries/time").unwrap().values;
+    let p_gg = r.read_f64_1d("/timeseries/p_gg").unwrap().values;
+    let t_gg = r.read_f64_1d("/timeseries/t_gg").unwrap().values;
+    let read = |units: &str| {
+        let out = dir.join(format!("{units}.csv"));
+        let o = pdd(&["export", reference.to_str().unwrap(), "--csv", out.to_str().unwrap(), "--units", units]);
+        assert!(o.status.success(), "{}", text(&o));
+        let csv = std::fs::read_to_string(&out).unwrap();
+        let mut lines = csv.lines();
+        let head: Vec<String> = lines.next().unwrap().split(',').map(str::to_string).collect();
+        let rows: Vec<Vec<f64>> =
+            lines.map(|l| l.split(',').map(|c| c.parse::<f64>().unwrap_or(f64::NAN)).collect()).collect();
+        (head, rows)
+    };
+    let (head, rows) = read("si");
+    assert_eq!(&head[..3], ["time (s)", "p_gg (Pa)", "p_pl (Pa)"]);
+    assert_eq!(rows.len(), time.len());
+    for (i, row) in rows.iter().enumerate() {
+        assert_eq!((row[0], row[1]), (time[i], p_gg[i]), "row {i}: SI numbers are the archive's, exactly");
+    }
+    let (head, rows) = read("engineering");
+    let col = |h: &str| head.iter().position(|x| x == h).unwrap_or_else(|| panic!("{h} in {head:?}"));
+    let (t_ms, p_mpa, t_c) = (col("time (ms)"), col("p_gg (MPa)"), col("t_gg (degC)"));
+    col("reaction_force (kN)");
+    col("x_pack (mm)");
+    for (i, row) in rows.iter().enumerate() {
+        assert!((row[t_ms] - time[i] * 1e3).abs() <= 1e-11 * (time[i] * 1e3).abs().max(1.0), "row {i}");
+        assert!((row[p_mpa] - p_gg[i] * 1e-6).abs() <= 1e-11 * (p_gg[i] * 1e-6).abs(), "row {i}");
+        assert!((row[t_c] - (t_gg[i] - 273.15)).abs() <= 1e-8, "row {i}");
+    }
+    // Nothing else is left in the folder, and a wrong file is refused saying what it is.
+    assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 2);
+    let o = pdd(&["export", dir.join("si.csv").to_str().unwrap(), "--csv", dir.join("x.csv").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("not an HDF5 file"), "{}", text(&o));
+    assert!(!dir.join("x.csv").exists());
+}
+
+/// Every dataset the program writes is named in docs/hdf5-layout.md, in the section of its
+/// format.
+#[test]
+fn the_archive_layout_doc_names_every_dataset_the_program_writes() {
+    use pddsim::model::Formulation;
+    use pddsim::workflows::converge::{Ladder, Rung};
+    let doc = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/hdf5-layout.md")).unwrap();
+    let (run_section, ladder_section) = doc.split_once("# Convergence ladder").expect("a section for each format");
+    let documented = |section: &str, name: &str| section.contains(&format!("{name}`"));
+    let (reference, _) = runs();
+    let r = ArchiveReader::open(reference).unwrap();
+    let groups = [
+        "/config",
+        "/config/parameters",
+        "/config/options",
+        "/timeseries",
+        "/timeseries/steps",
+        "/derived",
+        "/events",
+        "/summary",
+        "/solver",
+        "/provenance",
+    ];
+    for group in groups {
+        for name in r.list_datasets(group).unwrap() {
+            assert!(documented(run_section, &name), "docs/hdf5-layout.md does not name {group}/{name}");
+        }
+    }
+    assert_eq!(r.attr_str("/", "format").unwrap(), "pddsim-archive/1");
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("workflows/ladder");
+    std::fs::create_dir_all(&dir).unwrap();
+    let rung = |formulation, rtol| Rung {
+        formulation,
+        rtol,
+        values: vec![1.6e-3, 8.9e7],
+        steps: 10,
+        fn_evals: 20,
+        wall_s: 0.1,
+    };
+    let ladder = Ladder {
+        metrics: vec![("E1 burst disk time".into(), "s"), ("p_gg max".into(), "Pa")],
+        rungs: vec![rung(Formulation::Ida, 1e-4), rung(Formulation::Ida, 1e-6), rung(Formulation::Cvode, 1e-4)],
+    };
+    let path = ladder.write_archive(&dir.join("ladder.h5")).unwrap();
+    let r = ArchiveReader::open(&path).unwrap();
+    assert_eq!(r.attr_str("/", "format").unwrap(), "pddsim-converge/1");
+    assert!(ladder_section.contains("`pddsim-converge/1`"));
+    for name in r.list_datasets("/ladder").unwrap() {
+        assert!(documented(ladder_section, &name), "docs/hdf5-layout.md does not name /ladder/{name}");
     }
 }

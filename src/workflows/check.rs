@@ -193,7 +193,11 @@ fn owning_parameter(path: &str) -> &str {
 fn repair(root: &mut Value, reference: &Value, error: &ConfigError) -> bool {
     let replace = |root: &mut Value, path: &str| put(root, path, stand_in(reference, path));
     match error {
-        ConfigError::Io { .. } | ConfigError::Syntax { .. } | ConfigError::UnknownParameter { .. } => false,
+        // A repeated key is found while parsing the text, before any value can be edited.
+        ConfigError::Io { .. }
+        | ConfigError::Syntax { .. }
+        | ConfigError::DuplicateKey { .. }
+        | ConfigError::UnknownParameter { .. } => false,
         ConfigError::Unknown { path, suggestion, .. } => {
             let Some(value) = remove(root, path) else {
                 return false;

@@ -7,11 +7,14 @@ use std::path::PathBuf;
 
 use crate::io::archive::ArchiveError;
 use crate::io::measured::MeasuredError;
+use crate::io::run_archive::ReadError;
 
 /// An error of `pdd compare`, `plot` or `report`.
 #[derive(Debug)]
 pub enum Error {
     Archive(ArchiveError),
+    /// A run archive that cannot be read, or a file that is not one.
+    RunArchive(ReadError),
     Measured(MeasuredError),
     /// Reading, writing or creating a file or directory failed.
     Io {
@@ -26,6 +29,8 @@ pub enum Error {
     UnknownChannel {
         channel: String,
         file: PathBuf,
+        /// The closest channel name, when one is close enough to be a typo.
+        suggestion: Option<String>,
         available: Vec<String>,
     },
     /// plotters failed to draw or encode a figure.
@@ -72,15 +77,17 @@ impl fmt::Display for Error {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::Archive(e) => write!(f, "{e}"),
+            Self::RunArchive(e) => write!(f, "{e}"),
             Self::Measured(e) => write!(f, "{e}"),
             Self::Io { file, action, source } => write!(f, "{}: cannot {action}: {source}", file.display()),
             Self::NoRuns => write!(f, "no run archive given"),
-            Self::UnknownChannel { channel, file, available } => write!(
-                f,
-                "{}: unknown channel `{channel}` (not in /timeseries or /derived); available: {}",
-                file.display(),
-                available.join(", ")
-            ),
+            Self::UnknownChannel { channel, file, suggestion, available } => {
+                write!(f, "{}: unknown channel `{channel}` (not in /timeseries or /derived)", file.display())?;
+                if let Some(s) = suggestion {
+                    write!(f, "; did you mean `{s}`?")?;
+                }
+                write!(f, "; available: {}", available.join(", "))
+            }
             Self::Render { file, message } => {
                 write!(f, "{}: cannot draw figure: {message}", file.display())
             }
@@ -109,6 +116,7 @@ impl std::error::Error for Error {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             Self::Archive(e) => Some(e),
+            Self::RunArchive(e) => Some(e),
             Self::Measured(e) => Some(e),
             Self::Io { source, .. } => Some(source),
             _ => None,
@@ -119,6 +127,12 @@ impl std::error::Error for Error {
 impl From<ArchiveError> for Error {
     fn from(e: ArchiveError) -> Self {
         Self::Archive(e)
+    }
+}
+
+impl From<ReadError> for Error {
+    fn from(e: ReadError) -> Self {
+        Self::RunArchive(e)
     }
 }
 
@@ -144,10 +158,21 @@ mod tests {
                 Error::UnknownChannel {
                     channel: "p_nope".into(),
                     file: "a.h5".into(),
+                    suggestion: None,
                     available: vec!["timeseries/p_gg".into(), "derived/heat_gg".into()],
                 },
                 "a.h5: unknown channel `p_nope` (not in /timeseries or /derived); available: timeseries/p_gg, \
                  derived/heat_gg",
+            ),
+            (
+                Error::UnknownChannel {
+                    channel: "p_gx".into(),
+                    file: "a.h5".into(),
+                    suggestion: Some("p_gg".into()),
+                    available: vec!["timeseries/p_gg".into()],
+                },
+                "a.h5: unknown channel `p_gx` (not in /timeseries or /derived); did you mean `p_gg`?; available: \
+                 timeseries/p_gg",
             ),
             (
                 Error::Render { file: "fig/x.png".into(), message: "full disk".into() },
