@@ -2,7 +2,7 @@
 //! from the command line ([`check`]), a single run with its summary ([`run`]), the tolerance
 //! ladder ([`converge`]), comparison with another run or with measured data ([`compare`]),
 //! figures ([`plot`]), the qualification report ([`report`]), the curves as a CSV table
-//! ([`export`]) and the cost of a run ([`bench`]). Those that read archives and CSV files do it
+//! ([`export`]) and the cost of a run ([`mod@bench`]). Those that read archives and CSV files do it
 //! through [`crate::io`] and share one [`Error`].
 
 pub mod bench;

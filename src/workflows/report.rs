@@ -145,7 +145,7 @@ fn percent(sim: Option<f64>, meas: Option<f64>) -> Option<f64> {
 /// - Peak pressures and force: `/summary` (`p_gg_max`, `p_pl_max`, `force_max`), else the
 ///   curve maximum, vs the maximum of the measured column.
 /// - Ejection velocity: the pack's exit velocity at pack-out in both columns, see
-///   [`exit_velocity_row`].
+///   `exit_velocity_row`.
 /// - Compressibility: `/summary/compression_at_break` vs the measured pack compression at
 ///   the simulated pin-break time E2 (a CSV has no events): x_piston_m(t_E2), minus
 ///   x_pack_m(t_E2) if that column exists (until E2 the pins hold the pack, so the piston's
