@@ -7,54 +7,15 @@
 //! and ill-conditioned matrices, the recoverable flag of a singular matrix, no allocation in
 //! setup and solve, and the Robertson examples on the Rust solver.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+mod common;
+
+use common::counting_alloc::{allocations, CountingAllocator};
+use common::robertson::{RobertsDae, RobertsOde};
 
 use pddsim::solver::{
-    AbsTol, CallbackError, Constraint, Cvode, DaeSystem, DenseLinearSystem, DenseMatrixView, Ida, Integrator,
-    LinearSolverKind, Method, OdeSystem, Outcome, RootDirection, SolverError, SolverOptions, VariableKind,
+    AbsTol, CallbackError, Constraint, Cvode, DaeSystem, DenseLinearSystem, Ida, Integrator, LinearSolverKind, Method,
+    OdeSystem, Outcome, RootDirection, SolverError, SolverOptions, VariableKind,
 };
-
-/// Counts the Rust heap allocations of the current thread, so that a test can check that the
-/// per-step calls allocate nothing (tests run on parallel threads: a global count would mix them).
-struct CountingAllocator;
-
-thread_local! {
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn count_allocation() {
-    // try_with: the slot may be gone while a thread exits.
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-}
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(|c| c.get())
-}
-
-// SAFETY: every call is forwarded to the system allocator with its own arguments; counting
-// touches only a const-initialised thread-local Cell, which does not allocate.
-unsafe impl GlobalAlloc for CountingAllocator {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count_allocation();
-        // SAFETY: the caller's layout is passed on unchanged.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        count_allocation();
-        // SAFETY: as in alloc.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count_allocation();
-        // SAFETY: `ptr` was allocated by System through this allocator with `layout`.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: as in realloc.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
 
 #[global_allocator]
 static ALLOCATOR: CountingAllocator = CountingAllocator;
@@ -1006,76 +967,6 @@ fn setup_solve_and_steps_with_the_rust_solver_allocate_nothing() {
     assert!(x.iter().all(|v| v.is_finite()));
     assert!(cv.stats().lin_setups > 10 && ida.stats().lin_setups > 10, "{:?} {:?}", cv.stats(), ida.stats());
     assert_eq!(allocated, 0, "{allocated} heap allocations in 50 factorisations and 400 steps");
-}
-
-/// Robertson kinetics as an ODE with cvRoberts_dns' analytic Jacobian and root functions.
-struct RobertsOde;
-impl OdeSystem for RobertsOde {
-    fn rhs(&mut self, _t: f64, y: &[f64], yd: &mut [f64]) -> Result<(), CallbackError> {
-        yd[0] = -0.04 * y[0] + 1.0e4 * y[1] * y[2];
-        yd[2] = 3.0e7 * y[1] * y[1];
-        yd[1] = -yd[0] - yd[2];
-        Ok(())
-    }
-    fn has_jacobian(&self) -> bool {
-        true
-    }
-    fn jacobian(&mut self, _t: f64, y: &[f64], _fy: &[f64], j: &mut DenseMatrixView<'_>) -> Result<(), CallbackError> {
-        j.fill(0.0);
-        j.set(0, 0, -0.04);
-        j.set(0, 1, 1.0e4 * y[2]);
-        j.set(0, 2, 1.0e4 * y[1]);
-        j.set(1, 0, 0.04);
-        j.set(1, 1, -1.0e4 * y[2] - 6.0e7 * y[1]);
-        j.set(1, 2, -1.0e4 * y[1]);
-        j.set(2, 1, 6.0e7 * y[1]);
-        Ok(())
-    }
-    fn roots(&mut self, _t: f64, y: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
-        g[0] = y[0] - 1.0e-4;
-        g[1] = y[2] - 0.01;
-        Ok(())
-    }
-}
-
-/// Robertson kinetics as idaRoberts_dns' DAE, with its analytic Jacobian and root functions.
-struct RobertsDae;
-impl DaeSystem for RobertsDae {
-    fn residual(&mut self, _t: f64, y: &[f64], yp: &[f64], r: &mut [f64]) -> Result<(), CallbackError> {
-        r[0] = -0.04 * y[0] + 1.0e4 * y[1] * y[2];
-        r[1] = -r[0] - 3.0e7 * y[1] * y[1] - yp[1];
-        r[0] -= yp[0];
-        r[2] = y[0] + y[1] + y[2] - 1.0;
-        Ok(())
-    }
-    fn has_jacobian(&self) -> bool {
-        true
-    }
-    fn jacobian(
-        &mut self,
-        _t: f64,
-        cj: f64,
-        y: &[f64],
-        _yp: &[f64],
-        _r: &[f64],
-        j: &mut DenseMatrixView<'_>,
-    ) -> Result<(), CallbackError> {
-        j.set(0, 0, -0.04 - cj);
-        j.set(1, 0, 0.04);
-        j.set(2, 0, 1.0);
-        j.set(0, 1, 1.0e4 * y[2]);
-        j.set(1, 1, -1.0e4 * y[2] - 6.0e7 * y[1] - cj);
-        j.set(2, 1, 1.0);
-        j.set(0, 2, 1.0e4 * y[1]);
-        j.set(1, 2, -1.0e4 * y[1]);
-        j.set(2, 2, 1.0);
-        Ok(())
-    }
-    fn roots(&mut self, _t: f64, y: &[f64], _yp: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
-        g[0] = y[0] - 1.0e-4;
-        g[1] = y[2] - 0.01;
-        Ok(())
-    }
 }
 
 /// The examples' outputs (t, y) at the twelve output times 0.4, 4, ..., 4e10 and the root times.

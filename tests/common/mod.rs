@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod counting_alloc;
+pub mod robertson;
 
 /// Formats like C's `%.{prec}e` (two-digit exponent with sign), the format SUNDIALS' examples print.
 pub fn c_exp(x: f64, prec: usize) -> String {
