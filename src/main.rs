@@ -58,7 +58,7 @@ enum ExportUnits {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Simulate one firing: print the event table and key metrics, write an HDF5 archive.
+    /// Simulate one firing: print the event table and key metrics; with -o, write an HDF5 archive.
     ///
     /// The run ends at E4 vent complete (a closed bomb: when, after grain burnout, the gas
     /// generator has fallen to the tank pressure). A run whose end time comes first is

@@ -65,8 +65,10 @@ pub fn summary_json(run: &RunResult) -> Value {
     })
 }
 
-fn opt(v: Option<f64>, scale: f64, prec: usize) -> String {
-    v.map(|x| format!("{:.*}", prec, x * scale)).unwrap_or_else(|| "not reached".into())
+/// A value with its unit, or "not reached" (without a unit) when the run never got there.
+fn opt(v: Option<f64>, scale: f64, prec: usize, unit: &str) -> String {
+    v.map(|x| format!("{:>14} {unit}", format!("{:.*}", prec, x * scale)))
+        .unwrap_or_else(|| format!("{:>14}", "not reached"))
 }
 
 /// The summary as the table `pdd run` prints.
@@ -121,7 +123,7 @@ fn write_mechanism_metrics(out: &mut String, run: &RunResult) {
         s.p_pl_max.value * 1e-6,
         s.p_pl_max.time_s * 1e3
     );
-    let _ = writeln!(out, "  pack exit velocity            {:>14} m/s", opt(s.v_exit_m_s, 1.0, 6));
+    let _ = writeln!(out, "  pack exit velocity            {}", opt(s.v_exit_m_s, 1.0, 6, "m/s"));
     let _ = writeln!(
         out,
         "  peak reaction force           {:>14.6} kN   at {:.6} ms",
@@ -134,7 +136,7 @@ fn write_mechanism_metrics(out: &mut String, run: &RunResult) {
         s.force_pressure_max.value * 1e-3,
         s.force_pressure_max.time_s * 1e3
     );
-    let _ = writeln!(out, "  pack compression at pin break {:>14} mm", opt(s.compression_at_break_m, 1e3, 6));
+    let _ = writeln!(out, "  pack compression at pin break {}", opt(s.compression_at_break_m, 1e3, 6, "mm"));
 }
 
 /// The tank of a closed bomb: its peak, the grain burnout, and the pressure at the end.
@@ -147,7 +149,7 @@ fn write_closed_bomb_metrics(out: &mut String, run: &RunResult) {
         s.p_pl_max.time_s * 1e3
     );
     let burnout = run.event_time(EventKind::GrainBurnout);
-    let _ = writeln!(out, "  grain burnout                 {:>14} ms", opt(burnout, 1e3, 6));
+    let _ = writeln!(out, "  grain burnout                 {}", opt(burnout, 1e3, 6, "ms"));
     let _ = writeln!(
         out,
         "  tank pressure at the end      {:>14.7} MPa  at {:.6} ms",
