@@ -38,7 +38,7 @@ pub(crate) trait ModelForm {
     fn set_phase(&mut self, ph: Phase);
     /// The full state from the integrator's state `y` at `t`.
     fn full_state(&self, t: f64, y: &[f64], out: &mut FullState) -> Result<(), OutOfDomain>;
-    fn evaluate_full(&self, t: f64, y: &FullState) -> Result<Evaluation, OutOfDomain>;
+    fn params(&self) -> &ModelParams;
     /// The integrator's (y, y') for a restart from the full state `y`; y' only where the
     /// integrator needs it.
     fn restart_point(&self, t: f64, y: &FullState) -> Result<(FullState, Option<FullState>), OutOfDomain>;
@@ -87,8 +87,8 @@ impl ModelForm for DaeForm {
         out.copy_from_slice(&y[..N_DAE]);
         Ok(())
     }
-    fn evaluate_full(&self, t: f64, y: &FullState) -> Result<Evaluation, OutOfDomain> {
-        self.evaluate(t, y)
+    fn params(&self) -> &ModelParams {
+        &self.params
     }
     fn restart_point(&self, t: f64, y: &FullState) -> Result<(FullState, Option<FullState>), OutOfDomain> {
         let (y0, yp0) = consistent_dae_start(&self.params, &self.phase, t, y)?;
@@ -107,8 +107,8 @@ impl ModelForm for OdeForm {
     fn full_state(&self, t: f64, y: &[f64], out: &mut FullState) -> Result<(), OutOfDomain> {
         full_from_diff(&self.params, &self.phase, t, y, out)
     }
-    fn evaluate_full(&self, t: f64, y: &FullState) -> Result<Evaluation, OutOfDomain> {
-        self.evaluate(t, &y[..N_DIFF])
+    fn params(&self) -> &ModelParams {
+        &self.params
     }
     fn restart_point(&self, _t: f64, y: &FullState) -> Result<(FullState, Option<FullState>), OutOfDomain> {
         Ok((*y, None))
@@ -164,8 +164,11 @@ where
             .full_state(t, &self.dense[..n], out)
             .map_err(|e| SimError::OutOfDomain { t_s: t, message: e.0 })
     }
+    // The full state already holds the pressures and temperatures (the integrator's own for
+    // IDA, the equation of state's for CVODE, solved in `full_state`): not solved again here.
     fn evaluate(&self, t: f64, y: &FullState) -> Result<Evaluation, OutOfDomain> {
-        self.integrator.system().evaluate_full(t, y)
+        let form = self.integrator.system();
+        evaluate(form.params(), &form.phase(), t, &y[..N_DIFF], &Algebraic::from_dae(y))
     }
     fn restart(&mut self, ph: Phase, t: f64, y: &FullState, t_next: f64) -> Result<(), SimError> {
         self.integrator.system_mut().set_phase(ph);

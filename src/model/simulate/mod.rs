@@ -451,7 +451,7 @@ impl<'a> Setup<'a> {
                 ida.set_stop_time(self.t_end_s).map_err(err)?;
                 ida.make_consistent(t_first).map_err(err)?;
                 let engine = SolverEngine::new(ida);
-                EventLoop::new(self, engine, phase).run(recorder)
+                EventLoop::new(self, engine).run(recorder)
             }
             Formulation::Cvode => {
                 let form = OdeForm { params: self.params.clone(), phase };
@@ -459,7 +459,7 @@ impl<'a> Setup<'a> {
                 cvode.set_roots(&directions).map_err(err)?;
                 cvode.set_stop_time(self.t_end_s).map_err(err)?;
                 let engine = SolverEngine::new(cvode);
-                EventLoop::new(self, engine, phase).run(recorder)
+                EventLoop::new(self, engine).run(recorder)
             }
         }
     }
@@ -473,7 +473,6 @@ impl<'a> Setup<'a> {
 struct EventLoop<'s, 'a, E: Engine> {
     setup: &'s Setup<'a>,
     engine: E,
-    phase: Phase,
     events: Vec<EventRecord>,
     summary: Summary,
     peaks: PeakLocator,
@@ -486,11 +485,10 @@ struct EventLoop<'s, 'a, E: Engine> {
 }
 
 impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
-    fn new(setup: &'s Setup<'a>, engine: E, phase: Phase) -> Self {
+    fn new(setup: &'s Setup<'a>, engine: E) -> Self {
         EventLoop {
             setup,
             engine,
-            phase,
             events: Vec::new(),
             summary: Summary::default(),
             peaks: PeakLocator::new(),
@@ -518,7 +516,7 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
         }
         self.peaks.observe(0.0, &ev0);
         self.summary.p_pl_end_pa = ev0.p_pl_pa;
-        let mut phase = self.phase;
+        let mut phase = self.engine.phase();
         let mut y = self.y;
         // A terminal event at the start cannot happen with a validated device.
         settle(params, &mut phase, 0.0, &mut y, &mut self.events, &mut self.summary, &mut Vec::new())?;
