@@ -69,6 +69,9 @@ pub struct Evaluation<D = f64> {
     pub compression_m: D,
     pub reaction_force_n: D,
     pub reaction_force_pressure_n: D,
+    /// What a load cell under the mount reads when it was tared with the device at rest: the
+    /// pressure form less its value at rest (docs/model.md §9, "mount load").
+    pub mount_load_tared_n: D,
     /// Vent opening (Cd times area), m2.
     pub vent_area_eff_m2: D,
 }
@@ -115,6 +118,7 @@ impl<D: Scalar> Evaluation<D> {
             compression_m: z,
             reaction_force_n: z,
             reaction_force_pressure_n: z,
+            mount_load_tared_n: z,
             vent_area_eff_m2: z,
         }
     }
@@ -467,6 +471,7 @@ fn mechanics<D: Scalar>(params: &ModelParams, ph: &Phase, x: &[D], p_pl: D, ev: 
         ev.reaction_force_n = a * mass;
         // The pins hold the lid: they carry the spring and damper force into the tube.
         ev.reaction_force_pressure_n = pressure_force + friction - ev.force_spring_n - ev.force_damper_n;
+        ev.mount_load_tared_n = ev.reaction_force_pressure_n - constant::<D>(params.rest_mount_load_n);
         return (r[X_PISTON] * params.bore_area_m2, r[X_PISTON] * (p_env * params.bore_area_m2));
     }
     // Two bodies after E2: the piston, and the pack with the lid.
@@ -508,6 +513,7 @@ fn mechanics<D: Scalar>(params: &ModelParams, ph: &Phase, x: &[D], p_pl: D, ev: 
     r[W_DRAG] = ev.drag_lid_n * r[X_PACK] + ev.drag_piston_n * r[X_PISTON];
     ev.reaction_force_n = ap * mp + ak * mk;
     ev.reaction_force_pressure_n = pressure_force + fp + fk;
+    ev.mount_load_tared_n = ev.reaction_force_pressure_n - constant::<D>(params.rest_mount_load_n);
     let dv = if in_tube { r[X_PISTON] * params.bore_area_m2 } else { D::zero() };
     (dv, dv * p_env)
 }

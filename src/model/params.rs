@@ -11,7 +11,8 @@ use crate::physics::grain::Grain;
 use crate::physics::heat::{heat_capacity_per_area_j_km2, WallExchange};
 use crate::physics::initiators::Initiators;
 use crate::physics::mechanics::{
-    ambient_density_kg_m3, axial_gravity_m_s2, drag_coefficient_kg_m, ORingSeal, PackSpring, PackWallFriction,
+    ambient_density_kg_m3, axial_gravity_m_s2, drag_coefficient_kg_m, gravity_force_n, ORingSeal, PackSpring,
+    PackWallFriction,
 };
 use crate::physics::orifice::{annulus_area_m2, circle_area_m2, effective_area_m2, FlowState};
 use crate::physics::propellant::{BurnLaw, BurnLawConstants};
@@ -71,6 +72,11 @@ pub struct ModelParams {
     pub stack_mass_kg: f64,
     /// Axial gravity acceleration g cos(alpha) (eq 3.51), m/s2.
     pub g_axial_m_s2: f64,
+    /// The mount load (pressure form) with the device at rest, N: the stuck stack's friction
+    /// carries its weight and the spring preload, the pins carry the preload back into the
+    /// tube, so the mount feels the weight alone (docs/model.md §9). Zero for the closed bomb,
+    /// whose tank is no body on the mount.
+    pub rest_mount_load_n: f64,
     pub closed_bomb: bool,
     /// Initial fill of the combustion chamber (free volume), the post-combustion chamber and
     /// the plenum (or tank).
@@ -205,6 +211,14 @@ impl ModelParams {
             pack_lid_mass_kg: m.pack.mass_kg + m.lid.mass_kg,
             stack_mass_kg: m.piston.mass_kg + m.pack.mass_kg + m.lid.mass_kg,
             g_axial_m_s2: axial_gravity_m_s2(env.gravity.g_m_s2, env.gravity.flight_path_angle_rad),
+            rest_mount_load_n: if closed_bomb {
+                0.0
+            } else {
+                gravity_force_n(
+                    m.piston.mass_kg + m.pack.mass_kg + m.lid.mass_kg,
+                    axial_gravity_m_s2(env.gravity.g_m_s2, env.gravity.flight_path_angle_rad),
+                )
+            },
             closed_bomb,
             fill_cc,
             fill_pcc,

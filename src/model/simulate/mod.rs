@@ -371,6 +371,36 @@ pub fn simulate_metrics(device: &Device, options: &RunOptions) -> Result<RunMetr
     Setup::new(device, options)?.run(None)
 }
 
+/// Runs a firing of `device` and records its curves at the given times only (the sample
+/// times of a measured firing; sorted, not decreasing, none negative), exactly from the dense
+/// output: `grid` holds the points up to the end of the run, `steps` stays empty. A time
+/// that coincides with an event is recorded before the event acts.
+pub fn simulate_at(device: &Device, options: &RunOptions, times_s: &[f64]) -> Result<RunResult, SimError> {
+    if let Some(bad) = times_s.windows(2).find(|w| !(w[1] >= w[0])) {
+        return Err(SimError::Options(format!("sample times must not decrease: {:e} s after {:e} s", bad[1], bad[0])));
+    }
+    if let Some(&first) = times_s.first() {
+        if !(first >= 0.0) {
+            return Err(SimError::Options(format!("sample time {first:e} s is before the firing command (t = 0)")));
+        }
+    }
+    let setup = Setup::new(device, options)?;
+    let mut recorder = Recorder::at_times(times_s.to_vec(), setup.t_end_s);
+    let metrics = setup.run(Some(&mut recorder))?;
+    Ok(RunResult {
+        options: options.clone(),
+        grid: recorder.grid,
+        steps: Recording::default(),
+        events: metrics.events,
+        summary: metrics.summary,
+        stats: metrics.stats,
+        reinits: metrics.reinits,
+        t_final_s: metrics.t_final_s,
+        outcome: metrics.outcome,
+        params: setup.params,
+    })
+}
+
 /// The phase and full state at every solver step of a run (the states a Jacobian check or a
 /// cost measurement evaluates the model at). No curves are recorded.
 pub fn trace_states(device: &Device, options: &RunOptions) -> Result<Vec<TracePoint>, SimError> {
@@ -511,7 +541,7 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
         // Record t = 0 and settle thresholds already met at the start.
         self.engine.state_into(&mut self.y).map_err(initial)?;
         let ev0 = self.engine.evaluate(0.0, &self.y).map_err(initial)?;
-        if let Some(rec) = recorder.as_deref_mut() {
+        if let Some(rec) = recorder.as_deref_mut().filter(|rec| rec.keeps_steps()) {
             rec.steps.push(0.0, &ev0, &self.y);
         }
         self.peaks.observe(0.0, &ev0);
@@ -539,7 +569,7 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
             } else {
                 self.peaks.observe(t, &ev);
             }
-            if let Some(rec) = recorder.as_deref_mut() {
+            if let Some(rec) = recorder.as_deref_mut().filter(|rec| rec.keeps_steps()) {
                 rec.steps.push(t, &ev, &self.y);
                 if let Some(trace) = rec.trace.as_mut() {
                     trace.push(TracePoint { time_s: t, phase: self.engine.phase(), state: self.y.to_vec() });

@@ -53,6 +53,7 @@ channels! {
     "compression", "m", "timeseries", "pack compression", |e, y| e.compression_m;
     "reaction_force", "N", "timeseries", "force on the mortar mount, kinematic form: sum of m a of the ejected bodies", |e, y| e.reaction_force_n;
     "reaction_force_pressure", "N", "timeseries", "force on the mortar mount, pressure form: (p_pl - p_env) A_bore less wall friction and pin load", |e, y| e.reaction_force_pressure_n;
+    "mount_load", "N", "timeseries", "load on the mount as a load cell tared at rest reads it: the pressure form less the weight at rest", |e, y| e.mount_load_tared_n;
     "web_regressed", "m", "timeseries", "distance each grain surface has regressed", |e, y| y[WEB];
     "propellant_mass", "kg", "timeseries", "unburnt propellant", |e, y| y[M_PROP];
     "force_gas", "N", "derived", "(p_pl - p_env) A_bore on the piston", |e, y| e.force_gas_n;
@@ -131,6 +132,10 @@ pub(super) struct Recorder {
     /// The next grid time is `next_index * dt_s`, up to `last_index`.
     next_index: usize,
     last_index: usize,
+    /// Record at these times instead of the uniform grids (sorted, not decreasing): the
+    /// sample times of a measured firing, so that a comparison needs no interpolation of
+    /// the model.
+    sample_times_s: Option<Vec<f64>>,
 }
 
 impl Recorder {
@@ -145,18 +150,38 @@ impl Recorder {
             in_flight: false,
             next_index: 0,
             last_index: (t_end_s / dt_s).floor() as usize,
+            sample_times_s: None,
         }
+    }
+
+    /// A recorder at the given times (sorted, not decreasing) only; times after the end of the
+    /// run are not recorded.
+    pub(super) fn at_times(times_s: Vec<f64>, t_end_s: f64) -> Self {
+        let mut rec = Recorder::new(t_end_s, t_end_s, t_end_s);
+        rec.last_index = times_s.len();
+        rec.sample_times_s = Some(times_s);
+        rec
     }
 
     /// The next grid time not later than `t`, if any.
     pub(super) fn next_time_until(&self, t: f64) -> Option<f64> {
+        if let Some(times) = &self.sample_times_s {
+            return times.get(self.next_index).copied().filter(|&tg| tg <= t);
+        }
         let tg = self.next_index as f64 * self.dt_s;
         (self.next_index <= self.last_index && tg <= t).then_some(tg)
     }
 
-    /// True once the flight spacing is in use.
+    /// Whether every solver step is recorded too (not for given times, whose caller wants
+    /// those alone).
+    pub(super) fn keeps_steps(&self) -> bool {
+        self.sample_times_s.is_none()
+    }
+
+    /// True once the flight spacing is in use, or when the times were given (their number
+    /// is known before the run).
     pub(super) fn in_flight(&self) -> bool {
-        self.in_flight
+        self.in_flight || self.sample_times_s.is_some()
     }
 
     /// The grid point at the time `next_time_until` gave has been recorded.
@@ -166,7 +191,7 @@ impl Recorder {
 
     /// From now on the flight spacing (once; later calls change nothing).
     pub(super) fn start_flight(&mut self) {
-        if self.in_flight {
+        if self.in_flight || self.sample_times_s.is_some() {
             return;
         }
         self.in_flight = true;
