@@ -27,7 +27,7 @@ pub mod units;
 
 pub use device::{InitiatorModel, TestKind, INITIATOR_MODELS, TEST_KINDS};
 pub use document::{DeviceConfig, OptionValue, ResolvedParam};
-pub(crate) use error::suggest;
+pub(crate) use error::{suggest, suggest_path};
 pub use error::ConfigError;
 pub use schema::{
     option_spec, spec, Air, Ambient, Chamber, Device, Environment, GasGenerator, Grain, Gravity, Initiators, Lid,

@@ -85,7 +85,7 @@ pub const CHANNELS: [ChannelInfo; 8] = [
         unit: "N",
         quantity: Quantity::Force,
         description: "reaction load on the mortar mount (load cell)",
-        archive_channel: "reaction_force",
+        archive_channel: "mount_load",
         peak_range: (100.0, 1e8),
     },
     ChannelInfo {

@@ -6,6 +6,7 @@
 //! through [`crate::io`] and share one [`Error`].
 
 pub mod bench;
+pub mod calibrate;
 pub mod check;
 pub mod compare;
 pub mod converge;

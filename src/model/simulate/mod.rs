@@ -376,11 +376,11 @@ pub fn simulate_metrics(device: &Device, options: &RunOptions) -> Result<RunMetr
 /// output: `grid` holds the points up to the end of the run, `steps` stays empty. A time
 /// that coincides with an event is recorded before the event acts.
 pub fn simulate_at(device: &Device, options: &RunOptions, times_s: &[f64]) -> Result<RunResult, SimError> {
-    if let Some(bad) = times_s.windows(2).find(|w| !(w[1] >= w[0])) {
+    if let Some(bad) = times_s.windows(2).find(|w| w[1].is_nan() || w[1] < w[0]) {
         return Err(SimError::Options(format!("sample times must not decrease: {:e} s after {:e} s", bad[1], bad[0])));
     }
     if let Some(&first) = times_s.first() {
-        if !(first >= 0.0) {
+        if first.is_nan() || first < 0.0 {
             return Err(SimError::Options(format!("sample time {first:e} s is before the firing command (t = 0)")));
         }
     }

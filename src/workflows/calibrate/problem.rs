@@ -1,0 +1,486 @@
+//! The weighted least-squares problem of a calibration: the model sampled at the measured
+//! times of every test, less the measurements, in units of each channel's noise.
+//!
+//! For test k, channel c and sample i at recorder time t_i the residual is
+//!
+//! ```text
+//! r_i = sqrt(w_i) (m_c(t_i + d_k; θ) + o_kc - y_i) / σ_c
+//! ```
+//!
+//! with θ the fitted parameters, d_k the trigger offset (the recorder's zero lies d_k after
+//! the firing command), o_kc the channel's constant offset and σ_c its noise level. Before the
+//! firing command (t_i + d_k < 0) the model is the device at rest.
+//!
+//! **Events.** A channel that jumps at an event (the tared mount load at E2, by the pins'
+//! load) would make the cost a staircase in θ: every sample the modelled jump crosses
+//! switches a residual of tens of σ on or off. The weight w_i is therefore zero between the
+//! modelled and the measured jump (plus a margin) and rises linearly to one over a taper, so
+//! the cost is continuous in θ and d; the information of the jump's time is kept by one
+//! residual per such event, `(t_e(θ) - d_k - t_e,meas) / σ_t`, with the measured time the
+//! middle of the sample interval holding the measured step and σ_t = Δt/√12 (a time known to
+//! one sample interval, uniformly). docs/calibration.md derives it.
+
+use rayon::prelude::*;
+
+use crate::config::{Device, DeviceConfig};
+use crate::io::measured::{archive_channel_for, MeasuredRun};
+use crate::model::events::EventKind;
+use crate::model::simulate::{simulate_at, Formulation, RunOptions, CHANNELS};
+
+use super::noise::{self, NoiseEstimate};
+use super::parameters::FitParameter;
+use super::CalibrationError;
+
+/// One measured channel as the fit sees it.
+#[derive(Debug, Clone)]
+pub struct ChannelData {
+    /// Measured column name (`p_gg_pa`).
+    pub name: String,
+    pub unit: String,
+    /// Index of the model channel in [`CHANNELS`].
+    pub model_channel: usize,
+    pub times_s: Vec<f64>,
+    pub values: Vec<f64>,
+    pub noise: NoiseEstimate,
+    /// Index of each sample's time in the test's union of sample times.
+    union_index: Vec<usize>,
+    /// Median sample interval, s.
+    pub dt_s: f64,
+}
+
+/// A modelled jump of a channel at an event, and where the data show it.
+#[derive(Debug, Clone)]
+pub struct Discontinuity {
+    pub channel: usize,
+    pub event: EventKind,
+    /// Recorder time of the measured step (middle of its sample interval), s.
+    pub measured_time_s: f64,
+    /// Size of the modelled jump at the start, in the channel's unit.
+    pub jump: f64,
+}
+
+/// One test: its data, the configuration at its conditions, its discontinuities.
+#[derive(Debug, Clone)]
+pub struct TestProblem {
+    pub name: String,
+    pub config: DeviceConfig,
+    pub channels: Vec<ChannelData>,
+    /// Sorted union of every channel's sample times (recorder time), s.
+    union_times_s: Vec<f64>,
+    pub discontinuities: Vec<Discontinuity>,
+    /// Index of this test's trigger offset in the fit vector, if fitted.
+    pub trigger_index: Option<usize>,
+    /// Index of each channel's offset in the fit vector, if fitted.
+    pub offset_index: Vec<Option<usize>>,
+    /// The trigger offset the fit starts from, s.
+    pub trigger_start_s: f64,
+}
+
+/// A test's model at its samples: per channel the curve, and the event times.
+type ModelAtSamples = (Vec<Vec<f64>>, Vec<(EventKind, f64)>);
+
+/// Scale of the trigger offset in the fit vector: one unit is 0.1 ms.
+pub const TRIGGER_SCALE_S: f64 = 1e-4;
+
+/// Settings of the residual model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ResidualSettings {
+    pub rtol: f64,
+    /// Zero weight this many sample intervals beyond a jump's window.
+    pub window_margin_samples: f64,
+    /// Then the weight rises to one over this many sample intervals.
+    pub taper_samples: f64,
+}
+
+/// The model of every test at one point of the fit vector.
+#[derive(Debug, Clone)]
+pub struct Evaluation {
+    pub residuals: Vec<f64>,
+    /// Per test, per channel: the model at the samples (without offsets).
+    pub model: Vec<Vec<Vec<f64>>>,
+    /// Per test, per channel: the weights w_i.
+    pub weights: Vec<Vec<Vec<f64>>>,
+    /// Per test: the model's event times (model time), s.
+    pub events: Vec<Vec<(EventKind, f64)>>,
+}
+
+/// Everything the fit varies: the parameters, then per test its trigger offset and channel
+/// offsets (those fitted).
+#[derive(Debug, Clone)]
+pub struct Problem {
+    pub parameters: Vec<FitParameter>,
+    pub tests: Vec<TestProblem>,
+    pub settings: ResidualSettings,
+    /// Length of the fit vector.
+    pub n_fit: usize,
+}
+
+fn median_interval(times: &[f64]) -> f64 {
+    let mut d: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).filter(|d| *d > 0.0).collect();
+    noise::median(&mut d)
+}
+
+impl TestProblem {
+    /// The channels of `measured` that the fit uses (all the model has, or those named), with
+    /// their noise estimated.
+    pub fn new(
+        name: String,
+        config: DeviceConfig,
+        measured: &MeasuredRun,
+        channels: Option<&[String]>,
+    ) -> Result<TestProblem, CalibrationError> {
+        let mut out = Vec::new();
+        for ch in &measured.channels {
+            if let Some(wanted) = channels {
+                if !wanted.iter().any(|w| w == &ch.name) {
+                    continue;
+                }
+            }
+            let Some(model_name) = archive_channel_for(&ch.name) else { continue };
+            let Some(model_channel) = CHANNELS.iter().position(|c| c.name == model_name) else { continue };
+            if ch.values.len() < 10 {
+                return Err(CalibrationError::Data {
+                    file: measured.source.clone(),
+                    reason: format!("channel `{}` has {} samples; a fit needs at least 10", ch.name, ch.values.len()),
+                });
+            }
+            let noise = noise::estimate(&ch.times_s, &ch.values, 0.0);
+            if noise.sigma().is_nan() || noise.sigma() <= 0.0 {
+                return Err(CalibrationError::Data {
+                    file: measured.source.clone(),
+                    reason: format!(
+                        "channel `{}` shows no noise (its second differences are zero): the residuals cannot be weighted; add the sensor's noise or resample",
+                        ch.name
+                    ),
+                });
+            }
+            out.push(ChannelData {
+                name: ch.name.clone(),
+                unit: ch.unit.clone(),
+                model_channel,
+                dt_s: median_interval(&ch.times_s),
+                times_s: ch.times_s.clone(),
+                values: ch.values.clone(),
+                noise,
+                union_index: Vec::new(),
+            });
+        }
+        if let Some(wanted) = channels {
+            for w in wanted {
+                if !out.iter().any(|c| &c.name == w) {
+                    return Err(CalibrationError::Data {
+                        file: measured.source.clone(),
+                        reason: format!("has no channel `{w}` that the model can be compared with"),
+                    });
+                }
+            }
+        }
+        if out.is_empty() {
+            return Err(CalibrationError::Data {
+                file: measured.source.clone(),
+                reason: "has no channel the model can be compared with".to_string(),
+            });
+        }
+        let mut union: Vec<f64> = out.iter().flat_map(|c| c.times_s.iter().copied()).collect();
+        union.sort_by(f64::total_cmp);
+        union.dedup();
+        for c in &mut out {
+            c.union_index = c
+                .times_s
+                .iter()
+                .map(|t| union.binary_search_by(|u| u.total_cmp(t)).unwrap_or_default())
+                .collect();
+        }
+        let n = out.len();
+        Ok(TestProblem {
+            name,
+            config,
+            channels: out,
+            union_times_s: union,
+            discontinuities: Vec::new(),
+            trigger_index: None,
+            offset_index: vec![None; n],
+            trigger_start_s: 0.0,
+        })
+    }
+
+    /// Runs the model of this test with `values` for the fitted parameters and the trigger
+    /// offset `d_s`: each channel at its samples, and the event times.
+    fn run_model(
+        &self,
+        parameters: &[FitParameter],
+        values: &[f64],
+        d_s: f64,
+        rtol: f64,
+    ) -> Result<ModelAtSamples, String> {
+        let mut cfg = self.config.clone();
+        for (p, v) in parameters.iter().zip(values) {
+            cfg.set(p.path, *v).map_err(|e| e.to_string())?;
+        }
+        let device = Device::from_config(&cfg).map_err(|e| e.to_string())?;
+        let model_times: Vec<f64> = self.union_times_s.iter().map(|t| (t + d_s).max(0.0)).collect();
+        let mut options = RunOptions::new(Formulation::Ida, rtol);
+        options.stop_at_e4 = false;
+        let t_last = model_times.last().copied().unwrap_or(0.0);
+        options.t_end_s = Some((t_last * (1.0 + 1e-9) + 1e-9).min(device.numerics.t_max_s.max(t_last + 1e-9)));
+        let run = simulate_at(&device, &options, &model_times).map_err(|e| e.to_string())?;
+        let grid = &run.grid;
+        if grid.is_empty() {
+            return Err("the run recorded no sample".to_string());
+        }
+        let curves = self
+            .channels
+            .iter()
+            .map(|c| {
+                let col = &grid.columns[c.model_channel];
+                // Past the end of the run (a terminal event before the last sample) the last
+                // value holds.
+                c.union_index.iter().map(|&j| col[j.min(col.len() - 1)]).collect()
+            })
+            .collect();
+        let events = run.events.iter().map(|e| (e.kind, e.time_s)).collect();
+        Ok((curves, events))
+    }
+}
+
+impl Problem {
+    /// The parameter values, trigger offsets and channel offsets of fit vector `x`.
+    pub fn unpack(&self, x: &[f64]) -> (Vec<f64>, Vec<f64>, Vec<Vec<f64>>) {
+        let values = self.parameters.iter().zip(x).map(|(p, u)| p.from_internal(*u)).collect();
+        let triggers = self.tests.iter().map(|t| self.trigger_s(t, x)).collect();
+        let offsets = self
+            .tests
+            .iter()
+            .map(|t| t.channels.iter().enumerate().map(|(c, ch)| self.offset(t, c, ch, x)).collect())
+            .collect();
+        (values, triggers, offsets)
+    }
+
+    fn trigger_s(&self, t: &TestProblem, x: &[f64]) -> f64 {
+        t.trigger_index.map_or(t.trigger_start_s, |k| t.trigger_start_s + x[k] * TRIGGER_SCALE_S)
+    }
+
+    fn offset(&self, t: &TestProblem, c: usize, ch: &ChannelData, x: &[f64]) -> f64 {
+        t.offset_index[c].map_or(0.0, |k| x[k] * ch.noise.sigma())
+    }
+
+    /// The fit vector at the start.
+    pub fn start(&self) -> Vec<f64> {
+        let mut x = vec![0.0; self.n_fit];
+        for (k, p) in self.parameters.iter().enumerate() {
+            x[k] = p.to_internal(p.start);
+        }
+        x
+    }
+
+    /// Number of residuals.
+    pub fn n_residuals(&self) -> usize {
+        self.tests.iter().map(|t| t.channels.iter().map(|c| c.values.len()).sum::<usize>() + t.discontinuities.len()).sum()
+    }
+
+    /// The residuals and model curves at fit vector `x`.
+    pub fn evaluate(&self, x: &[f64]) -> Result<Evaluation, String> {
+        let (values, triggers, offsets) = self.unpack(x);
+        let runs: Vec<_> = self
+            .tests
+            .par_iter()
+            .zip(triggers.par_iter())
+            .map(|(t, &d)| t.run_model(&self.parameters, &values, d, self.settings.rtol))
+            .collect();
+        let mut ev = Evaluation {
+            residuals: Vec::with_capacity(self.n_residuals()),
+            model: Vec::new(),
+            weights: Vec::new(),
+            events: Vec::new(),
+        };
+        for (((t, run), &d), offs) in self.tests.iter().zip(runs).zip(&triggers).zip(&offsets) {
+            let (curves, events) = run.map_err(|e| format!("test {}: {e}", t.name))?;
+            let mut test_weights = Vec::new();
+            for (c, ch) in t.channels.iter().enumerate() {
+                let w = self.weights(t, c, ch, &events, d);
+                let sigma = ch.noise.sigma();
+                for ((m, y), wi) in curves[c].iter().zip(&ch.values).zip(&w) {
+                    ev.residuals.push(wi.sqrt() * (m + offs[c] - y) / sigma);
+                }
+                test_weights.push(w);
+            }
+            for disc in &t.discontinuities {
+                let sigma_t = t.channels[disc.channel].dt_s / 12f64.sqrt();
+                let r = match event_time(&events, disc.event) {
+                    Some(te) => (te - d - disc.measured_time_s) / sigma_t,
+                    // The event no longer happens: as far off as the record is long.
+                    None => (t.union_times_s.last().copied().unwrap_or(0.0) - disc.measured_time_s) / sigma_t,
+                };
+                ev.residuals.push(r);
+            }
+            ev.model.push(curves);
+            ev.weights.push(test_weights);
+            ev.events.push(events);
+        }
+        Ok(ev)
+    }
+
+    /// The weights of channel `c`'s samples: zero between a modelled and a measured jump
+    /// (plus a margin), rising linearly to one over the taper.
+    fn weights(&self, t: &TestProblem, c: usize, ch: &ChannelData, events: &[(EventKind, f64)], d: f64) -> Vec<f64> {
+        let mut w: Vec<f64> = vec![1.0; ch.values.len()];
+        let margin = self.settings.window_margin_samples * ch.dt_s;
+        let taper = (self.settings.taper_samples * ch.dt_s).max(f64::MIN_POSITIVE);
+        for disc in t.discontinuities.iter().filter(|disc| disc.channel == c) {
+            let modelled = event_time(events, disc.event).map_or(disc.measured_time_s, |te| te - d);
+            let (a, b) = (modelled.min(disc.measured_time_s) - margin, modelled.max(disc.measured_time_s) + margin);
+            for (wi, &ti) in w.iter_mut().zip(&ch.times_s) {
+                let outside = (a - ti).max(ti - b).max(0.0);
+                *wi = (*wi).min((outside / taper).min(1.0));
+            }
+        }
+        w
+    }
+
+    /// The Jacobian of the residuals at `x` (column-major, `n_residuals` rows), given the
+    /// evaluation there: finite differences of full runs for the parameters (in parallel),
+    /// the curves' time derivatives for the trigger offsets, exact for the channel offsets.
+    /// Returns the number of model runs it made.
+    pub fn jacobian(&self, x: &[f64], at: &Evaluation, step: f64) -> (Vec<f64>, usize) {
+        let m = at.residuals.len();
+        let mut jac = vec![0.0; m * self.n_fit];
+        let columns: Vec<Vec<f64>> = (0..self.parameters.len())
+            .into_par_iter()
+            .map(|k| {
+                let mut xh = x.to_vec();
+                // Steps in the transformed variable are relative for log-transformed parameters.
+                let h = step * (1.0 + x[k].abs());
+                xh[k] += h;
+                match self.evaluate(&xh) {
+                    Ok(e) => e.residuals.iter().zip(&at.residuals).map(|(a, b)| (a - b) / h).collect(),
+                    Err(_) => {
+                        // A failed run a small step away: the one-sided difference the other way.
+                        xh[k] = x[k] - h;
+                        match self.evaluate(&xh) {
+                            Ok(e) => at.residuals.iter().zip(&e.residuals).map(|(a, b)| (a - b) / h).collect(),
+                            Err(_) => vec![0.0; m],
+                        }
+                    }
+                }
+            })
+            .collect();
+        for (k, col) in columns.into_iter().enumerate() {
+            jac[k * m..(k + 1) * m].copy_from_slice(&col);
+        }
+        let (_, triggers, _) = self.unpack(x);
+        let mut row = 0;
+        for (ti, t) in self.tests.iter().enumerate() {
+            let d = triggers[ti];
+            for (c, ch) in t.channels.iter().enumerate() {
+                let model = &at.model[ti][c];
+                let w = &at.weights[ti][c];
+                let sigma = ch.noise.sigma();
+                let n = ch.values.len();
+                if let Some(k) = t.trigger_index {
+                    for i in 0..n {
+                        let tau = ch.times_s[i] + d;
+                        let slope = if tau <= 0.0 { 0.0 } else { curve_slope(&ch.times_s, model, i) };
+                        jac[k * m + row + i] = w[i].sqrt() * slope / sigma * TRIGGER_SCALE_S;
+                    }
+                }
+                if let Some(k) = t.offset_index[c] {
+                    for i in 0..n {
+                        jac[k * m + row + i] = w[i].sqrt();
+                    }
+                }
+                row += n;
+            }
+            for disc in &t.discontinuities {
+                if let Some(k) = t.trigger_index {
+                    let sigma_t = t.channels[disc.channel].dt_s / 12f64.sqrt();
+                    jac[k * m + row] = -TRIGGER_SCALE_S / sigma_t;
+                }
+                row += 1;
+            }
+        }
+        (jac, self.parameters.len() * self.tests.len())
+    }
+}
+
+/// Time of the first event of a kind.
+pub fn event_time(events: &[(EventKind, f64)], kind: EventKind) -> Option<f64> {
+    events.iter().find(|(k, _)| *k == kind).map(|(_, t)| *t)
+}
+
+/// dm/dt at sample i from its neighbours (one-sided at the ends).
+fn curve_slope(times: &[f64], m: &[f64], i: usize) -> f64 {
+    let n = m.len();
+    if n < 2 {
+        return 0.0;
+    }
+    let (a, b) = if i == 0 {
+        (0, 1)
+    } else if i + 1 == n {
+        (n - 2, n - 1)
+    } else {
+        (i - 1, i + 1)
+    };
+    let dt = times[b] - times[a];
+    if dt > 0.0 {
+        (m[b] - m[a]) / dt
+    } else {
+        0.0
+    }
+}
+
+/// Finds the discontinuities of the model curves at the start (`at`, trigger offset `d`) and
+/// where the data show each: the largest step of the same sign within `search_s` of the
+/// modelled one. A modelled jump counts when it exceeds `threshold_sigma` noise levels beyond
+/// the curve's smooth change per sample.
+pub fn find_discontinuities(
+    test: &TestProblem,
+    model: &[Vec<f64>],
+    events: &[(EventKind, f64)],
+    d: f64,
+    threshold_sigma: f64,
+    search_s: f64,
+) -> Vec<Discontinuity> {
+    let mut out = Vec::new();
+    for (c, ch) in test.channels.iter().enumerate() {
+        let sigma = ch.noise.sigma();
+        let m = &model[c];
+        for &(kind, te) in events {
+            if out.iter().any(|x: &Discontinuity| x.channel == c && x.event == kind) {
+                continue;
+            }
+            let t_rec = te - d;
+            let j = ch.times_s.partition_point(|t| *t <= t_rec);
+            if j < 2 || j + 1 >= m.len() {
+                continue;
+            }
+            let jump = m[j] - m[j - 1];
+            let smooth = 0.5 * ((m[j - 1] - m[j - 2]) + (m[j + 1] - m[j]));
+            if (jump - smooth).abs() <= threshold_sigma * sigma {
+                continue;
+            }
+            // The measured step: the largest first difference of the same sign nearby.
+            let y = &ch.values;
+            let mut best: Option<(usize, f64)> = None;
+            for i in 1..y.len() {
+                if (ch.times_s[i] - t_rec).abs() > search_s {
+                    continue;
+                }
+                let step = (y[i] - y[i - 1]) * jump.signum();
+                if best.is_none_or(|(_, s)| step > s) {
+                    best = Some((i, step));
+                }
+            }
+            if let Some((i, step)) = best {
+                if step > 0.5 * jump.abs() {
+                    out.push(Discontinuity {
+                        channel: c,
+                        event: kind,
+                        measured_time_s: 0.5 * (ch.times_s[i - 1] + ch.times_s[i]),
+                        jump,
+                    });
+                }
+            }
+        }
+    }
+    out
+}
