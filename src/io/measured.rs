@@ -84,8 +84,10 @@ pub const CHANNELS: [ChannelInfo; 8] = [
         name: "force_n",
         unit: "N",
         quantity: Quantity::Force,
-        description: "reaction load on the mortar mount (load cell)",
-        archive_channel: "reaction_force",
+        description: "reaction load on the mortar mount (load cell, tared at rest)",
+        // The load cell is tared with the device at rest on it: it reads the mount load less
+        // the weight at rest (docs/model.md §9 "Tared mount load").
+        archive_channel: "mount_load",
         peak_range: (100.0, 1e8),
     },
     ChannelInfo {
@@ -140,7 +142,7 @@ pub fn archive_channel_for(measured_name: &str) -> Option<&'static str> {
     channel_info(measured_name).map(|c| c.archive_channel)
 }
 
-/// The measured column that measures an archive channel (`reaction_force` -> `force_n`).
+/// The measured column that measures an archive channel (`mount_load` -> `force_n`).
 pub fn measured_channel_for(archive_name: &str) -> Option<&'static str> {
     CHANNELS.iter().find(|c| c.archive_channel == archive_name).map(|c| c.name)
 }
@@ -307,6 +309,12 @@ impl std::error::Error for MeasuredError {
 }
 
 pub type Result<T> = std::result::Result<T, MeasuredError>;
+
+/// Checks the value of a known `# key:` as the reader does (`Err` says what was expected);
+/// unknown keys pass unchecked. For writers of the format, e.g. `pdd synth`.
+pub fn check_meta_value(key: &str, value: &str) -> std::result::Result<(), String> {
+    check_meta(key, value)
+}
 
 /// Checks a known meta key's value; unknown keys pass unchecked.
 fn check_meta(key: &str, value: &str) -> std::result::Result<(), String> {

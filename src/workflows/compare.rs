@@ -810,7 +810,7 @@ mod tests {
         let a = write_run(&dir.join("a.h5"), &FakeRun::default());
         let c = compare(&a, &a, &CompareOptions::default()).unwrap();
         assert_eq!(c.other_kind, OtherKind::Archive);
-        assert_eq!(c.channels.len(), 14, "{c}");
+        assert_eq!(c.channels.len(), 15, "{c}");
         for ch in &c.channels {
             assert_eq!(ch.max_abs, 0.0, "{}", ch.name);
             assert_eq!(ch.rms_abs, 0.0, "{}", ch.name);
@@ -884,7 +884,7 @@ mod tests {
         let mut m = MeasuredRun { source: "synthetic".into(), ..Default::default() };
         for (col, ch, unit, scale) in [
             ("p_gg_pa", "p_gg", "Pa", 3.2e7),
-            ("force_n", "reaction_force", "N", 25_000.0),
+            ("force_n", "mount_load", "N", 25_000.0),
             ("v_pack_m_s", "v_pack", "m/s", 64.0),
         ] {
             // 20 kHz recorder starting before the firing command and ending early.
@@ -897,7 +897,7 @@ mod tests {
         let c = compare(&a, &csv, &CompareOptions { rtol: 0.01, ..Default::default() }).unwrap();
         assert_eq!(c.other_kind, OtherKind::Measured);
         let names: Vec<&str> = c.channels.iter().map(|c| c.name.as_str()).collect();
-        assert_eq!(names, ["p_gg", "reaction_force", "v_pack"]);
+        assert_eq!(names, ["p_gg", "mount_load", "v_pack"]);
         assert_eq!(c.channels[0].other_name, "p_gg_pa");
         // Overlap: reference from 0, CSV to 1e-3 * (-1 + 299 * 0.05) = 13.95 ms.
         assert!((c.overlap_s.1 - 0.01395).abs() < 1e-9, "{:?}", c.overlap_s);

@@ -5,9 +5,11 @@
 use std::fmt;
 use std::path::PathBuf;
 
+use crate::config::ConfigError;
 use crate::io::archive::ArchiveError;
 use crate::io::measured::MeasuredError;
 use crate::io::run_archive::ReadError;
+use crate::model::simulate::SimError;
 
 /// An error of `pdd compare`, `plot` or `report`.
 #[derive(Debug)]
@@ -71,6 +73,10 @@ pub enum Error {
         value: String,
         reason: String,
     },
+    /// A device configuration that a workflow changed (measured conditions) is not valid.
+    Config(ConfigError),
+    /// A run a workflow made (`pdd synth`) failed.
+    Simulation(SimError),
 }
 
 impl fmt::Display for Error {
@@ -108,6 +114,8 @@ impl fmt::Display for Error {
                 file.display()
             ),
             Self::BadOption { option, value, reason } => write!(f, "{option} {value}: {reason}"),
+            Self::Config(e) => write!(f, "{e}"),
+            Self::Simulation(e) => write!(f, "the run failed: {e}"),
         }
     }
 }
@@ -119,6 +127,8 @@ impl std::error::Error for Error {
             Self::RunArchive(e) => Some(e),
             Self::Measured(e) => Some(e),
             Self::Io { source, .. } => Some(source),
+            Self::Config(e) => Some(e),
+            Self::Simulation(e) => Some(e),
             _ => None,
         }
     }

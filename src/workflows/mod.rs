@@ -2,17 +2,20 @@
 //! from the command line ([`check`]), a single run with its summary ([`run`]), the tolerance
 //! ladder ([`converge`]), comparison with another run or with measured data ([`compare`]),
 //! figures ([`plot`]), the qualification report ([`report`]), the curves as a CSV table
-//! ([`export`]) and the cost of a run ([`mod@bench`]). Those that read archives and CSV files do it
-//! through [`crate::io`] and share one [`Error`].
+//! ([`export`]), the cost of a run ([`mod@bench`]), the conditions of a measured firing applied
+//! to a configuration ([`conditions`]) and synthetic firings ([`synth`]). Those that read
+//! archives and CSV files do it through [`crate::io`] and share one [`Error`].
 
 pub mod bench;
 pub mod check;
 pub mod compare;
+pub mod conditions;
 pub mod converge;
 pub mod error;
 pub mod export;
 pub mod plot;
 pub mod report;
 pub mod run;
+pub mod synth;
 
 pub use error::Error;

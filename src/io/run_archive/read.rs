@@ -344,8 +344,9 @@ mod tests {
         assert_eq!(run.title, "reference (deployment)");
         // The uniform grid plus the three event times.
         assert_eq!(run.time.len(), (spec.t_end / spec.dt).round() as usize + 1 + spec.events.len());
-        // Twelve state channels and the reaction force in /timeseries, one in /derived.
-        assert_eq!(run.channels.len(), CHANNELS.len() + 2);
+        // Twelve state channels, the reaction force and the mount load in /timeseries, one in
+        // /derived.
+        assert_eq!(run.channels.len(), CHANNELS.len() + 3);
         let p = run.channel("p_gg").unwrap();
         assert_eq!((p.group, p.series.units.as_str()), ("timeseries", "Pa"));
         assert_eq!(p.series.values.len(), run.time.len());

@@ -66,6 +66,8 @@ pub fn curve(name: &str, t: f64) -> f64 {
         "x_pack" => 2.0 * ramp * ramp * 1e3,
         "v_piston" | "v_pack" => 4.0 * ramp * 1e3,
         "reaction_force" => 25_000.0 * pulse(0.003, 0.003),
+        // Tared at rest, as a load cell reads it: the same pulse from zero.
+        "mount_load" => 25_000.0 * pulse(0.003, 0.003),
         "force_gas" => 20_000.0 * pulse(0.002, 0.004),
         _ => 0.0,
     }
@@ -109,6 +111,7 @@ pub fn write_run(path: &Path, spec: &FakeRun) -> PathBuf {
         write("timeseries", name, unit, desc);
     }
     write("timeseries", "reaction_force", "N", "force on the mortar mount");
+    write("timeseries", "mount_load", "N", "load on the mount as a load cell tared at rest reads it");
     write("derived", "force_gas", "N", "gas force on the piston");
     let names: Vec<&str> = spec.events.iter().map(|e| e.0).collect();
     let times: Vec<f64> = spec.events.iter().map(|e| e.1 + spec.event_shift).collect();

@@ -575,7 +575,8 @@ pub fn overview_figure(runs: &[RunData], measured: &[MeasuredData]) -> Figure {
     } else {
         panels.push(single("Velocities", "velocity (m/s)", &["v_piston", "v_pack"]));
         panels.push(single("Displacements", "displacement (m)", &["x_piston", "x_pack"]));
-        panels.push(single("Reaction force", "force (N)", &["reaction_force"]));
+        // mount_load is what a load cell reads (a measured force_n is drawn with it).
+        panels.push(single("Reaction force", "force (N)", &["reaction_force", "mount_load"]));
     }
     if let Some(first) = runs.first() {
         let pressures = &mut panels[1];
@@ -677,7 +678,7 @@ mod tests {
             ("Temperatures", "temperature (K)", &["t_gg", "t_pl", "t_wall_gg", "t_wall_pl"], "", &[]),
             ("Velocities", "velocity (m/s)", &["v_piston", "v_pack"], "", &[]),
             ("Displacements", "displacement (m)", &["x_piston", "x_pack"], "", &[]),
-            ("Reaction force", "force (N)", &["reaction_force"], "", &[]),
+            ("Reaction force", "force (N)", &["reaction_force", "mount_load"], "", &[]),
         ];
         assert_eq!(fig.panels.len(), expected.len());
         let events = [
@@ -773,9 +774,15 @@ mod tests {
         assert_eq!(measured.points, [(0.0, 0.101325), (3.0, 30.0), (6.0, 15.0)]);
         assert_eq!(
             labels(&fig.panels[5]),
-            ["reaction_force (a.h5)", "reaction_force (b.h5)", "reaction_force measured (shot.csv)"]
+            [
+                "reaction_force (a.h5)",
+                "mount_load (a.h5)",
+                "reaction_force (b.h5)",
+                "mount_load (b.h5)",
+                "mount_load measured (shot.csv)"
+            ]
         );
-        assert_eq!(fig.panels[5].series.iter().map(|s| s.color).collect::<Vec<_>>(), [0, 0, 1]);
+        assert_eq!(fig.panels[5].series.iter().map(|s| s.color).collect::<Vec<_>>(), [0, 1, 0, 1, 2]);
         // Every run's events: b's are 1 ms later, so each run has its own, named by its file.
         let marks: Vec<(f64, &str)> = p.markers.iter().map(|m| (m.at, m.label.as_str())).collect();
         let expected = [
@@ -870,7 +877,7 @@ mod tests {
         let fig = channel_figure(&runs, &[], "/derived/force_gas").unwrap();
         assert_eq!(fig.panels[0].title, "derived/force_gas: gas force on the piston");
         assert_eq!(fig.panels[0].y_label, "force_gas (N)");
-        assert_eq!(resolve_channel(&runs, "force_n").unwrap(), "reaction_force");
+        assert_eq!(resolve_channel(&runs, "force_n").unwrap(), "mount_load");
         let e = channel_figure(&runs, &[], "p_nope").unwrap_err();
         assert!(matches!(e, Error::UnknownChannel { ref channel, .. } if channel == "p_nope"), "{e}");
         assert!(matches!(resolve_channel(&[], "p_gg"), Err(Error::NoRuns)));

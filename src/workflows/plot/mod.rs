@@ -107,8 +107,8 @@ mod tests {
                 "channel_p_gg.svg",
                 "channel_force_gas.png",
                 "channel_force_gas.svg",
-                "channel_reaction_force.png",
-                "channel_reaction_force.svg",
+                "channel_mount_load.png",
+                "channel_mount_load.svg",
             ]
         );
         // Drawn under temporary names and renamed: nothing else is left in the folder.
