@@ -436,7 +436,8 @@ pub fn calibrate(
         iterations: RefCell::new(Vec::new()),
         progress,
     };
-    let lm = LevenbergMarquardt::new().with_ftol(1e-10).with_xtol(1e-10).with_gtol(1e-12).with_patience(50);
+    // The model runs carry relative errors near rtol, so no change below ~1e-8 is real.
+    let lm = LevenbergMarquardt::new().with_ftol(1e-8).with_xtol(1e-8).with_gtol(1e-10).with_patience(50);
     let (adapter, report) = lm.minimize(adapter);
     let termination = format!("{:?}", report.termination);
     let x = adapter.x.as_slice().to_vec();
