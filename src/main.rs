@@ -231,6 +231,56 @@ enum Command {
         #[arg(long, value_enum, default_value = "si")]
         units: ExportUnits,
     },
+    /// Fit parameters of a device to measured firings (weighted least squares).
+    ///
+    /// Each measured CSV is one test; its `# key: value` header (temperature_c, initiators,
+    /// propellant_g, tank_cm3, ...) sets that test's conditions, and the overrides are printed.
+    /// The --fit parameters are shared by all tests and fitted jointly; per test a trigger
+    /// offset (the recorder's zero after the firing command) and per channel a constant offset
+    /// are fitted with them. Residuals are weighted by each channel's noise, estimated from the
+    /// channel itself. Where a channel jumps at an event (the mount load at E2), the samples
+    /// between the modelled and the measured jump are left out and the event's time is fitted
+    /// instead, so that the cost does not step with every sample the jump crosses.
+    ///
+    /// Writes into DIR: calibrated.json (an input file with the fitted values), calibration.json
+    /// (values, standard errors, correlations, offsets, residuals before and after, warnings),
+    /// calibration.h5 (the same and the curves), fit_<test>.png/.svg and
+    /// residuals_<test>.png/.svg. A parameter pair the data cannot separate is named in a
+    /// warning (e.g. "Cd and D_orifice ... enter only as the combination Cd D_orifice^2").
+    /// Method and outputs: docs/calibration.md.
+    ///
+    /// Example: pdd calibrate data/reference.json --measured cold.csv warm.csv --fit gas_generator.heat.hc_GG,gas_generator.orifices.Cd -o out/cal
+    Calibrate {
+        /// Device input file (JSON); default: the embedded reference device. Its values are the starting point.
+        config: Option<PathBuf>,
+        /// Measured CSV files (docs/measured-data.md), one per test, fitted jointly
+        #[arg(long, required = true, num_args = 1..)]
+        measured: Vec<PathBuf>,
+        /// Parameters to fit, by dotted path, comma-separated (continuous parameters only; bounds from their allowed ranges)
+        #[arg(long, required = true, value_delimiter = ',', value_name = "PATH[,PATH...]")]
+        fit: Vec<String>,
+        /// Channels to fit (default: every measured channel the model has): p_gg, p_pl, force, v_pack or the column names
+        #[arg(long, value_delimiter = ',', value_name = "CH[,CH...]")]
+        channels: Vec<String>,
+        /// Output folder (created; its parent must exist)
+        #[arg(short, long, value_name = "DIR")]
+        output: PathBuf,
+        /// Replace a parameter of the starting configuration (repeatable), as in pdd run
+        #[arg(long = "set", value_name = "PATH=VALUE[UNIT]")]
+        set: Vec<String>,
+        /// Relative tolerance of the model runs
+        #[arg(long, default_value_t = 1e-9, allow_negative_numbers = true)]
+        rtol: f64,
+        /// Do not fit a trigger offset (the recorder's zero is the firing command)
+        #[arg(long)]
+        no_trigger_offset: bool,
+        /// Do not fit channel offsets (the data are tared)
+        #[arg(long)]
+        no_channel_offsets: bool,
+        /// Most iterations
+        #[arg(long, default_value_t = 40)]
+        max_iterations: usize,
+    },
     /// A qualification summary (HTML and Markdown) that stands without the input file.
     ///
     /// It holds the device and test, the key metrics, the event table, the figures, every
@@ -614,5 +664,63 @@ fn main() -> ExitCode {
             run(&config, output, &args)
         }
         Command::Check { config, set } => check(&config, &set),
+        Command::Calibrate {
+            config,
+            measured,
+            fit,
+            channels,
+            output,
+            set,
+            rtol,
+            no_trigger_offset,
+            no_channel_offsets,
+            max_iterations,
+        } => {
+            let input = read_input(&config)
+                .and_then(|(text, source)| pddsim::workflows::check::load_edited(&text, &source, &set));
+            let input = match input {
+                Ok(x) => x,
+                Err(e) => return input_error(e),
+            };
+            let channels: Result<Vec<String>, _> =
+                channels.iter().map(|c| pddsim::workflows::calibrate::command::channel_name(c)).collect();
+            let channels = match channels {
+                Ok(c) => c,
+                Err(pddsim::workflows::calibrate::command::CommandError::Input(e)) => return input_error(e),
+                Err(pddsim::workflows::calibrate::command::CommandError::Fit(e)) => return input_error(e),
+            };
+            let spec = pddsim::workflows::calibrate::CalibrationSpec {
+                fit,
+                channels: (!channels.is_empty()).then_some(channels),
+                fit_trigger_offset: !no_trigger_offset,
+                fit_channel_offsets: !no_channel_offsets,
+                rtol,
+                max_iterations,
+                ..Default::default()
+            };
+            let command_line = std::env::args().collect::<Vec<_>>().join(" ");
+            let progress = |line: &str| eprintln!("{line}");
+            match pddsim::workflows::calibrate::command::run(
+                &input.config,
+                &measured,
+                &spec,
+                &output,
+                &command_line,
+                &progress,
+            ) {
+                Ok((text, files)) => {
+                    print!("{text}");
+                    for f in files {
+                        eprintln!("wrote {}", f.display());
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(pddsim::workflows::calibrate::command::CommandError::Input(e)) => input_error(e),
+                Err(pddsim::workflows::calibrate::command::CommandError::Fit(e)) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(EXIT_RUN)
+                }
+            }
+        }
     }
 }

@@ -15,6 +15,7 @@
 //! Jacobian from finite differences of full runs in parallel. docs/calibration.md gives the
 //! method and what each output means.
 
+pub mod command;
 pub mod identifiability;
 pub mod noise;
 pub mod output;
