@@ -33,7 +33,7 @@ Without a CONFIG file every command uses the embedded reference device (data/ref
 Exit codes: 0 success, 1 a comparison found a discrepancy, 2 bad input or usage, 3 the run failed, \
 4 a run's mass or energy balance residual exceeded its bound (100 times the tolerance, at least 1e-9), \
 5 a run ended before its terminal event (the end time or the --time-limit came before E4, or before \
-a closed bomb's tank settled)."
+a closed bomb's tank settled; also pdd compare given such a run without --allow-incomplete)."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -161,8 +161,12 @@ enum Command {
     /// output, or a firing). Both are interpolated onto the reference grid where their times
     /// overlap. A channel passes when |other - ref| <= atol + rtol * peak|ref| at every common
     /// time; an event present in both passes when the times differ by at most --event-tol.
-    /// Exit code 1 when anything fails. Definitions and the default tolerances: docs/compare.md;
-    /// the CSV format: docs/measured-data.md.
+    /// Relative differences are printed as fractions of the reference's peak, like --rtol.
+    /// Exit code 1 when a channel or an event fails. A run archive that ended before its terminal
+    /// event (/summary/complete = 0: E2 or E4 never reached) is named at the top and the end of
+    /// the output and the comparison fails with exit code 5, unless --allow-incomplete is given.
+    /// Definitions and the default tolerances: docs/compare.md; the CSV format:
+    /// docs/measured-data.md (`pdd export --format measured` writes it).
     ///
     /// Example: pdd compare out/ref.h5 out/coarse.h5 --rtol 1e-6 -o out/compare
     Compare {
@@ -187,6 +191,9 @@ enum Command {
         /// Print the comparison as JSON
         #[arg(long)]
         json: bool,
+        /// Compare an incomplete run too (it is still named); without it an incomplete run exits with code 5
+        #[arg(long)]
+        allow_incomplete: bool,
     },
     /// Figures of one or more runs: the thesis' six panels, as PNG and SVG.
     ///
@@ -372,6 +379,7 @@ fn converge(config: &Option<PathBuf>, output: Option<PathBuf>, tightest: f64, js
     ExitCode::SUCCESS
 }
 
+#[allow(clippy::too_many_arguments)]
 fn compare(
     reference: &std::path::Path,
     other: &std::path::Path,
@@ -380,11 +388,13 @@ fn compare(
     event_tol: f64,
     output: Option<PathBuf>,
     json: bool,
+    allow_incomplete: bool,
 ) -> ExitCode {
     use pddsim::workflows::compare::{compare, CompareOptions};
     // The values are checked (finite, >= 0, channels that exist) by `compare`, each error
     // naming its option.
-    let mut opts = CompareOptions { rtol, event_tol_s: event_tol, out_dir: output, ..CompareOptions::default() };
+    let mut opts =
+        CompareOptions { rtol, event_tol_s: event_tol, out_dir: output, allow_incomplete, ..CompareOptions::default() };
     for a in atol {
         if let Err(e) = opts.add_atol_arg(a) {
             return input_error(e);
@@ -397,7 +407,16 @@ fn compare(
             } else {
                 print!("{c}");
             }
-            if c.passed() {
+            // The table names them on stdout; JSON does too, but a reader of stderr must see it.
+            if json {
+                for r in &c.incomplete {
+                    eprintln!("warning: {} is an incomplete run: {}", r.file.display(), r.reason);
+                }
+            }
+            if c.refused_incomplete() {
+                eprintln!("error: an incomplete run is not compared; --allow-incomplete compares it anyway");
+                ExitCode::from(EXIT_INCOMPLETE)
+            } else if c.passed() {
                 ExitCode::SUCCESS
             } else {
                 ExitCode::from(EXIT_DISCREPANCY)
@@ -569,8 +588,8 @@ fn main() -> ExitCode {
     match cli.command {
         Command::Converge { config, output, tightest, json } => converge(&config, output, tightest, json),
         Command::Bench { config, output, repeats, no_flight } => bench(&config, &output, repeats, no_flight),
-        Command::Compare { reference, other, rtol, atol, event_tol, output, json } => {
-            compare(&reference, &other, rtol, &atol, event_tol, output, json)
+        Command::Compare { reference, other, rtol, atol, event_tol, output, json, allow_incomplete } => {
+            compare(&reference, &other, rtol, &atol, event_tol, output, json, allow_incomplete)
         }
         Command::Plot { runs, measured, channel, output } => {
             let opts = pddsim::workflows::plot::PlotOptions { measured, channels: channel, out_dir: output };

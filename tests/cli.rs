@@ -354,8 +354,8 @@ fn run_that_never_reaches_e2_exits_5_and_says_so_in_the_summary_the_json_and_the
     assert_eq!(r.read_scalar_str("/summary/outcome").unwrap(), "end_time");
     assert!(r.read_scalar_str("/summary/reason").unwrap().contains("E2 shear pins"));
     assert_eq!(
-        r.read_str_1d("/summary/missing_events").unwrap(),
-        ["E2 shear pins", "E3 stroke end, vent start", "E4 vent complete"]
+        r.read_scalar_str("/summary/missing_events").unwrap(),
+        "E2 shear pins; E3 stroke end, vent start; E4 vent complete"
     );
     let o = pdd(&["run", "--set", "gas_generator.orifices.D_orifice=0.01mm", "--rtol", "1e-8", "--json"]);
     assert_eq!(o.status.code(), Some(5), "{}", stderr(&o));

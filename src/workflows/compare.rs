@@ -16,7 +16,10 @@
 //! - Events: each event name present in both runs (the k-th occurrence of a name matched
 //!   with the k-th) passes when |t_other - t_ref| <= event_tol. Events found in only one
 //!   of the runs are listed but do not decide pass/fail (measured CSVs carry no events).
-//! - The comparison passes when every compared channel and every matched event passes.
+//! - The comparison passes when every compared channel and every matched event passes, and
+//!   both runs are complete (`/summary/complete`): a run that stopped before its terminal event
+//!   (E2 or E4 never reached) is named and fails the comparison, unless
+//!   [`CompareOptions::allow_incomplete`] is set, which still names it.
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -25,7 +28,7 @@ use std::path::{Path, PathBuf};
 use serde_json::{json, Value};
 
 use crate::io::measured::{self, archive_channel_for, MeasuredRun};
-use crate::io::run_archive::{is_hdf5_file, RunData};
+use crate::io::run_archive::{is_hdf5_file, RunData, RunStatus};
 use crate::io::series;
 use crate::workflows::plot::{self, display_unit, Axis, Figure, Level, LineStyle, Panel, Series, SeriesKind};
 use crate::workflows::Error;
@@ -98,6 +101,8 @@ pub struct CompareOptions {
     pub event_tol_s: f64,
     /// Where to write overlay figures; none if `None`.
     pub out_dir: Option<PathBuf>,
+    /// Judge the curves even when a run is incomplete (it is still named).
+    pub allow_incomplete: bool,
 }
 
 impl Default for CompareOptions {
@@ -109,6 +114,7 @@ impl Default for CompareOptions {
             // One step of the default output grid.
             event_tol_s: 1e-5,
             out_dir: None,
+            allow_incomplete: false,
         }
     }
 }
@@ -231,6 +237,15 @@ pub struct EventDiff {
     pub passed: bool,
 }
 
+/// A compared run archive that ended before its terminal event.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IncompleteRun {
+    pub file: PathBuf,
+    /// `/summary/reason` (or the missing events) in words.
+    pub reason: String,
+    pub missing_events: Vec<String>,
+}
+
 /// The result of `pdd compare`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Comparison {
@@ -250,12 +265,27 @@ pub struct Comparison {
     pub events_only_in_other: Vec<String>,
     /// Figures written (PNG and SVG per channel).
     pub figures: Vec<PathBuf>,
+    /// The inputs (reference first) that are incomplete runs.
+    pub incomplete: Vec<IncompleteRun>,
+    /// Whether incomplete runs were allowed ([`CompareOptions::allow_incomplete`]).
+    pub allow_incomplete: bool,
 }
 
 impl Comparison {
-    /// Every compared channel and every matched event within tolerance.
+    /// Every compared channel and every matched event within tolerance, and no incomplete run
+    /// (unless allowed).
     pub fn passed(&self) -> bool {
+        self.curves_passed() && !self.refused_incomplete()
+    }
+
+    /// Every compared channel and every matched event within tolerance.
+    pub fn curves_passed(&self) -> bool {
         self.channels.iter().all(|c| c.passed) && self.events.iter().all(|e| e.passed)
+    }
+
+    /// An input is an incomplete run and incomplete runs were not allowed.
+    pub fn refused_incomplete(&self) -> bool {
+        !self.incomplete.is_empty() && !self.allow_incomplete
     }
 
     /// Machine-readable form; NaN (undefined relative differences) becomes `null`.
@@ -321,6 +351,13 @@ impl Comparison {
             "events_only_in_reference": self.events_only_in_reference,
             "events_only_in_other": self.events_only_in_other,
             "figures": self.figures.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
+            "incomplete": self.incomplete.iter().map(|r| json!({
+                "file": r.file.display().to_string(),
+                "reason": r.reason,
+                "missing_events": r.missing_events,
+            })).collect::<Vec<_>>(),
+            "allow_incomplete": self.allow_incomplete,
+            "curves_passed": self.curves_passed(),
             "passed": self.passed(),
         })
     }
@@ -343,16 +380,26 @@ fn g(v: f64) -> String {
     }
 }
 
-fn pct(v: f64) -> String {
-    if v.is_nan() {
-        "n/a".into()
-    } else {
-        format!("{} %", g(v * 100.0))
+impl Comparison {
+    /// The warning lines about incomplete runs, for the top and the end of the table.
+    fn incomplete_lines(&self) -> Vec<String> {
+        self.incomplete
+            .iter()
+            .map(|r| format!("WARNING: {} is an INCOMPLETE run: {}", r.file.display(), r.reason))
+            .collect()
     }
 }
 
 impl fmt::Display for Comparison {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        // First, where it cannot be missed: curves of a run that stopped early may agree
+        // where they overlap and still say nothing about the firing.
+        for line in self.incomplete_lines() {
+            writeln!(f, "{line}")?;
+        }
+        if !self.incomplete.is_empty() {
+            writeln!(f)?;
+        }
         writeln!(
             f,
             "reference: {}\nother:     {} ({})",
@@ -365,8 +412,9 @@ impl fmt::Display for Comparison {
         )?;
         writeln!(
             f,
-            "common times: reference grid from {} ms to {} ms; diff = other - reference; \
-             rel = |diff| / peak |reference|; pass: |diff| <= atol + rtol * peak_ref (rtol {})",
+            "common times: reference grid from {} ms to {} ms; diff = other - reference, in the channel's unit; \
+             rel = |diff| / peak |reference|, a fraction like rtol; pass: |diff| <= atol + rtol * peak_ref \
+             (rtol {})",
             g(self.overlap_s.0 * 1e3),
             g(self.overlap_s.1 * 1e3),
             g(self.rtol)
@@ -382,7 +430,7 @@ impl fmt::Display for Comparison {
         writeln!(
             f,
             "{:<w$} {:>6} {:>11} {:>11} {:>11} {:>12} {:>12} {:>11} {:>11}  result",
-            "channel", "unit", "peak ref", "max |diff|", "rms diff", "max rel", "rms rel", "atol", "bound"
+            "channel", "unit", "peak ref", "max |diff|", "rms diff", "max rel frac", "rms rel frac", "atol", "bound"
         )?;
         for c in &self.channels {
             let name = display_name(c);
@@ -398,8 +446,8 @@ impl fmt::Display for Comparison {
                 g(c.peak_ref),
                 g(c.max_abs),
                 g(c.rms_abs),
-                pct(c.max_rel),
-                pct(c.rms_rel),
+                g(c.max_rel),
+                g(c.rms_rel),
                 g(c.atol),
                 g(c.bound),
             )?;
@@ -437,7 +485,19 @@ impl fmt::Display for Comparison {
         if !self.events_only_in_other.is_empty() {
             writeln!(f, "events only in other (not judged): {}", list(&self.events_only_in_other))?;
         }
-        writeln!(f, "{}", if self.passed() { "PASSED" } else { "FAILED" })
+        for line in self.incomplete_lines() {
+            writeln!(f, "{line}")?;
+        }
+        if self.refused_incomplete() {
+            let curves =
+                if self.curves_passed() { "the curves agree within tolerance" } else { "the curves differ too" };
+            writeln!(
+                f,
+                "FAILED: an incomplete run is not compared ({curves}; --allow-incomplete judges the curves alone)"
+            )
+        } else {
+            writeln!(f, "{}", if self.passed() { "PASSED" } else { "FAILED" })
+        }
     }
 }
 
@@ -475,6 +535,8 @@ struct OtherData {
     kind: OtherKind,
     curves: Vec<Curve>,
     events: Vec<(String, f64)>,
+    /// How the run ended (none for a CSV).
+    status: Option<RunStatus>,
 }
 
 fn other_curves(other: &Path) -> Result<OtherData, Error> {
@@ -492,7 +554,7 @@ fn other_curves(other: &Path) -> Result<OtherData, Error> {
                 values: ch.series.values.clone(),
             })
             .collect();
-        return Ok(OtherData { kind: OtherKind::Archive, curves, events: run.events });
+        return Ok(OtherData { kind: OtherKind::Archive, curves, events: run.events, status: run.status });
     }
     let m: MeasuredRun = measured::read(other)?;
     let mut curves = Vec::new();
@@ -509,7 +571,7 @@ fn other_curves(other: &Path) -> Result<OtherData, Error> {
             values: ch.values.clone(),
         });
     }
-    Ok(OtherData { kind: OtherKind::Measured, curves, events: Vec::new() })
+    Ok(OtherData { kind: OtherKind::Measured, curves, events: Vec::new(), status: None })
 }
 
 fn span(t: &[f64]) -> (f64, f64) {
@@ -522,7 +584,7 @@ pub fn compare(reference: &Path, other: &Path, opts: &CompareOptions) -> Result<
     opts.check()?;
     let run = RunData::load(reference)?;
     check_time(reference, "/timeseries/time", &run.time)?;
-    let OtherData { kind: other_kind, curves, events: other_events } = other_curves(other)?;
+    let OtherData { kind: other_kind, curves, events: other_events, status: other_status } = other_curves(other)?;
     opts.check_channels(
         reference,
         run.channels.keys().map(String::as_str).chain(curves.iter().map(|c| c.name.as_str())),
@@ -618,6 +680,19 @@ pub fn compare(reference: &Path, other: &Path, opts: &CompareOptions) -> Result<
 
     let (events, events_only_in_reference, events_only_in_other) =
         match_events(&run.events, &other_events, opts.event_tol_s);
+    // A run compared with itself is named once.
+    let other_status = other_status.filter(|_| other != reference);
+    let incomplete = [(reference, run.status.as_ref()), (other, other_status.as_ref())]
+        .into_iter()
+        .filter_map(|(file, status)| {
+            let status = status.filter(|s| !s.complete)?;
+            Some(IncompleteRun {
+                file: file.to_path_buf(),
+                reason: status.describe(),
+                missing_events: status.missing_events.clone(),
+            })
+        })
+        .collect();
     Ok(Comparison {
         reference: reference.to_path_buf(),
         other: other.to_path_buf(),
@@ -632,6 +707,8 @@ pub fn compare(reference: &Path, other: &Path, opts: &CompareOptions) -> Result<
         events_only_in_reference,
         events_only_in_other,
         figures,
+        incomplete,
+        allow_incomplete: opts.allow_incomplete,
     })
 }
 

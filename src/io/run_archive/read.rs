@@ -155,6 +155,38 @@ pub struct RunData {
     /// `/config/options` as (switch, value) text pairs (`test.kind`, `deployment`); empty if
     /// absent.
     pub options: Vec<(String, String)>,
+    /// How the run ended (`/summary/complete`, `outcome`, `reason`, `missing_events`); `None`
+    /// when the archive does not say.
+    pub status: Option<RunStatus>,
+}
+
+/// How a run ended, from `/summary`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RunStatus {
+    /// `/summary/complete`: the run reached its terminal event (or a flight its end time).
+    pub complete: bool,
+    /// `/summary/outcome` (`terminal_event`, `end_time`, ...); empty if absent.
+    pub outcome: String,
+    /// `/summary/reason`, in words; empty if absent.
+    pub reason: String,
+    /// `/summary/missing_events`: the events of the sequence the run did not reach.
+    pub missing_events: Vec<String>,
+}
+
+/// Separator of the event names in the scalar `/summary/missing_events` (names hold commas).
+pub const MISSING_EVENTS_SEPARATOR: &str = "; ";
+
+impl RunStatus {
+    /// One line for a warning: the reason, else the missing events.
+    pub fn describe(&self) -> String {
+        if !self.reason.is_empty() {
+            self.reason.clone()
+        } else if !self.missing_events.is_empty() {
+            format!("it did not reach {}", self.missing_events.join(", "))
+        } else {
+            "the run did not reach its terminal event".to_string()
+        }
+    }
 }
 
 impl RunData {
@@ -206,10 +238,11 @@ impl RunData {
         let events = read_events(&r)?;
         let parameters = read_parameters(&r)?;
         let options = read_options(&r)?;
+        let status = read_status(&r)?;
         let title = r.attr_str("/", "title").unwrap_or_default();
         let label =
             path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| path.display().to_string());
-        Ok(Self { path, label, title, time, channels, events, parameters, options })
+        Ok(Self { path, label, title, time, channels, events, parameters, options, status })
     }
 
     /// A channel by bare name (`p_gg`) or group path (`/derived/heat_gg`, `timeseries/p_gg`).
@@ -252,6 +285,40 @@ fn read_events(r: &ArchiveReader) -> Result<Vec<(String, f64)>, ArchiveError> {
         });
     }
     Ok(names.into_iter().zip(times).collect())
+}
+
+/// `/summary`'s account of how the run ended. `missing_events` is a scalar string of names
+/// joined by [`MISSING_EVENTS_SEPARATOR`] (empty when none is missing); a 1-D list of names is
+/// read as well.
+fn read_status(r: &ArchiveReader) -> Result<Option<RunStatus>, ArchiveError> {
+    if !r.exists("/summary/complete")? {
+        return Ok(None);
+    }
+    let complete = r.read_scalar_i64("/summary/complete")? != 0;
+    let text = |object: &str| -> Result<String, ArchiveError> {
+        if r.exists(object)? {
+            r.read_scalar_str(object)
+        } else {
+            Ok(String::new())
+        }
+    };
+    let missing_events = if !r.exists("/summary/missing_events")? {
+        Vec::new()
+    } else {
+        match r.read_scalar_str("/summary/missing_events") {
+            Ok(joined) => {
+                joined.split(MISSING_EVENTS_SEPARATOR).filter(|s| !s.is_empty()).map(str::to_string).collect()
+            }
+            Err(ArchiveError::WrongKind { .. }) => r.read_str_1d("/summary/missing_events")?,
+            Err(e) => return Err(e),
+        }
+    };
+    Ok(Some(RunStatus {
+        complete,
+        outcome: text("/summary/outcome")?,
+        reason: text("/summary/reason")?,
+        missing_events,
+    }))
 }
 
 fn read_options(r: &ArchiveReader) -> Result<Vec<(String, String)>, ArchiveError> {

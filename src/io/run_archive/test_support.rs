@@ -28,6 +28,8 @@ pub struct FakeRun {
     /// Added to every event time, s.
     pub event_shift: f64,
     pub events: Vec<(&'static str, f64)>,
+    /// Events of the sequence the run did not reach; any makes the run incomplete.
+    pub missing_events: Vec<&'static str>,
 }
 
 impl Default for FakeRun {
@@ -38,6 +40,7 @@ impl Default for FakeRun {
             p_scale: 1.0,
             event_shift: 0.0,
             events: vec![("E1 burst disk", 0.002), ("E2 pin break", 0.004), ("E3 piston exit", 0.012)],
+            missing_events: Vec::new(),
         }
     }
 }
@@ -129,6 +132,22 @@ pub fn write_run(path: &Path, spec: &FakeRun) -> PathBuf {
     for (name, v, unit) in summary {
         w.write_scalar_f64(&format!("/summary/{name}"), v, unit, &format!("metric {name}")).unwrap();
     }
+    let complete = spec.missing_events.is_empty();
+    w.write_scalar_i64("/summary/complete", i64::from(complete), "1", "reached the terminal event").unwrap();
+    let (outcome, reason) = if complete {
+        ("terminal_event", "the run reached E4 vent complete".to_string())
+    } else {
+        ("end_time", format!("the end time 0.02 s came before {}", spec.missing_events.join(", ")))
+    };
+    w.write_scalar_str("/summary/outcome", outcome, "-", "how the run ended").unwrap();
+    w.write_scalar_str("/summary/reason", &reason, "-", "how the run ended, in words").unwrap();
+    w.write_scalar_str(
+        "/summary/missing_events",
+        &spec.missing_events.join(super::MISSING_EVENTS_SEPARATOR),
+        "-",
+        "events not reached",
+    )
+    .unwrap();
     let params: [(&str, f64, &str); 6] = [
         ("gas_generator.chamber.P_burst", 3.0e7, "Pa"),
         ("mortar.tube.D_bore", 0.09, "m"),

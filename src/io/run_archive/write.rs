@@ -205,8 +205,15 @@ pub fn write_run_archive(path: &Path, run: &RunResult, input: &RunInput<'_>) -> 
         "how the run ended: terminal_event, flight_to_end_time, end_time or time_limit",
     )?;
     w.write_scalar_str("/summary/reason", &run.outcome.reason(), "-", "how the run ended, in words")?;
+    // One scalar string, not a 1-D list: a list of length 0 when nothing is missing is an empty
+    // dataspace, which h5diff reports as "not comparable" between two identical archives.
     let missing: Vec<String> = run.outcome.missing().iter().map(|k| k.name()).collect();
-    w.write_str_1d("/summary/missing_events", &missing, "-", "events of the sequence the run did not reach")?;
+    w.write_scalar_str(
+        "/summary/missing_events",
+        &missing.join(super::read::MISSING_EVENTS_SEPARATOR),
+        "-",
+        "events of the sequence the run did not reach, separated by \"; \" (empty: none)",
+    )?;
 
     // /solver
     w.write_scalar_str(

@@ -401,6 +401,7 @@ mod tests {
             events: vec![("E1 burst disk".into(), f64::NAN)],
             parameters: Vec::new(),
             options: Vec::new(),
+            status: None,
         };
         run.channels.insert(
             "p_gg".into(),
