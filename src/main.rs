@@ -621,6 +621,9 @@ fn main() -> ExitCode {
             let opts = pddsim::workflows::report::ReportOptions { measured, out_dir: output };
             match pddsim::workflows::report::report(&run, &opts) {
                 Ok(out) => {
+                    if let Some(w) = &out.warning {
+                        eprintln!("{}", w.replacen("WARNING: ", "warning: ", 1));
+                    }
                     println!("{}", out.html.display());
                     println!("{}", out.markdown.display());
                     ExitCode::SUCCESS

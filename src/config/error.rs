@@ -158,7 +158,12 @@ impl fmt::Display for ConfigError {
                     }
                     None => f.write_str(&with_unit(&shortest(*value), unit))?,
                 }
-                write!(f, " is out of range (allowed: {}); {description}", with_unit(allowed, unit))
+                let what = if allowed.starts_with("integer") && value.fract() != 0.0 {
+                    "must be a whole number"
+                } else {
+                    "is out of range"
+                };
+                write!(f, " {what} (allowed: {}); {description}", with_unit(allowed, unit))
             }
             ConfigError::BadUnit { file, path, unit, expected } => write!(
                 f,

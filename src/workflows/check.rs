@@ -74,8 +74,9 @@ fn remove(root: &mut Value, path: &str) -> Option<Value> {
 /// Applies one `PATH=VALUE[UNIT]` edit to a document. A parameter's value without a unit is in
 /// its SI unit (as [`DeviceConfig::set`] takes it); its description and source are kept. A
 /// switch takes `true`/`false` or one of its choices. Only the syntax and the path are checked
-/// here; the value is validated with the whole document.
-pub fn apply_set(root: &mut Value, arg: &str, cfg_for_suggestions: &DeviceConfig) -> Result<(), String> {
+/// here; the value is validated with the whole document. Messages name `source`, the file
+/// being edited (the paths themselves are checked against `cfg_for_suggestions`).
+pub fn apply_set(root: &mut Value, arg: &str, cfg_for_suggestions: &DeviceConfig, source: &str) -> Result<(), String> {
     let usage = || format!("--set {arg}: expected PATH=VALUE[UNIT], e.g. gas_generator.orifices.D_orifice=2.5mm");
     let (path, text) = arg.split_once('=').ok_or_else(usage)?;
     let (path, text) = (path.trim(), text.trim());
@@ -107,6 +108,11 @@ pub fn apply_set(root: &mut Value, arg: &str, cfg_for_suggestions: &DeviceConfig
     }
     // Not a path of the format: the config layer's message, with its suggestion.
     match cfg_for_suggestions.get(path) {
+        // The suggestions come from the reference device; the file is the user's.
+        Err(ConfigError::UnknownParameter { path, suggestion, .. }) => Err(format!(
+            "--set {arg}: {}",
+            ConfigError::UnknownParameter { file: source.to_string(), path, suggestion }
+        )),
         Err(e) => Err(format!("--set {arg}: {e}")),
         Ok(_) => Err(usage()),
     }
@@ -141,7 +147,7 @@ pub fn load_edited(text: &str, source: &str, sets: &[String]) -> Result<EditedIn
     let mut root = document(text, source).map_err(|e| e.to_string())?;
     let reference = DeviceConfig::reference();
     for arg in sets {
-        apply_set(&mut root, arg, &reference)?;
+        apply_set(&mut root, arg, &reference, source)?;
     }
     let source = edited_source(source, sets);
     let config = DeviceConfig::from_value(root, &source).map_err(|e| e.to_string())?;
@@ -272,7 +278,7 @@ pub fn check_text(text: &str, source: &str, sets: &[String]) -> Result<Vec<Confi
     };
     let reference = DeviceConfig::reference();
     for arg in sets {
-        apply_set(&mut root, arg, &reference)?;
+        apply_set(&mut root, arg, &reference, source)?;
     }
     Ok(check_document(root, &edited_source(source, sets)))
 }

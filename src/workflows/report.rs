@@ -31,6 +31,8 @@ pub struct ReportOutput {
     pub markdown: PathBuf,
     /// Figure files referenced by the Markdown version.
     pub figures: Vec<PathBuf>,
+    /// The warning at the top of the report when the run is incomplete.
+    pub warning: Option<String>,
 }
 
 /// A scalar of `/summary`, `/solver` or `/provenance`, as text for the tables.
@@ -116,10 +118,16 @@ fn read_scalars(r: &ArchiveReader, group: &str) -> Result<Vec<Entry>, ArchiveErr
                 Ok(s) => (None, s),
                 Err(_) => match r.read_scalar_i64(&path) {
                     Ok(v) => (Some(v as f64), v.to_string()),
-                    Err(_) => (None, "(not a scalar)".into()),
+                    // A list of names (an older archive's missing_events) reads as a list.
+                    Err(_) => match r.read_str_1d(&path) {
+                        Ok(list) => (None, list.join("; ")),
+                        Err(_) => (None, "(not a scalar)".into()),
+                    },
                 },
             },
         };
+        // An empty list of names says "none" rather than showing an empty cell.
+        let text = if text.is_empty() && name == "missing_events" { "none".to_string() } else { text };
         out.push(Entry { name, number, text, units, description });
     }
     Ok(out)
@@ -524,6 +532,20 @@ fn figure_caption(c: &Contents) -> String {
     s
 }
 
+/// The warning that heads a report of an incomplete run: its metrics and figures stop where
+/// the run stopped, and a reader must know before reading them.
+fn incomplete_warning(c: &Contents) -> Option<String> {
+    let status = c.run.status.as_ref().filter(|s| !s.complete)?;
+    let mut s = format!("WARNING: INCOMPLETE RUN: {}.", status.describe().trim_end_matches('.'));
+    if !status.missing_events.is_empty() {
+        s.push_str(&format!(" Events not reached: {}.", status.missing_events.join("; ")));
+    }
+    s.push_str(" The key metrics, events and figures cover only the part of the firing that was simulated.");
+    Some(s)
+}
+
+const WARNING_STYLE: &str = "border:3px solid #c00;background:#fee;color:#900;padding:0.6em 1em;font-weight:bold";
+
 fn html(c: &Contents, svg: &str) -> String {
     let title = if c.title.is_empty() {
         format!("pddsim report: {}", c.run.label)
@@ -538,6 +560,9 @@ fn html(c: &Contents, svg: &str) -> String {
         esc(&title),
         esc(&title)
     );
+    if let Some(w) = incomplete_warning(c) {
+        let _ = writeln!(s, "<p class=\"warning\" style=\"{WARNING_STYLE}\">{}</p>", esc(&w));
+    }
     let secs = sections(c);
     for (i, (heading, note, table)) in secs.iter().enumerate() {
         let _ = writeln!(s, "<h2>{}</h2>", esc(heading));
@@ -569,6 +594,9 @@ fn html(c: &Contents, svg: &str) -> String {
 fn markdown(c: &Contents) -> String {
     let title = if c.title.is_empty() { c.run.label.clone() } else { c.title.clone() };
     let mut s = format!("# pddsim report: {}\n\n", md(&title));
+    if let Some(w) = incomplete_warning(c) {
+        let _ = writeln!(s, "> **{}**\n", md(&w));
+    }
     for (i, (heading, note, table)) in sections(c).iter().enumerate() {
         let _ = writeln!(s, "## {heading}\n");
         if !note.is_empty() {
@@ -608,7 +636,7 @@ pub fn report(run: &Path, opts: &ReportOptions) -> Result<ReportOutput, Error> {
     };
     write(&html_path, html(&c, &svg))?;
     write(&md_path, markdown(&c))?;
-    Ok(ReportOutput { html: html_path, markdown: md_path, figures })
+    Ok(ReportOutput { html: html_path, markdown: md_path, figures, warning: incomplete_warning(&c) })
 }
 
 /// Convenience for callers that want the table without writing a report.
