@@ -343,6 +343,12 @@ fn converge(config: &Option<PathBuf>, output: Option<PathBuf>, tightest: f64, js
     if !(tightest > 0.0 && tightest <= 1e-4) {
         return input_error(format!("--tightest {tightest}: must be in (0, 1e-4]"));
     }
+    // Before the ladder: its runs are not lost to an output path that cannot be written.
+    if let Some(out) = &output {
+        if let Err(e) = pddsim::io::archive::check_can_create(out) {
+            return input_error(e);
+        }
+    }
     let mut rungs: Vec<f64> =
         pddsim::workflows::converge::DEFAULT_RUNGS.iter().copied().filter(|r| *r >= tightest * 0.999).collect();
     if rungs.last().is_none_or(|r| (r / tightest - 1.0).abs() > 1e-9) {

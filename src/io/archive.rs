@@ -205,8 +205,8 @@ pub fn check_can_create(final_path: impl AsRef<Path>) -> Result<()> {
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),
     };
-    if !folder.is_dir() {
-        return cannot(format!("the folder {} does not exist", folder.display()));
+    if let Some(problem) = folder_problem(folder, false) {
+        return cannot(problem);
     }
     let probe = temporary_path(final_path)?;
     match std::fs::OpenOptions::new().write(true).create_new(true).open(&probe) {
@@ -217,6 +217,41 @@ pub fn check_can_create(final_path: impl AsRef<Path>) -> Result<()> {
         }
         Err(e) => cannot(format!("cannot create a file in {}: {e}", folder.display())),
     }
+}
+
+/// Why files cannot be written into `folder`, in words that name the culprit: a part of the
+/// path that is a file ("out/run.h5 is a file, not a folder"), or a folder that does not exist
+/// (only when `create_missing` is false: callers that create their output folder pass true).
+/// `None` when nothing on the path is in the way.
+pub fn folder_problem(folder: &Path, create_missing: bool) -> Option<String> {
+    let folder = if folder.as_os_str().is_empty() { Path::new(".") } else { folder };
+    // The deepest part of the path that exists decides: a file there blocks everything below.
+    let existing = folder.ancestors().find(|p| !p.as_os_str().is_empty() && std::fs::metadata(p).is_ok());
+    match existing {
+        Some(p) if !p.is_dir() => Some(format!("{} is a file, not a folder", p.display())),
+        Some(p) if p == folder => None,
+        _ if create_missing => None,
+        _ => Some(format!("the folder {} does not exist", folder.display())),
+    }
+}
+
+/// Checks, before any work, that a whole file can be written at `path` (an existing folder, no
+/// file in the way, not itself a folder); the message says what is wrong, without the path.
+pub fn check_output_file(path: &Path) -> std::result::Result<(), String> {
+    if path.is_dir() {
+        return Err("it is a folder; give a file name inside it".to_string());
+    }
+    let folder = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    folder_problem(folder, false).map_or(Ok(()), Err)
+}
+
+/// Checks, before any work, that `dir` is or can become the folder of a command's output files
+/// (missing folders are created); the message says what is wrong, without the path.
+pub fn check_output_dir(dir: &Path) -> std::result::Result<(), String> {
+    folder_problem(dir, true).map_or(Ok(()), Err)
 }
 
 /// Writes one archive. See the module documentation for the guarantees.

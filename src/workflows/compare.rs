@@ -582,6 +582,9 @@ fn span(t: &[f64]) -> (f64, f64) {
 /// measured-format CSV.
 pub fn compare(reference: &Path, other: &Path, opts: &CompareOptions) -> Result<Comparison, Error> {
     opts.check()?;
+    if let Some(dir) = &opts.out_dir {
+        plot::check_output_dir("-o", dir)?;
+    }
     let run = RunData::load(reference)?;
     check_time(reference, "/timeseries/time", &run.time)?;
     let OtherData { kind: other_kind, curves, events: other_events, status: other_status } = other_curves(other)?;

@@ -112,6 +112,11 @@ pub fn csv_text(run: &RunData, units: Units) -> String {
 /// `pdd export RUN --csv OUT`: writes the table atomically (whole or not at all); returns the
 /// path written.
 pub fn export_csv(run: &Path, out: &Path, units: Units) -> Result<PathBuf, Error> {
+    crate::io::archive::check_output_file(out).map_err(|reason| Error::BadOption {
+        option: "--csv",
+        value: out.display().to_string(),
+        reason: format!("cannot write there: {reason}"),
+    })?;
     let data = RunData::load(run)?;
     let text = csv_text(&data, units);
     crate::io::write_atomically(out, text.as_bytes()).map_err(|source| Error::Io {
