@@ -20,6 +20,9 @@ const EXIT_RUN: u8 = 3;
 const EXIT_BALANCE: u8 = 4;
 const EXIT_INCOMPLETE: u8 = 5;
 
+/// Where `pdd plot` writes without -o.
+const PLOT_DIR_DEFAULT: &str = "out/plots";
+
 #[derive(Parser)]
 #[command(
     name = "pdd",
@@ -203,7 +206,9 @@ enum Command {
     /// flows), each with the events as vertical markers. Densities and pressures show the gas
     /// generator on the left axis and the plenum on the right, each in its own scale. Several
     /// runs (one dash pattern each) and measured CSV data (docs/measured-data.md) are
-    /// overlaid; each --channel gets a figure of its own.
+    /// overlaid; each --channel gets a figure of its own. The paths of the files written are
+    /// printed, one a line; without -o they go to the folder out/plots (created if missing).
+    /// Each figure is drawn under a temporary name and renamed when complete.
     ///
     /// Example: pdd plot out/reference.h5 --measured firing.csv --channel mdot_orifices -o out/plots
     Plot {
@@ -216,9 +221,9 @@ enum Command {
         /// Extra channel to plot on its own (any /timeseries or /derived dataset), repeatable
         #[arg(long)]
         channel: Vec<String>,
-        /// Output folder
-        #[arg(short, long, value_name = "DIR", default_value = "out/plots")]
-        output: PathBuf,
+        /// Output folder, created if missing [default: out/plots]
+        #[arg(short, long, value_name = "DIR")]
+        output: Option<PathBuf>,
     },
     /// The curves of a run archive as one CSV table, for spreadsheets.
     ///
@@ -598,12 +603,17 @@ fn main() -> ExitCode {
             compare(&reference, &other, rtol, &atol, event_tol, output, json, allow_incomplete)
         }
         Command::Plot { runs, measured, channel, output } => {
-            let opts = pddsim::workflows::plot::PlotOptions { measured, channels: channel, out_dir: output };
+            let default_dir = output.is_none();
+            let out_dir = output.unwrap_or_else(|| PathBuf::from(PLOT_DIR_DEFAULT));
+            let opts = pddsim::workflows::plot::PlotOptions { measured, channels: channel, out_dir };
             match pddsim::workflows::plot::plot(&runs, &opts) {
                 Ok(files) => {
-                    for f in files {
+                    for f in &files {
                         println!("{}", f.display());
                     }
+                    // A folder the user did not name must not be a surprise.
+                    let chosen = if default_dir { " (the default folder; -o DIR writes elsewhere)" } else { "" };
+                    eprintln!("wrote {} files to {}{chosen}", files.len(), opts.out_dir.display());
                     ExitCode::SUCCESS
                 }
                 Err(e) => input_error(e),

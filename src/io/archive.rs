@@ -254,6 +254,44 @@ pub fn check_output_dir(dir: &Path) -> std::result::Result<(), String> {
     folder_problem(dir, true).map_or(Ok(()), Err)
 }
 
+/// Removes what killed writers left beside `final_path`: files named `NAME.tmp-PID...` (the
+/// temporary names of [`ArchiveWriter`], of `io::write_atomically` and of the figure writer)
+/// whose process no longer runs. A `kill -9` cannot be caught, so its debris is cleaned by the
+/// next writer of the same file; a writer still running keeps its file. Without `/proc` (not
+/// Linux) nothing is known about other processes and nothing is removed. Best effort: a file
+/// that cannot be removed stays.
+pub fn remove_stale_temporaries(final_path: &Path) {
+    let Some(name) = final_path.file_name() else {
+        return;
+    };
+    if !Path::new("/proc/self").exists() {
+        return;
+    }
+    let prefix = format!("{}.tmp-", name.to_string_lossy());
+    let folder = match final_path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let Ok(entries) = std::fs::read_dir(folder) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let file_name = entry.file_name();
+        let file_name = file_name.to_string_lossy();
+        let Some(rest) = file_name.strip_prefix(&prefix) else {
+            continue;
+        };
+        let digits: String = rest.chars().take_while(char::is_ascii_digit).collect();
+        let Ok(pid) = digits.parse::<u32>() else {
+            continue;
+        };
+        let alive = pid == std::process::id() || Path::new(&format!("/proc/{pid}")).exists();
+        if !alive {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
+}
+
 /// Writes one archive. See the module documentation for the guarantees.
 ///
 /// All methods take object paths from the root (`"/timeseries/p_gg"`); parent groups are
@@ -271,6 +309,7 @@ impl ArchiveWriter {
     /// Starts an archive that [`finish`](Self::finish) will move to `final_path`.
     pub fn create(final_path: impl AsRef<Path>) -> Result<Self> {
         let final_path = final_path.as_ref().to_path_buf();
+        remove_stale_temporaries(&final_path);
         let tmp_path = temporary_path(&final_path)?;
         let file = File::with_options().with_fcpl(|p| p.obj_track_times(false)).create(&tmp_path).map_err(hdf5_err(
             &tmp_path,

@@ -117,6 +117,7 @@ pub fn export_csv(run: &Path, out: &Path, units: Units) -> Result<PathBuf, Error
         value: out.display().to_string(),
         reason: format!("cannot write there: {reason}"),
     })?;
+    crate::io::archive::remove_stale_temporaries(out);
     let data = RunData::load(run)?;
     let text = csv_text(&data, units);
     crate::io::write_atomically(out, text.as_bytes()).map_err(|source| Error::Io {

@@ -635,6 +635,8 @@ pub fn report(run: &Path, opts: &ReportOptions) -> Result<ReportOutput, Error> {
             source,
         })
     };
+    crate::io::archive::remove_stale_temporaries(&html_path);
+    crate::io::archive::remove_stale_temporaries(&md_path);
     write(&html_path, html(&c, &svg))?;
     write(&md_path, markdown(&c))?;
     Ok(ReportOutput { html: html_path, markdown: md_path, figures, warning: incomplete_warning(&c) })

@@ -349,8 +349,11 @@ pub fn write_figure(fig: &Figure, dir: &Path, stem: &str) -> Result<Vec<PathBuf>
     })?;
     let png = dir.join(format!("{stem}.png"));
     let svg = dir.join(format!("{stem}.svg"));
-    // The bitmap backend picks the encoder by the extension, so the temporary name keeps it.
-    let png_tmp = dir.join(format!("{stem}.tmp-{}.png", std::process::id()));
+    crate::io::archive::remove_stale_temporaries(&png);
+    crate::io::archive::remove_stale_temporaries(&svg);
+    // The bitmap backend picks the encoder by the extension, so the temporary name keeps it;
+    // it starts with the final name, as every temporary file does, for the cleaning above.
+    let png_tmp = dir.join(format!("{stem}.png.tmp-{}.png", std::process::id()));
     let drawn = draw_figure(BitMapBackend::new(&png_tmp, fig.size).into_drawing_area(), fig)
         .map_err(|message| Error::Render { file: png.clone(), message })
         .and_then(|()| {
