@@ -354,11 +354,7 @@ fn converge(config: &Option<PathBuf>, output: Option<PathBuf>, tightest: f64, js
             return input_error(e);
         }
     }
-    let mut rungs: Vec<f64> =
-        pddsim::workflows::converge::DEFAULT_RUNGS.iter().copied().filter(|r| *r >= tightest * 0.999).collect();
-    if rungs.last().is_none_or(|r| (r / tightest - 1.0).abs() > 1e-9) {
-        rungs.push(tightest);
-    }
+    let rungs = pddsim::workflows::converge::ladder_rungs(tightest);
     let total = 2 * rungs.len();
     let mut done = 0;
     let ladder = pddsim::workflows::converge::run_ladder(&device, &rungs, |f, rtol| {
@@ -366,13 +362,6 @@ fn converge(config: &Option<PathBuf>, output: Option<PathBuf>, tightest: f64, js
         eprint!("\r[{done:>2}/{total}] {} rtol {rtol:.0e}   ", f.name());
     });
     eprintln!();
-    let ladder = match ladder {
-        Ok(l) => l,
-        Err(e) => {
-            eprintln!("error: a rung failed: {e}");
-            return ExitCode::from(EXIT_RUN);
-        }
-    };
     if json {
         println!("{}", serde_json::to_string_pretty(&ladder.to_json()).unwrap_or_default());
     } else {
@@ -387,7 +376,15 @@ fn converge(config: &Option<PathBuf>, output: Option<PathBuf>, tightest: f64, js
             }
         }
     }
-    ExitCode::SUCCESS
+    // The finished rungs are printed and written above; the failed ones decide the exit code.
+    for line in ladder.failure_lines() {
+        eprintln!("error: {line}");
+    }
+    if ladder.failed.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(EXIT_RUN)
+    }
 }
 
 #[allow(clippy::too_many_arguments)]

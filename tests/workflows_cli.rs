@@ -349,7 +349,7 @@ fn export_writes_the_curves_as_a_csv_table_in_si_or_engineering_units() {
 #[test]
 fn the_archive_layout_doc_names_every_dataset_the_program_writes() {
     use pddsim::model::Formulation;
-    use pddsim::workflows::converge::{Ladder, Rung};
+    use pddsim::workflows::converge::{FailedRung, Ladder, Rung};
     let doc = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/hdf5-layout.md")).unwrap();
     let (run_section, ladder_section) = doc.split_once("# Convergence ladder").expect("a section for each format");
     let documented = |section: &str, name: &str| section.contains(&format!("{name}`"));
@@ -386,6 +386,7 @@ fn the_archive_layout_doc_names_every_dataset_the_program_writes() {
     let ladder = Ladder {
         metrics: vec![("E1 burst disk time".into(), "s"), ("p_gg max".into(), "Pa")],
         rungs: vec![rung(Formulation::Ida, 1e-4), rung(Formulation::Ida, 1e-6), rung(Formulation::Cvode, 1e-4)],
+        failed: vec![FailedRung { formulation: Formulation::Cvode, rtol: 1e-6, reason: "a reason".into() }],
     };
     let path = ladder.write_archive(&dir.join("ladder.h5")).unwrap();
     let r = ArchiveReader::open(&path).unwrap();

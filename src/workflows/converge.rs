@@ -7,10 +7,36 @@ use std::fmt::Write as _;
 use serde_json::{json, Value};
 
 use crate::config::Device;
-use crate::model::simulate::{simulate_metrics, Formulation, RunMetrics, RunOptions, SimError};
+use crate::model::simulate::{simulate_metrics, Formulation, RunMetrics, RunOptions};
 
 /// The default ladder: rtol 1e-4 down to 1e-12.
 pub const DEFAULT_RUNGS: [f64; 9] = [1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11, 1e-12];
+
+/// The loosest rung of every ladder.
+pub const LOOSEST_RUNG: f64 = 1e-4;
+
+/// The ladder down to `tightest`: every decade from [`LOOSEST_RUNG`] to it, then `tightest`
+/// itself when it is not a decade (1e-16 gives 1e-4, 1e-5, ..., 1e-15, 1e-16; 3e-9 gives
+/// 1e-4 ... 1e-8, 3e-9). Each decade is the value of its literal (`1e-7`), so that a rung is
+/// the same number whichever ladder it is in.
+pub fn ladder_rungs(tightest: f64) -> Vec<f64> {
+    let mut rungs: Vec<f64> = (4..=324)
+        .map_while(|k| format!("1e-{k}").parse::<f64>().ok().filter(|r| *r >= tightest * (1.0 - 1e-9)))
+        .collect();
+    if rungs.last().is_none_or(|r| (r / tightest - 1.0).abs() > 1e-9) {
+        rungs.push(tightest);
+    }
+    rungs
+}
+
+/// A rung that did not finish: the run failed, or it ended before its terminal event.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FailedRung {
+    pub formulation: Formulation,
+    pub rtol: f64,
+    /// Why, in words (the solver's error or the outcome's reason).
+    pub reason: String,
+}
 
 /// Significant digits a value has right against a reference (capped at 16 for equality).
 pub fn correct_digits(value: f64, reference: f64) -> f64 {
@@ -42,7 +68,10 @@ pub struct Rung {
 pub struct Ladder {
     /// Metric names with units.
     pub metrics: Vec<(String, &'static str)>,
+    /// The rungs that finished.
     pub rungs: Vec<Rung>,
+    /// The rungs that did not, in the order they were run.
+    pub failed: Vec<FailedRung>,
 }
 
 /// The events of a run keyed by name and occurrence ("pack stops #2"), with their times.
@@ -70,18 +99,29 @@ fn metric_values(run: &RunMetrics, events: &[String]) -> Vec<f64> {
 }
 
 /// Runs the ladder with both formulations. The metrics are the time of every event that all
-/// rungs have (in the order of the tightest IDA rung) and the key peaks.
-pub fn run_ladder(
-    device: &Device,
-    rungs: &[f64],
-    mut progress: impl FnMut(Formulation, f64),
-) -> Result<Ladder, SimError> {
+/// finished rungs have (in the order of the tightest IDA rung) and the key peaks. A rung that
+/// fails (a solver error, or a run that ends before its terminal event) is recorded in
+/// [`Ladder::failed`] with its reason, and the ladder goes on: the finished rungs still say
+/// what they can.
+pub fn run_ladder(device: &Device, rungs: &[f64], mut progress: impl FnMut(Formulation, f64)) -> Ladder {
     let mut results = Vec::new();
+    let mut failed = Vec::new();
     for formulation in [Formulation::Ida, Formulation::Cvode] {
         for &rtol in rungs {
             progress(formulation, rtol);
             let started = std::time::Instant::now();
-            let run = simulate_metrics(device, &RunOptions::new(formulation, rtol))?;
+            let run = match simulate_metrics(device, &RunOptions::new(formulation, rtol)) {
+                Ok(run) if run.outcome.complete() => run,
+                Ok(run) => {
+                    let reason = format!("the run ended before its terminal event: {}", run.outcome.reason());
+                    failed.push(FailedRung { formulation, rtol, reason });
+                    continue;
+                }
+                Err(e) => {
+                    failed.push(FailedRung { formulation, rtol, reason: e.to_string() });
+                    continue;
+                }
+            };
             let wall_s = started.elapsed().as_secs_f64();
             results.push((formulation, rtol, run, wall_s));
         }
@@ -116,7 +156,7 @@ pub fn run_ladder(
             wall_s,
         })
         .collect();
-    Ok(Ladder { metrics, rungs })
+    Ladder { metrics, rungs, failed }
 }
 
 impl Ladder {
@@ -174,6 +214,14 @@ impl Ladder {
     /// The table `pdd converge` prints.
     pub fn table(&self) -> String {
         let mut out = String::new();
+        // First and last, where they cannot be missed: the ladder is not the one asked for.
+        let failures = self.failure_lines();
+        for line in &failures {
+            let _ = writeln!(out, "{line}");
+        }
+        if !failures.is_empty() {
+            let _ = writeln!(out);
+        }
         let _ = writeln!(out, "Convergence ladder: value at each rung and (in brackets) correct significant digits");
         let _ = writeln!(
             out,
@@ -215,7 +263,21 @@ impl Ladder {
         } else {
             let _ = writeln!(out, "\nWARNING: not converging: {}", flagged.join(", "));
         }
+        if !failures.is_empty() {
+            let _ = writeln!(out);
+            for line in &failures {
+                let _ = writeln!(out, "{line}");
+            }
+        }
         out
+    }
+
+    /// One line per failed rung, naming its solver, its rtol and the reason.
+    pub fn failure_lines(&self) -> Vec<String> {
+        self.failed
+            .iter()
+            .map(|f| format!("FAILED rung: {} rtol {:e}: {}", f.formulation.name(), f.rtol, f.reason))
+            .collect()
     }
 
     pub fn to_json(&self) -> Value {
@@ -227,6 +289,9 @@ impl Ladder {
             })).collect::<Vec<_>>(),
             "agreement_digits": self.agreement_digits(),
             "not_converging": self.not_converging(),
+            "failed_rungs": self.failed.iter().map(|f| json!({
+                "solver": f.formulation.name(), "rtol": f.rtol, "reason": f.reason,
+            })).collect::<Vec<_>>(),
         })
     }
 
@@ -275,6 +340,16 @@ impl Ladder {
         w.write_f64_1d("/ladder/steps", &steps, "1", "internal steps of each rung")?;
         let evals: Vec<f64> = self.rungs.iter().map(|r| r.fn_evals as f64).collect();
         w.write_f64_1d("/ladder/fn_evals", &evals, "1", "function evaluations of each rung")?;
+        // Only when a rung failed: a list of length 0 is an empty dataspace, which h5diff
+        // cannot compare.
+        if !self.failed.is_empty() {
+            let solvers: Vec<&str> = self.failed.iter().map(|f| f.formulation.name()).collect();
+            w.write_str_1d("/ladder/failed_solver", &solvers, "-", "solver of each rung that did not finish")?;
+            let rtol: Vec<f64> = self.failed.iter().map(|f| f.rtol).collect();
+            w.write_f64_1d("/ladder/failed_rtol", &rtol, "1", "relative tolerance of each rung that did not finish")?;
+            let reasons: Vec<&str> = self.failed.iter().map(|f| f.reason.as_str()).collect();
+            w.write_str_1d("/ladder/failed_reason", &reasons, "-", "why each of those rungs did not finish")?;
+        }
         w.finish()
     }
 }
