@@ -59,6 +59,14 @@ enum ExportUnits {
     Engineering,
 }
 
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum ExportFormat {
+    /// Every channel with its unit in the header (`p_gg (MPa)`), for spreadsheets
+    Table,
+    /// The measured-data CSV (docs/measured-data.md: time_s, p_gg_pa, ...; SI), which pdd compare, plot --measured and report --measured read
+    Measured,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Simulate one firing: print the event table and key metrics; with -o, write an HDF5 archive.
@@ -225,12 +233,15 @@ enum Command {
         #[arg(short, long, value_name = "DIR")]
         output: Option<PathBuf>,
     },
-    /// The curves of a run archive as one CSV table, for spreadsheets.
+    /// The curves of a run archive as one CSV table, for spreadsheets or as measured data.
     ///
-    /// One header row with each column's unit (`p_gg (MPa)`), one row per sample of the
-    /// archive's output grid: time, then every /timeseries and /derived channel. Empty cells
-    /// where a value is not finite. Events are not rows; they are in the archive's /events.
-    /// The file is written whole or not at all.
+    /// --format table (the default): one header row with each column's unit (`p_gg (MPa)`),
+    /// one row per sample of the archive's output grid: time, then every /timeseries and
+    /// /derived channel. Empty cells where a value is not finite. pdd compare does not read
+    /// this table. --format measured: the measured-data CSV of docs/measured-data.md (time_s,
+    /// p_gg_pa, p_pl_pa, force_n, v_pack_m_s, x_pack_m, x_piston_m, t_gg_k, t_pl_k; SI only),
+    /// which pdd compare, plot --measured and report --measured read. Events are not rows;
+    /// they are in the archive's /events. The file is written whole or not at all.
     ///
     /// Example: pdd export out/reference.h5 --csv out/reference.csv --units engineering
     Export {
@@ -239,9 +250,12 @@ enum Command {
         /// CSV file to write
         #[arg(long, value_name = "OUT.csv")]
         csv: PathBuf,
-        /// Units of the columns
-        #[arg(long, value_enum, default_value = "si")]
-        units: ExportUnits,
+        /// Units of the columns (--format table only; measured data are SI)
+        #[arg(long, value_enum)]
+        units: Option<ExportUnits>,
+        /// What kind of CSV
+        #[arg(long, value_enum, default_value = "table")]
+        format: ExportFormat,
     },
     /// A qualification summary (HTML and Markdown) that stands without the input file.
     ///
@@ -616,13 +630,22 @@ fn main() -> ExitCode {
                 Err(e) => input_error(e),
             }
         }
-        Command::Export { run, csv, units } => {
-            use pddsim::workflows::export::{export_csv, Units};
-            let units = match units {
-                ExportUnits::Si => Units::Si,
-                ExportUnits::Engineering => Units::Engineering,
+        Command::Export { run, csv, units, format } => {
+            use pddsim::workflows::export::{export_csv, export_measured_csv, Units};
+            let written = match (format, units) {
+                (ExportFormat::Measured, Some(ExportUnits::Engineering)) => {
+                    return input_error("--units engineering: measured data are in SI (docs/measured-data.md); use --format table for engineering units");
+                }
+                (ExportFormat::Measured, _) => export_measured_csv(&run, &csv),
+                (ExportFormat::Table, units) => {
+                    let units = match units {
+                        None | Some(ExportUnits::Si) => Units::Si,
+                        Some(ExportUnits::Engineering) => Units::Engineering,
+                    };
+                    export_csv(&run, &csv, units)
+                }
             };
-            match export_csv(&run, &csv, units) {
+            match written {
                 Ok(path) => {
                     eprintln!("wrote {}", path.display());
                     ExitCode::SUCCESS

@@ -7,6 +7,16 @@
 //! text. Events are not rows of the table (they fall between the grid's samples); they are in
 //! the archive's `/events` and in `pdd report`.
 //!
+//! `--format measured` writes instead the measured-data CSV of `docs/measured-data.md`, which
+//! `pdd compare`, `plot --measured` and `report --measured` read: `time_s` and the columns that
+//! format knows (`p_gg_pa`, `p_pl_pa`, `force_n`, `v_pack_m_s`, `x_pack_m`, `x_piston_m`,
+//! `t_gg_k`, `t_pl_k`), in SI, with the archive's test kind as `# test:`. A channel that holds
+//! no non-zero finite value (a closed bomb's pack) is left out, since it measures nothing and
+//! its zero peak would fail the format's plausibility check; of the duplicated grid times at
+//! an event (the left and right limits of a jump) the first row is kept, as the format allows
+//! one sample per channel and time. The text is read back by the measured-data reader before it
+//! is written, so a file is never written that `pdd compare` refuses.
+//!
 //! Units: `si` writes the archive's numbers unchanged (shortest text that reads back to the
 //! same `f64`); `engineering` converts with [`ENGINEERING_UNITS`] and writes 12 significant
 //! digits, which keeps every digit the solver's tolerances can carry and drops the round-off
@@ -14,6 +24,7 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::io::measured::{self, MeasuredRun};
 use crate::io::run_archive::RunData;
 use crate::model::simulate::CHANNELS;
 use crate::workflows::Error;
@@ -107,6 +118,62 @@ pub fn csv_text(run: &RunData, units: Units) -> String {
         out.push('\n');
     }
     out
+}
+
+/// The measured-data CSV (`docs/measured-data.md`) of `run`'s curves; see the module doc.
+pub fn measured_csv_text(run: &RunData) -> String {
+    let columns: Vec<(&str, &[f64])> = measured::CHANNELS
+        .iter()
+        .filter_map(|info| {
+            let values = run.channels.get(info.archive_channel)?.series.values.as_slice();
+            values.iter().any(|v| v.is_finite() && *v != 0.0).then_some((info.name, values))
+        })
+        .collect();
+    let mut out = String::new();
+    if let Some(kind) = run.option("test.kind").filter(|k| crate::config::TestKind::from_name(k).is_some()) {
+        out.push_str(&format!("# test: {kind}\n"));
+    }
+    out.push_str(&format!("# source: pdd export --format measured of {}\n", run.label));
+    out.push_str("time_s");
+    for (name, _) in &columns {
+        out.push(',');
+        out.push_str(name);
+    }
+    out.push('\n');
+    let mut previous: Option<f64> = None;
+    for (i, t) in run.time.iter().enumerate() {
+        if previous == Some(*t) {
+            continue;
+        }
+        previous = Some(*t);
+        out.push_str(&cell(*t, Units::Si));
+        for (_, values) in &columns {
+            out.push(',');
+            out.push_str(&cell(values[i], Units::Si));
+        }
+        out.push('\n');
+    }
+    out
+}
+
+/// `pdd export RUN --csv OUT --format measured`: writes the measured-data CSV atomically, after
+/// reading it back with the measured-data reader; returns the path written.
+pub fn export_measured_csv(run: &Path, out: &Path) -> Result<PathBuf, Error> {
+    crate::io::archive::check_output_file(out).map_err(|reason| Error::BadOption {
+        option: "--csv",
+        value: out.display().to_string(),
+        reason: format!("cannot write there: {reason}"),
+    })?;
+    crate::io::archive::remove_stale_temporaries(out);
+    let data = RunData::load(run)?;
+    let text = measured_csv_text(&data);
+    MeasuredRun::parse(&text, &out.display().to_string())?;
+    crate::io::write_atomically(out, text.as_bytes()).map_err(|source| Error::Io {
+        file: out.to_path_buf(),
+        action: "write",
+        source,
+    })?;
+    Ok(out.to_path_buf())
 }
 
 /// `pdd export RUN --csv OUT`: writes the table atomically (whole or not at all); returns the
