@@ -396,3 +396,301 @@ fn the_archive_layout_doc_names_every_dataset_the_program_writes() {
         assert!(documented(ladder_section, &name), "docs/hdf5-layout.md does not name /ladder/{name}");
     }
 }
+
+/// A run whose pins never break (it stops at t_max before E2, E3, E4), made once.
+fn incomplete_run() -> &'static PathBuf {
+    static RUN: OnceLock<PathBuf> = OnceLock::new();
+    RUN.get_or_init(|| {
+        let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("workflows-incomplete");
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("pins.h5");
+        let o = pdd(&["run", "--set", "mortar.shear_pins.F_pin=1e6N", "--rtol", "1e-6", "-o", path.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(5), "{}", text(&o));
+        path
+    })
+}
+
+fn scratch_dir(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("workflows-robust").join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+#[test]
+fn compare_of_an_incomplete_run_fails_saying_so_unless_allowed() {
+    // Broke: `pdd compare A B` exited 0 with PASSED when a run never reached E2.
+    let (reference, _) = runs();
+    let inc = incomplete_run();
+    let o = pdd(&["compare", inc.to_str().unwrap(), inc.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(5), "{}", text(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    let first = out.lines().next().unwrap_or_default();
+    assert!(first.starts_with("WARNING: ") && first.contains("pins.h5 is an INCOMPLETE run"), "{out}");
+    assert!(first.contains("E2 shear pins"), "the reason names the missing event: {first}");
+    assert_eq!(out.matches("INCOMPLETE").count(), 2, "named once at the top and once at the end:\n{out}");
+    assert!(out.trim_end().ends_with("--allow-incomplete judges the curves alone)"), "{out}");
+    // Either side: the reference may be the incomplete one, or the other.
+    let o = pdd(&["compare", reference.to_str().unwrap(), inc.to_str().unwrap(), "--json"]);
+    assert_eq!(o.status.code(), Some(5), "{}", text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["passed"], false);
+    assert_eq!(v["incomplete"][0]["missing_events"][0], "E2 shear pins", "{}", v["incomplete"]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("incomplete run"), "{}", text(&o));
+    // Allowed: the curves alone decide, and the run is still named.
+    let o = pdd(&["compare", inc.to_str().unwrap(), inc.to_str().unwrap(), "--allow-incomplete"]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("INCOMPLETE run"), "{}", text(&o));
+    // A complete pair is not affected.
+    let o = pdd(&["compare", reference.to_str().unwrap(), reference.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    assert!(!text(&o).contains("INCOMPLETE"), "{}", text(&o));
+    let help = text(&pdd(&["compare", "--help"]));
+    assert!(help.contains("--allow-incomplete") && help.contains("exit code 5"), "{help}");
+}
+
+#[test]
+fn compare_prints_relative_differences_as_fractions_like_rtol() {
+    // Broke: the columns were in % while the header and --rtol were fractions.
+    let (reference, coarse) = runs();
+    let o = pdd(&["compare", reference.to_str().unwrap(), coarse.to_str().unwrap(), "--rtol", "1e-6"]);
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(!out.contains('%'), "no percent anywhere:\n{out}");
+    assert!(out.contains("max rel frac") && out.contains("a fraction like rtol"), "{out}");
+    let o = pdd(&["compare", reference.to_str().unwrap(), coarse.to_str().unwrap(), "--rtol", "1e-6", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let p = v["channels"].as_array().unwrap().iter().find(|c| c["name"] == "p_gg").unwrap();
+    let rel = p["max_rel_diff"].as_f64().unwrap();
+    let row = out.lines().find(|l| l.starts_with("p_gg ")).unwrap();
+    let cells: Vec<&str> = row.split_whitespace().collect();
+    // channel, unit, peak, max, rms, max rel, ...: the table shows the JSON fraction.
+    let shown: f64 = cells[5].parse().unwrap();
+    assert!((shown - rel).abs() <= 1e-3 * rel, "table {shown} vs JSON {rel}");
+}
+
+#[test]
+fn report_of_an_incomplete_run_warns_at_the_top_and_lists_the_missing_events() {
+    // Broke: no warning, and missing_events showed as "(not a scalar)".
+    let dir = scratch_dir("report-incomplete");
+    let o = pdd(&["report", incomplete_run().to_str().unwrap(), "-o", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("INCOMPLETE RUN"), "{}", text(&o));
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    let mut lines = md.lines().filter(|l| !l.trim().is_empty());
+    assert!(lines.next().unwrap().starts_with("# pddsim report"));
+    let warning = lines.next().unwrap();
+    assert!(warning.starts_with("> **WARNING: INCOMPLETE RUN"), "{warning}");
+    assert!(!md.contains("(not a scalar)"), "{md}");
+    let row = md.lines().find(|l| l.starts_with("| missing_events |")).expect("missing_events row");
+    assert!(row.contains("E2 shear pins; E3 stroke end, vent start; E4 vent complete"), "{row}");
+    let html = std::fs::read_to_string(dir.join("index.html")).unwrap();
+    let h1 = html.find("</h1>").unwrap();
+    let warn = html.find("WARNING: INCOMPLETE RUN").expect("warning in the HTML");
+    assert!(warn > h1 && warn < html.find("<h2>").unwrap(), "the warning comes before the first section");
+    // A complete run has no warning and says "none".
+    let (reference, _) = runs();
+    let dir = scratch_dir("report-complete");
+    let o = pdd(&["report", reference.to_str().unwrap(), "-o", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(!md.contains("WARNING"));
+    assert!(md.lines().any(|l| l.starts_with("| missing_events | none |")), "{md}");
+}
+
+#[test]
+fn converge_keeps_the_finished_rungs_and_names_the_failing_rtol() {
+    // Broke: one failing rung discarded the whole ladder without naming its rtol, and
+    // --tightest 1e-16 skipped 1e-13 to 1e-15.
+    let dir = scratch_dir("converge-fail");
+    let out = dir.join("ladder.h5");
+    let o = pdd(&["converge", "--tightest", "1e-16", "-o", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(3), "{}", text(&o));
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(table.starts_with("FAILED rung: ida rtol 1e-16: "), "{table}");
+    assert!(table.contains("TOO_MUCH_ACC"), "the reason: {table}");
+    assert!(table.contains("IDA and CVODE agree at their tightest rungs"), "the finished rungs are kept: {table}");
+    for rtol in ["1e-13", "1e-14", "1e-15"] {
+        assert!(table.contains(&format!("ida   rtol {rtol:>7}")), "rung {rtol} missing:\n{table}");
+    }
+    assert!(String::from_utf8_lossy(&o.stderr).contains("error: FAILED rung: ida rtol 1e-16"), "{}", text(&o));
+    let r = ArchiveReader::open(&out).expect("the finished rungs are written");
+    let rtol = r.read_f64_1d("/ladder/rtol").unwrap().values;
+    assert!(rtol.contains(&1e-12) && rtol.contains(&1e-15) && !rtol.contains(&1e-16), "{rtol:?}");
+    assert_eq!(r.read_f64_1d("/ladder/failed_rtol").unwrap().values, [1e-16, 1e-16]);
+    assert_eq!(r.read_str_1d("/ladder/failed_solver").unwrap(), ["ida", "cvode"]);
+    let o = pdd(&["converge", "--tightest", "1e-16", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["failed_rungs"][0]["rtol"], 1e-16);
+    assert!(v["rungs"].as_array().unwrap().len() >= 24);
+}
+
+#[test]
+fn the_ladder_has_every_decade_down_to_the_tightest() {
+    use pddsim::workflows::converge::{ladder_rungs, DEFAULT_RUNGS};
+    assert_eq!(ladder_rungs(1e-12), DEFAULT_RUNGS, "the default ladder, with the literals' values");
+    assert_eq!(ladder_rungs(1e-16).len(), 13);
+    assert_eq!(ladder_rungs(1e-16)[9..], [1e-13, 1e-14, 1e-15, 1e-16]);
+    assert_eq!(ladder_rungs(3e-9), [1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 3e-9]);
+    assert_eq!(ladder_rungs(1e-4), [1e-4]);
+}
+
+#[test]
+fn plot_without_output_says_where_the_figures_went_and_cleans_a_killed_plot() {
+    // Broke: `pdd plot RUN` made out/plots silently; a killed plot left a tmp png for good.
+    let (reference, _) = runs();
+    let dir = scratch_dir("plot-default");
+    let run = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_pdd")).args(args).current_dir(&dir).output().expect("pdd runs")
+    };
+    // The temporary of a process that no longer runs, as a kill -9 leaves it.
+    let mut child = Command::new("true").spawn().unwrap();
+    let dead = child.id();
+    child.wait().unwrap();
+    std::fs::create_dir_all(dir.join("out/plots")).unwrap();
+    let stale = dir.join(format!("out/plots/overview.png.tmp-{dead}.png"));
+    std::fs::write(&stale, b"half a png").unwrap();
+    let o = run(&["plot", reference.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(stdout.lines().collect::<Vec<_>>(), ["out/plots/overview.png", "out/plots/overview.svg"]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.contains("wrote 2 files to out/plots (the default folder"), "{stderr}");
+    assert!(!stale.exists(), "the killed plot's temporary file is removed");
+    assert_eq!(std::fs::read_dir(dir.join("out/plots")).unwrap().count(), 2);
+    let help = text(&run(&["plot", "--help"]));
+    assert!(help.contains("[default: out/plots]"), "{help}");
+}
+
+#[test]
+fn every_writing_command_names_a_file_in_the_way_or_a_missing_folder() {
+    // Broke: `run -o a_file/x.h5` said the folder did not exist; export gave a raw OS error;
+    // converge ran the whole ladder before HDF5 refused the path.
+    let (reference, _) = runs();
+    let dir = scratch_dir("paths");
+    let file = dir.join("a_file");
+    std::fs::write(&file, "not a folder").unwrap();
+    let r = reference.to_str().unwrap();
+    let in_file = |name: &str| file.join(name).to_str().unwrap().to_string();
+    let missing = |name: &str| dir.join("missing").join(name).to_str().unwrap().to_string();
+    let cases: Vec<Vec<String>> = vec![
+        vec!["run".into(), "-o".into(), in_file("x.h5")],
+        vec!["converge".into(), "-o".into(), in_file("x.h5")],
+        vec!["export".into(), r.into(), "--csv".into(), in_file("x.csv")],
+        vec!["plot".into(), r.into(), "-o".into(), in_file("figs")],
+        vec!["report".into(), r.into(), "-o".into(), in_file("report")],
+        vec!["compare".into(), r.into(), r.into(), "-o".into(), in_file("overlay")],
+    ];
+    for args in &cases {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = pdd(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", text(&o));
+        let msg = String::from_utf8_lossy(&o.stderr);
+        assert!(msg.contains(&format!("{} is a file, not a folder", file.display())), "{args:?}: {msg}");
+        assert!(!msg.contains("os error") && !msg.contains("HDF5"), "{args:?}: {msg}");
+        assert!(o.stdout.is_empty(), "{args:?}: refused before any work");
+    }
+    for args in [
+        vec!["run".to_string(), "-o".into(), missing("x.h5")],
+        vec!["converge".to_string(), "-o".into(), missing("x.h5")],
+        vec!["export".to_string(), r.into(), "--csv".into(), missing("x.csv")],
+    ] {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = pdd(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", text(&o));
+        let msg = String::from_utf8_lossy(&o.stderr);
+        assert!(msg.contains(&format!("the folder {} does not exist", dir.join("missing").display())), "{msg}");
+        assert!(!msg.contains("os error") && !msg.contains("HDF5"), "{args:?}: {msg}");
+    }
+    assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1, "nothing was written");
+}
+
+#[test]
+fn a_measured_format_export_is_read_back_by_compare() {
+    // Broke: the only CSV export was a table that pdd compare refused as measured data.
+    let (reference, coarse) = runs();
+    let dir = scratch_dir("export-measured");
+    let csv = dir.join("ref.csv");
+    let o = pdd(&["export", reference.to_str().unwrap(), "--csv", csv.to_str().unwrap(), "--format", "measured"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let m = pddsim::io::measured::read(&csv).expect("the measured-data reader reads the export");
+    assert_eq!(m.test_kind().map(|k| k.name()), Some("deployment"));
+    let names: Vec<&str> = m.channels.iter().map(|c| c.name.as_str()).collect();
+    assert_eq!(names, pddsim::io::measured::CHANNELS.map(|c| c.name), "every channel the format knows");
+    // The round trip: the run against its own export is exact on the reference grid.
+    let o =
+        pdd(&["compare", reference.to_str().unwrap(), csv.to_str().unwrap(), "--json", "--rtol", "0", "--atol", "0"]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["other_kind"], "measured");
+    assert_eq!(v["channels"].as_array().unwrap().len(), 8);
+    for c in v["channels"].as_array().unwrap() {
+        assert_eq!(c["max_abs_diff"].as_f64(), Some(0.0), "{c}");
+    }
+    // And it finds what a measured CSV of another run would: the coarse run differs.
+    let coarse_csv = dir.join("coarse.csv");
+    let o = pdd(&["export", coarse.to_str().unwrap(), "--csv", coarse_csv.to_str().unwrap(), "--format", "measured"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let o = pdd(&["compare", reference.to_str().unwrap(), coarse_csv.to_str().unwrap(), "--rtol", "1e-6"]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    // The spreadsheet table is refused as measured data with a pointer to the format that works.
+    let table = dir.join("table.csv");
+    assert!(pdd(&["export", reference.to_str().unwrap(), "--csv", table.to_str().unwrap()]).status.success());
+    let o = pdd(&["compare", reference.to_str().unwrap(), table.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("--format measured"), "{}", text(&o));
+    let o = pdd(&[
+        "export",
+        reference.to_str().unwrap(),
+        "--csv",
+        table.to_str().unwrap(),
+        "--format",
+        "measured",
+        "--units",
+        "engineering",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+}
+
+#[test]
+fn h5diff_finds_two_archives_of_one_run_comparable_and_equal_but_for_their_command_lines() {
+    // Broke: h5diff said "Some objects are not comparable" because /summary/missing_events was
+    // an empty dataset.
+    let (reference, _) = runs();
+    let dir = scratch_dir("h5diff");
+    let copy = dir.join("copy.h5");
+    std::fs::copy(reference, &copy).unwrap();
+    let h5diff = |a: &Path, b: &Path, extra: &[&str]| {
+        Command::new("h5diff").args(extra).arg(a).arg(b).output().expect("h5diff (hdf5-tools) runs")
+    };
+    let o = h5diff(reference, &copy, &[]);
+    assert_eq!(o.status.code(), Some(0), "a file and its copy: {}", text(&o));
+    assert!(!text(&o).contains("not comparable"), "{}", text(&o));
+    // A second run of the same input: only the command line (another -o) differs among the
+    // datasets; the creation time is an attribute.
+    let again = dir.join("again.h5");
+    let o = pdd(&["run", "--rtol", "1e-10", "-o", again.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    for group in ["/config", "/timeseries", "/derived", "/events", "/summary", "/solver"] {
+        let o = Command::new("h5diff").arg(reference).arg(&again).args([group, group]).output().unwrap();
+        assert_eq!(o.status.code(), Some(0), "{group}: {}", text(&o));
+        assert!(!text(&o).contains("not comparable"), "{group}: {}", text(&o));
+    }
+    let o = h5diff(reference, &again, &["--exclude-path", "/provenance/command_line"]);
+    let lines: Vec<String> = text(&o)
+        .lines()
+        .filter(|l| l.starts_with("attribute:") || l.starts_with("dataset:"))
+        .map(str::to_string)
+        .collect();
+    assert!(!lines.is_empty() && lines.iter().all(|l| l.contains("created_utc")), "{}", text(&o));
+    // The incomplete run's list reads back.
+    let r = ArchiveReader::open(incomplete_run()).unwrap();
+    assert_eq!(
+        r.read_scalar_str("/summary/missing_events").unwrap(),
+        "E2 shear pins; E3 stroke end, vent start; E4 vent complete"
+    );
+    let run = RunData::load(incomplete_run()).unwrap();
+    let status = run.status.expect("the status is read");
+    assert!(!status.complete);
+    assert_eq!(status.missing_events, ["E2 shear pins", "E3 stroke end, vent start", "E4 vent complete"]);
+}

@@ -556,7 +556,7 @@ fn other_curves(other: &Path) -> Result<OtherData, Error> {
             .collect();
         return Ok(OtherData { kind: OtherKind::Archive, curves, events: run.events, status: run.status });
     }
-    let m: MeasuredRun = measured::read(other)?;
+    let m: MeasuredRun = measured::read(other).map_err(|e| export_table_hint(other).unwrap_or(Error::Measured(e)))?;
     let mut curves = Vec::new();
     for ch in &m.channels {
         let Some(name) = archive_channel_for(&ch.name) else {
@@ -572,6 +572,20 @@ fn other_curves(other: &Path) -> Result<OtherData, Error> {
         });
     }
     Ok(OtherData { kind: OtherKind::Measured, curves, events: Vec::new(), status: None })
+}
+
+/// The error for a `pdd export` table given as OTHER: it is not measured data, and the reader's
+/// "first column must be `time_s`" would not say what to do instead.
+fn export_table_hint(file: &Path) -> Option<Error> {
+    let text = std::fs::read_to_string(file).ok()?;
+    let header = text.lines().map(str::trim).find(|l| !l.is_empty() && !l.starts_with('#'))?;
+    header.starts_with("time (").then(|| Error::BadOption {
+        option: "OTHER",
+        value: file.display().to_string(),
+        reason: "a `pdd export` table (`time (s)`, `p_gg (Pa)`, ...), not measured data; `pdd export RUN.h5 --csv \
+                 OUT.csv --format measured` writes the measured-data CSV (docs/measured-data.md)"
+            .to_string(),
+    })
 }
 
 fn span(t: &[f64]) -> (f64, f64) {
