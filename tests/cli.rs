@@ -526,3 +526,33 @@ fn kill_9_in_the_middle_of_a_run_leaves_no_file_under_the_final_name() {
         }
     }
 }
+
+#[test]
+fn check_with_an_unknown_set_path_names_the_users_file_not_the_embedded_reference() {
+    // Broke: `pdd check --set mortar.shear_pins.F_pinx=3 dev.json` said `<embedded reference>`.
+    let dir = scratch("check-set-file");
+    let file = device_file(&dir, "dev.json", |_| {});
+    let o = pdd(&["check", "--set", "mortar.shear_pins.F_pinx=3", file.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let msg = stderr(&o);
+    assert!(!msg.contains("embedded reference"), "{msg}");
+    assert!(msg.contains(&format!("{}: `mortar.shear_pins.F_pinx` is not a parameter", file.display())), "{msg}");
+    assert!(msg.contains("did you mean `mortar.shear_pins.F_pin`?"), "{msg}");
+    // The same edit of `pdd run` without a file is an edit of the embedded reference, and says so.
+    let o = pdd(&["run", "--set", "mortar.shear_pins.F_pinx=3"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("<embedded reference>: `mortar.shear_pins.F_pinx`"), "{}", stderr(&o));
+}
+
+#[test]
+fn a_fraction_for_an_integer_parameter_must_be_a_whole_number() {
+    // Broke: `--set mortar.shear_pins.N_pins=3.5` was "out of range (allowed: integer 1..64)".
+    let o = pdd(&["run", "--set", "mortar.shear_pins.N_pins=3.5"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let msg = stderr(&o);
+    assert!(msg.contains("`mortar.shear_pins.N_pins`: 3.5 must be a whole number (allowed: integer 1..64)"), "{msg}");
+    assert!(!msg.contains("out of range"), "{msg}");
+    // A whole number outside the range is still out of range.
+    let o = pdd(&["run", "--set", "mortar.shear_pins.N_pins=99"]);
+    assert!(stderr(&o).contains("99 is out of range (allowed: integer 1..64)"), "{}", stderr(&o));
+}

@@ -907,6 +907,65 @@ impl ArchiveReader {
 mod tests {
     use super::*;
 
+    #[test]
+    fn stale_temporaries_of_dead_processes_are_removed_and_live_ones_kept() {
+        let dir = std::env::temp_dir().join(format!("pdd-stale-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        // A process id that no longer runs: a child that has exited and been reaped.
+        let mut child = std::process::Command::new("true").spawn().unwrap();
+        let dead = child.id();
+        child.wait().unwrap();
+        let own = std::process::id();
+        let names = [
+            format!("run.h5.tmp-{dead}-0"),
+            format!("overview.png.tmp-{dead}.png"),
+            format!("run.h5.tmp-{own}-7"),
+            "run.h5".to_string(),
+            format!("other.h5.tmp-{dead}-0"),
+            "run.h5.tmp-notapid".to_string(),
+        ];
+        for n in &names {
+            std::fs::write(dir.join(n), b"x").unwrap();
+        }
+        remove_stale_temporaries(&dir.join("run.h5"));
+        remove_stale_temporaries(&dir.join("overview.png"));
+        let mut left: Vec<String> =
+            std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        left.sort();
+        let mut expected = vec![
+            format!("other.h5.tmp-{dead}-0"),
+            "run.h5".to_string(),
+            format!("run.h5.tmp-{own}-7"),
+            "run.h5.tmp-notapid".to_string(),
+        ];
+        expected.sort();
+        assert_eq!(left, expected, "only the dead process's temporaries of these two files go");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_file_in_the_output_path_is_named() {
+        let dir = std::env::temp_dir().join(format!("pdd-folder-problem-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("a_file");
+        std::fs::write(&file, b"x").unwrap();
+        let expected = format!("{} is a file, not a folder", file.display());
+        assert_eq!(folder_problem(&file, true).as_deref(), Some(expected.as_str()));
+        assert_eq!(folder_problem(&file.join("deeper/still"), true).as_deref(), Some(expected.as_str()));
+        assert_eq!(check_output_file(&file.join("x.csv")).unwrap_err(), expected);
+        let e = check_can_create(file.join("x.h5")).unwrap_err().to_string();
+        assert!(e.ends_with(&expected), "{e}");
+        let missing = dir.join("missing");
+        assert_eq!(folder_problem(&missing.join("sub"), true), None, "created when missing");
+        assert!(check_output_file(&missing.join("x.csv")).unwrap_err().contains("missing does not exist"));
+        assert_eq!(check_output_file(&dir).unwrap_err(), "it is a folder; give a file name inside it");
+        assert_eq!(check_output_dir(&dir), Ok(()));
+        assert_eq!(check_output_file(Path::new("x.csv")), Ok(()));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
     fn tmp_dir(tag: &str) -> PathBuf {
         let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
         let dir = std::env::temp_dir().join(format!("pddsim-archive-{tag}-{}-{n}", std::process::id()));
