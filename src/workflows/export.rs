@@ -263,7 +263,15 @@ mod tests {
         let names: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
         assert_eq!(names.len(), 2, "{names:?}");
         let e = export_csv(&a, &dir.join("missing/a.csv"), Units::Si).unwrap_err();
-        assert!(e.to_string().starts_with(&format!("{}: cannot write", dir.join("missing/a.csv").display())), "{e}");
+        let missing = dir.join("missing");
+        assert_eq!(
+            e.to_string(),
+            format!(
+                "--csv {}: cannot write there: the folder {} does not exist",
+                missing.join("a.csv").display(),
+                missing.display()
+            )
+        );
         let e = export_csv(&dir.join("none.h5"), &out, Units::Si).unwrap_err();
         assert_eq!(e.to_string(), format!("{}: no such file", dir.join("none.h5").display()));
         let _ = std::fs::remove_dir_all(&dir);
