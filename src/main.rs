@@ -20,6 +20,9 @@ const EXIT_RUN: u8 = 3;
 const EXIT_BALANCE: u8 = 4;
 const EXIT_INCOMPLETE: u8 = 5;
 
+/// Where `pdd plot` writes without -o.
+const PLOT_DIR_DEFAULT: &str = "out/plots";
+
 #[derive(Parser)]
 #[command(
     name = "pdd",
@@ -33,7 +36,7 @@ Without a CONFIG file every command uses the embedded reference device (data/ref
 Exit codes: 0 success, 1 a comparison found a discrepancy, 2 bad input or usage, 3 the run failed, \
 4 a run's mass or energy balance residual exceeded its bound (100 times the tolerance, at least 1e-9), \
 5 a run ended before its terminal event (the end time or the --time-limit came before E4, or before \
-a closed bomb's tank settled)."
+a closed bomb's tank settled; also pdd compare given such a run without --allow-incomplete)."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -54,6 +57,14 @@ enum ExportUnits {
     Si,
     /// ms, MPa, kN, mm, degC, g, g/s, kW, mm2 (m/s and kg/m3 as they are), 12 significant digits
     Engineering,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum ExportFormat {
+    /// Every channel with its unit in the header (`p_gg (MPa)`), for spreadsheets
+    Table,
+    /// The measured-data CSV (docs/measured-data.md: time_s, p_gg_pa, ...; SI), which pdd compare, plot --measured and report --measured read
+    Measured,
 }
 
 #[derive(Subcommand)]
@@ -161,8 +172,12 @@ enum Command {
     /// output, or a firing). Both are interpolated onto the reference grid where their times
     /// overlap. A channel passes when |other - ref| <= atol + rtol * peak|ref| at every common
     /// time; an event present in both passes when the times differ by at most --event-tol.
-    /// Exit code 1 when anything fails. Definitions and the default tolerances: docs/compare.md;
-    /// the CSV format: docs/measured-data.md.
+    /// Relative differences are printed as fractions of the reference's peak, like --rtol.
+    /// Exit code 1 when a channel or an event fails. A run archive that ended before its terminal
+    /// event (/summary/complete = 0: E2 or E4 never reached) is named at the top and the end of
+    /// the output and the comparison fails with exit code 5, unless --allow-incomplete is given.
+    /// Definitions and the default tolerances: docs/compare.md; the CSV format:
+    /// docs/measured-data.md (`pdd export --format measured` writes it).
     ///
     /// Example: pdd compare out/ref.h5 out/coarse.h5 --rtol 1e-6 -o out/compare
     Compare {
@@ -187,6 +202,9 @@ enum Command {
         /// Print the comparison as JSON
         #[arg(long)]
         json: bool,
+        /// Compare an incomplete run too (it is still named); without it an incomplete run exits with code 5
+        #[arg(long)]
+        allow_incomplete: bool,
     },
     /// Figures of one or more runs: the thesis' six panels, as PNG and SVG.
     ///
@@ -196,7 +214,9 @@ enum Command {
     /// flows), each with the events as vertical markers. Densities and pressures show the gas
     /// generator on the left axis and the plenum on the right, each in its own scale. Several
     /// runs (one dash pattern each) and measured CSV data (docs/measured-data.md) are
-    /// overlaid; each --channel gets a figure of its own.
+    /// overlaid; each --channel gets a figure of its own. The paths of the files written are
+    /// printed, one a line; without -o they go to the folder out/plots (created if missing).
+    /// Each figure is drawn under a temporary name and renamed when complete.
     ///
     /// Example: pdd plot out/reference.h5 --measured firing.csv --channel mdot_orifices -o out/plots
     Plot {
@@ -209,16 +229,19 @@ enum Command {
         /// Extra channel to plot on its own (any /timeseries or /derived dataset), repeatable
         #[arg(long)]
         channel: Vec<String>,
-        /// Output folder
-        #[arg(short, long, value_name = "DIR", default_value = "out/plots")]
-        output: PathBuf,
+        /// Output folder, created if missing [default: out/plots]
+        #[arg(short, long, value_name = "DIR")]
+        output: Option<PathBuf>,
     },
-    /// The curves of a run archive as one CSV table, for spreadsheets.
+    /// The curves of a run archive as one CSV table, for spreadsheets or as measured data.
     ///
-    /// One header row with each column's unit (`p_gg (MPa)`), one row per sample of the
-    /// archive's output grid: time, then every /timeseries and /derived channel. Empty cells
-    /// where a value is not finite. Events are not rows; they are in the archive's /events.
-    /// The file is written whole or not at all.
+    /// --format table (the default): one header row with each column's unit (`p_gg (MPa)`),
+    /// one row per sample of the archive's output grid: time, then every /timeseries and
+    /// /derived channel. Empty cells where a value is not finite. pdd compare does not read
+    /// this table. --format measured: the measured-data CSV of docs/measured-data.md (time_s,
+    /// p_gg_pa, p_pl_pa, force_n, v_pack_m_s, x_pack_m, x_piston_m, t_gg_k, t_pl_k; SI only),
+    /// which pdd compare, plot --measured and report --measured read. Events are not rows;
+    /// they are in the archive's /events. The file is written whole or not at all.
     ///
     /// Example: pdd export out/reference.h5 --csv out/reference.csv --units engineering
     Export {
@@ -227,9 +250,12 @@ enum Command {
         /// CSV file to write
         #[arg(long, value_name = "OUT.csv")]
         csv: PathBuf,
-        /// Units of the columns
-        #[arg(long, value_enum, default_value = "si")]
-        units: ExportUnits,
+        /// Units of the columns (--format table only; measured data are SI)
+        #[arg(long, value_enum)]
+        units: Option<ExportUnits>,
+        /// What kind of CSV
+        #[arg(long, value_enum, default_value = "table")]
+        format: ExportFormat,
     },
     /// Fit parameters of a device to measured firings (weighted least squares).
     ///
@@ -386,11 +412,13 @@ fn converge(config: &Option<PathBuf>, output: Option<PathBuf>, tightest: f64, js
     if !(tightest > 0.0 && tightest <= 1e-4) {
         return input_error(format!("--tightest {tightest}: must be in (0, 1e-4]"));
     }
-    let mut rungs: Vec<f64> =
-        pddsim::workflows::converge::DEFAULT_RUNGS.iter().copied().filter(|r| *r >= tightest * 0.999).collect();
-    if rungs.last().is_none_or(|r| (r / tightest - 1.0).abs() > 1e-9) {
-        rungs.push(tightest);
+    // Before the ladder: its runs are not lost to an output path that cannot be written.
+    if let Some(out) = &output {
+        if let Err(e) = pddsim::io::archive::check_can_create(out) {
+            return input_error(e);
+        }
     }
+    let rungs = pddsim::workflows::converge::ladder_rungs(tightest);
     let total = 2 * rungs.len();
     let mut done = 0;
     let ladder = pddsim::workflows::converge::run_ladder(&device, &rungs, |f, rtol| {
@@ -398,13 +426,6 @@ fn converge(config: &Option<PathBuf>, output: Option<PathBuf>, tightest: f64, js
         eprint!("\r[{done:>2}/{total}] {} rtol {rtol:.0e}   ", f.name());
     });
     eprintln!();
-    let ladder = match ladder {
-        Ok(l) => l,
-        Err(e) => {
-            eprintln!("error: a rung failed: {e}");
-            return ExitCode::from(EXIT_RUN);
-        }
-    };
     if json {
         println!("{}", serde_json::to_string_pretty(&ladder.to_json()).unwrap_or_default());
     } else {
@@ -419,9 +440,18 @@ fn converge(config: &Option<PathBuf>, output: Option<PathBuf>, tightest: f64, js
             }
         }
     }
-    ExitCode::SUCCESS
+    // The finished rungs are printed and written above; the failed ones decide the exit code.
+    for line in ladder.failure_lines() {
+        eprintln!("error: {line}");
+    }
+    if ladder.failed.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(EXIT_RUN)
+    }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn compare(
     reference: &std::path::Path,
     other: &std::path::Path,
@@ -430,11 +460,13 @@ fn compare(
     event_tol: f64,
     output: Option<PathBuf>,
     json: bool,
+    allow_incomplete: bool,
 ) -> ExitCode {
     use pddsim::workflows::compare::{compare, CompareOptions};
     // The values are checked (finite, >= 0, channels that exist) by `compare`, each error
     // naming its option.
-    let mut opts = CompareOptions { rtol, event_tol_s: event_tol, out_dir: output, ..CompareOptions::default() };
+    let mut opts =
+        CompareOptions { rtol, event_tol_s: event_tol, out_dir: output, allow_incomplete, ..CompareOptions::default() };
     for a in atol {
         if let Err(e) = opts.add_atol_arg(a) {
             return input_error(e);
@@ -447,7 +479,16 @@ fn compare(
             } else {
                 print!("{c}");
             }
-            if c.passed() {
+            // The table names them on stdout; JSON does too, but a reader of stderr must see it.
+            if json {
+                for r in &c.incomplete {
+                    eprintln!("warning: {} is an incomplete run: {}", r.file.display(), r.reason);
+                }
+            }
+            if c.refused_incomplete() {
+                eprintln!("error: an incomplete run is not compared; --allow-incomplete compares it anyway");
+                ExitCode::from(EXIT_INCOMPLETE)
+            } else if c.passed() {
                 ExitCode::SUCCESS
             } else {
                 ExitCode::from(EXIT_DISCREPANCY)
@@ -619,28 +660,42 @@ fn main() -> ExitCode {
     match cli.command {
         Command::Converge { config, output, tightest, json } => converge(&config, output, tightest, json),
         Command::Bench { config, output, repeats, no_flight } => bench(&config, &output, repeats, no_flight),
-        Command::Compare { reference, other, rtol, atol, event_tol, output, json } => {
-            compare(&reference, &other, rtol, &atol, event_tol, output, json)
+        Command::Compare { reference, other, rtol, atol, event_tol, output, json, allow_incomplete } => {
+            compare(&reference, &other, rtol, &atol, event_tol, output, json, allow_incomplete)
         }
         Command::Plot { runs, measured, channel, output } => {
-            let opts = pddsim::workflows::plot::PlotOptions { measured, channels: channel, out_dir: output };
+            let default_dir = output.is_none();
+            let out_dir = output.unwrap_or_else(|| PathBuf::from(PLOT_DIR_DEFAULT));
+            let opts = pddsim::workflows::plot::PlotOptions { measured, channels: channel, out_dir };
             match pddsim::workflows::plot::plot(&runs, &opts) {
                 Ok(files) => {
-                    for f in files {
+                    for f in &files {
                         println!("{}", f.display());
                     }
+                    // A folder the user did not name must not be a surprise.
+                    let chosen = if default_dir { " (the default folder; -o DIR writes elsewhere)" } else { "" };
+                    eprintln!("wrote {} files to {}{chosen}", files.len(), opts.out_dir.display());
                     ExitCode::SUCCESS
                 }
                 Err(e) => input_error(e),
             }
         }
-        Command::Export { run, csv, units } => {
-            use pddsim::workflows::export::{export_csv, Units};
-            let units = match units {
-                ExportUnits::Si => Units::Si,
-                ExportUnits::Engineering => Units::Engineering,
+        Command::Export { run, csv, units, format } => {
+            use pddsim::workflows::export::{export_csv, export_measured_csv, Units};
+            let written = match (format, units) {
+                (ExportFormat::Measured, Some(ExportUnits::Engineering)) => {
+                    return input_error("--units engineering: measured data are in SI (docs/measured-data.md); use --format table for engineering units");
+                }
+                (ExportFormat::Measured, _) => export_measured_csv(&run, &csv),
+                (ExportFormat::Table, units) => {
+                    let units = match units {
+                        None | Some(ExportUnits::Si) => Units::Si,
+                        Some(ExportUnits::Engineering) => Units::Engineering,
+                    };
+                    export_csv(&run, &csv, units)
+                }
             };
-            match export_csv(&run, &csv, units) {
+            match written {
                 Ok(path) => {
                     eprintln!("wrote {}", path.display());
                     ExitCode::SUCCESS
@@ -652,6 +707,9 @@ fn main() -> ExitCode {
             let opts = pddsim::workflows::report::ReportOptions { measured, out_dir: output };
             match pddsim::workflows::report::report(&run, &opts) {
                 Ok(out) => {
+                    if let Some(w) = &out.warning {
+                        eprintln!("{}", w.replacen("WARNING: ", "warning: ", 1));
+                    }
                     println!("{}", out.html.display());
                     println!("{}", out.markdown.display());
                     ExitCode::SUCCESS

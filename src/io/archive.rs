@@ -205,8 +205,8 @@ pub fn check_can_create(final_path: impl AsRef<Path>) -> Result<()> {
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),
     };
-    if !folder.is_dir() {
-        return cannot(format!("the folder {} does not exist", folder.display()));
+    if let Some(problem) = folder_problem(folder, false) {
+        return cannot(problem);
     }
     let probe = temporary_path(final_path)?;
     match std::fs::OpenOptions::new().write(true).create_new(true).open(&probe) {
@@ -216,6 +216,79 @@ pub fn check_can_create(final_path: impl AsRef<Path>) -> Result<()> {
             Ok(())
         }
         Err(e) => cannot(format!("cannot create a file in {}: {e}", folder.display())),
+    }
+}
+
+/// Why files cannot be written into `folder`, in words that name the culprit: a part of the
+/// path that is a file ("out/run.h5 is a file, not a folder"), or a folder that does not exist
+/// (only when `create_missing` is false: callers that create their output folder pass true).
+/// `None` when nothing on the path is in the way.
+pub fn folder_problem(folder: &Path, create_missing: bool) -> Option<String> {
+    let folder = if folder.as_os_str().is_empty() { Path::new(".") } else { folder };
+    // The deepest part of the path that exists decides: a file there blocks everything below.
+    let existing = folder.ancestors().find(|p| !p.as_os_str().is_empty() && std::fs::metadata(p).is_ok());
+    match existing {
+        Some(p) if !p.is_dir() => Some(format!("{} is a file, not a folder", p.display())),
+        Some(p) if p == folder => None,
+        _ if create_missing => None,
+        _ => Some(format!("the folder {} does not exist", folder.display())),
+    }
+}
+
+/// Checks, before any work, that a whole file can be written at `path` (an existing folder, no
+/// file in the way, not itself a folder); the message says what is wrong, without the path.
+pub fn check_output_file(path: &Path) -> std::result::Result<(), String> {
+    if path.is_dir() {
+        return Err("it is a folder; give a file name inside it".to_string());
+    }
+    let folder = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    folder_problem(folder, false).map_or(Ok(()), Err)
+}
+
+/// Checks, before any work, that `dir` is or can become the folder of a command's output files
+/// (missing folders are created); the message says what is wrong, without the path.
+pub fn check_output_dir(dir: &Path) -> std::result::Result<(), String> {
+    folder_problem(dir, true).map_or(Ok(()), Err)
+}
+
+/// Removes what killed writers left beside `final_path`: files named `NAME.tmp-PID...` (the
+/// temporary names of [`ArchiveWriter`], of `io::write_atomically` and of the figure writer)
+/// whose process no longer runs. A `kill -9` cannot be caught, so its debris is cleaned by the
+/// next writer of the same file; a writer still running keeps its file. Without `/proc` (not
+/// Linux) nothing is known about other processes and nothing is removed. Best effort: a file
+/// that cannot be removed stays.
+pub fn remove_stale_temporaries(final_path: &Path) {
+    let Some(name) = final_path.file_name() else {
+        return;
+    };
+    if !Path::new("/proc/self").exists() {
+        return;
+    }
+    let prefix = format!("{}.tmp-", name.to_string_lossy());
+    let folder = match final_path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let Ok(entries) = std::fs::read_dir(folder) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let file_name = entry.file_name();
+        let file_name = file_name.to_string_lossy();
+        let Some(rest) = file_name.strip_prefix(&prefix) else {
+            continue;
+        };
+        let digits: String = rest.chars().take_while(char::is_ascii_digit).collect();
+        let Ok(pid) = digits.parse::<u32>() else {
+            continue;
+        };
+        let alive = pid == std::process::id() || Path::new(&format!("/proc/{pid}")).exists();
+        if !alive {
+            let _ = std::fs::remove_file(entry.path());
+        }
     }
 }
 
@@ -236,6 +309,7 @@ impl ArchiveWriter {
     /// Starts an archive that [`finish`](Self::finish) will move to `final_path`.
     pub fn create(final_path: impl AsRef<Path>) -> Result<Self> {
         let final_path = final_path.as_ref().to_path_buf();
+        remove_stale_temporaries(&final_path);
         let tmp_path = temporary_path(&final_path)?;
         let file = File::with_options().with_fcpl(|p| p.obj_track_times(false)).create(&tmp_path).map_err(hdf5_err(
             &tmp_path,
@@ -832,6 +906,65 @@ impl ArchiveReader {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn stale_temporaries_of_dead_processes_are_removed_and_live_ones_kept() {
+        let dir = std::env::temp_dir().join(format!("pdd-stale-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        // A process id that no longer runs: a child that has exited and been reaped.
+        let mut child = std::process::Command::new("true").spawn().unwrap();
+        let dead = child.id();
+        child.wait().unwrap();
+        let own = std::process::id();
+        let names = [
+            format!("run.h5.tmp-{dead}-0"),
+            format!("overview.png.tmp-{dead}.png"),
+            format!("run.h5.tmp-{own}-7"),
+            "run.h5".to_string(),
+            format!("other.h5.tmp-{dead}-0"),
+            "run.h5.tmp-notapid".to_string(),
+        ];
+        for n in &names {
+            std::fs::write(dir.join(n), b"x").unwrap();
+        }
+        remove_stale_temporaries(&dir.join("run.h5"));
+        remove_stale_temporaries(&dir.join("overview.png"));
+        let mut left: Vec<String> =
+            std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        left.sort();
+        let mut expected = vec![
+            format!("other.h5.tmp-{dead}-0"),
+            "run.h5".to_string(),
+            format!("run.h5.tmp-{own}-7"),
+            "run.h5.tmp-notapid".to_string(),
+        ];
+        expected.sort();
+        assert_eq!(left, expected, "only the dead process's temporaries of these two files go");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_file_in_the_output_path_is_named() {
+        let dir = std::env::temp_dir().join(format!("pdd-folder-problem-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("a_file");
+        std::fs::write(&file, b"x").unwrap();
+        let expected = format!("{} is a file, not a folder", file.display());
+        assert_eq!(folder_problem(&file, true).as_deref(), Some(expected.as_str()));
+        assert_eq!(folder_problem(&file.join("deeper/still"), true).as_deref(), Some(expected.as_str()));
+        assert_eq!(check_output_file(&file.join("x.csv")).unwrap_err(), expected);
+        let e = check_can_create(file.join("x.h5")).unwrap_err().to_string();
+        assert!(e.ends_with(&expected), "{e}");
+        let missing = dir.join("missing");
+        assert_eq!(folder_problem(&missing.join("sub"), true), None, "created when missing");
+        assert!(check_output_file(&missing.join("x.csv")).unwrap_err().contains("missing does not exist"));
+        assert_eq!(check_output_file(&dir).unwrap_err(), "it is a folder; give a file name inside it");
+        assert_eq!(check_output_dir(&dir), Ok(()));
+        assert_eq!(check_output_file(Path::new("x.csv")), Ok(()));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     fn tmp_dir(tag: &str) -> PathBuf {
         let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
