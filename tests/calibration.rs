@@ -87,7 +87,9 @@ fn a_deployment_firing_gives_back_its_parameters_within_their_standard_errors_ov
         let r = fit(&base, vec![test_input(&base, "shot", firing(&truth, seed, trigger))], &[HC_GG, CD, BETA0]);
         assert!(r.reduced_chi2 < 1.1, "chi2/dof {} for seed {seed}", r.reduced_chi2);
         for c in &r.tests[0].channels {
-            assert!(c.after.rms_sigma < 1.1, "{} residual {} noise levels after the fit", c.name, c.after.rms_sigma);
+            // The noise level is estimated from about 400 samples for the 10 kHz velocity
+            // (a few % of scatter), from 4000 for the rest.
+            assert!(c.after.rms_sigma < 1.12, "{} residual {} noise levels after the fit", c.name, c.after.rms_sigma);
             // The offset added to the data is found (its own standard error decides how well).
             let added = [("p_gg_pa", 4.0e4), ("p_pl_pa", -3.0e3), ("force_n", 60.0), ("v_pack_m_s", 0.2)]
                 .iter()
@@ -130,7 +132,8 @@ fn a_cold_day_whose_pin_break_starts_far_off_is_fitted_through_the_event_window(
     let base = DeviceConfig::reference();
     let measured = firing(&truth, 31, 0.8e-3);
     let t = test_input(&base, "cold", measured);
-    assert_eq!(t.config.get("environment.operation.T_op").unwrap(), 233.15, "the header sets the test's temperature");
+    let t_op = t.config.get("environment.operation.T_op").unwrap();
+    assert!((t_op - 233.15).abs() < 1e-9, "the header sets the test's temperature: {t_op}");
     let r = fit(&base, vec![t], &[HC_GG, BETA0]);
     let e2 = &r.tests[0].events[0];
     assert_eq!(e2.event, "E2 shear pins");

@@ -293,11 +293,7 @@ fn initial_trigger_offset(t: &TestProblem, model: &[Vec<f64>], events: &[(EventK
         for (c, ch) in t.channels.iter().enumerate() {
             let m = &model[c];
             let j = ch.times_s.partition_point(|x| *x <= te - d);
-            if j < 2 || j + 1 >= m.len() {
-                continue;
-            }
-            let jump = m[j] - m[j - 1];
-            if jump.abs() > 8.0 * ch.noise.sigma() {
+            if let Some(jump) = problem::model_jump(m, j, 8.0 * ch.noise.sigma()) {
                 let (i, _) = ch.values.windows(2).enumerate().fold((0, f64::NEG_INFINITY), |best, (i, w)| {
                     let s = (w[1] - w[0]) * jump.signum();
                     if s > best.1 {

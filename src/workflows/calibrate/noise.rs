@@ -6,7 +6,9 @@
 //!   `d_i = y_{i+1} - 2 y_i + y_{i-1}`. For white noise of standard deviation σ on a signal
 //!   that is smooth at the sampling rate, `d_i` has standard deviation `σ √6`, and the MAD of a
 //!   normal variable is 0.6745 of its standard deviation, so `σ = MAD(d) / (0.6745 √6)`. The
-//!   median ignores the few samples around steps (pin release) and fast rises.
+//!   median ignores the few samples around steps (pin release) and fast rises. The estimate
+//!   used is then the RMS of the `d_i` within four such sigmas, which keeps that robustness
+//!   with a far smaller scatter (about 4 % on 400 samples instead of 8 %).
 //! - **baseline**: the standard deviation of the samples before the firing command (recorder
 //!   time below `firing_s`, the firing command's recorder time), where the device is at rest, when there are at least
 //!   [`MIN_BASELINE_SAMPLES`] of them.
@@ -57,7 +59,17 @@ pub fn estimate(times_s: &[f64], values: &[f64], firing_s: f64) -> NoiseEstimate
     let med = median(&mut d2.clone());
     let mut dev: Vec<f64> = d2.iter_mut().map(|d| (*d - med).abs()).collect();
     let mad = median(&mut dev);
-    let high_pass = mad / (0.674_489_750_196_081_7 * 6f64.sqrt());
+    let robust = mad / (0.674_489_750_196_081_7 * 6f64.sqrt());
+    // The MAD is robust but noisy (37 % efficient); the RMS of the second differences within
+    // 4 robust sigmas of the median is nearly as robust and far less noisy (clipping a normal
+    // variable at 4 sigma removes 6e-5 of it, and 0.1 % of its variance).
+    let limit = 4.0 * robust * 6f64.sqrt();
+    let kept: Vec<f64> = d2.iter().map(|d| d - med).filter(|d| d.abs() <= limit).collect();
+    let high_pass = if kept.len() >= 3 {
+        (kept.iter().map(|d| d * d).sum::<f64>() / kept.len() as f64 / 6.0).sqrt()
+    } else {
+        robust
+    };
     let before: Vec<f64> = times_s.iter().zip(values).filter(|(t, _)| **t < firing_s).map(|(_, v)| *v).collect();
     let (baseline, baseline_mean) = if before.len() >= MIN_BASELINE_SAMPLES {
         let n = before.len() as f64;

@@ -104,6 +104,14 @@ pub struct Evaluation {
     pub events: Vec<Vec<(EventKind, f64)>>,
 }
 
+/// One test's part of an [`Evaluation`].
+struct TestEvaluation {
+    residuals: Vec<f64>,
+    model: Vec<Vec<f64>>,
+    weights: Vec<Vec<f64>>,
+    events: Vec<(EventKind, f64)>,
+}
+
 /// Everything the fit varies: the parameters, then per test its trigger offset and channel
 /// offsets (those fitted).
 #[derive(Debug, Clone)]
@@ -280,44 +288,57 @@ impl Problem {
 
     /// The residuals and model curves at fit vector `x`.
     pub fn evaluate(&self, x: &[f64]) -> Result<Evaluation, String> {
-        let (values, triggers, offsets) = self.unpack(x);
-        let runs: Vec<_> = self
-            .tests
-            .par_iter()
-            .zip(triggers.par_iter())
-            .map(|(t, &d)| t.run_model(&self.parameters, &values, d, self.settings.rtol))
-            .collect();
+        let tests: Vec<_> = (0..self.tests.len()).into_par_iter().map(|ti| self.evaluate_test(ti, x)).collect();
         let mut ev = Evaluation {
             residuals: Vec::with_capacity(self.n_residuals()),
             model: Vec::new(),
             weights: Vec::new(),
             events: Vec::new(),
         };
-        for (((t, run), &d), offs) in self.tests.iter().zip(runs).zip(&triggers).zip(&offsets) {
-            let (curves, events) = run.map_err(|e| format!("test {}: {e}", t.name))?;
-            let mut test_weights = Vec::new();
-            for (c, ch) in t.channels.iter().enumerate() {
-                let w = self.weights(t, c, ch, &events, d);
-                let sigma = ch.noise.sigma();
-                for ((m, y), wi) in curves[c].iter().zip(&ch.values).zip(&w) {
-                    ev.residuals.push(wi.sqrt() * (m + offs[c] - y) / sigma);
-                }
-                test_weights.push(w);
-            }
-            for disc in &t.discontinuities {
-                let sigma_t = t.channels[disc.channel].dt_s / 12f64.sqrt();
-                let r = match event_time(&events, disc.event) {
-                    Some(te) => (te - d - disc.measured_time_s) / sigma_t,
-                    // The event no longer happens: as far off as the record is long.
-                    None => (t.union_times_s.last().copied().unwrap_or(0.0) - disc.measured_time_s) / sigma_t,
-                };
-                ev.residuals.push(r);
-            }
-            ev.model.push(curves);
-            ev.weights.push(test_weights);
-            ev.events.push(events);
+        for t in tests {
+            let t = t?;
+            ev.residuals.extend(t.residuals);
+            ev.model.push(t.model);
+            ev.weights.push(t.weights);
+            ev.events.push(t.events);
         }
         Ok(ev)
+    }
+
+    /// Test `ti` alone at fit vector `x`: its rows of the residuals, its curves.
+    fn evaluate_test(&self, ti: usize, x: &[f64]) -> Result<TestEvaluation, String> {
+        let t = &self.tests[ti];
+        let values: Vec<f64> = self.parameters.iter().zip(x).map(|(p, u)| p.from_internal(*u)).collect();
+        let d = self.trigger_s(t, x);
+        let (curves, events) =
+            t.run_model(&self.parameters, &values, d, self.settings.rtol).map_err(|e| format!("test {}: {e}", t.name))?;
+        let mut residuals = Vec::with_capacity(self.test_rows(ti));
+        let mut weights = Vec::new();
+        for (c, ch) in t.channels.iter().enumerate() {
+            let w = self.weights(t, c, ch, &events, d);
+            let sigma = ch.noise.sigma();
+            let offset = self.offset(t, c, ch, x);
+            for ((m, y), wi) in curves[c].iter().zip(&ch.values).zip(&w) {
+                residuals.push(wi.sqrt() * (m + offset - y) / sigma);
+            }
+            weights.push(w);
+        }
+        for disc in &t.discontinuities {
+            let sigma_t = t.channels[disc.channel].dt_s / 12f64.sqrt();
+            let r = match event_time(&events, disc.event) {
+                Some(te) => (te - d - disc.measured_time_s) / sigma_t,
+                // The event no longer happens: as far off as the record is long.
+                None => (t.union_times_s.last().copied().unwrap_or(0.0) - disc.measured_time_s) / sigma_t,
+            };
+            residuals.push(r);
+        }
+        Ok(TestEvaluation { residuals, model: curves, weights, events })
+    }
+
+    /// Number of residual rows of test `ti`.
+    fn test_rows(&self, ti: usize) -> usize {
+        let t = &self.tests[ti];
+        t.channels.iter().map(|c| c.values.len()).sum::<usize>() + t.discontinuities.len()
     }
 
     /// The weights of channel `c`'s samples: zero between a modelled and a measured jump
@@ -338,67 +359,76 @@ impl Problem {
     }
 
     /// The Jacobian of the residuals at `x` (column-major, `n_residuals` rows), given the
-    /// evaluation there: finite differences of full runs for the parameters (in parallel),
-    /// the curves' time derivatives for the trigger offsets, exact for the channel offsets.
+    /// evaluation there: forward differences of full runs for the parameters and for each
+    /// test's trigger offset (in parallel; a trigger offset moves only its test's rows, and
+    /// its difference includes the event windows' movement), exact for the channel offsets.
     /// Returns the number of model runs it made.
     pub fn jacobian(&self, x: &[f64], at: &Evaluation, step: f64) -> (Vec<f64>, usize) {
         let m = at.residuals.len();
         let mut jac = vec![0.0; m * self.n_fit];
-        let columns: Vec<Vec<f64>> = (0..self.parameters.len())
-            .into_par_iter()
-            .map(|k| {
+        let mut row0 = Vec::with_capacity(self.tests.len());
+        let mut r = 0;
+        for ti in 0..self.tests.len() {
+            row0.push(r);
+            r += self.test_rows(ti);
+        }
+        // (column, test or all) to difference.
+        let mut jobs: Vec<(usize, Option<usize>)> = (0..self.parameters.len()).map(|k| (k, None)).collect();
+        for (ti, t) in self.tests.iter().enumerate() {
+            if let Some(k) = t.trigger_index {
+                jobs.push((k, Some(ti)));
+            }
+        }
+        let columns: Vec<(usize, usize, Vec<f64>)> = jobs
+            .par_iter()
+            .map(|&(k, test)| {
+                // Steps in the transformed variable are relative for log-transformed
+                // parameters; a trigger offset's unit is 0.1 ms, so its step is 1 us or less.
+                let h = step * (1.0 + x[k].abs()) * if test.is_some() { 100.0 } else { 1.0 };
+                let (first, base): (usize, &[f64]) = match test {
+                    None => (0, &at.residuals),
+                    Some(ti) => (row0[ti], &at.residuals[row0[ti]..row0[ti] + self.test_rows(ti)]),
+                };
+                let eval = |xh: &[f64]| -> Option<Vec<f64>> {
+                    match test {
+                        None => self.evaluate(xh).ok().map(|e| e.residuals),
+                        Some(ti) => self.evaluate_test(ti, xh).ok().map(|e| e.residuals),
+                    }
+                };
                 let mut xh = x.to_vec();
-                // Steps in the transformed variable are relative for log-transformed parameters.
-                let h = step * (1.0 + x[k].abs());
                 xh[k] += h;
-                match self.evaluate(&xh) {
-                    Ok(e) => e.residuals.iter().zip(&at.residuals).map(|(a, b)| (a - b) / h).collect(),
-                    Err(_) => {
+                let col = match eval(&xh) {
+                    Some(e) => e.iter().zip(base).map(|(a, b)| (a - b) / h).collect(),
+                    None => {
                         // A failed run a small step away: the one-sided difference the other way.
                         xh[k] = x[k] - h;
-                        match self.evaluate(&xh) {
-                            Ok(e) => at.residuals.iter().zip(&e.residuals).map(|(a, b)| (a - b) / h).collect(),
-                            Err(_) => vec![0.0; m],
+                        match eval(&xh) {
+                            Some(e) => base.iter().zip(&e).map(|(a, b)| (a - b) / h).collect(),
+                            None => vec![0.0; base.len()],
                         }
                     }
-                }
+                };
+                (k, first, col)
             })
             .collect();
-        for (k, col) in columns.into_iter().enumerate() {
-            jac[k * m..(k + 1) * m].copy_from_slice(&col);
+        let runs = self.parameters.len() * self.tests.len() + self.tests.iter().filter(|t| t.trigger_index.is_some()).count();
+        for (k, first, col) in columns {
+            jac[k * m + first..k * m + first + col.len()].copy_from_slice(&col);
         }
-        let (_, triggers, _) = self.unpack(x);
-        let mut row = 0;
         for (ti, t) in self.tests.iter().enumerate() {
-            let d = triggers[ti];
+            let mut row = row0[ti];
             for (c, ch) in t.channels.iter().enumerate() {
-                let model = &at.model[ti][c];
-                let w = &at.weights[ti][c];
-                let sigma = ch.noise.sigma();
                 let n = ch.values.len();
-                if let Some(k) = t.trigger_index {
-                    for i in 0..n {
-                        let tau = ch.times_s[i] + d;
-                        let slope = if tau <= 0.0 { 0.0 } else { curve_slope(&ch.times_s, model, i) };
-                        jac[k * m + row + i] = w[i].sqrt() * slope / sigma * TRIGGER_SCALE_S;
-                    }
-                }
                 if let Some(k) = t.offset_index[c] {
+                    let w = &at.weights[ti][c];
                     for i in 0..n {
                         jac[k * m + row + i] = w[i].sqrt();
                     }
                 }
                 row += n;
             }
-            for disc in &t.discontinuities {
-                if let Some(k) = t.trigger_index {
-                    let sigma_t = t.channels[disc.channel].dt_s / 12f64.sqrt();
-                    jac[k * m + row] = -TRIGGER_SCALE_S / sigma_t;
-                }
-                row += 1;
-            }
         }
-        (jac, self.parameters.len() * self.tests.len())
+        (jac, runs)
     }
 }
 
@@ -407,31 +437,23 @@ pub fn event_time(events: &[(EventKind, f64)], kind: EventKind) -> Option<f64> {
     events.iter().find(|(k, _)| *k == kind).map(|(_, t)| *t)
 }
 
-/// dm/dt at sample i from its neighbours (one-sided at the ends).
-fn curve_slope(times: &[f64], m: &[f64], i: usize) -> f64 {
-    let n = m.len();
-    if n < 2 {
-        return 0.0;
+/// The jump of a model curve between samples `j - 1` and `j`, if it is one: larger than
+/// `min_size` and five times every change between the four samples on either side, so that a
+/// kink (a slope that changes at an event) or a steep but smooth stretch is not taken for it.
+pub fn model_jump(m: &[f64], j: usize, min_size: f64) -> Option<f64> {
+    if j < 1 || j >= m.len() {
+        return None;
     }
-    let (a, b) = if i == 0 {
-        (0, 1)
-    } else if i + 1 == n {
-        (n - 2, n - 1)
-    } else {
-        (i - 1, i + 1)
-    };
-    let dt = times[b] - times[a];
-    if dt > 0.0 {
-        (m[b] - m[a]) / dt
-    } else {
-        0.0
-    }
+    let jump = m[j] - m[j - 1];
+    let around = (j.saturating_sub(4).max(1)..j).chain(j + 1..(j + 5).min(m.len()));
+    let neighbours = around.map(|i| (m[i] - m[i - 1]).abs()).fold(0.0, f64::max);
+    (jump.abs() > min_size && jump.abs() > 5.0 * neighbours).then_some(jump)
 }
 
 /// Finds the discontinuities of the model curves at the start (`at`, trigger offset `d`) and
 /// where the data show each: the largest step of the same sign within `search_s` of the
-/// modelled one. A modelled jump counts when it exceeds `threshold_sigma` noise levels beyond
-/// the curve's smooth change per sample.
+/// modelled one. A modelled jump counts when [`model_jump`] finds one of at least
+/// `threshold_sigma` noise levels.
 pub fn find_discontinuities(
     test: &TestProblem,
     model: &[Vec<f64>],
@@ -453,11 +475,7 @@ pub fn find_discontinuities(
             if j < 2 || j + 1 >= m.len() {
                 continue;
             }
-            let jump = m[j] - m[j - 1];
-            let smooth = 0.5 * ((m[j - 1] - m[j - 2]) + (m[j + 1] - m[j]));
-            if (jump - smooth).abs() <= threshold_sigma * sigma {
-                continue;
-            }
+            let Some(jump) = model_jump(m, j, threshold_sigma * sigma) else { continue };
             // The measured step: the largest first difference of the same sign nearby.
             let y = &ch.values;
             let mut best: Option<(usize, f64)> = None;
