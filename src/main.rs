@@ -103,6 +103,69 @@ enum Command {
         /// Follow the pack's flight past E4 vent complete (to E5, E6 or the end time)
         #[arg(long)]
         flight: bool,
+        /// Take the test conditions from a measured CSV's header (# temperature_c, # initiators, ...; docs/measured-data.md), after --set; the overrides are printed
+        #[arg(long, value_name = "TEST.csv")]
+        conditions_from: Option<PathBuf>,
+    },
+    /// A synthetic firing of a device, written as a measured CSV (docs/synth.md).
+    ///
+    /// Runs the device (IDA, to E4 or the closed bomb's end) and samples it as a test recorder
+    /// would: from --pre-trigger before the recorder's zero to the end of the run, at --rate (the
+    /// pack velocity at --velocity-rate). The recorder's zero lies --trigger-offset after the
+    /// firing command, so events appear that much earlier in the record; before the firing
+    /// command the device is at rest. Gaussian noise (default sigma: 0.5 % of the channel's peak
+    /// on pressures, 2 % on the force, 0.5 m/s on the velocity), per-channel offsets and the
+    /// load cell's ringing are added. The header holds the test conditions (# temperature_c,
+    /// # initiators, ...), never the noise, offsets or trigger offset. The file reads back with
+    /// pdd compare, plot and report, and is written whole or not at all.
+    ///
+    /// Channels (all SI): p_gg_pa, p_pl_pa, force_n (the tared mount load), v_pack_m_s,
+    /// x_pack_m, x_piston_m, t_gg_k, t_pl_k; default p_gg_pa,p_pl_pa,force_n,v_pack_m_s
+    /// (a closed bomb: p_gg_pa,p_pl_pa).
+    ///
+    /// Example: pdd synth data/reference.json -o shot.csv --trigger-offset 1.5e-3 --noise force_n=200N --ringing 3000,0.05 --seed 7
+    Synth {
+        /// Device input file (JSON, format pddsim-device/1); default: the embedded reference device
+        config: Option<PathBuf>,
+        /// CSV file to write (measured-data format)
+        #[arg(short, long, value_name = "FILE.csv")]
+        output: PathBuf,
+        /// Replace a parameter or switch first, as for pdd run (repeatable)
+        #[arg(long = "set", value_name = "PATH=VALUE[UNIT]")]
+        set: Vec<String>,
+        /// Sample rate of the pressures and the force (and every other channel but the velocity), Hz
+        #[arg(long, value_name = "HZ", default_value_t = 100e3, allow_negative_numbers = true)]
+        rate: f64,
+        /// Sample rate of v_pack_m_s (the video's frame rate), Hz
+        #[arg(long, value_name = "HZ", default_value_t = 10e3, allow_negative_numbers = true)]
+        velocity_rate: f64,
+        /// Noise sigma of a channel in its SI unit or with a unit, e.g. p_gg_pa=0.2MPa (repeatable); `none`: no noise on any channel
+        #[arg(long, value_name = "CHANNEL=SIGMA[UNIT]", allow_hyphen_values = true)]
+        noise: Vec<String>,
+        /// Constant offset of a channel, e.g. force_n=-150N (repeatable)
+        #[arg(long, value_name = "CHANNEL=VALUE[UNIT]", allow_hyphen_values = true)]
+        offset: Vec<String>,
+        /// Time from the firing command to the recorder's zero, s (events appear this much earlier)
+        #[arg(long, value_name = "S", default_value_t = 0.0, allow_negative_numbers = true)]
+        trigger_offset: f64,
+        /// Record before the recorder's zero, s (rounded to whole samples)
+        #[arg(long, value_name = "S", default_value_t = 2e-3, allow_negative_numbers = true)]
+        pre_trigger: f64,
+        /// Ring the force channel through the mount: natural frequency in Hz and damping ratio, e.g. 3000,0.05
+        #[arg(long, value_name = "FREQ_HZ,ZETA")]
+        ringing: Option<String>,
+        /// Seed of the noise: the same seed writes the same file
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Channels to write, comma-separated
+        #[arg(long, value_name = "a,b,c")]
+        channels: Option<String>,
+        /// Relative tolerance of the run (absolute-tolerance scale the same)
+        #[arg(long, default_value_t = 1e-8, allow_negative_numbers = true)]
+        rtol: f64,
+        /// Leave the test conditions (# temperature_c, ...) out of the header
+        #[arg(long)]
+        no_conditions: bool,
     },
     /// Validate a device file without running it: every error at once, exit code 2 on any.
     ///
@@ -419,6 +482,7 @@ struct RunArgs {
     time_limit: Option<f64>,
     json: bool,
     flight: bool,
+    conditions_from: Option<PathBuf>,
 }
 
 /// The device file's text and name (the embedded reference without a file).
@@ -448,10 +512,15 @@ fn check_in_schema_range(option: &str, path: &str, v: Option<f64>) -> Result<(),
 fn run(config: &Option<PathBuf>, output: Option<PathBuf>, args: &RunArgs) -> ExitCode {
     let input =
         read_input(config).and_then(|(text, source)| pddsim::workflows::check::load_edited(&text, &source, &args.set));
-    let input = match input {
+    let mut input = match input {
         Ok(x) => x,
         Err(e) => return input_error(e),
     };
+    if let Some(csv) = &args.conditions_from {
+        if let Err(e) = apply_measured_conditions(&mut input, csv) {
+            return input_error(e);
+        }
+    }
     let device = match Device::from_config(&input.config) {
         Ok(d) => d,
         Err(e) => return input_error(e),
@@ -532,6 +601,113 @@ fn run(config: &Option<PathBuf>, output: Option<PathBuf>, args: &RunArgs) -> Exi
     }
 }
 
+/// `--conditions-from`: the measured file's header applied to the run's input, which the
+/// archive then records as run (with its source naming the file); the overrides on stderr.
+fn apply_measured_conditions(
+    input: &mut pddsim::workflows::check::EditedInput,
+    csv: &std::path::Path,
+) -> Result<(), pddsim::workflows::Error> {
+    use pddsim::workflows::conditions::{apply_conditions, describe, kind_note};
+    let measured = pddsim::io::measured::read(csv)?;
+    let overrides = apply_conditions(&mut input.config, &measured)?;
+    if let Some(note) = kind_note(&input.config, &measured) {
+        eprintln!("note: {note}");
+    }
+    eprint!("{}", describe(&overrides, &measured.source));
+    if !overrides.is_empty() {
+        input.json = input.config.to_json();
+        input.source = format!("{} with the conditions of {}", input.source, measured.source);
+    }
+    Ok(())
+}
+
+/// The options of `pdd synth` as the command line gives them.
+struct SynthArgs {
+    set: Vec<String>,
+    rate: f64,
+    velocity_rate: f64,
+    noise: Vec<String>,
+    offset: Vec<String>,
+    trigger_offset: f64,
+    pre_trigger: f64,
+    ringing: Option<String>,
+    seed: u64,
+    channels: Option<String>,
+    rtol: f64,
+    no_conditions: bool,
+}
+
+fn synth_options(args: &SynthArgs) -> Result<pddsim::workflows::synth::SynthOptions, pddsim::workflows::Error> {
+    use pddsim::workflows::synth::{parse_channel_value, parse_channels, parse_ringing, SynthOptions};
+    let mut options = SynthOptions {
+        rate_hz: args.rate,
+        velocity_rate_hz: args.velocity_rate,
+        trigger_offset_s: args.trigger_offset,
+        pre_trigger_s: args.pre_trigger,
+        seed: args.seed,
+        rtol: args.rtol,
+        conditions: !args.no_conditions,
+        ..SynthOptions::default()
+    };
+    if let Some(c) = &args.channels {
+        options.channels = parse_channels(c)?;
+    }
+    if let Some(r) = &args.ringing {
+        options.ringing = Some(parse_ringing(r)?);
+    }
+    for n in &args.noise {
+        if n.trim() == "none" {
+            options.noise.extend(SynthOptions::noise_free().noise);
+        } else {
+            options.noise.extend([parse_channel_value("--noise", n)?]);
+        }
+    }
+    for o in &args.offset {
+        options.offsets.extend([parse_channel_value("--offset", o)?]);
+    }
+    Ok(options)
+}
+
+fn synth(config: &Option<PathBuf>, output: &std::path::Path, args: &SynthArgs) -> ExitCode {
+    let input =
+        read_input(config).and_then(|(text, source)| pddsim::workflows::check::load_edited(&text, &source, &args.set));
+    let input = match input {
+        Ok(x) => x,
+        Err(e) => return input_error(e),
+    };
+    let options = match synth_options(args) {
+        Ok(o) => o,
+        Err(e) => return input_error(e),
+    };
+    // Before any work: a run is not lost to an output path that cannot be written.
+    match pddsim::io::archive::check_can_create(output) {
+        Err(pddsim::io::archive::ArchiveError::CannotCreate { file, reason }) => {
+            return input_error(format!("{}: cannot write the CSV there: {reason}", file.display()))
+        }
+        Err(e) => return input_error(e),
+        Ok(()) => {}
+    }
+    let record = match pddsim::workflows::synth::synthesize(&input.config, &options) {
+        Ok(r) => r,
+        Err(pddsim::workflows::Error::Simulation(e)) => {
+            eprintln!("error: the run failed: {e}");
+            return ExitCode::from(EXIT_RUN);
+        }
+        Err(e) => return input_error(e),
+    };
+    let text = match record.to_csv() {
+        Ok(t) => t,
+        Err(e) => return input_error(e),
+    };
+    if let Err(e) = pddsim::io::write_atomically(output, text.as_bytes()) {
+        return input_error(format!("{}: cannot write: {e}", output.display()));
+    }
+    let samples: usize = record.channels.iter().map(|c| c.values.len()).sum();
+    let names: Vec<&str> = record.channels.iter().map(|c| c.name.as_str()).collect();
+    eprintln!("wrote {} ({}, {samples} samples)", output.display(), names.join(", "));
+    ExitCode::SUCCESS
+}
+
 fn check(config: &std::path::Path, set: &[String]) -> ExitCode {
     let text = match std::fs::read_to_string(config) {
         Ok(t) => t,
@@ -609,9 +785,56 @@ fn main() -> ExitCode {
                 Err(e) => input_error(e),
             }
         }
-        Command::Run { config, output, set, rtol, atol, solver, dt, dt_flight, t_end, time_limit, json, flight } => {
-            let args = RunArgs { set, rtol, atol, solver, dt, dt_flight, t_end, time_limit, json, flight };
+        Command::Run {
+            config,
+            output,
+            set,
+            rtol,
+            atol,
+            solver,
+            dt,
+            dt_flight,
+            t_end,
+            time_limit,
+            json,
+            flight,
+            conditions_from,
+        } => {
+            let args =
+                RunArgs { set, rtol, atol, solver, dt, dt_flight, t_end, time_limit, json, flight, conditions_from };
             run(&config, output, &args)
+        }
+        Command::Synth {
+            config,
+            output,
+            set,
+            rate,
+            velocity_rate,
+            noise,
+            offset,
+            trigger_offset,
+            pre_trigger,
+            ringing,
+            seed,
+            channels,
+            rtol,
+            no_conditions,
+        } => {
+            let args = SynthArgs {
+                set,
+                rate,
+                velocity_rate,
+                noise,
+                offset,
+                trigger_offset,
+                pre_trigger,
+                ringing,
+                seed,
+                channels,
+                rtol,
+                no_conditions,
+            };
+            synth(&config, &output, &args)
         }
         Command::Check { config, set } => check(&config, &set),
     }

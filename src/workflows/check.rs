@@ -27,7 +27,7 @@ pub struct EditedInput {
 }
 
 /// Splits `2.5mm` into the number and the unit written after it (`None` when there is none).
-fn split_number(text: &str) -> Option<(f64, Option<&str>)> {
+pub(crate) fn split_number(text: &str) -> Option<(f64, Option<&str>)> {
     let text = text.trim();
     // The longest prefix that reads as a number: `1e-3m` is 1e-3 in m, `5mm` is 5 in mm.
     let end =

@@ -33,6 +33,27 @@ pub struct Condition {
 
 /// 0 °C in K.
 pub const ZERO_CELSIUS_K: f64 = 273.15;
+/// 0 °C in hundredths of a kelvin, exact (`273.15 * 100.0` is not).
+const ZERO_CELSIUS_CENTI_K: f64 = 27_315.0;
+
+/// °C to K in hundredths, where the sum is exact for a temperature given to 0.01 °C: -40 °C
+/// gives the `f64` of 233.15, not the 233.14999999999998 of `-40.0 + 273.15`.
+fn celsius_to_kelvin(c: f64) -> f64 {
+    (c * 100.0 + ZERO_CELSIUS_CENTI_K) / 100.0
+}
+
+fn kelvin_to_celsius(k: f64) -> f64 {
+    (k * 100.0 - ZERO_CELSIUS_CENTI_K) / 100.0
+}
+
+/// A unit after a number (none for a dimensionless value).
+fn with_unit(value: f64, unit: &str) -> String {
+    if unit == "-" || unit.is_empty() {
+        format!("{value}")
+    } else {
+        format!("{value} {unit}")
+    }
+}
 
 /// Every header key that sets a parameter. Divisions by powers of ten, not multiplications by
 /// their inverses, because a division is correctly rounded: `1.8 g` gives the same `f64` as a
@@ -42,15 +63,15 @@ pub const CONDITIONS: [Condition; 5] = [
         key: "temperature_c",
         header_unit: "°C",
         path: "environment.operation.T_op",
-        to_si: |c| c + ZERO_CELSIUS_K,
-        from_si: |k| k - ZERO_CELSIUS_K,
+        to_si: celsius_to_kelvin,
+        from_si: kelvin_to_celsius,
     },
     Condition {
         key: "assembly_temperature_c",
         header_unit: "°C",
         path: "environment.assembly.T_as",
-        to_si: |c| c + ZERO_CELSIUS_K,
-        from_si: |k| k - ZERO_CELSIUS_K,
+        to_si: celsius_to_kelvin,
+        from_si: kelvin_to_celsius,
     },
     Condition {
         key: "initiators",
@@ -206,12 +227,11 @@ pub fn apply_conditions(config: &mut DeviceConfig, measured: &MeasuredRun) -> Re
                 c.key,
                 text.clone(),
                 format!(
-                    "a value that keeps {} in its range {} {} ({} {} here)",
+                    "a value that keeps {} in its range {}{} (here {})",
                     c.path,
                     s.range.describe(),
-                    s.unit,
-                    si,
-                    s.unit
+                    if s.unit == "-" { String::new() } else { format!(" {}", s.unit) },
+                    with_unit(si, s.unit)
                 ),
             ));
         }
@@ -257,7 +277,7 @@ pub fn describe(overrides: &[Override], source: &str) -> String {
     }
     let _ = writeln!(out, "conditions from {source}:");
     for o in overrides {
-        let _ = writeln!(out, "  {} = {} {} (was {}; # {})", o.path, o.after, o.unit, o.before, o.key);
+        let _ = writeln!(out, "  {} = {} (was {}; # {})", o.path, with_unit(o.after, &o.unit), o.before, o.key);
     }
     out
 }
@@ -307,11 +327,17 @@ mod tests {
     fn every_condition_names_a_schema_parameter_and_converts_both_ways() {
         for c in &CONDITIONS {
             assert!(spec(c.path).is_some(), "{}", c.path);
+            // Round trip in SI, where the relative test is meaningful (0 °C is not 0 K).
             for v in [-40.0, 0.0, 1.8, 21.0, 150.0] {
-                assert!(same_value((c.from_si)((c.to_si)(v)), v), "{} {v}", c.key);
+                let si = (c.to_si)(v);
+                assert!(same_value((c.to_si)((c.from_si)(si)), si), "{} {v}", c.key);
             }
         }
         assert!(spec(TANK_AREA_PATH).is_some());
+        // Temperatures to 0.01 °C give the K of a file written in K.
+        assert_eq!(celsius_to_kelvin(-40.0), 233.15);
+        assert_eq!(celsius_to_kelvin(21.0), 294.15);
+        assert_eq!(celsius_to_kelvin(-17.5), 255.65);
     }
 
     #[test]

@@ -359,6 +359,48 @@ pub fn synthesize(config: &DeviceConfig, options: &SynthOptions) -> Result<Measu
     Ok(MeasuredRun { source: format!("pdd synth {}", config.name()), meta, channels })
 }
 
+/// Reads a `CHANNEL=VALUE[UNIT]` option (`--noise p_gg_pa=0.1MPa`, `--offset force_n=-50`): the
+/// channel checked, the value converted to the channel's SI unit (without a unit it is in it).
+pub fn parse_channel_value(option: &'static str, arg: &str) -> Result<(String, f64), Error> {
+    let (name, text) =
+        arg.split_once('=').ok_or_else(|| bad(option, arg, "expected CHANNEL=VALUE[UNIT], e.g. p_gg_pa=0.1MPa"))?;
+    let info = known_channel(option, name.trim())?;
+    let (value, unit) =
+        super::check::split_number(text).ok_or_else(|| bad(option, arg, "the value is not a number"))?;
+    let si = match unit {
+        None => value,
+        Some(u) => crate::config::units::to_si(value, u, info.unit).ok_or_else(|| {
+            bad(
+                option,
+                arg,
+                format!(
+                    "`{u}` is not a unit of {} (accepted: {})",
+                    info.unit,
+                    crate::config::units::accepted(info.unit).join(", ")
+                ),
+            )
+        })?,
+    };
+    if !si.is_finite() {
+        return Err(bad(option, arg, "the value must be finite"));
+    }
+    Ok((info.name.to_string(), si))
+}
+
+/// Reads `--ringing FREQ_HZ,ZETA` (checked against the sample rate by [`synthesize`]).
+pub fn parse_ringing(arg: &str) -> Result<Ringing, Error> {
+    let usage = || bad("--ringing", arg, "expected FREQ_HZ,ZETA, e.g. 3000,0.05");
+    let (f, z) = arg.split_once(',').ok_or_else(usage)?;
+    let frequency_hz: f64 = f.trim().parse().map_err(|_| usage())?;
+    let damping_ratio: f64 = z.trim().parse().map_err(|_| usage())?;
+    Ok(Ringing { frequency_hz, damping_ratio })
+}
+
+/// Reads `--channels a,b,c`, each name checked.
+pub fn parse_channels(arg: &str) -> Result<Vec<String>, Error> {
+    arg.split(',').map(|n| known_channel("--channels", n.trim()).map(|c| c.name.to_string())).collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -399,6 +441,21 @@ mod tests {
         assert!(t.contains(&0.0));
         assert_eq!(t.last(), Some(&5e-3));
         assert_eq!(t.len(), 71);
+    }
+
+    #[test]
+    fn channel_values_take_units_and_name_their_errors() {
+        assert_eq!(parse_channel_value("--noise", "p_gg_pa=0.1MPa").unwrap(), ("p_gg_pa".into(), 1e5));
+        assert_eq!(parse_channel_value("--offset", "force_n=-50").unwrap(), ("force_n".into(), -50.0));
+        let e = parse_channel_value("--noise", "p_gg=1").unwrap_err().to_string();
+        assert!(e.starts_with("--noise p_gg: unknown channel; did you mean `p_gg_pa`?"), "{e}");
+        let e = parse_channel_value("--noise", "p_gg_pa=1furlong").unwrap_err().to_string();
+        assert!(e.contains("`furlong` is not a unit of Pa"), "{e}");
+        assert!(parse_channel_value("--noise", "p_gg_pa").is_err());
+        assert_eq!(parse_ringing("3000, 0.05").unwrap(), Ringing { frequency_hz: 3000.0, damping_ratio: 0.05 });
+        assert!(parse_ringing("3000").unwrap_err().to_string().contains("FREQ_HZ,ZETA"));
+        assert_eq!(parse_channels("p_gg_pa, force_n").unwrap(), ["p_gg_pa", "force_n"]);
+        assert!(parse_channels("p_gg_pa,v_pak_m_s").unwrap_err().to_string().contains("`v_pack_m_s`"));
     }
 
     #[test]
