@@ -158,13 +158,16 @@ impl MountFilter {
         let Some(&u0) = u.first() else {
             return Vec::new();
         };
-        let mut x = Vector2::new(u0, 0.0);
+        // The deviation from the first sample is filtered: the filter's static gain is 1 only
+        // to round-off, and a constant input (the rest before the firing) stays exactly itself.
+        let mut x = Vector2::new(0.0, 0.0);
         let mut out = Vec::with_capacity(u.len());
         for &uk in u {
-            out.push(x[0]);
+            out.push(u0 + x[0]);
+            let du = uk - u0;
             x = Vector2::new(
-                self.phi[0][0] * x[0] + self.phi[0][1] * x[1] + self.gamma[0] * uk,
-                self.phi[1][0] * x[0] + self.phi[1][1] * x[1] + self.gamma[1] * uk,
+                self.phi[0][0] * x[0] + self.phi[0][1] * x[1] + self.gamma[0] * du,
+                self.phi[1][0] * x[0] + self.phi[1][1] * x[1] + self.gamma[1] * du,
             );
         }
         out
@@ -431,7 +434,7 @@ mod tests {
     fn the_filter_passes_a_constant_and_damps_to_it() {
         let r = Ringing { frequency_hz: 500.0, damping_ratio: 1.5 };
         let y = MountFilter::new(&r, 1e-4).apply(&[7.0; 200]);
-        assert!(y.iter().all(|v| (v - 7.0).abs() < 1e-12), "{y:?}");
+        assert!(y.iter().all(|v| *v == 7.0), "{y:?}");
     }
 
     #[test]
