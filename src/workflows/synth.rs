@@ -153,7 +153,7 @@ impl MountFilter {
     }
 
     /// The filter's output at the samples of `u`, starting at rest at the first sample
-    /// (y = u[0], y' = 0).
+    /// (`y = u[0]`, `y' = 0`).
     pub fn apply(&self, u: &[f64]) -> Vec<f64> {
         let Some(&u0) = u.first() else {
             return Vec::new();
