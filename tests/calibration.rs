@@ -74,7 +74,10 @@ fn assert_honest(all: &[(String, f64)]) {
     let within2 = all.iter().filter(|(_, z)| z.abs() < 2.0).count() as f64 / all.len() as f64;
     assert!(all.iter().all(|(_, z)| z.abs() < 3.5), "a parameter is off by more than 3.5 standard errors: {all:?}");
     assert!(within2 >= 0.75, "only {:.0} % within two standard errors: {all:?}", within2 * 100.0);
-    assert!((0.35..=1.7).contains(&rms), "RMS of the normalised errors {rms:.2}: the standard errors are not honest: {all:?}");
+    assert!(
+        (0.35..=1.7).contains(&rms),
+        "RMS of the normalised errors {rms:.2}: the standard errors are not honest: {all:?}"
+    );
 }
 
 #[test]
@@ -174,15 +177,18 @@ fn tests_at_three_temperatures_fitted_jointly_determine_the_temperature_sensitiv
 
 #[test]
 fn a_closed_bomb_in_two_tank_sizes_fits_the_burn_law_jointly() {
+    // The tanks are geometrically similar: the header's tank_cm3 scales the wall area as
+    // V^(2/3) (docs/measured-data.md), and so does the truth here.
     let closed_bomb = |cfg: &DeviceConfig, v_tank_cm3: f64| {
         let mut v = cfg.as_value().clone();
         v["test"]["kind"] = "closed_bomb".into();
+        let area_m2 = 0.012 * (v_tank_cm3 / 100.0f64).powf(2.0 / 3.0);
         v["test"]["closed_bomb"] = serde_json::json!({
-            "V_tank": {"value": v_tank_cm3, "unit": "cm3"}, "A_tank": {"value": 0.012, "unit": "m2"}
+            "V_tank": {"value": v_tank_cm3, "unit": "cm3"}, "A_tank": {"value": area_m2, "unit": "m2"}
         });
         DeviceConfig::from_value(v, "closed bomb").unwrap()
     };
-    let truth = device(&[(BETA0, 2.5e-3), ("gas_generator.propellant.alpha_burn", 0.42)]);
+    let truth = device(&[(BETA0, 2.5e-3), ("gas_generator.propellant.alpha_burn", 0.70)]);
     let base = closed_bomb(&DeviceConfig::reference(), 100.0);
     let mut tests = Vec::new();
     for (k, v) in [100.0, 250.0].iter().enumerate() {
@@ -250,7 +256,8 @@ fn the_command_writes_a_calibrated_input_file_and_a_record_and_refuses_bad_reque
     }
     // The calibrated configuration is a valid input file holding the fitted value.
     let cal = DeviceConfig::from_file(out.join("calibrated.json")).unwrap();
-    let js: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("calibration.json")).unwrap()).unwrap();
+    let js: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("calibration.json")).unwrap()).unwrap();
     assert_eq!(js["format"], "pddsim-calibration/1");
     let value = js["parameters"][0]["value"].as_f64().unwrap();
     let se = js["parameters"][0]["standard_error"].as_f64().unwrap();
@@ -283,7 +290,11 @@ fn the_command_writes_a_calibrated_input_file_and_a_record_and_refuses_bad_reque
         assert!(!dir.join("bad").exists(), "{args:?} left an output folder");
     }
     // Nothing half-written beside the output.
-    let debris: Vec<_> = std::fs::read_dir(&dir).unwrap().flatten().filter(|e| e.file_name().to_string_lossy().contains(".tmp-")).collect();
+    let debris: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
+        .collect();
     assert!(debris.is_empty(), "{debris:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -764,3 +764,29 @@ fn conditioning_temperature_orders_gg_peaks() {
     eprintln!("options: GG peaks cold {cold:e}, ambient {ambient:e}, hot {hot:e} Pa");
     assert!(cold < ambient && ambient < hot, "GG peaks cold {cold:e}, ambient {ambient:e}, hot {hot:e} Pa");
 }
+
+/// A load cell tared at rest reads zero until the firing moves something: the channel that
+/// stands for it must be zero at t = 0 and until the stack lifts off, and it must carry the
+/// pins' release at E2 as a step: the contact force (spring and damper) that the pins carried
+/// into the tube is on the mount after E2 (less the change of the wall friction).
+#[test]
+fn the_tared_mount_load_is_zero_at_rest_and_steps_at_the_pin_release() {
+    use pddsim::model::simulate::{simulate_at, CHANNELS};
+    let device = pddsim::config::Device::reference();
+    let mut options = RunOptions::new(Formulation::Ida, 1e-9);
+    options.stop_at_e4 = true;
+    let metrics = pddsim::model::simulate::simulate_metrics(&device, &options).unwrap();
+    let e2 = metrics.thesis_event_time(2).unwrap();
+    let lift_off = metrics.events.iter().find(|e| e.name().contains("starts moving")).unwrap().time_s;
+    let times = [0.0, 0.5 * lift_off, e2 - 1e-7, e2 + 1e-7];
+    let run = simulate_at(&device, &options, &times).unwrap();
+    let k = CHANNELS.iter().position(|c| c.name == "mount_load").unwrap();
+    let load = &run.grid.columns[k];
+    assert_eq!(load[0], 0.0, "at rest");
+    assert!(load[1].abs() < 1e-9, "before lift-off: {}", load[1]);
+    let column = |name: &str| &run.grid.columns[CHANNELS.iter().position(|c| c.name == name).unwrap()];
+    let carried = column("force_spring")[2] + column("force_damper")[2];
+    let step = load[3] - load[2];
+    assert!(step > 1000.0, "a step of {step} N at E2");
+    assert!((step / carried - 1.0).abs() < 0.2, "step {step} N at E2 against the {carried} N the pins carried");
+}

@@ -27,8 +27,8 @@ pub mod units;
 
 pub use device::{InitiatorModel, TestKind, INITIATOR_MODELS, TEST_KINDS};
 pub use document::{DeviceConfig, OptionValue, ResolvedParam};
-pub(crate) use error::{suggest, suggest_path};
 pub use error::ConfigError;
+pub(crate) use error::{suggest, suggest_path};
 pub use schema::{
     option_spec, spec, Air, Ambient, Chamber, Device, Environment, GasGenerator, Grain, Gravity, Initiators, Lid,
     ModelOptions, Mortar, Numerics, OptionKind, OptionSpec, Orifices, Pack, ParamSpec, Piston, Propellant, Range,

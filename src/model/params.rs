@@ -11,8 +11,7 @@ use crate::physics::grain::Grain;
 use crate::physics::heat::{heat_capacity_per_area_j_km2, WallExchange};
 use crate::physics::initiators::Initiators;
 use crate::physics::mechanics::{
-    ambient_density_kg_m3, axial_gravity_m_s2, drag_coefficient_kg_m, gravity_force_n, ORingSeal, PackSpring,
-    PackWallFriction,
+    ambient_density_kg_m3, axial_gravity_m_s2, drag_coefficient_kg_m, ORingSeal, PackSpring, PackWallFriction,
 };
 use crate::physics::orifice::{annulus_area_m2, circle_area_m2, effective_area_m2, FlowState};
 use crate::physics::propellant::{BurnLaw, BurnLawConstants};
@@ -72,10 +71,9 @@ pub struct ModelParams {
     pub stack_mass_kg: f64,
     /// Axial gravity acceleration g cos(alpha) (eq 3.51), m/s2.
     pub g_axial_m_s2: f64,
-    /// The mount load (pressure form) with the device at rest, N: the stuck stack's friction
-    /// carries its weight and the spring preload, the pins carry the preload back into the
-    /// tube, so the mount feels the weight alone (docs/model.md §9). Zero for the closed bomb,
-    /// whose tank is no body on the mount.
+    /// The mount load (pressure form) with the device at rest, N: what a load cell tared
+    /// before the firing subtracts (docs/model.md §9, "tared mount load"). The model at
+    /// t = 0 gives it; zero for the closed bomb, whose tank is no body on the mount.
     pub rest_mount_load_n: f64,
     pub closed_bomb: bool,
     /// Initial fill of the combustion chamber (free volume), the post-combustion chamber and
@@ -161,7 +159,7 @@ impl ModelParams {
             InitialFill::open(&species, &AIR_ONLY, op.pressure_pa, op.temperature_k, gg.chamber.post_volume_m3);
         let fill_pl = InitialFill::open(&species, &AIR_ONLY, op.pressure_pa, op.temperature_k, v_pl0_m3);
         let rho_ambient_kg_m3 = ambient_density_kg_m3(op.pressure_pa, air.r_j_kg_k, op.temperature_k);
-        Ok(ModelParams {
+        let mut params = ModelParams {
             species,
             grain,
             n_grains,
@@ -211,21 +209,17 @@ impl ModelParams {
             pack_lid_mass_kg: m.pack.mass_kg + m.lid.mass_kg,
             stack_mass_kg: m.piston.mass_kg + m.pack.mass_kg + m.lid.mass_kg,
             g_axial_m_s2: axial_gravity_m_s2(env.gravity.g_m_s2, env.gravity.flight_path_angle_rad),
-            rest_mount_load_n: if closed_bomb {
-                0.0
-            } else {
-                gravity_force_n(
-                    m.piston.mass_kg + m.pack.mass_kg + m.lid.mass_kg,
-                    axial_gravity_m_s2(env.gravity.g_m_s2, env.gravity.flight_path_angle_rad),
-                )
-            },
+            // Set below, from the model at rest.
+            rest_mount_load_n: 0.0,
             closed_bomb,
             fill_cc,
             fill_pcc,
             fill_pl,
             v_pl0_m3,
             device: device.clone(),
-        })
+        };
+        params.rest_mount_load_n = rest_pressure_form_n(&params)?;
+        Ok(params)
     }
 
     /// Total mass in the system at t = 0 (gas, propellant, initiator charges), kg.
@@ -236,4 +230,15 @@ impl ModelParams {
             + self.device.gas_generator.propellant.load_mass_kg
             + self.initiators.total_mass_kg()
     }
+}
+
+/// The mount load's pressure form with the device at rest (t = 0, initial state and phase).
+fn rest_pressure_form_n(params: &ModelParams) -> Result<f64, String> {
+    use super::assembly::{algebraic_from_state, evaluate};
+    use super::phase::Phase;
+    let phase = Phase::initial(params.closed_bomb, params.initiators.phase_at(0.0));
+    let x0 = super::simulate::initial_state(params);
+    let z = algebraic_from_state(params, &phase, 0.0, &x0).map_err(|e| e.0)?;
+    let ev = evaluate(params, &phase, 0.0, &x0, &z).map_err(|e| e.0)?;
+    Ok(ev.reaction_force_pressure_n)
 }

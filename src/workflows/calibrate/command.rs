@@ -11,7 +11,9 @@ use crate::io::measured::{self, CHANNELS};
 use crate::workflows::conditions::{apply_conditions, describe};
 use crate::workflows::Error;
 
-use super::{calibrate, output, CalibrationError, CalibrationResult, CalibrationSpec, IterationRecord, Problem, TestInput};
+use super::{
+    calibrate, output, CalibrationError, CalibrationResult, CalibrationSpec, IterationRecord, Problem, TestInput,
+};
 
 /// Why a calibration command failed, with the exit code family it belongs to.
 #[derive(Debug)]
@@ -52,7 +54,11 @@ pub fn short_name(column: &str) -> &str {
 
 /// Loads the tests: each measured file with its conditions applied to `base`. Returns the
 /// inputs and the lines that say what was overridden.
-pub fn load_tests(base: &DeviceConfig, files: &[PathBuf], fit: &[String]) -> Result<(Vec<TestInput>, Vec<String>), CommandError> {
+pub fn load_tests(
+    base: &DeviceConfig,
+    files: &[PathBuf],
+    fit: &[String],
+) -> Result<(Vec<TestInput>, Vec<String>), CommandError> {
     let mut tests = Vec::new();
     let mut lines = Vec::new();
     for (k, file) in files.iter().enumerate() {
@@ -120,7 +126,11 @@ pub fn summary_text(r: &CalibrationResult) -> String {
             t.trigger_offset_se_s.map_or("not determined".to_string(), |x| format!("{:.4}", x * 1e3)),
             t.trigger_offset_start_s * 1e3
         );
-        let _ = writeln!(s, "  {:<12} {:>12} {:>12} {:>22} {:>22}", "channel", "noise", "offset", "rms/noise before", "rms/noise after");
+        let _ = writeln!(
+            s,
+            "  {:<12} {:>12} {:>12} {:>22} {:>22}",
+            "channel", "noise", "offset", "rms/noise before", "rms/noise after"
+        );
         for c in &t.channels {
             let _ = writeln!(
                 s,

@@ -90,13 +90,8 @@ pub fn analyse(problem: &Problem, x: &[f64], jac: &[f64], at: &Evaluation) -> Id
     let j = DMatrix::from_fn(m, n, |r, c| jac[c * m + r] * per_unit[c]);
     let info = j.transpose() * &j;
     let d: Vec<f64> = (0..n).map(|k| info[(k, k)].sqrt()).collect();
-    let scaled = DMatrix::from_fn(n, n, |a, b| {
-        if d[a] > 0.0 && d[b] > 0.0 {
-            info[(a, b)] / (d[a] * d[b])
-        } else {
-            0.0
-        }
-    });
+    let scaled =
+        DMatrix::from_fn(n, n, |a, b| if d[a] > 0.0 && d[b] > 0.0 { info[(a, b)] / (d[a] * d[b]) } else { 0.0 });
     let cost: f64 = at.residuals.iter().map(|r| r * r).sum();
     let used = at.weights.iter().flatten().flatten().filter(|w| **w > 0.0).count()
         + problem.tests.iter().map(|t| t.discontinuities.len()).sum::<usize>();

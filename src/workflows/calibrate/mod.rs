@@ -220,7 +220,10 @@ pub fn setup(base: &DeviceConfig, tests: &[TestInput], spec: &CalibrationSpec) -
     if !(spec.rtol > 0.0 && spec.rtol <= 1e-4) {
         return Err(CalibrationError::Setting {
             name: "rtol",
-            reason: format!("{} is outside (0, 1e-4]: a fit needs model runs far more accurate than the data", spec.rtol),
+            reason: format!(
+                "{} is outside (0, 1e-4]: a fit needs model runs far more accurate than the data",
+                spec.rtol
+            ),
         });
     }
     if tests.is_empty() {
@@ -260,21 +263,20 @@ pub fn setup(base: &DeviceConfig, tests: &[TestInput], spec: &CalibrationSpec) -
     // Starting trigger offsets and jumps, test by test, with the others as they are.
     for k in 0..problem.tests.len() {
         let start_x = problem.start();
-        let probe = problem.evaluate(&start_x).map_err(|reason| CalibrationError::Start {
-            test: problem.tests[k].name.clone(),
-            reason,
-        })?;
+        let probe = problem
+            .evaluate(&start_x)
+            .map_err(|reason| CalibrationError::Start { test: problem.tests[k].name.clone(), reason })?;
         let t = &problem.tests[k];
-        let d0 = if spec.fit_trigger_offset { initial_trigger_offset(t, &probe.model[k], &probe.events[k]) } else { 0.0 };
+        let d0 =
+            if spec.fit_trigger_offset { initial_trigger_offset(t, &probe.model[k], &probe.events[k]) } else { 0.0 };
         problem.tests[k].trigger_start_s = d0;
         // The baseline is what the recorder saw before the firing command.
         for ch in &mut problem.tests[k].channels {
             ch.noise = noise::estimate(&ch.times_s, &ch.values, -d0);
         }
-        let shifted = problem.evaluate(&start_x).map_err(|reason| CalibrationError::Start {
-            test: problem.tests[k].name.clone(),
-            reason,
-        })?;
+        let shifted = problem
+            .evaluate(&start_x)
+            .map_err(|reason| CalibrationError::Start { test: problem.tests[k].name.clone(), reason })?;
         let t = &problem.tests[k];
         let search_s = 1e-3;
         problem.tests[k].discontinuities =

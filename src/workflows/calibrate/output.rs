@@ -98,8 +98,7 @@ fn write_record(r: &CalibrationResult, path: &Path, provenance: &str) -> Result<
     let s: Vec<f64> = r.parameters.iter().map(|p| p.start).collect();
     w.write_f64_1d("/parameters/start", &s, "see unit", "starting value").map_err(a)?;
     let se: Vec<f64> = r.parameters.iter().map(|p| p.standard_error.unwrap_or(f64::NAN)).collect();
-    w.write_f64_1d("/parameters/standard_error", &se, "see unit", "standard error (NaN: not determined)")
-        .map_err(a)?;
+    w.write_f64_1d("/parameters/standard_error", &se, "see unit", "standard error (NaN: not determined)").map_err(a)?;
     let n = r.correlation.len();
     let flat: Vec<f64> = r.correlation.iter().flatten().copied().collect();
     w.write_f64_2d("/parameters/correlation", &flat, n, n, "-", "correlation matrix of the parameters").map_err(a)?;
@@ -108,14 +107,22 @@ fn write_record(r: &CalibrationResult, path: &Path, provenance: &str) -> Result<
     w.write_f64_1d("/iterations/cost", &cost, "-", "sum of squared weighted residuals per iteration").map_err(a)?;
     let np = r.parameters.len();
     let vals: Vec<f64> = r.iterations.iter().flat_map(|i| i.values.iter().copied()).collect();
-    w.write_f64_2d("/iterations/values", &vals, r.iterations.len(), np, "see /parameters/unit", "parameters per iteration")
-        .map_err(a)?;
+    w.write_f64_2d(
+        "/iterations/values",
+        &vals,
+        r.iterations.len(),
+        np,
+        "see /parameters/unit",
+        "parameters per iteration",
+    )
+    .map_err(a)?;
     w.create_group("/tests").map_err(a)?;
     for (ti, t) in r.problem.tests.iter().enumerate() {
         let g = format!("/tests/{}", sanitize(&t.name));
         w.create_group(&g).map_err(a)?;
         let tr = &r.tests[ti];
-        w.write_scalar_f64(&format!("{g}/trigger_offset"), tr.trigger_offset_s, "s", "fitted trigger offset").map_err(a)?;
+        w.write_scalar_f64(&format!("{g}/trigger_offset"), tr.trigger_offset_s, "s", "fitted trigger offset")
+            .map_err(a)?;
         for (c, ch) in t.channels.iter().enumerate() {
             let cg = format!("{g}/{}", ch.name);
             w.create_group(&cg).map_err(a)?;
@@ -128,10 +135,20 @@ fn write_record(r: &CalibrationResult, path: &Path, provenance: &str) -> Result<
             let after: Vec<f64> = r.curves_after.model[ti][c].iter().map(|m| m + off).collect();
             w.write_f64_1d(&format!("{cg}/model_after"), &after, &ch.unit, "calibrated model, with the fitted offsets")
                 .map_err(a)?;
-            w.write_f64_1d(&format!("{cg}/weight"), &r.curves_after.weights[ti][c], "-", "residual weight (0 in an event window)")
-                .map_err(a)?;
-            w.write_scalar_f64(&format!("{cg}/noise_sigma"), ch.noise.sigma(), &ch.unit, "noise level estimated from the channel")
-                .map_err(a)?;
+            w.write_f64_1d(
+                &format!("{cg}/weight"),
+                &r.curves_after.weights[ti][c],
+                "-",
+                "residual weight (0 in an event window)",
+            )
+            .map_err(a)?;
+            w.write_scalar_f64(
+                &format!("{cg}/noise_sigma"),
+                ch.noise.sigma(),
+                &ch.unit,
+                "noise level estimated from the channel",
+            )
+            .map_err(a)?;
         }
     }
     w.finish().map_err(a)?;
@@ -145,7 +162,8 @@ fn start_offset(r: &CalibrationResult, ti: usize, c: usize) -> f64 {
 
 /// A test name usable as an HDF5 group and a file stem.
 pub fn sanitize(name: &str) -> String {
-    let s: String = name.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect();
+    let s: String =
+        name.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect();
     if s.is_empty() {
         "test".to_string()
     } else {

@@ -193,11 +193,8 @@ impl TestProblem {
         union.sort_by(f64::total_cmp);
         union.dedup();
         for c in &mut out {
-            c.union_index = c
-                .times_s
-                .iter()
-                .map(|t| union.binary_search_by(|u| u.total_cmp(t)).unwrap_or_default())
-                .collect();
+            c.union_index =
+                c.times_s.iter().map(|t| union.binary_search_by(|u| u.total_cmp(t)).unwrap_or_default()).collect();
         }
         let n = out.len();
         Ok(TestProblem {
@@ -283,7 +280,10 @@ impl Problem {
 
     /// Number of residuals.
     pub fn n_residuals(&self) -> usize {
-        self.tests.iter().map(|t| t.channels.iter().map(|c| c.values.len()).sum::<usize>() + t.discontinuities.len()).sum()
+        self.tests
+            .iter()
+            .map(|t| t.channels.iter().map(|c| c.values.len()).sum::<usize>() + t.discontinuities.len())
+            .sum()
     }
 
     /// The residuals and model curves at fit vector `x`.
@@ -310,8 +310,9 @@ impl Problem {
         let t = &self.tests[ti];
         let values: Vec<f64> = self.parameters.iter().zip(x).map(|(p, u)| p.from_internal(*u)).collect();
         let d = self.trigger_s(t, x);
-        let (curves, events) =
-            t.run_model(&self.parameters, &values, d, self.settings.rtol).map_err(|e| format!("test {}: {e}", t.name))?;
+        let (curves, events) = t
+            .run_model(&self.parameters, &values, d, self.settings.rtol)
+            .map_err(|e| format!("test {}: {e}", t.name))?;
         let mut residuals = Vec::with_capacity(self.test_rows(ti));
         let mut weights = Vec::new();
         for (c, ch) in t.channels.iter().enumerate() {
@@ -411,7 +412,8 @@ impl Problem {
                 (k, first, col)
             })
             .collect();
-        let runs = self.parameters.len() * self.tests.len() + self.tests.iter().filter(|t| t.trigger_index.is_some()).count();
+        let runs =
+            self.parameters.len() * self.tests.len() + self.tests.iter().filter(|t| t.trigger_index.is_some()).count();
         for (k, first, col) in columns {
             jac[k * m + first..k * m + first + col.len()].copy_from_slice(&col);
         }
