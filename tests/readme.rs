@@ -47,8 +47,8 @@ fn every_command_of_the_readme_synopsis_runs_and_accepts_the_options_it_names() 
     let synopsis: Vec<String> = block_starting(&text, "```sh")
         .into_iter()
         .skip(1)
-        .chain(text.lines().skip_while(|l| !l.starts_with("pdd run [CONFIG]")).take(12).map(str::to_string))
-        .filter(|l| l.starts_with("pdd ") || l.starts_with("        ["))
+        .chain(text.lines().skip_while(|l| !l.starts_with("pdd run [CONFIG]")).take_while(|l| !l.starts_with("```")).map(str::to_string))
+        .filter(|l| l.starts_with("pdd ") || (l.starts_with(' ') && l.trim_start().starts_with('[')))
         .collect();
     let mut commands = Vec::new();
     let mut current = String::new();
@@ -89,6 +89,7 @@ fn every_command_of_the_readme_synopsis_runs_and_accepts_the_options_it_names() 
     let bench = dir.join("bench.json");
     let out_dir = |d: &str| dir.join(d).to_str().unwrap().to_string();
     let (plot_dir, report_dir) = (out_dir("plot"), out_dir("report"));
+    let (shot, cal_dir) = (out_dir("shot.csv"), out_dir("calibration"));
     let runs: Vec<Vec<&str>> = vec![
         vec!["run", "--rtol", "1e-6", "-o", run_s],
         vec!["check", reference_s],
@@ -98,6 +99,8 @@ fn every_command_of_the_readme_synopsis_runs_and_accepts_the_options_it_names() 
         vec!["report", run_s, "-o", &report_dir],
         vec!["export", run_s, "--csv", csv.to_str().unwrap()],
         vec!["bench", "--repeats", "1", "--no-flight", "-o", bench.to_str().unwrap()],
+        vec!["synth", "-o", &shot, "--seed", "3"],
+        vec!["calibrate", "--measured", &shot, "--fit", "gas_generator.heat.hc_GG", "-o", &cal_dir],
     ];
     for args in &runs {
         assert!(commands.iter().any(|c| c.split_whitespace().nth(1) == Some(args[0])), "{} not in the README", args[0]);
