@@ -295,6 +295,20 @@ pub struct RunResult {
 }
 
 impl RunResult {
+    fn new(options: &RunOptions, recorder: Recorder, metrics: RunMetrics, params: Arc<ModelParams>) -> Self {
+        RunResult {
+            options: options.clone(),
+            grid: recorder.grid,
+            steps: recorder.steps,
+            events: metrics.events,
+            summary: metrics.summary,
+            stats: metrics.stats,
+            reinits: metrics.reinits,
+            t_final_s: metrics.t_final_s,
+            outcome: metrics.outcome,
+            params,
+        }
+    }
     /// The largest balance residual this run may have (see [`balance_bound`]).
     pub fn balance_bound(&self) -> f64 {
         balance_bound(self.options.rtol, self.options.atol_scale)
@@ -351,18 +365,7 @@ pub fn simulate(device: &Device, options: &RunOptions) -> Result<RunResult, SimE
     }
     let mut recorder = Recorder::new(options.dt_output_s, options.dt_flight_s, setup.t_end_s);
     let metrics = setup.run(options.record.then_some(&mut recorder))?;
-    Ok(RunResult {
-        options: options.clone(),
-        grid: recorder.grid,
-        steps: recorder.steps,
-        events: metrics.events,
-        summary: metrics.summary,
-        stats: metrics.stats,
-        reinits: metrics.reinits,
-        t_final_s: metrics.t_final_s,
-        outcome: metrics.outcome,
-        params: setup.params,
-    })
+    Ok(RunResult::new(options, recorder, metrics, setup.params))
 }
 
 /// Runs a firing of `device` without recording any curve: events, peaks, exit velocity,
@@ -387,18 +390,7 @@ pub fn simulate_at(device: &Device, options: &RunOptions, times_s: &[f64]) -> Re
     let setup = Setup::new(device, options)?;
     let mut recorder = Recorder::at_times(times_s.to_vec(), setup.t_end_s);
     let metrics = setup.run(Some(&mut recorder))?;
-    Ok(RunResult {
-        options: options.clone(),
-        grid: recorder.grid,
-        steps: Recording::default(),
-        events: metrics.events,
-        summary: metrics.summary,
-        stats: metrics.stats,
-        reinits: metrics.reinits,
-        t_final_s: metrics.t_final_s,
-        outcome: metrics.outcome,
-        params: setup.params,
-    })
+    Ok(RunResult::new(options, recorder, metrics, setup.params))
 }
 
 /// The phase and full state at every solver step of a run (the states a Jacobian check or a
