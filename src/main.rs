@@ -333,8 +333,8 @@ enum Command {
     ///
     /// Writes into DIR: calibrated.json (an input file with the fitted values), calibration.json
     /// (values, standard errors, correlations, offsets, residuals before and after, warnings),
-    /// calibration.h5 (the same and the curves), fit_<test>.png/.svg and
-    /// residuals_<test>.png/.svg. A parameter pair the data cannot separate is named in a
+    /// calibration.h5 (the same and the curves), fit_TEST.png/.svg and
+    /// residuals_TEST.png/.svg (TEST: the file stem). A parameter pair the data cannot separate is named in a
     /// warning (e.g. "Cd and D_orifice ... enter only as the combination Cd D_orifice^2").
     /// Method and outputs: docs/calibration.md.
     ///

@@ -47,7 +47,12 @@ fn every_command_of_the_readme_synopsis_runs_and_accepts_the_options_it_names() 
     let synopsis: Vec<String> = block_starting(&text, "```sh")
         .into_iter()
         .skip(1)
-        .chain(text.lines().skip_while(|l| !l.starts_with("pdd run [CONFIG]")).take_while(|l| !l.starts_with("```")).map(str::to_string))
+        .chain(
+            text.lines()
+                .skip_while(|l| !l.starts_with("pdd run [CONFIG]"))
+                .take_while(|l| !l.starts_with("```"))
+                .map(str::to_string),
+        )
         .filter(|l| l.starts_with("pdd ") || (l.starts_with(' ') && l.trim_start().starts_with('[')))
         .collect();
     let mut commands = Vec::new();
