@@ -13,6 +13,29 @@ use pddsim::model::simulate::{SimError, DT_FLIGHT_DEFAULT_S};
 use pddsim::model::{simulate, Formulation, RunOptions};
 use pddsim::workflows::run::{failure_lines, summary_json, summary_text};
 
+/// Standard output that a closed pipe (`pdd converge | head`) does not turn into a panic: the
+/// command goes on (an archive still gets written) and only what nobody reads is dropped.
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        stdout_result(write!(std::io::stdout(), $($arg)*));
+    }};
+}
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        stdout_result(writeln!(std::io::stdout(), $($arg)*));
+    }};
+}
+
+fn stdout_result(result: std::io::Result<()>) {
+    if let Err(e) = result {
+        if e.kind() != std::io::ErrorKind::BrokenPipe {
+            eprintln!("error: cannot write to standard output: {e}");
+        }
+    }
+}
+
 /// Exit codes (also in the README).
 const EXIT_DISCREPANCY: u8 = 1;
 const EXIT_INPUT: u8 = 2;
@@ -453,7 +476,7 @@ fn bench(config: &Option<PathBuf>, output: &std::path::Path, repeats: u32, no_fl
             return ExitCode::from(EXIT_RUN);
         }
     };
-    print!("{}", pddsim::workflows::bench::bench_text(&runs, &costs));
+    out!("{}", pddsim::workflows::bench::bench_text(&runs, &costs));
     let text = serde_json::to_string_pretty(&report).unwrap_or_default() + "\n";
     match pddsim::io::write_atomically(output, text.as_bytes()) {
         Ok(()) => {
@@ -490,9 +513,9 @@ fn converge(config: &Option<PathBuf>, output: Option<PathBuf>, tightest: f64, js
     });
     eprintln!();
     if json {
-        println!("{}", serde_json::to_string_pretty(&ladder.to_json()).unwrap_or_default());
+        outln!("{}", serde_json::to_string_pretty(&ladder.to_json()).unwrap_or_default());
     } else {
-        print!("{}", ladder.table());
+        out!("{}", ladder.table());
     }
     if let Some(out) = output {
         match ladder.write_archive(&out) {
@@ -538,9 +561,9 @@ fn compare(
     match compare(reference, other, &opts) {
         Ok(c) => {
             if json {
-                println!("{}", serde_json::to_string_pretty(&c.to_json()).unwrap_or_default());
+                outln!("{}", serde_json::to_string_pretty(&c.to_json()).unwrap_or_default());
             } else {
-                print!("{c}");
+                out!("{c}");
             }
             // The table names them on stdout; JSON does too, but a reader of stderr must see it.
             if json {
@@ -655,9 +678,9 @@ fn run(config: &Option<PathBuf>, output: Option<PathBuf>, args: &RunArgs) -> Exi
         }
     };
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&summary_json(&run)).unwrap_or_default());
+        outln!("{}", serde_json::to_string_pretty(&summary_json(&run)).unwrap_or_default());
     } else {
-        print!("{}", summary_text(&run));
+        out!("{}", summary_text(&run));
     }
     if let Some(out) = output {
         let parameters = match input.config.resolved() {
@@ -817,7 +840,7 @@ fn check(config: &std::path::Path, set: &[String]) -> ExitCode {
         });
         return match model {
             Ok(_) => {
-                println!("{source}: valid");
+                outln!("{source}: valid");
                 ExitCode::SUCCESS
             }
             Err(e) => input_error(e),
@@ -846,7 +869,7 @@ fn main() -> ExitCode {
             match pddsim::workflows::plot::plot(&runs, &opts) {
                 Ok(files) => {
                     for f in &files {
-                        println!("{}", f.display());
+                        outln!("{}", f.display());
                     }
                     // A folder the user did not name must not be a surprise.
                     let chosen = if default_dir { " (the default folder; -o DIR writes elsewhere)" } else { "" };
@@ -886,8 +909,8 @@ fn main() -> ExitCode {
                     if let Some(w) = &out.warning {
                         eprintln!("{}", w.replacen("WARNING: ", "warning: ", 1));
                     }
-                    println!("{}", out.html.display());
-                    println!("{}", out.markdown.display());
+                    outln!("{}", out.html.display());
+                    outln!("{}", out.markdown.display());
                     ExitCode::SUCCESS
                 }
                 Err(e) => input_error(e),
@@ -990,7 +1013,7 @@ fn main() -> ExitCode {
                 &progress,
             ) {
                 Ok((text, files)) => {
-                    print!("{text}");
+                    out!("{text}");
                     for f in files {
                         eprintln!("wrote {}", f.display());
                     }

@@ -556,3 +556,23 @@ fn a_fraction_for_an_integer_parameter_must_be_a_whole_number() {
     let o = pdd(&["run", "--set", "mortar.shear_pins.N_pins=99"]);
     assert!(stderr(&o).contains("99 is out of range (allowed: integer 1..64)"), "{}", stderr(&o));
 }
+
+/// A reader that stops reading (`pdd converge | head -1`) must not make pdd panic: what nobody
+/// reads is dropped, the command finishes and keeps its exit code.
+#[test]
+fn a_closed_output_pipe_is_no_panic() {
+    for args in [&["converge", "--tightest", "1e-5"][..], &["run", "--rtol", "1e-6"][..]] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_pdd"))
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        // Close the reading end before pdd has written anything.
+        drop(child.stdout.take());
+        let out = child.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!stderr.contains("panicked"), "pdd {args:?}: {stderr}");
+        assert_eq!(out.status.code(), Some(0), "pdd {args:?}: {stderr}");
+    }
+}
