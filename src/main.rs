@@ -164,42 +164,8 @@ enum Command {
         /// CSV file to write (measured-data format)
         #[arg(short, long, value_name = "FILE.csv")]
         output: PathBuf,
-        /// Replace a parameter or switch first, as for pdd run (repeatable)
-        #[arg(long = "set", value_name = "PATH=VALUE[UNIT]")]
-        set: Vec<String>,
-        /// Sample rate of the pressures and the force (and every other channel but the velocity), Hz
-        #[arg(long, value_name = "HZ", default_value_t = 100e3, allow_negative_numbers = true)]
-        rate: f64,
-        /// Sample rate of v_pack_m_s (the video's frame rate), Hz
-        #[arg(long, value_name = "HZ", default_value_t = 10e3, allow_negative_numbers = true)]
-        velocity_rate: f64,
-        /// Noise sigma of a channel in its SI unit or with a unit, e.g. p_gg_pa=0.2MPa (repeatable); `none`: no noise on any channel
-        #[arg(long, value_name = "CHANNEL=SIGMA[UNIT]", allow_hyphen_values = true)]
-        noise: Vec<String>,
-        /// Constant offset of a channel, e.g. force_n=-150N (repeatable)
-        #[arg(long, value_name = "CHANNEL=VALUE[UNIT]", allow_hyphen_values = true)]
-        offset: Vec<String>,
-        /// Time from the firing command to the recorder's zero, s (events appear this much earlier)
-        #[arg(long, value_name = "S", default_value_t = 0.0, allow_negative_numbers = true)]
-        trigger_offset: f64,
-        /// Record before the recorder's zero, s (rounded to whole samples)
-        #[arg(long, value_name = "S", default_value_t = 2e-3, allow_negative_numbers = true)]
-        pre_trigger: f64,
-        /// Ring the force channel through the mount: natural frequency in Hz and damping ratio, e.g. 3000,0.05
-        #[arg(long, value_name = "FREQ_HZ,ZETA")]
-        ringing: Option<String>,
-        /// Seed of the noise: the same seed writes the same file
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Channels to write, comma-separated
-        #[arg(long, value_name = "a,b,c")]
-        channels: Option<String>,
-        /// Relative tolerance of the run (absolute-tolerance scale the same)
-        #[arg(long, default_value_t = 1e-8, allow_negative_numbers = true)]
-        rtol: f64,
-        /// Leave the test conditions (# temperature_c, ...) out of the header
-        #[arg(long)]
-        no_conditions: bool,
+        #[command(flatten)]
+        args: SynthArgs,
     },
     /// Validate a device file without running it: every error at once, exit code 2 on any.
     ///
@@ -736,18 +702,43 @@ fn apply_measured_conditions(
 }
 
 /// The options of `pdd synth` as the command line gives them.
+#[derive(clap::Args)]
 struct SynthArgs {
+    /// Replace a parameter or switch first, as for pdd run (repeatable)
+    #[arg(long = "set", value_name = "PATH=VALUE[UNIT]")]
     set: Vec<String>,
+    /// Sample rate of the pressures and the force (and every other channel but the velocity), Hz
+    #[arg(long, value_name = "HZ", default_value_t = 100e3, allow_negative_numbers = true)]
     rate: f64,
+    /// Sample rate of v_pack_m_s (the video's frame rate), Hz
+    #[arg(long, value_name = "HZ", default_value_t = 10e3, allow_negative_numbers = true)]
     velocity_rate: f64,
+    /// Noise sigma of a channel in its SI unit or with a unit, e.g. p_gg_pa=0.2MPa (repeatable); `none`: no noise on any channel
+    #[arg(long, value_name = "CHANNEL=SIGMA[UNIT]", allow_hyphen_values = true)]
     noise: Vec<String>,
+    /// Constant offset of a channel, e.g. force_n=-150N (repeatable)
+    #[arg(long, value_name = "CHANNEL=VALUE[UNIT]", allow_hyphen_values = true)]
     offset: Vec<String>,
+    /// Time from the firing command to the recorder's zero, s (events appear this much earlier)
+    #[arg(long, value_name = "S", default_value_t = 0.0, allow_negative_numbers = true)]
     trigger_offset: f64,
+    /// Record before the recorder's zero, s (rounded to whole samples)
+    #[arg(long, value_name = "S", default_value_t = 2e-3, allow_negative_numbers = true)]
     pre_trigger: f64,
+    /// Ring the force channel through the mount: natural frequency in Hz and damping ratio, e.g. 3000,0.05
+    #[arg(long, value_name = "FREQ_HZ,ZETA")]
     ringing: Option<String>,
+    /// Seed of the noise: the same seed writes the same file
+    #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Channels to write, comma-separated
+    #[arg(long, value_name = "a,b,c")]
     channels: Option<String>,
+    /// Relative tolerance of the run (absolute-tolerance scale the same)
+    #[arg(long, default_value_t = 1e-8, allow_negative_numbers = true)]
     rtol: f64,
+    /// Leave the test conditions (# temperature_c, ...) out of the header
+    #[arg(long)]
     no_conditions: bool,
 }
 
@@ -935,38 +926,7 @@ fn main() -> ExitCode {
                 RunArgs { set, rtol, atol, solver, dt, dt_flight, t_end, time_limit, json, flight, conditions_from };
             run(&config, output, &args)
         }
-        Command::Synth {
-            config,
-            output,
-            set,
-            rate,
-            velocity_rate,
-            noise,
-            offset,
-            trigger_offset,
-            pre_trigger,
-            ringing,
-            seed,
-            channels,
-            rtol,
-            no_conditions,
-        } => {
-            let args = SynthArgs {
-                set,
-                rate,
-                velocity_rate,
-                noise,
-                offset,
-                trigger_offset,
-                pre_trigger,
-                ringing,
-                seed,
-                channels,
-                rtol,
-                no_conditions,
-            };
-            synth(&config, &output, &args)
-        }
+        Command::Synth { config, output, args } => synth(&config, &output, &args),
         Command::Check { config, set } => check(&config, &set),
         Command::Calibrate {
             config,
@@ -990,8 +950,7 @@ fn main() -> ExitCode {
                 channels.iter().map(|c| pddsim::workflows::calibrate::command::channel_name(c)).collect();
             let channels = match channels {
                 Ok(c) => c,
-                Err(pddsim::workflows::calibrate::command::CommandError::Input(e)) => return input_error(e),
-                Err(pddsim::workflows::calibrate::command::CommandError::Fit(e)) => return input_error(e),
+                Err(e) => return input_error(e),
             };
             let spec = pddsim::workflows::calibrate::CalibrationSpec {
                 fit,

@@ -159,26 +159,25 @@ pub fn measured_csv_text(run: &RunData) -> String {
 /// `pdd export RUN --csv OUT --format measured`: writes the measured-data CSV atomically, after
 /// reading it back with the measured-data reader; returns the path written.
 pub fn export_measured_csv(run: &Path, out: &Path) -> Result<PathBuf, Error> {
-    crate::io::archive::check_output_file(out).map_err(|reason| Error::BadOption {
-        option: "--csv",
-        value: out.display().to_string(),
-        reason: format!("cannot write there: {reason}"),
-    })?;
-    crate::io::archive::remove_stale_temporaries(out);
-    let data = RunData::load(run)?;
-    let text = measured_csv_text(&data);
-    MeasuredRun::parse(&text, &out.display().to_string())?;
-    crate::io::write_atomically(out, text.as_bytes()).map_err(|source| Error::Io {
-        file: out.to_path_buf(),
-        action: "write",
-        source,
-    })?;
-    Ok(out.to_path_buf())
+    write_export(run, out, |data| {
+        let text = measured_csv_text(data);
+        MeasuredRun::parse(&text, &out.display().to_string())?;
+        Ok(text)
+    })
 }
 
 /// `pdd export RUN --csv OUT`: writes the table atomically (whole or not at all); returns the
 /// path written.
 pub fn export_csv(run: &Path, out: &Path, units: Units) -> Result<PathBuf, Error> {
+    write_export(run, out, |data| Ok(csv_text(data, units)))
+}
+
+/// Checks `out` before any work, reads the archive, renders it and writes the text atomically.
+fn write_export(
+    run: &Path,
+    out: &Path,
+    render: impl FnOnce(&RunData) -> Result<String, Error>,
+) -> Result<PathBuf, Error> {
     crate::io::archive::check_output_file(out).map_err(|reason| Error::BadOption {
         option: "--csv",
         value: out.display().to_string(),
@@ -186,7 +185,7 @@ pub fn export_csv(run: &Path, out: &Path, units: Units) -> Result<PathBuf, Error
     })?;
     crate::io::archive::remove_stale_temporaries(out);
     let data = RunData::load(run)?;
-    let text = csv_text(&data, units);
+    let text = render(&data)?;
     crate::io::write_atomically(out, text.as_bytes()).map_err(|source| Error::Io {
         file: out.to_path_buf(),
         action: "write",

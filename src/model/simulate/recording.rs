@@ -158,7 +158,6 @@ impl Recorder {
     /// run are not recorded.
     pub(super) fn at_times(times_s: Vec<f64>, t_end_s: f64) -> Self {
         let mut rec = Recorder::new(t_end_s, t_end_s, t_end_s);
-        rec.last_index = times_s.len();
         rec.sample_times_s = Some(times_s);
         rec
     }

@@ -32,7 +32,7 @@ impl From<Error> for CommandError {
 
 /// The measured column for a `--channels` entry: a column name (`p_gg_pa`) or its model
 /// channel's short name (`p_gg`, `force`, `v_pack`).
-pub fn channel_name(arg: &str) -> Result<String, CommandError> {
+pub fn channel_name(arg: &str) -> Result<String, String> {
     let arg = arg.trim();
     if let Some(c) = CHANNELS.iter().find(|c| c.name == arg || c.archive_channel == arg || short_name(c.name) == arg) {
         return Ok(c.name.to_string());
@@ -41,10 +41,10 @@ pub fn channel_name(arg: &str) -> Result<String, CommandError> {
     let hint = crate::config::suggest(arg, names.iter().copied())
         .map(|s| format!(" (did you mean `{s}`?)"))
         .unwrap_or_default();
-    Err(CommandError::Input(format!(
+    Err(format!(
         "--channels: unknown channel `{arg}`{hint}; the measured channels are {} (or p_gg, p_pl, force, v_pack)",
         names.join(", ")
-    )))
+    ))
 }
 
 /// A column name without its unit suffix (`p_gg_pa` -> `p_gg`, `v_pack_m_s` -> `v_pack`).
@@ -181,17 +181,7 @@ pub fn run(
     progress: &dyn Fn(&str),
 ) -> Result<(String, Vec<PathBuf>), CommandError> {
     // The output folder is checked before any work.
-    if out_dir.is_file() {
-        return Err(CommandError::Input(format!("-o {}: is a file; give a folder", out_dir.display())));
-    }
-    let parent = out_dir.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    if !parent.is_dir() {
-        return Err(CommandError::Input(format!(
-            "-o {}: the folder {} does not exist",
-            out_dir.display(),
-            parent.display()
-        )));
-    }
+    output::check_output_folder(out_dir)?;
     let (tests, lines) = load_tests(base, files, &spec.fit)?;
     for l in &lines {
         progress(l);

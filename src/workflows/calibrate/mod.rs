@@ -132,6 +132,8 @@ pub struct ChannelResult {
     pub unit: String,
     pub sigma: f64,
     pub baseline_sigma: Option<f64>,
+    /// The channel offset at the start and after the fit, in the channel's unit.
+    pub offset_start: f64,
     pub offset: f64,
     pub offset_se: Option<f64>,
     pub before: ResidualStats,
@@ -260,27 +262,38 @@ pub fn setup(base: &DeviceConfig, tests: &[TestInput], spec: &CalibrationSpec) -
         }
     }
     let mut problem = Problem { parameters, tests: test_problems, settings, n_fit };
-    // Starting trigger offsets and jumps, test by test, with the others as they are.
+    // Per test (each runs alone): the trigger offset, noise baseline, jumps and channel offsets
+    // to start from.
+    let start_x = problem.start();
     for k in 0..problem.tests.len() {
-        let start_x = problem.start();
-        let probe = problem
-            .evaluate(&start_x)
-            .map_err(|reason| CalibrationError::Start { test: problem.tests[k].name.clone(), reason })?;
+        let name = problem.tests[k].name.clone();
+        let start_err = |reason| CalibrationError::Start { test: name.clone(), reason };
+        let probe = problem.evaluate_test(k, &start_x).map_err(start_err)?;
         let t = &problem.tests[k];
-        let d0 =
-            if spec.fit_trigger_offset { initial_trigger_offset(t, &probe.model[k], &probe.events[k]) } else { 0.0 };
+        let d0 = if spec.fit_trigger_offset { initial_trigger_offset(t, &probe.model, &probe.events) } else { 0.0 };
         problem.tests[k].trigger_start_s = d0;
         // The baseline is what the recorder saw before the firing command.
         for ch in &mut problem.tests[k].channels {
             ch.noise = noise::estimate(&ch.times_s, &ch.values, -d0);
         }
-        let shifted = problem
-            .evaluate(&start_x)
-            .map_err(|reason| CalibrationError::Start { test: problem.tests[k].name.clone(), reason })?;
-        let t = &problem.tests[k];
+        let shifted = problem.evaluate_test(k, &start_x).map_err(start_err)?;
+        let t = &mut problem.tests[k];
         let search_s = 1e-3;
-        problem.tests[k].discontinuities =
-            problem::find_discontinuities(t, &shifted.model[k], &shifted.events[k], d0, 8.0, search_s);
+        t.discontinuities = problem::find_discontinuities(t, &shifted.model, &shifted.events, d0, 8.0, search_s);
+        // Channel offsets start at the pre-firing difference between data and model.
+        for (c, ch) in t.channels.iter().enumerate() {
+            let mut diffs: Vec<f64> = ch
+                .times_s
+                .iter()
+                .zip(&ch.values)
+                .zip(&shifted.model[c])
+                .filter(|((tt, _), _)| **tt + d0 < 0.0)
+                .map(|((_, y), m)| y - m)
+                .collect();
+            if diffs.len() >= noise::MIN_BASELINE_SAMPLES {
+                t.offset_start[c] = noise::median(&mut diffs);
+            }
+        }
     }
     Ok(problem)
 }
@@ -296,15 +309,7 @@ fn initial_trigger_offset(t: &TestProblem, model: &[Vec<f64>], events: &[(EventK
             let m = &model[c];
             let j = ch.times_s.partition_point(|x| *x <= te - d);
             if let Some(jump) = problem::model_jump(m, j, 8.0 * ch.noise.sigma()) {
-                let (i, _) = ch.values.windows(2).enumerate().fold((0, f64::NEG_INFINITY), |best, (i, w)| {
-                    let s = (w[1] - w[0]) * jump.signum();
-                    if s > best.1 {
-                        (i + 1, s)
-                    } else {
-                        best
-                    }
-                });
-                if i > 0 {
+                if let Some(i) = problem::largest_step(&ch.times_s, &ch.values, jump.signum(), None) {
                     let measured = 0.5 * (ch.times_s[i - 1] + ch.times_s[i]);
                     return te - measured;
                 }
@@ -399,28 +404,7 @@ pub fn calibrate(
 ) -> Result<CalibrationResult, CalibrationError> {
     let started = Instant::now();
     let problem = setup(base, tests, spec)?;
-    let mut x0 = problem.start();
-    let before = problem
-        .evaluate(&x0)
-        .map_err(|reason| CalibrationError::Start { test: problem.tests[0].name.clone(), reason })?;
-    // Channel offsets start at the pre-firing difference between data and model.
-    for (ti, t) in problem.tests.iter().enumerate() {
-        for (c, ch) in t.channels.iter().enumerate() {
-            if let Some(k) = t.offset_index[c] {
-                let mut diffs: Vec<f64> = ch
-                    .times_s
-                    .iter()
-                    .zip(&ch.values)
-                    .zip(&before.model[ti][c])
-                    .filter(|((tt, _), _)| **tt + problem_trigger(t) < 0.0)
-                    .map(|((_, y), m)| y - m)
-                    .collect();
-                if diffs.len() >= noise::MIN_BASELINE_SAMPLES {
-                    x0[k] = noise::median(&mut diffs) / ch.noise.sigma();
-                }
-            }
-        }
-    }
+    let x0 = problem.start();
     let before = problem
         .evaluate(&x0)
         .map_err(|reason| CalibrationError::Start { test: problem.tests[0].name.clone(), reason })?;
@@ -479,7 +463,7 @@ pub fn calibrate(
             .set(p.path, *v)
             .map_err(|e| CalibrationError::Parameter { path: p.path.to_string(), reason: e.to_string() })?;
     }
-    let (_, triggers_start, _) = problem.unpack(&x0);
+    let (_, triggers_start, offsets_start) = problem.unpack(&x0);
     let tests_out = problem
         .tests
         .iter()
@@ -499,10 +483,11 @@ pub fn calibrate(
                     unit: ch.unit.clone(),
                     sigma: ch.noise.sigma(),
                     baseline_sigma: ch.noise.baseline,
+                    offset_start: offsets_start[ti][c],
                     offset: offsets[ti][c],
                     offset_se: t.offset_index[c].and_then(|k| ident.standard_error[k]),
-                    before: stats(&problem, &before, ti, c, &x0),
-                    after: stats(&problem, &after, ti, c, &x),
+                    before: stats(ch, &before.model[ti][c], &before.weights[ti][c], offsets_start[ti][c]),
+                    after: stats(ch, &after.model[ti][c], &after.weights[ti][c], offsets[ti][c]),
                 })
                 .collect(),
             events: t
@@ -541,21 +526,13 @@ pub fn calibrate(
     })
 }
 
-fn problem_trigger(t: &TestProblem) -> f64 {
-    t.trigger_start_s
-}
-
-/// Residual statistics of channel `c` of test `ti` at `x`, in noise units.
-fn stats(problem: &Problem, e: &Evaluation, ti: usize, c: usize, x: &[f64]) -> ResidualStats {
-    let t = &problem.tests[ti];
-    let ch = &t.channels[c];
-    let (_, _, offsets) = problem.unpack(x);
+/// Residual statistics of a channel with the model `m`, weights `w` and channel offset
+/// `offset`, in noise units.
+fn stats(ch: &problem::ChannelData, m: &[f64], w: &[f64], offset: f64) -> ResidualStats {
     let sigma = ch.noise.sigma();
-    let w = &e.weights[ti][c];
-    let m = &e.model[ti][c];
     let (mut sw, mut s1, mut s2, mut used, mut excluded) = (0.0, 0.0, 0.0, 0, 0);
     for i in 0..ch.values.len() {
-        let r = (m[i] + offsets[ti][c] - ch.values[i]) / sigma;
+        let r = (m[i] + offset - ch.values[i]) / sigma;
         sw += w[i];
         s1 += w[i] * r;
         s2 += w[i] * r * r;

@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{json, Value};
 
-use crate::io::archive::ArchiveWriter;
+use crate::io::archive::{folder_problem, ArchiveWriter};
 use crate::io::write_atomically;
 use crate::workflows::plot::figure::{Axis, Figure, LineStyle, Panel, Series, SeriesKind};
 use crate::workflows::plot::render::write_figure;
@@ -129,7 +129,8 @@ fn write_record(r: &CalibrationResult, path: &Path, provenance: &str) -> Result<
             let off = tr.channels[c].offset;
             w.write_f64_1d(&format!("{cg}/time"), &ch.times_s, "s", "recorder time").map_err(a)?;
             w.write_f64_1d(&format!("{cg}/measured"), &ch.values, &ch.unit, "measured samples").map_err(a)?;
-            let before: Vec<f64> = r.curves_before.model[ti][c].iter().map(|m| m + start_offset(r, ti, c)).collect();
+            let before: Vec<f64> =
+                r.curves_before.model[ti][c].iter().map(|m| m + r.tests[ti].channels[c].offset_start).collect();
             w.write_f64_1d(&format!("{cg}/model_before"), &before, &ch.unit, "model at the start, with its offsets")
                 .map_err(a)?;
             let after: Vec<f64> = r.curves_after.model[ti][c].iter().map(|m| m + off).collect();
@@ -153,11 +154,6 @@ fn write_record(r: &CalibrationResult, path: &Path, provenance: &str) -> Result<
     }
     w.finish().map_err(a)?;
     Ok(())
-}
-
-fn start_offset(r: &CalibrationResult, ti: usize, c: usize) -> f64 {
-    let (_, _, offsets) = r.problem.unpack(&r.start_vector);
-    offsets[ti][c]
 }
 
 /// A test name usable as an HDF5 group and a file stem.
@@ -193,7 +189,8 @@ fn figures(r: &CalibrationResult, ti: usize) -> (Figure, Figure) {
     let mut res_panels = Vec::new();
     for (c, ch) in t.channels.iter().enumerate() {
         let (scale, unit) = display(&ch.unit);
-        let before: Vec<f64> = r.curves_before.model[ti][c].iter().map(|m| m + start_offset(r, ti, c)).collect();
+        let before: Vec<f64> =
+            r.curves_before.model[ti][c].iter().map(|m| m + r.tests[ti].channels[c].offset_start).collect();
         let after: Vec<f64> = r.curves_after.model[ti][c].iter().map(|m| m + tr.channels[c].offset).collect();
         fit_panels.push(Panel {
             title: format!("{} (noise {:.3} {unit})", ch.name, ch.noise.sigma() * scale),
@@ -236,27 +233,23 @@ fn figures(r: &CalibrationResult, ti: usize) -> (Figure, Figure) {
     )
 }
 
+/// Refuses an output folder that cannot be made before any work: a file where it or a folder
+/// above it should be, or a missing parent (the output folder itself is created, its parent
+/// must exist).
+pub fn check_output_folder(dir: &Path) -> Result<(), Error> {
+    let parent = dir.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let problem = folder_problem(dir, true).or_else(|| folder_problem(parent, false));
+    match problem {
+        Some(reason) => Err(Error::BadOption { option: "-o", value: dir.display().to_string(), reason }),
+        None => Ok(()),
+    }
+}
+
 /// Writes every output into `dir` (created if missing; its parent must exist). Returns the
 /// files written.
 pub fn write_outputs(r: &CalibrationResult, dir: &Path, provenance: &Value) -> Result<Vec<PathBuf>, Error> {
-    if dir.is_file() {
-        return Err(Error::BadOption {
-            option: "--output",
-            value: dir.display().to_string(),
-            reason: "is a file; give a folder for the calibration's outputs".to_string(),
-        });
-    }
-    let parent = match dir.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    if !parent.is_dir() {
-        return Err(Error::BadOption {
-            option: "--output",
-            value: dir.display().to_string(),
-            reason: format!("the folder {} does not exist", parent.display()),
-        });
-    }
+    check_output_folder(dir)?;
+    let parent = dir.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     let name = dir.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_else(|| "calibration".to_string());
     let tmp = parent.join(format!(".{name}.tmp-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);

@@ -74,6 +74,8 @@ pub struct TestProblem {
     pub offset_index: Vec<Option<usize>>,
     /// The trigger offset the fit starts from, s.
     pub trigger_start_s: f64,
+    /// The channel offsets the fit starts from, in each channel's unit.
+    pub offset_start: Vec<f64>,
 }
 
 /// A test's model at its samples: per channel the curve, and the event times.
@@ -105,11 +107,11 @@ pub struct Evaluation {
 }
 
 /// One test's part of an [`Evaluation`].
-struct TestEvaluation {
-    residuals: Vec<f64>,
-    model: Vec<Vec<f64>>,
-    weights: Vec<Vec<f64>>,
-    events: Vec<(EventKind, f64)>,
+pub(super) struct TestEvaluation {
+    pub(super) residuals: Vec<f64>,
+    pub(super) model: Vec<Vec<f64>>,
+    pub(super) weights: Vec<Vec<f64>>,
+    pub(super) events: Vec<(EventKind, f64)>,
 }
 
 /// Everything the fit varies: the parameters, then per test its trigger offset and channel
@@ -206,6 +208,7 @@ impl TestProblem {
             trigger_index: None,
             offset_index: vec![None; n],
             trigger_start_s: 0.0,
+            offset_start: vec![0.0; n],
         })
     }
 
@@ -227,7 +230,8 @@ impl TestProblem {
         let mut options = RunOptions::new(Formulation::Ida, rtol);
         options.stop_at_e4 = false;
         let t_last = model_times.last().copied().unwrap_or(0.0);
-        options.t_end_s = Some((t_last * (1.0 + 1e-9) + 1e-9).min(device.numerics.t_max_s.max(t_last + 1e-9)));
+        // Just past the last sample, so that the run covers every one.
+        options.t_end_s = Some(t_last * (1.0 + 1e-9) + 1e-9);
         let run = simulate_at(&device, &options, &model_times).map_err(|e| e.to_string())?;
         let grid = &run.grid;
         if grid.is_empty() {
@@ -275,15 +279,19 @@ impl Problem {
         for (k, p) in self.parameters.iter().enumerate() {
             x[k] = p.to_internal(p.start);
         }
+        for t in &self.tests {
+            for (c, ch) in t.channels.iter().enumerate() {
+                if let Some(k) = t.offset_index[c] {
+                    x[k] = t.offset_start[c] / ch.noise.sigma();
+                }
+            }
+        }
         x
     }
 
     /// Number of residuals.
     pub fn n_residuals(&self) -> usize {
-        self.tests
-            .iter()
-            .map(|t| t.channels.iter().map(|c| c.values.len()).sum::<usize>() + t.discontinuities.len())
-            .sum()
+        (0..self.tests.len()).map(|ti| self.test_rows(ti)).sum()
     }
 
     /// The residuals and model curves at fit vector `x`.
@@ -306,7 +314,7 @@ impl Problem {
     }
 
     /// Test `ti` alone at fit vector `x`: its rows of the residuals, its curves.
-    fn evaluate_test(&self, ti: usize, x: &[f64]) -> Result<TestEvaluation, String> {
+    pub(super) fn evaluate_test(&self, ti: usize, x: &[f64]) -> Result<TestEvaluation, String> {
         let t = &self.tests[ti];
         let values: Vec<f64> = self.parameters.iter().zip(x).map(|(p, u)| p.from_internal(*u)).collect();
         let d = self.trigger_s(t, x);
@@ -452,6 +460,23 @@ pub fn model_jump(m: &[f64], j: usize, min_size: f64) -> Option<f64> {
     (jump.abs() > min_size && jump.abs() > 5.0 * neighbours).then_some(jump)
 }
 
+/// The sample `i` whose first difference `y_i - y_{i-1}` is the largest in the direction
+/// `sign` (the first of equals), among the samples within `near = (t, half_width)` of a time
+/// or among all; None when there is no such sample.
+pub fn largest_step(times: &[f64], values: &[f64], sign: f64, near: Option<(f64, f64)>) -> Option<usize> {
+    let mut best: Option<(usize, f64)> = None;
+    for i in 1..values.len() {
+        if near.is_some_and(|(t, half)| (times[i] - t).abs() > half) {
+            continue;
+        }
+        let step = (values[i] - values[i - 1]) * sign;
+        if best.is_none_or(|(_, s)| step > s) {
+            best = Some((i, step));
+        }
+    }
+    best.map(|(i, _)| i)
+}
+
 /// Finds the discontinuities of the model curves at the start (`at`, trigger offset `d`) and
 /// where the data show each: the largest step of the same sign within `search_s` of the
 /// modelled one. A modelled jump counts when [`model_jump`] finds one of at least
@@ -479,19 +504,8 @@ pub fn find_discontinuities(
             }
             let Some(jump) = model_jump(m, j, threshold_sigma * sigma) else { continue };
             // The measured step: the largest first difference of the same sign nearby.
-            let y = &ch.values;
-            let mut best: Option<(usize, f64)> = None;
-            for i in 1..y.len() {
-                if (ch.times_s[i] - t_rec).abs() > search_s {
-                    continue;
-                }
-                let step = (y[i] - y[i - 1]) * jump.signum();
-                if best.is_none_or(|(_, s)| step > s) {
-                    best = Some((i, step));
-                }
-            }
-            if let Some((i, step)) = best {
-                if step > 0.5 * jump.abs() {
+            if let Some(i) = largest_step(&ch.times_s, &ch.values, jump.signum(), Some((t_rec, search_s))) {
+                if (ch.values[i] - ch.values[i - 1]) * jump.signum() > 0.5 * jump.abs() {
                     out.push(Discontinuity {
                         channel: c,
                         event: kind,
