@@ -265,11 +265,10 @@ fn the_command_writes_a_calibrated_input_file_and_a_record_and_refuses_bad_reque
     assert!((value - 40_000.0).abs() < 3.5 * se, "{value} ± {se}");
     assert_eq!(js["tests"][0]["channels"].as_array().unwrap().len(), 3, "--channels chose three");
     assert!(js["tests"][0]["channels"][0]["residual_before"]["rms_sigma"].as_f64().unwrap() > 1.0);
-    let h5 = Command::new("h5ls").arg("-r").arg(out.join("calibration.h5")).output();
-    if let Ok(h5) = h5 {
-        let listing = String::from_utf8_lossy(&h5.stdout);
-        assert!(listing.contains("/tests/shot/force_n/model_after"), "{listing}");
-    }
+    // h5ls comes with hdf5-tools, which the test set-up installs.
+    let h5 = Command::new("h5ls").arg("-r").arg(out.join("calibration.h5")).output().expect("h5ls (hdf5-tools)");
+    let listing = String::from_utf8_lossy(&h5.stdout);
+    assert!(listing.contains("/tests/shot/force_n/model_after"), "{listing}");
     // Bad requests: a count, a misspelt path, a misspelt channel, a missing output folder.
     let cases: [(&[&str], &str); 4] = [
         (&["--fit", "gas_generator.initiators.n_init"], "whole number"),

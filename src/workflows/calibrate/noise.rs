@@ -8,7 +8,8 @@
 //!   normal variable is 0.6745 of its standard deviation, so `σ = MAD(d) / (0.6745 √6)`. The
 //!   median ignores the few samples around steps (pin release) and fast rises. The estimate
 //!   used is then the RMS of the `d_i` within four such sigmas, which keeps that robustness
-//!   with a far smaller scatter (about 4 % on 400 samples instead of 8 %).
+//!   with less scatter (on 400 white-noise samples, 4.9 % relative instead of 6.9 %;
+//!   docs/calibration.md).
 //! - **baseline**: the standard deviation of the samples before the firing command (recorder
 //!   time below `firing_s`, the firing command's recorder time), where the device is at rest, when there are at least
 //!   [`MIN_BASELINE_SAMPLES`] of them.
