@@ -297,3 +297,31 @@ fn the_command_writes_a_calibrated_input_file_and_a_record_and_refuses_bad_reque
     assert!(debris.is_empty(), "{debris:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_cost_stays_continuous_while_the_pin_break_crosses_samples() {
+    // A staircase is what the event windows exist to prevent: moving the burn rate in small
+    // steps moves E2 across about a dozen 10 us samples, and without the windows every crossing
+    // would switch the ~28 sigma residual of the 7.5 kN load step (about 780 in the cost).
+    use pddsim::workflows::calibrate::setup;
+    let base = DeviceConfig::reference();
+    let measured = firing(&base, 81, 1.0e-3);
+    let spec = CalibrationSpec { fit: vec![BETA0.to_string()], ..Default::default() };
+    let problem = setup(&base, &[test_input(&base, "shot", measured)], &spec).unwrap();
+    assert_eq!(problem.tests[0].discontinuities.len(), 1, "the E2 step of the load is windowed");
+    let beta0 = &problem.parameters[0];
+    let mut x = problem.start();
+    let mut costs = Vec::new();
+    let mut e2 = Vec::new();
+    for k in 0..41 {
+        x[0] = beta0.to_internal(beta0.start * (1.0 + 4e-4 * (k as f64 - 20.0)));
+        let e = problem.evaluate(&x).unwrap();
+        costs.push(e.residuals.iter().map(|r| r * r).sum::<f64>());
+        e2.push(e.events[0].iter().find(|(kind, _)| kind.thesis_code() == Some(2)).unwrap().1);
+    }
+    let moved_samples = (e2[0] - e2[40]).abs() / 1e-5;
+    assert!(moved_samples > 5.0, "E2 moved only {moved_samples:.1} samples");
+    // The cost's second differences: smooth curvature, no steps of hundreds.
+    let worst = costs.windows(3).map(|w| (w[2] - 2.0 * w[1] + w[0]).abs()).fold(0.0, f64::max);
+    assert!(worst < 100.0, "cost second difference {worst:.1} over steps: {costs:?}");
+}
