@@ -179,6 +179,17 @@ impl Device {
                 "the skirt gap must be smaller than the bore radius".to_string(),
             );
         }
+        if let Some(snag) = &self.effects.pack_snag {
+            if snag.x_end_m <= snag.x_start_m {
+                return fail(
+                    &["effects.pack_snag.x_start", "effects.pack_snag.x_end"],
+                    format!(
+                        "the snag must end after it starts (x_end {} m > x_start {} m)",
+                        snag.x_end_m, snag.x_start_m
+                    ),
+                );
+            }
+        }
         if self.test.kind == TestKind::Flight && self.test.ground {
             return fail(&["test.kind", "test.ground"], "a flight has no ground: set test.ground to false".to_string());
         }

@@ -12,8 +12,9 @@ use serde::de::{DeserializeSeed, Deserializer, MapAccess, SeqAccess, Visitor};
 use serde_json::{Map, Number, Value};
 
 use super::device::TestKind;
+use super::effects::{effect_spec, EFFECTS};
 use super::error::{suggest, suggest_path, type_name, ConfigError};
-use super::schema::{option_spec, spec, Device, OptionKind, OptionSpec, ParamSpec, OPTIONS, SCHEMA};
+use super::schema::{option_spec, spec, Device, OptionKind, OptionSpec, ParamSpec, When, OPTIONS, SCHEMA};
 use super::units;
 use super::{FORMAT, REFERENCE_JSON, REFERENCE_SOURCE};
 
@@ -182,11 +183,90 @@ impl DeviceConfig {
     }
 
     fn applies(&self, s: &ParamSpec) -> bool {
-        s.when.applies(self.test_kind())
+        match s.when {
+            When::Effect(name) => self.effect_present(name),
+            when => when.applies(self.test_kind()),
+        }
+    }
+
+    /// Whether the file holds the group `effects.<name>` (the effect is on).
+    pub(super) fn effect_present(&self, name: &str) -> bool {
+        self.root.get("effects").and_then(|e| e.get(name)).is_some()
+    }
+
+    /// Names of the effects present, in [`EFFECTS`] order.
+    pub fn effects_on(&self) -> Vec<&'static str> {
+        EFFECTS.iter().filter(|e| self.effect_present(e.name)).map(|e| e.name).collect()
+    }
+
+    fn unknown_effect(&self, name: &str) -> ConfigError {
+        ConfigError::Unknown {
+            file: self.source.clone(),
+            path: format!("effects.{name}"),
+            suggestion: suggest(name, EFFECTS.iter().map(|e| e.name)),
+        }
+    }
+
+    /// Switches the effect on with every parameter at its start value (SI); re-validates;
+    /// unchanged on error. An effect already on is reset to its start values.
+    pub fn enable_effect(&mut self, name: &str) -> Result<(), ConfigError> {
+        let effect = effect_spec(name).ok_or_else(|| self.unknown_effect(name))?;
+        let mut group = Map::new();
+        for p in effect.parameters {
+            let s = spec(p.path).ok_or_else(|| self.unknown_parameter(p.path))?;
+            let key = p.path.rsplit('.').next().unwrap_or(p.path);
+            let mut param = Map::new();
+            param.insert("value".to_string(), Value::from(p.start_si));
+            param.insert("unit".to_string(), Value::from(s.unit));
+            group.insert(key.to_string(), Value::Object(param));
+        }
+        let mut root = self.root.clone();
+        let Some(top) = root.as_object_mut() else {
+            return Err(ConfigError::WrongType {
+                file: self.source.clone(),
+                path: "(document)".to_string(),
+                expected: "an object",
+                found: type_name(&root),
+            });
+        };
+        let effects = top.entry("effects").or_insert_with(|| Value::Object(Map::new()));
+        let Some(effects) = effects.as_object_mut() else {
+            return Err(ConfigError::WrongType {
+                file: self.source.clone(),
+                path: "effects".to_string(),
+                expected: "an object (a group)",
+                found: "another value",
+            });
+        };
+        effects.insert(name.to_string(), Value::Object(group));
+        *self = DeviceConfig::from_value(root, &self.source)?;
+        Ok(())
+    }
+
+    /// Switches the effect off (removes its group; the `effects` group too when it is left
+    /// empty, so enabling and disabling gives back the document as it was). An effect that is
+    /// off stays off.
+    pub fn disable_effect(&mut self, name: &str) -> Result<(), ConfigError> {
+        effect_spec(name).ok_or_else(|| self.unknown_effect(name))?;
+        let mut root = self.root.clone();
+        if let Some(top) = root.as_object_mut() {
+            let now_empty = match top.get_mut("effects").and_then(Value::as_object_mut) {
+                Some(effects) => {
+                    effects.remove(name);
+                    effects.iter().all(|(k, _)| is_comment(k))
+                }
+                None => false,
+            };
+            if now_empty && top.get("effects").and_then(Value::as_object).is_some_and(|e| e.is_empty()) {
+                top.remove("effects");
+            }
+        }
+        *self = DeviceConfig::from_value(root, &self.source)?;
+        Ok(())
     }
 
     /// The parameters this configuration holds (those of the schema that apply to its test
-    /// kind), in file order.
+    /// kind, and those of the effects it holds), in file order.
     pub fn paths(&self) -> Vec<&'static ParamSpec> {
         SCHEMA.iter().filter(|s| self.applies(s)).collect()
     }
@@ -346,6 +426,15 @@ impl DeviceConfig {
                 path: "test.closed_bomb".to_string(),
                 message: "the tank group is allowed only when `test.kind` is \"closed_bomb\"".to_string(),
             });
+        }
+        for effect in EFFECTS {
+            if self.effect_present(effect.name) && !(effect.applies)(self.test_kind()) {
+                return Err(ConfigError::BadValue {
+                    file: file(),
+                    path: format!("effects.{}", effect.name),
+                    message: format!("the effect has nothing to act on in a {} test", self.test_kind()),
+                });
+            }
         }
         for s in self.paths() {
             self.read_param(s)?;

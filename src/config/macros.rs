@@ -9,6 +9,7 @@
 //! field: Type = group { items },             // a sub-struct, declared here
 //! field: Type = shared { items },            // another instance of a sub-struct declared by a `group`
 //! field: Type = closed_bomb_group { items }, // Option<Type>, present only for `test.kind` closed_bomb
+//! field: Type = effect_group { items },      // Option<Type>, present when `effects.<field>` is in the file
 //! field: String = metadata("name"),          // the document's `name`
 //! ```
 //!
@@ -17,7 +18,9 @@
 //! a validated document into the device (`Device::from_document`) and the reverse listing of the
 //! device's values by path (`Device::parameter_values`). A `shared` instance must list the same
 //! fields as its `group`, which the compiler checks through the struct literal it builds.
-//! Parameters of a `closed_bomb_group` get `When::ClosedBomb`, all others `When::Always`.
+//! Parameters of a `closed_bomb_group` get `When::ClosedBomb`, those of an `effect_group`
+//! `When::Effect("<field>")` (the field's name is the effect's name in the file), all others
+//! `When::Always`.
 
 use super::document::{DeviceConfig, OptionValue};
 use super::error::ConfigError;
@@ -126,6 +129,7 @@ macro_rules! device_schema {
 
     // ---- field types and docs -------------------------------------------------------------------
     (@type closed_bomb_group $ty:ident) => { Option<$ty> };
+    (@type effect_group $ty:ident) => { Option<$ty> };
     (@type $kind:ident $ty:ident) => { $ty };
 
     (@doc param $ty:ident ($path:literal, $unit:literal, $range:expr, $desc:literal)) => {
@@ -152,6 +156,9 @@ macro_rules! device_schema {
         $( $crate::config::macros::device_schema!(@declare $kind $fty $args); )*
     };
     (@declare closed_bomb_group $ty:ident $body:tt) => {
+        $crate::config::macros::device_schema!(@declare group $ty $body);
+    };
+    (@declare effect_group $ty:ident $body:tt) => {
         $crate::config::macros::device_schema!(@declare group $ty $body);
     };
     (@declare $kind:ident $ty:ident $args:tt) => {};
@@ -190,6 +197,19 @@ macro_rules! device_schema {
     ) => {
         $crate::config::macros::device_schema!(@tables [$($params)*] [$($switches)*] $($rest)*);
     };
+    // An effect: its parameters carry the effect's name, the field's.
+    (@tables [$($params:tt)*] [$($switches:tt)*]
+        $(#[$field_attr:meta])* $field:ident : $ty:ident = effect_group {
+            $(#![$attr:meta])*
+            $( $(#[$pattr:meta])* $pfield:ident : $pty:ident = param $pargs:tt , )*
+        } , $($rest:tt)*
+    ) => {
+        $crate::config::macros::device_schema!(@tables
+            [$($params)* $( $crate::config::macros::device_schema!(@effect_spec $field $pargs), )*]
+            [$($switches)*]
+            $($rest)*
+        );
+    };
     // A group of parameters only (of any kind): all its entries in one step.
     (@tables [$($params:tt)*] [$($switches:tt)*]
         $(#[$field_attr:meta])* $field:ident : $ty:ident = $kind:ident {
@@ -227,6 +247,15 @@ macro_rules! device_schema {
             description: $desc,
         }
     };
+    (@effect_spec $name:ident ($path:literal, $unit:literal, $range:expr, $desc:literal)) => {
+        $crate::config::schema::ParamSpec {
+            path: $path,
+            unit: $unit,
+            range: $range,
+            when: $crate::config::schema::When::Effect(stringify!($name)),
+            description: $desc,
+        }
+    };
     (@spec $kind:ident ($path:literal, $unit:literal, $range:expr, $desc:literal)) => {
         $crate::config::schema::ParamSpec {
             path: $path,
@@ -242,7 +271,17 @@ macro_rules! device_schema {
         $(#![$attr:meta])*
         $( $(#[$field_attr:meta])* $field:ident : $fty:ident = $kind:ident $args:tt , )*
     }) => {
-        $ty { $( $field: $crate::config::macros::device_schema!(@read $doc, $fty, $kind $args), )* }
+        $ty { $( $field: $crate::config::macros::device_schema!(@read_field $doc, $field, $fty, $kind $args), )* }
+    };
+    (@read_field $doc:ident, $field:ident, $ty:ident, effect_group $body:tt) => {
+        if $doc.effect_present(stringify!($field)) {
+            Some($crate::config::macros::device_schema!(@read $doc, $ty, group $body))
+        } else {
+            None
+        }
+    };
+    (@read_field $doc:ident, $field:ident, $ty:ident, $kind:ident $args:tt) => {
+        $crate::config::macros::device_schema!(@read $doc, $ty, $kind $args)
     };
     (@read $doc:ident, $ty:ident, shared $body:tt) => {
         $crate::config::macros::device_schema!(@read $doc, $ty, group $body)
@@ -275,6 +314,11 @@ macro_rules! device_schema {
         $crate::config::macros::device_schema!(@values $out, $value, group $body);
     };
     (@values $out:ident, $value:expr, closed_bomb_group $body:tt) => {
+        if let Some(present) = &$value {
+            $crate::config::macros::device_schema!(@values $out, present, group $body);
+        }
+    };
+    (@values $out:ident, $value:expr, effect_group $body:tt) => {
         if let Some(present) = &$value {
             $crate::config::macros::device_schema!(@values $out, present, group $body);
         }

@@ -11,6 +11,7 @@
 //!   range, description), from which [`SCHEMA`], [`OPTIONS`] and the [`Device`] structs are
 //!   generated (the macro is in `macros.rs`);
 //! - `document`: [`DeviceConfig`], the document as written, validated, with get/set by path;
+//! - `effects`: [`EFFECTS`], the library of candidate physical effects of the `effects` group;
 //! - `device`: the switch enums, [`Device::reference`] and the checks between parameters;
 //! - `error`: [`ConfigError`] and the "did you mean" suggestions;
 //! - [`units`]: the engineering units accepted in files and their conversion to SI.
@@ -20,6 +21,7 @@
 
 mod device;
 mod document;
+mod effects;
 mod error;
 mod macros;
 pub mod schema;
@@ -27,12 +29,14 @@ pub mod units;
 
 pub use device::{InitiatorModel, TestKind, INITIATOR_MODELS, TEST_KINDS};
 pub use document::{DeviceConfig, OptionValue, ResolvedParam};
+pub use effects::{effect_spec, EffectParam, EffectSpec, EFFECTS};
 pub use error::ConfigError;
 pub(crate) use error::{suggest, suggest_path};
 pub use schema::{
-    option_spec, spec, Air, Ambient, Chamber, Device, Environment, GasGenerator, Grain, Gravity, Initiators, Lid,
-    ModelOptions, Mortar, Numerics, OptionKind, OptionSpec, Orifices, Pack, ParamSpec, Piston, Propellant, Range,
-    Seals, ShearPins, Tank, TestSetup, Tube, Vent, WallHeat, When, OPTIONS, SCHEMA,
+    option_spec, spec, Air, Ambient, BurstDiskOpening, Chamber, CondensedPhase, Device, Effects, Environment,
+    GasGenerator, GgHeatLoss, Grain, Gravity, IgnitionDelay, Initiators, Lid, ModelOptions, Mortar, MountCompliance,
+    Numerics, OptionKind, OptionSpec, Orifices, Pack, PackSnag, PackStiffness, ParamSpec, Piston, PistonBreakaway,
+    Propellant, Range, SealBlowby, Seals, ShearPins, Tank, TestSetup, Tube, Vent, WallHeat, When, OPTIONS, SCHEMA,
 };
 
 /// The value of the top-level `format` field this module reads and writes.

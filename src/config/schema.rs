@@ -28,7 +28,7 @@ impl Range {
         Range { min, min_open: false, max, max_open: false, integer: true }
     }
 
-    const fn real(min: f64, min_open: bool, max: f64, max_open: bool) -> Range {
+    pub const fn real(min: f64, min_open: bool, max: f64, max_open: bool) -> Range {
         Range { min, min_open, max, max_open, integer: false }
     }
 
@@ -93,14 +93,20 @@ pub enum When {
     Always,
     /// Only when `test.kind` is `"closed_bomb"`.
     ClosedBomb,
+    /// Only when the effect group `effects.<name>` is in the file (the name is the group's).
+    Effect(&'static str),
 }
 
 impl When {
-    /// Whether a parameter with this condition belongs to a device of test kind `kind`.
+    /// Whether a parameter with this condition belongs to every device of test kind `kind`.
+    /// An effect's parameters belong to a device only when its file holds the effect
+    /// ([`DeviceConfig::paths`](super::DeviceConfig::paths) knows that); by the kind alone they
+    /// do not.
     pub fn applies(self, kind: TestKind) -> bool {
         match self {
             When::Always => true,
             When::ClosedBomb => kind == TestKind::ClosedBomb,
+            When::Effect(_) => false,
         }
     }
 }
@@ -407,6 +413,68 @@ device_schema! {
             radiation: bool = switch("model.radiation",
                 "Radiative heat loss eps_gas eps_w sigma A (Tg^4 - Tw^4) on top of convection (ignored when heat_loss is false)"),
         },
+        effects: Effects = group {
+            //! Candidate physical effects beyond the thesis' model (docs/effects.md). Each is
+            //! off unless its group is in the file; a present group needs every parameter.
+            piston_breakaway: PistonBreakaway = effect_group {
+                //! Piston icing: the stack sticks until its drive exceeds the Coulomb limit
+                //! plus a break-away force, once (docs/effects.md §1).
+                f_breakaway_n: f64 = param("effects.piston_breakaway.F_breakaway", "N", POSITIVE,
+                    "Extra force the ice holds the stack with until it first moves (docs/effects.md §1)"),
+            },
+            seal_blowby: SealBlowby = effect_group {
+                //! A leak from the plenum (or the closed-bomb tank) to ambient (docs/effects.md §2).
+                leak_area_eff_m2: f64 = param("effects.seal_blowby.A_leak", "m2", POSITIVE,
+                    "Effective leak area Cd A from the plenum (or tank) to ambient for the whole run (docs/effects.md §2)"),
+            },
+            gg_heat_loss: GgHeatLoss = effect_group {
+                //! Pressure-dependent extra convection in the gas generator (docs/effects.md §3).
+                hc_extra_w_m2k: f64 = param("effects.gg_heat_loss.hc_extra", "W/m2K", POSITIVE,
+                    "Extra GG convection coefficient at p_gg = P_h: h = hc_extra (p_gg/P_h)^n_p (docs/effects.md §3)"),
+                p_h_pa: f64 = param("effects.gg_heat_loss.P_h", "Pa", POSITIVE,
+                    "Reference pressure of the extra GG convection (docs/effects.md §3)"),
+                n_p: f64 = param("effects.gg_heat_loss.n_p", "-", Range::real(0.0, false, 2.0, false),
+                    "Pressure exponent of the extra GG convection, 0.8 for turbulent convection h ~ rho^0.8 (docs/effects.md §3)"),
+            },
+            ignition_delay: IgnitionDelay = effect_group {
+                //! The grain starts to burn only a delay after the initiator output starts
+                //! (docs/effects.md §4).
+                t_ign_s: f64 = param("effects.ignition_delay.t_ign", "s", POSITIVE,
+                    "Delay from the start of the initiator output to the start of the grain's burning (docs/effects.md §4)"),
+            },
+            burst_disk_opening: BurstDiskOpening = effect_group {
+                //! The orifice area grows linearly after E1 (docs/effects.md §5).
+                t_open_s: f64 = param("effects.burst_disk_opening.t_open", "s", POSITIVE,
+                    "Time over which the orifice flow area grows from 0 to full after E1 (docs/effects.md §5)"),
+            },
+            mount_compliance: MountCompliance = effect_group {
+                //! The mortar on the load cell through a spring-damper (docs/effects.md §6).
+                f_mount_hz: f64 = param("effects.mount_compliance.f_mount", "Hz", POSITIVE,
+                    "Natural frequency of the mortar on its load cell (docs/effects.md §6)"),
+                zeta_mount: f64 = param("effects.mount_compliance.zeta_mount", "-", FRACTION,
+                    "Damping ratio of the mortar on its load cell (docs/effects.md §6)"),
+            },
+            pack_stiffness: PackStiffness = effect_group {
+                //! The pack spring in the firing is a multiple of the bench law (docs/effects.md §7).
+                stiffness_factor: f64 = param("effects.pack_stiffness.stiffness_factor", "-", POSITIVE,
+                    "Factor on the bench spring law C_pack exp(k_pack x) in the firing (docs/effects.md §7)"),
+            },
+            condensed_phase: CondensedPhase = effect_group {
+                //! A mass fraction of the burnt propellant stays condensed (docs/effects.md §8).
+                x_condensed: f64 = param("effects.condensed_phase.x_condensed", "-", OPEN_UNIT,
+                    "Mass fraction of the burnt propellant that stays condensed and does not join the gas (docs/effects.md §8)"),
+            },
+            pack_snag: PackSnag = effect_group {
+                //! A local extra friction on the pack, for tests only: no candidate of the
+                //! library (docs/effects.md §9).
+                f_snag_n: f64 = param("effects.pack_snag.F_snag", "N", POSITIVE,
+                    "Peak extra Coulomb friction on the pack inside the snag (docs/effects.md §9)"),
+                x_start_m: f64 = param("effects.pack_snag.x_start", "m", NON_NEGATIVE,
+                    "Pack displacement where the snag begins (docs/effects.md §9)"),
+                x_end_m: f64 = param("effects.pack_snag.x_end", "m", POSITIVE,
+                    "Pack displacement where the snag ends, > x_start (docs/effects.md §9)"),
+            },
+        },
     }
 }
 
@@ -425,8 +493,9 @@ pub fn schema_markdown() -> String {
     let mut s = String::from("| path | SI unit | allowed | description |\n|---|---|---|---|\n");
     for p in SCHEMA {
         let when = match p.when {
-            When::Always => "",
-            When::ClosedBomb => " (only when `test.kind` is `closed_bomb`)",
+            When::Always => String::new(),
+            When::ClosedBomb => " (only when `test.kind` is `closed_bomb`)".to_string(),
+            When::Effect(name) => format!(" (only when the effect `effects.{name}` is on)"),
         };
         s.push_str(&format!(
             "| `{}` | {} | {} | {}{} |\n",

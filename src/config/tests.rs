@@ -266,7 +266,7 @@ fn set_and_get_by_path() {
         e => panic!("{e}"),
     }
     assert!(cfg.get("test.closed_bomb.V_tank").is_err());
-    assert_eq!(cfg.paths().len(), SCHEMA.len() - 2);
+    assert_eq!(cfg.paths().len(), count(When::Always));
     for s in cfg.paths() {
         let v = cfg.get(s.path).unwrap();
         cfg.set(s.path, v).unwrap();
@@ -282,6 +282,11 @@ fn set_and_get_by_path() {
     assert!(matches!(DeviceConfig::from_file("/nonexistent/device.json"), Err(ConfigError::Io { .. })));
 }
 
+/// Number of schema parameters with the condition `when`.
+fn count(when: When) -> usize {
+    SCHEMA.iter().filter(|s| s.when == when).count()
+}
+
 #[test]
 fn closed_bomb_needs_its_tank_and_only_then() {
     let cfg = DeviceConfig::from_value(closed_bomb(), "bomb.json").unwrap();
@@ -289,7 +294,7 @@ fn closed_bomb_needs_its_tank_and_only_then() {
     let tank = d.test.tank.unwrap();
     assert!((tank.volume_m3 - 250e-6).abs() < 1e-18);
     assert!((tank.wall_area_m2 - 0.025).abs() < 1e-15);
-    assert_eq!(cfg.paths().len(), SCHEMA.len());
+    assert_eq!(cfg.paths().len(), count(When::Always) + count(When::ClosedBomb));
     let mut v = closed_bomb();
     v["test"].as_object_mut().unwrap().remove("closed_bomb");
     assert_eq!(parse(&v).unwrap_err().path(), Some("test.closed_bomb"));
@@ -325,7 +330,7 @@ fn reference_holds_every_schema_path_and_resolves() {
         assert!(lookup(&v, o.path).is_ok(), "{}", o.path);
     }
     let r = DeviceConfig::reference().resolved().unwrap();
-    assert_eq!(r.len(), SCHEMA.len() - 2);
+    assert_eq!(r.len(), count(When::Always));
     assert!(r.iter().all(|p| !p.source.is_empty() && !p.description.is_empty()));
 }
 

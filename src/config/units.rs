@@ -20,7 +20,7 @@ const fn u(name: &'static str, si: &'static str, factor: f64) -> UnitDef {
 /// The SI units used by the schema; each converts to itself.
 pub const SI_UNITS: &[&str] = &[
     "-", "kg", "m", "m2", "m3", "s", "K", "Pa", "N", "rad", "m/s", "m/s2", "1/m", "1/K", "kg/m3", "m3/kg", "kg/mol",
-    "J/mol", "W/m2K", "J/kgK", "N s/m",
+    "J/mol", "W/m2K", "J/kgK", "N s/m", "Hz",
 ];
 
 /// Engineering units and their conversion to SI (exact factors where a definition exists).
@@ -41,6 +41,7 @@ pub const UNITS: &[UnitDef] = &[
     u("mL", "m3", 1e-6),
     u("L", "m3", 1e-3),
     u("ms", "s", 1e-3),
+    u("kHz", "Hz", 1e3),
     u("us", "s", 1e-6),
     u("µs", "s", 1e-6),
     UnitDef { name: "degC", si: "K", factor: 1.0, offset: 273.15 },
