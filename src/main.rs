@@ -359,6 +359,55 @@ enum Command {
         #[arg(long, default_value_t = 40)]
         max_iterations: usize,
     },
+    /// Finds where a calibrated model and a measured firing still disagree, and names the missing physical effect.
+    ///
+    /// The test's conditions come from the file's header. The ordinary parameters (burn-rate
+    /// coefficient and orifice discharge coefficient by default, --fit to choose), the trigger
+    /// offset and the channel offsets are calibrated first, so an ordinary miscalibration is not
+    /// taken for missing physics. The residual is then diagnosed per channel and per phase
+    /// between events (bias, RMS against the noise level estimated from the data, lag-1
+    /// autocorrelation, spectral peak). Every candidate effect of the library is fitted in turn
+    /// with the ordinary parameters and ranked by an effective-sample-size BIC; the best is kept
+    /// only if its gain is significant, then a second one on top while the gain stays so.
+    ///
+    /// Verdicts: "effect found" (the residual is then at the noise level; DIR/updated.json has
+    /// the effect switched on), "no missing effect" (nothing is changed), "ambiguous" (two
+    /// candidates explain these channels equally well; the measurement that would separate them
+    /// is named), "unexplained" (a structured gap no candidate explains, with where and when).
+    ///
+    /// Writes DIR/discrepancy.json, DIR/report.html, overlay and residual figures, and
+    /// DIR/updated.json when an effect is found. Exit codes: 0 done (any verdict), 2 bad input,
+    /// 3 the baseline cannot be fitted. The effects and the statistics: docs/effects.md.
+    ///
+    /// Example: pdd discrepancy data/reference.json --measured shot.csv -o out/gap
+    Discrepancy {
+        /// Device input file (JSON); default: the embedded reference device. It must have no effect switched on.
+        config: Option<PathBuf>,
+        /// Measured CSV file of the firing (docs/measured-data.md)
+        #[arg(long, value_name = "TEST.csv")]
+        measured: PathBuf,
+        /// Output folder (created; its parent must exist)
+        #[arg(short, long, value_name = "DIR")]
+        output: PathBuf,
+        /// Ordinary parameters calibrated with every model, comma-separated (default: gas_generator.propellant.beta0,gas_generator.orifices.Cd)
+        #[arg(long, value_delimiter = ',', value_name = "PATH[,PATH...]")]
+        fit: Vec<String>,
+        /// Candidate effects, comma-separated (default: every candidate of the library for the test kind)
+        #[arg(long, value_delimiter = ',', value_name = "EFFECT[,EFFECT...]")]
+        candidates: Vec<String>,
+        /// Channels to use (default: every measured channel the model has): p_gg, p_pl, force, v_pack or the column names
+        #[arg(long, value_delimiter = ',', value_name = "CH[,CH...]")]
+        channels: Vec<String>,
+        /// Replace a parameter of the starting configuration (repeatable), as in pdd run
+        #[arg(long = "set", value_name = "PATH=VALUE[UNIT]")]
+        set: Vec<String>,
+        /// Relative tolerance of the model runs
+        #[arg(long, default_value_t = 1e-8, allow_negative_numbers = true)]
+        rtol: f64,
+        /// Most effects named together
+        #[arg(long, default_value_t = 2)]
+        max_effects: usize,
+    },
     /// A qualification summary (HTML and Markdown) that stands without the input file.
     ///
     /// It holds the device and test, the key metrics, the event table, the figures, every
@@ -928,6 +977,59 @@ fn main() -> ExitCode {
         }
         Command::Synth { config, output, args } => synth(&config, &output, &args),
         Command::Check { config, set } => check(&config, &set),
+        Command::Discrepancy { config, measured, output, fit, candidates, channels, set, rtol, max_effects } => {
+            let input = read_input(&config)
+                .and_then(|(text, source)| pddsim::workflows::check::load_edited(&text, &source, &set));
+            let input = match input {
+                Ok(x) => x,
+                Err(e) => return input_error(e),
+            };
+            let channels: Result<Vec<String>, _> =
+                channels.iter().map(|c| pddsim::workflows::calibrate::command::channel_name(c)).collect();
+            let channels = match channels {
+                Ok(c) => c,
+                Err(e) => return input_error(e),
+            };
+            if !(rtol > 0.0 && rtol <= 1e-4) {
+                return input_error(format!(
+                    "--rtol {rtol}: must lie in (0, 1e-4]: a fit needs model runs far more accurate than the data"
+                ));
+            }
+            if max_effects == 0 {
+                return input_error("--max-effects 0: at least one effect must be allowed".to_string());
+            }
+            let spec = pddsim::workflows::discrepancy::DiscrepancySpec {
+                ordinary: fit,
+                candidates: (!candidates.is_empty()).then_some(candidates),
+                channels: (!channels.is_empty()).then_some(channels),
+                rtol,
+                max_effects,
+                ..Default::default()
+            };
+            let command_line = std::env::args().collect::<Vec<_>>().join(" ");
+            let progress = |line: &str| eprintln!("{line}");
+            match pddsim::workflows::discrepancy::command::run(
+                &input.config,
+                &measured,
+                &spec,
+                &output,
+                &command_line,
+                &progress,
+            ) {
+                Ok((_, text, files)) => {
+                    out!("{text}");
+                    for f in files {
+                        eprintln!("wrote {}", f.display());
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(pddsim::workflows::calibrate::command::CommandError::Input(e)) => input_error(e),
+                Err(pddsim::workflows::calibrate::command::CommandError::Fit(e)) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(EXIT_RUN)
+                }
+            }
+        }
         Command::Calibrate {
             config,
             measured,

@@ -10,7 +10,9 @@
 
 use serde_json::{Map, Value};
 
-use crate::config::{option_spec, spec, ConfigError, DeviceConfig, OptionKind, Range, FORMAT, REFERENCE_JSON, SCHEMA};
+use crate::config::{
+    effect_spec, option_spec, spec, ConfigError, DeviceConfig, OptionKind, Range, FORMAT, REFERENCE_JSON, SCHEMA,
+};
 
 /// Most repairs [`check_document`] makes before it stops (a file has about 100 fields).
 const MAX_REPAIRS: usize = 500;
@@ -84,6 +86,16 @@ pub fn apply_set(root: &mut Value, arg: &str, cfg_for_suggestions: &DeviceConfig
         return Err(usage());
     }
     if let Some(s) = spec(path) {
+        // A parameter of an effect the document does not have switches the effect on, with its
+        // other parameters at the library's start values (docs/effects.md).
+        if let Some(effect) = path.strip_prefix("effects.").and_then(|r| r.split('.').next()).and_then(effect_spec) {
+            if get(root, &format!("effects.{}", effect.name)).is_none() {
+                for p in effect.parameters {
+                    let unit = spec(p.path).map_or("", |s| s.unit);
+                    put(root, p.path, serde_json::json!({"value": p.start_si, "unit": unit}));
+                }
+            }
+        }
         let (value, unit) = split_number(text)
             .ok_or_else(|| format!("--set {arg}: `{text}` is not a number with an optional unit (e.g. 2.5mm)"))?;
         let mut object = get(root, path).and_then(Value::as_object).cloned().unwrap_or_default();

@@ -12,6 +12,7 @@ pub mod check;
 pub mod compare;
 pub mod conditions;
 pub mod converge;
+pub mod discrepancy;
 pub mod error;
 pub mod export;
 pub mod plot;

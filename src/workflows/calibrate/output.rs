@@ -248,13 +248,7 @@ pub fn check_output_folder(dir: &Path) -> Result<(), Error> {
 /// Writes every output into `dir` (created if missing; its parent must exist). Returns the
 /// files written.
 pub fn write_outputs(r: &CalibrationResult, dir: &Path, provenance: &Value) -> Result<Vec<PathBuf>, Error> {
-    check_output_folder(dir)?;
-    let parent = dir.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = dir.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_else(|| "calibration".to_string());
-    let tmp = parent.join(format!(".{name}.tmp-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir(&tmp).map_err(io_err(&tmp, "create a temporary folder"))?;
-    let written = (|| -> Result<Vec<String>, Error> {
+    write_folder(dir, |tmp| {
         let mut files = Vec::new();
         let cfg = tmp.join("calibrated.json");
         write_atomically(&cfg, r.calibrated.to_json().as_bytes()).map_err(io_err(&cfg, "write"))?;
@@ -268,16 +262,34 @@ pub fn write_outputs(r: &CalibrationResult, dir: &Path, provenance: &Value) -> R
         for ti in 0..r.problem.tests.len() {
             let stem = sanitize(&r.problem.tests[ti].name);
             let (fit, res) = figures(r, ti);
-            for p in write_figure(&fit, &tmp, &format!("fit_{stem}"))? {
-                files.push(p.file_name().unwrap_or_default().to_string_lossy().to_string());
+            for p in write_figure(&fit, tmp, &format!("fit_{stem}"))? {
+                files.push(file_name(&p));
             }
-            for p in write_figure(&res, &tmp, &format!("residuals_{stem}"))? {
-                files.push(p.file_name().unwrap_or_default().to_string_lossy().to_string());
+            for p in write_figure(&res, tmp, &format!("residuals_{stem}"))? {
+                files.push(file_name(&p));
             }
         }
         Ok(files)
-    })();
-    let files = match written {
+    })
+}
+
+/// The file name of a path written into a folder.
+pub fn file_name(p: &Path) -> String {
+    p.file_name().unwrap_or_default().to_string_lossy().to_string()
+}
+
+/// Fills an output folder atomically: `fill` writes its files (returning their names) into a
+/// temporary folder beside `dir`; they then replace those of the same name in `dir` (or the
+/// temporary folder becomes `dir`), so a failure or a kill leaves no half-written result under
+/// the final names. Returns the paths written.
+pub fn write_folder(dir: &Path, fill: impl FnOnce(&Path) -> Result<Vec<String>, Error>) -> Result<Vec<PathBuf>, Error> {
+    check_output_folder(dir)?;
+    let parent = dir.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let name = dir.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_else(|| "output".to_string());
+    let tmp = parent.join(format!(".{name}.tmp-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir(&tmp).map_err(io_err(&tmp, "create a temporary folder"))?;
+    let files = match fill(&tmp) {
         Ok(f) => f,
         Err(e) => {
             let _ = std::fs::remove_dir_all(&tmp);

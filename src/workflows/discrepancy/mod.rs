@@ -1,0 +1,542 @@
+//! The model-gap workflow (`pdd discrepancy`): where a calibrated model and a measured firing
+//! still disagree, which physical effect of the library explains it, and how far the gap
+//! shrinks once that effect is in the model. docs/effects.md gives the effects, the
+//! statistics and the verdicts.
+//!
+//! The steps, each a part below:
+//! 1. the baseline: the test's conditions applied, then the ordinary parameters, the trigger
+//!    offset and the channel offsets calibrated ([`crate::workflows::calibrate`]), so that an
+//!    ordinary miscalibration is not taken for missing physics;
+//! 2. the diagnosis of its residual per channel and phase ([`diagnosis`]);
+//! 3. every candidate effect of [`crate::config::EFFECTS`] fitted in turn with the ordinary
+//!    parameters and the offsets, ranked by the gain of an effective-sample-size Bayesian
+//!    information criterion ([`criterion`]); the best kept only if its gain is significant,
+//!    then a second one on top while the gain stays significant;
+//! 4. the verdict: an effect found (and the residual then at the noise level), no missing
+//!    effect, two candidates ambiguous on these channels (with the measurement that would tell
+//!    them apart), or a gap no candidate explains ([`output`] writes it all).
+
+pub mod command;
+pub mod criterion;
+pub mod diagnosis;
+pub mod output;
+
+use std::time::Instant;
+
+use crate::config::{effect_spec, Device, DeviceConfig, EffectSpec, TestKind, EFFECTS};
+use crate::io::measured::CHANNELS;
+use crate::model::simulate::{simulate_at, Formulation, RunOptions};
+use crate::workflows::calibrate::{calibrate, CalibrationError, CalibrationResult, CalibrationSpec, TestInput};
+
+use criterion::Gain;
+use diagnosis::{ChannelDiagnosis, NoiseTest};
+
+/// What the workflow fits and how it judges.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DiscrepancySpec {
+    /// The ordinary parameters calibrated with every model (empty: [`default_ordinary`]).
+    pub ordinary: Vec<String>,
+    /// The candidate effects (None: every candidate of the library that applies to the test).
+    pub candidates: Option<Vec<String>>,
+    /// Measured channels to use (None: all the model has).
+    pub channels: Option<Vec<String>>,
+    pub rtol: f64,
+    /// Most iterations of each fit.
+    pub max_iterations: usize,
+    /// Most effects named together.
+    pub max_effects: usize,
+    /// The smallest criterion gain that counts as significant.
+    pub min_gain: f64,
+    /// Two candidates whose gains differ by less are not told apart.
+    pub ambiguity_margin: f64,
+    pub noise_test: NoiseTest,
+}
+
+impl Default for DiscrepancySpec {
+    fn default() -> Self {
+        DiscrepancySpec {
+            ordinary: Vec::new(),
+            candidates: None,
+            channels: None,
+            rtol: 1e-8,
+            max_iterations: 30,
+            max_effects: 2,
+            min_gain: 10.0,
+            ambiguity_margin: 10.0,
+            noise_test: NoiseTest::default(),
+        }
+    }
+}
+
+/// The ordinary parameters of a test kind: those a propellant lot and a machining tolerance
+/// change from firing to firing (the burn-rate coefficient, the orifice discharge
+/// coefficient). Parameters a bench measures (pack, seals, walls) stay as given, so that a
+/// change of them shows as an effect.
+pub fn default_ordinary(_kind: TestKind) -> Vec<String> {
+    ["gas_generator.propellant.beta0", "gas_generator.orifices.Cd"].iter().map(|s| s.to_string()).collect()
+}
+
+/// The verdict of the workflow.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    EffectFound,
+    NoMissingEffect,
+    Ambiguous,
+    Unexplained,
+}
+
+impl Verdict {
+    pub fn name(self) -> &'static str {
+        match self {
+            Verdict::EffectFound => "effect found",
+            Verdict::NoMissingEffect => "no missing effect",
+            Verdict::Ambiguous => "ambiguous",
+            Verdict::Unexplained => "unexplained",
+        }
+    }
+}
+
+/// One fitted parameter of a model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Value {
+    pub path: String,
+    pub unit: String,
+    pub value: f64,
+    pub standard_error: Option<f64>,
+}
+
+/// One model fitted to the test: the baseline, or the baseline with effects.
+#[derive(Debug, Clone)]
+pub struct ModelFit {
+    /// The effects switched on (empty for the baseline).
+    pub effects: Vec<String>,
+    pub fit: Option<CalibrationResult>,
+    pub diagnosis: Vec<ChannelDiagnosis>,
+    /// Against the model it extends (None for the baseline or a fit that failed).
+    pub gain: Option<Gain>,
+    /// Why the fit failed, if it did.
+    pub failure: Option<String>,
+}
+
+impl ModelFit {
+    /// Every fitted parameter with its value and standard error.
+    pub fn values(&self) -> Vec<Value> {
+        self.fit.as_ref().map_or_else(Vec::new, |f| {
+            f.parameters
+                .iter()
+                .map(|p| Value {
+                    path: p.path.clone(),
+                    unit: p.unit.clone(),
+                    value: p.value,
+                    standard_error: p.standard_error,
+                })
+                .collect()
+        })
+    }
+
+    /// The parameters of one effect.
+    pub fn effect_values(&self, effect: &str) -> Vec<Value> {
+        let prefix = format!("effects.{effect}.");
+        self.values().into_iter().filter(|v| v.path.starts_with(&prefix)).collect()
+    }
+
+    /// Whether the residual is noise on every channel.
+    pub fn is_noise(&self, test: &NoiseTest) -> bool {
+        self.fit.is_some() && self.diagnosis.iter().all(|d| d.failures(test).is_empty())
+    }
+}
+
+/// Two candidates the data cannot tell apart, and what would.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ambiguity {
+    pub effects: [String; 2],
+    /// The channel (model name, e.g. `v_pack`) where their fitted models differ most against
+    /// its noise, the time of the largest difference (model time, s) and its size in noise units.
+    pub separating_channel: String,
+    pub separating_time_s: f64,
+    pub separation_sigma: f64,
+}
+
+/// Everything the workflow found.
+#[derive(Debug, Clone)]
+pub struct DiscrepancyResult {
+    pub test_name: String,
+    pub verdict: Verdict,
+    pub baseline: ModelFit,
+    /// Every first-round candidate, best first; failed fits last.
+    pub candidates: Vec<ModelFit>,
+    /// Second-round fits (a second effect on top of the first), best first.
+    pub second_round: Vec<ModelFit>,
+    /// The model the verdict rests on (baseline when nothing is named).
+    pub chosen: ModelFit,
+    pub named_effects: Vec<String>,
+    pub ambiguity: Option<Ambiguity>,
+    /// Sentences: where and when the baseline disagrees, and what is left after.
+    pub disagreement_before: Vec<String>,
+    pub disagreement_after: Vec<String>,
+    /// The configuration with the fitted ordinary parameters and the named effects (None when
+    /// nothing is named: the configuration is left unchanged).
+    pub updated: Option<DeviceConfig>,
+    pub spec: DiscrepancySpec,
+    pub wall_time_s: f64,
+    pub model_runs: usize,
+}
+
+impl DiscrepancyResult {
+    /// The fitted trigger offset of the chosen model, s.
+    pub fn trigger_offset_s(&self) -> f64 {
+        self.chosen.fit.as_ref().map_or(f64::NAN, |f| f.tests[0].trigger_offset_s)
+    }
+}
+
+/// An error of the workflow (bad input; a baseline that cannot be fitted).
+#[derive(Debug)]
+pub enum DiscrepancyError {
+    Input(String),
+    Fit(String),
+}
+
+impl std::fmt::Display for DiscrepancyError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            DiscrepancyError::Input(s) | DiscrepancyError::Fit(s) => f.write_str(s),
+        }
+    }
+}
+
+impl std::error::Error for DiscrepancyError {}
+
+/// The candidate effects of `spec` for a test of kind `kind`, checked by name.
+pub fn candidate_effects(spec: &DiscrepancySpec, kind: TestKind) -> Result<Vec<&'static EffectSpec>, DiscrepancyError> {
+    match &spec.candidates {
+        None => Ok(EFFECTS.iter().filter(|e| e.candidate && (e.applies)(kind)).collect()),
+        Some(names) => names
+            .iter()
+            .map(|n| {
+                let e = effect_spec(n).ok_or_else(|| {
+                    let hint = crate::config::suggest(n, EFFECTS.iter().map(|e| e.name))
+                        .map(|s| format!(" (did you mean `{s}`?)"))
+                        .unwrap_or_default();
+                    DiscrepancyError::Input(format!(
+                        "--candidates: no effect `{n}`{hint}; the library has {}",
+                        EFFECTS.iter().map(|e| e.name).collect::<Vec<_>>().join(", ")
+                    ))
+                })?;
+                if !(e.applies)(kind) {
+                    return Err(DiscrepancyError::Input(format!(
+                        "--candidates: effect `{n}` does not apply to a {kind} test"
+                    )));
+                }
+                Ok(e)
+            })
+            .collect(),
+    }
+}
+
+/// The fitted parameters of a model with `effects` on: the ordinary ones, then each effect's.
+fn fit_paths(ordinary: &[String], effects: &[&'static EffectSpec]) -> Vec<String> {
+    let mut paths = ordinary.to_vec();
+    for e in effects {
+        paths.extend(e.parameters.iter().filter(|p| p.fitted).map(|p| p.path.to_string()));
+    }
+    paths
+}
+
+/// Starting values a candidate takes from the baseline's diagnosis rather than from the
+/// library: a ringing mount starts at the frequency of the force residual's spectral line.
+fn start_hints(effect: &EffectSpec, baseline: &[ChannelDiagnosis]) -> Vec<(&'static str, f64)> {
+    if effect.name == "mount_compliance" {
+        if let Some(p) = baseline.iter().find(|d| d.channel == "force_n").and_then(|d| d.peak) {
+            if p.power_ratio > 15.0 {
+                return vec![("effects.mount_compliance.f_mount", p.frequency_hz)];
+            }
+        }
+    }
+    Vec::new()
+}
+
+struct Fitter<'a> {
+    test: &'a TestInput,
+    spec: &'a DiscrepancySpec,
+    ordinary: Vec<String>,
+    runs: std::cell::Cell<usize>,
+    progress: &'a dyn Fn(&str),
+}
+
+impl Fitter<'_> {
+    /// Fits the model with `effects` on, starting from `start` (the test's configuration with
+    /// the values of the model it extends), with the extra starting values `hints`.
+    fn fit(
+        &self,
+        start: &DeviceConfig,
+        effects: &[&'static EffectSpec],
+        hints: &[(&str, f64)],
+    ) -> Result<CalibrationResult, String> {
+        let mut config = start.clone();
+        for e in effects {
+            if !config.effects_on().contains(&e.name) {
+                config.enable_effect(e.name).map_err(|e| e.to_string())?;
+            }
+        }
+        for (path, v) in hints {
+            config.set(path, *v).map_err(|e| e.to_string())?;
+        }
+        let input =
+            TestInput { name: self.test.name.clone(), config: config.clone(), measured: self.test.measured.clone() };
+        let spec = CalibrationSpec {
+            fit: fit_paths(&self.ordinary, effects),
+            channels: self.spec.channels.clone(),
+            rtol: self.spec.rtol,
+            max_iterations: self.spec.max_iterations,
+            ..Default::default()
+        };
+        let r = calibrate(&config, &[input], &spec, &|_, _| {}).map_err(|e| match e {
+            CalibrationError::Start { reason, .. } => reason,
+            other => other.to_string(),
+        })?;
+        self.runs.set(self.runs.get() + r.model_runs);
+        Ok(r)
+    }
+
+    /// A [`ModelFit`] of `effects`, judged against `reference` (the model it extends).
+    fn model(
+        &self,
+        start: &DeviceConfig,
+        effects: &[&'static EffectSpec],
+        reference: Option<&ModelFit>,
+        hints: &[(&str, f64)],
+    ) -> ModelFit {
+        let names: Vec<String> = effects.iter().map(|e| e.name.to_string()).collect();
+        let label = if names.is_empty() { "baseline".to_string() } else { names.join(" + ") };
+        let started = Instant::now();
+        match self.fit(start, effects, hints) {
+            Ok(fit) => {
+                let diagnosis = diagnosis::diagnose(&fit, 0);
+                let extra = effects.len().saturating_sub(reference.map_or(0, |r| r.effects.len()));
+                let k_extra: usize = effects
+                    .iter()
+                    .filter(|e| reference.is_none_or(|r| !r.effects.iter().any(|n| n == e.name)))
+                    .map(|e| e.parameters.iter().filter(|p| p.fitted).count())
+                    .sum();
+                let _ = extra;
+                let gain = reference.and_then(|r| r.fit.as_ref()).map(|rf| criterion::gain(rf, &fit, k_extra));
+                (self.progress)(&format!(
+                    "{label:<40} chi2/dof {:>8.4}  {}  ({:.1} s)",
+                    fit.reduced_chi2,
+                    gain.map_or(String::new(), |g| format!("gain {:>10.1}", g.gain)),
+                    started.elapsed().as_secs_f64()
+                ));
+                ModelFit { effects: names, fit: Some(fit), diagnosis, gain, failure: None }
+            }
+            Err(reason) => {
+                (self.progress)(&format!("{label:<40} fit failed: {reason}"));
+                ModelFit { effects: names, fit: None, diagnosis: Vec::new(), gain: None, failure: Some(reason) }
+            }
+        }
+    }
+}
+
+/// The configuration a model fit ends with: `start` with the fitted values and its effects on.
+fn fitted_config(start: &DeviceConfig, m: &ModelFit) -> Result<DeviceConfig, String> {
+    let mut c = start.clone();
+    for name in &m.effects {
+        if !c.effects_on().iter().any(|n| n == name) {
+            c.enable_effect(name).map_err(|e| e.to_string())?;
+        }
+    }
+    for v in m.values() {
+        c.set(&v.path, v.value).map_err(|e| e.to_string())?;
+    }
+    Ok(c)
+}
+
+fn sort_by_gain(fits: &mut [ModelFit]) {
+    fits.sort_by(|a, b| {
+        let ga = a.gain.map_or(f64::NEG_INFINITY, |g| g.gain);
+        let gb = b.gain.map_or(f64::NEG_INFINITY, |g| g.gain);
+        gb.total_cmp(&ga)
+    });
+}
+
+/// Runs the workflow on one test. `user` is the configuration as the user gave it (the
+/// updated configuration is written from it), `test` carries it with the test's conditions.
+pub fn discrepancy(
+    user: &DeviceConfig,
+    test: &TestInput,
+    spec: &DiscrepancySpec,
+    progress: &dyn Fn(&str),
+) -> Result<DiscrepancyResult, DiscrepancyError> {
+    let started = Instant::now();
+    let kind = test.config.test_kind();
+    let candidates = candidate_effects(spec, kind)?;
+    if !test.config.effects_on().is_empty() {
+        return Err(DiscrepancyError::Input(format!(
+            "{}: the configuration already has effects on ({}); the workflow starts from the model without them",
+            user.source_name(),
+            test.config.effects_on().join(", ")
+        )));
+    }
+    let ordinary = if spec.ordinary.is_empty() { default_ordinary(kind) } else { spec.ordinary.clone() };
+    let fitter = Fitter { test, spec, ordinary: ordinary.clone(), runs: std::cell::Cell::new(0), progress };
+    progress(&format!(
+        "baseline: the test's conditions, then {} with the trigger and channel offsets",
+        ordinary.join(", ")
+    ));
+    let baseline = fitter.model(&test.config, &[], None, &[]);
+    let Some(base_fit) = &baseline.fit else {
+        return Err(DiscrepancyError::Fit(format!(
+            "the baseline model cannot be fitted to {}: {}",
+            test.measured.source,
+            baseline.failure.clone().unwrap_or_default()
+        )));
+    };
+    let disagreement_before = diagnosis::disagreement_text(&baseline.diagnosis, &spec.noise_test);
+    let base_start = fitted_config(&test.config, &baseline).map_err(DiscrepancyError::Fit)?;
+    let _ = base_fit;
+    // Round 1: every candidate on the baseline.
+    let mut first: Vec<ModelFit> = candidates
+        .iter()
+        .map(|e| fitter.model(&base_start, &[*e], Some(&baseline), &start_hints(e, &baseline.diagnosis)))
+        .collect();
+    sort_by_gain(&mut first);
+    let significant = |m: &ModelFit| m.gain.is_some_and(|g| g.gain > spec.min_gain);
+    let mut chosen = baseline.clone();
+    let mut named: Vec<String> = Vec::new();
+    let mut ambiguity = None;
+    let mut second: Vec<ModelFit> = Vec::new();
+    if let Some(best) = first.first().filter(|m| significant(m)) {
+        chosen = best.clone();
+        named = best.effects.clone();
+        // A rival within the margin that also leaves noise is not told apart from the best.
+        if let Some(rival) = first.get(1).filter(|r| {
+            significant(r)
+                && r.is_noise(&spec.noise_test)
+                && best.gain.map_or(0.0, |g| g.gain) - r.gain.map_or(0.0, |g| g.gain) < spec.ambiguity_margin
+        }) {
+            ambiguity = separation(&test.config, best, rival, spec.rtol).ok();
+        }
+        // Round 2: while the residual is not noise, a second effect on top.
+        while named.len() < spec.max_effects && !chosen.is_noise(&spec.noise_test) && ambiguity.is_none() {
+            let on: Vec<&'static EffectSpec> = named.iter().filter_map(|n| effect_spec(n)).collect();
+            let start = fitted_config(&test.config, &chosen).map_err(DiscrepancyError::Fit)?;
+            let mut round: Vec<ModelFit> = candidates
+                .iter()
+                .filter(|e| !named.iter().any(|n| n == e.name))
+                .map(|e| {
+                    let mut effects = on.clone();
+                    effects.push(e);
+                    fitter.model(&start, &effects, Some(&chosen), &start_hints(e, &chosen.diagnosis))
+                })
+                .collect();
+            sort_by_gain(&mut round);
+            let next = round.first().filter(|m| significant(m)).cloned();
+            second.extend(round);
+            match next {
+                Some(m) => {
+                    named = m.effects.clone();
+                    chosen = m;
+                }
+                None => break,
+            }
+        }
+    }
+    sort_by_gain(&mut second);
+    let verdict = if named.is_empty() {
+        if baseline.is_noise(&spec.noise_test) {
+            Verdict::NoMissingEffect
+        } else {
+            Verdict::Unexplained
+        }
+    } else if !chosen.is_noise(&spec.noise_test) {
+        Verdict::Unexplained
+    } else if ambiguity.is_some() {
+        Verdict::Ambiguous
+    } else {
+        Verdict::EffectFound
+    };
+    // Only a model that explains the data is named; otherwise the baseline stands and the
+    // candidates are reported as tried.
+    let (named_effects, updated) = match verdict {
+        Verdict::EffectFound => {
+            let cfg = fitted_config(user, &chosen).map_err(DiscrepancyError::Fit)?;
+            (named, Some(cfg))
+        }
+        _ => (Vec::new(), None),
+    };
+    let disagreement_after = diagnosis::disagreement_text(&chosen.diagnosis, &spec.noise_test);
+    Ok(DiscrepancyResult {
+        test_name: test.name.clone(),
+        verdict,
+        baseline,
+        candidates: first,
+        second_round: second,
+        chosen,
+        named_effects,
+        ambiguity,
+        disagreement_before,
+        disagreement_after,
+        updated,
+        spec: spec.clone(),
+        wall_time_s: started.elapsed().as_secs_f64(),
+        model_runs: fitter.runs.get(),
+    })
+}
+
+/// Where the fitted models of two candidates differ most against each channel's noise (the
+/// measured one where the test has it, else the synthetic firings' default level): the
+/// measurement that would tell them apart.
+fn separation(test_config: &DeviceConfig, a: &ModelFit, b: &ModelFit, rtol: f64) -> Result<Ambiguity, String> {
+    let run = |m: &ModelFit| -> Result<crate::model::simulate::RunResult, String> {
+        let cfg = fitted_config(test_config, m)?;
+        let device = Device::from_config(&cfg).map_err(|e| e.to_string())?;
+        let t_end = m
+            .fit
+            .as_ref()
+            .map(|f| {
+                let last =
+                    f.problem.tests[0].channels.iter().filter_map(|c| c.times_s.last().copied()).fold(0.0, f64::max);
+                last + f.tests[0].trigger_offset_s
+            })
+            .filter(|t| *t > 0.0)
+            .unwrap_or(0.05);
+        let n = 2000;
+        let times: Vec<f64> = (0..n).map(|i| t_end * i as f64 / (n - 1) as f64).collect();
+        let mut options = RunOptions::new(Formulation::Ida, rtol);
+        options.stop_at_e4 = false;
+        options.t_end_s = Some(t_end * (1.0 + 1e-9) + 1e-9);
+        simulate_at(&device, &options, &times).map_err(|e| e.to_string())
+    };
+    let (ra, rb) = (run(a)?, run(b)?);
+    let measured: Vec<(String, f64)> = a
+        .fit
+        .as_ref()
+        .map(|f| f.problem.tests[0].channels.iter().map(|c| (c.name.clone(), c.noise.sigma())).collect())
+        .unwrap_or_default();
+    let mut best = (String::new(), 0.0, 0.0);
+    for info in CHANNELS.iter() {
+        let (Some(ca), Some(cb)) = (ra.grid.channel(info.archive_channel), rb.grid.channel(info.archive_channel))
+        else {
+            continue;
+        };
+        let peak = ca.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let sigma = measured
+            .iter()
+            .find(|(n, _)| n == info.name)
+            .map_or_else(|| crate::workflows::synth::default_sigma(info.name, peak), |(_, s)| *s);
+        if !(sigma > 0.0) {
+            continue;
+        }
+        for (i, (x, y)) in ca.iter().zip(cb).enumerate() {
+            let d = (x - y).abs() / sigma;
+            if d > best.2 {
+                best = (info.name.to_string(), ra.grid.time_s.get(i).copied().unwrap_or(0.0), d);
+            }
+        }
+    }
+    Ok(Ambiguity {
+        effects: [a.effects.join(" + "), b.effects.join(" + ")],
+        separating_channel: best.0,
+        separating_time_s: best.1,
+        separation_sigma: best.2,
+    })
+}

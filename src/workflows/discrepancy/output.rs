@@ -1,0 +1,435 @@
+//! What `pdd discrepancy` writes into its output folder (docs/effects.md, "outputs"):
+//!
+//! - `discrepancy.json` (format `pddsim-discrepancy/1`): the verdict, the named effects with
+//!   their parameters, uncertainties and per-channel residuals before and after, every
+//!   candidate with its criterion, the trigger offset, the diagnosis in words;
+//! - `updated.json`: the configuration with the fitted ordinary parameters and the named
+//!   effects switched on (only when an effect is found: otherwise nothing is changed);
+//! - `overlay.png`/`.svg` and `residuals.png`/`.svg`: measured data with the baseline and
+//!   the chosen model, and their residuals in noise units;
+//! - `report.html`: all of it for a test engineer, the figures inline.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use serde_json::{json, Value as Json};
+
+use crate::io::write_atomically;
+use crate::workflows::calibrate::output::{file_name, write_folder};
+use crate::workflows::calibrate::CalibrationResult;
+use crate::workflows::plot::figure::{display_unit, Axis, Figure, LineStyle, Panel, Series, SeriesKind};
+use crate::workflows::plot::render::{figure_svg, write_figure};
+use crate::workflows::Error;
+
+use super::diagnosis::{describe_window, ChannelDiagnosis, Stretch};
+use super::{DiscrepancyResult, ModelFit, Value, Verdict};
+
+/// Format name of `discrepancy.json`.
+pub const FORMAT: &str = "pddsim-discrepancy/1";
+
+fn opt(v: Option<f64>) -> Json {
+    v.filter(|x| x.is_finite()).map_or(Json::Null, Json::from)
+}
+
+fn stretch_json(s: &Stretch) -> Json {
+    json!({
+        "samples": s.n, "rms_sigma": s.rms_sigma, "bias_sigma": s.bias_sigma, "rho1": s.rho1,
+        "excess_z": s.excess_z, "correlation_z": s.correlation_z,
+    })
+}
+
+fn diagnosis_json(d: &[ChannelDiagnosis]) -> Json {
+    Json::Array(
+        d.iter()
+            .map(|c| {
+                json!({
+                    "channel": c.channel, "unit": c.unit, "noise_sigma": c.noise_sigma,
+                    "whole": stretch_json(&c.whole),
+                    "phases": c.phases.iter().map(|(p, s)| json!({
+                        "phase": p.name,
+                        "start_s": if p.start_s.is_finite() { Json::from(p.start_s) } else { Json::Null },
+                        "end_s": if p.end_s.is_finite() { Json::from(p.end_s) } else { Json::Null },
+                        "residual": stretch_json(s),
+                    })).collect::<Vec<_>>(),
+                    "spectral_peak": c.peak.map_or(Json::Null, |p| json!({
+                        "frequency_hz": p.frequency_hz, "power_ratio": p.power_ratio, "amplitude_sigma": p.amplitude_sigma,
+                    })),
+                })
+            })
+            .collect(),
+    )
+}
+
+fn values_json(v: &[Value]) -> (Json, Json) {
+    let mut params = serde_json::Map::new();
+    let mut errors = serde_json::Map::new();
+    for x in v {
+        params.insert(x.path.clone(), json!({"value": x.value, "unit": x.unit}));
+        errors.insert(x.path.clone(), opt(x.standard_error));
+    }
+    (Json::Object(params), Json::Object(errors))
+}
+
+/// RMS in noise units per channel of a model fit.
+fn rms_by_channel(m: &ModelFit) -> Json {
+    let mut out = serde_json::Map::new();
+    for d in &m.diagnosis {
+        out.insert(d.channel.clone(), Json::from(d.whole.rms_sigma));
+    }
+    Json::Object(out)
+}
+
+fn model_json(m: &ModelFit) -> Json {
+    let (params, errors) = values_json(&m.values());
+    json!({
+        "effects": m.effects,
+        "criterion": m.gain.map_or(Json::Null, |g| json!({
+            "gain": g.gain, "delta_chi2": g.delta_chi2, "delta_chi2_effective": g.delta_chi2_eff,
+            "effective_samples": g.n_eff, "parameters_added": g.k_extra,
+        })),
+        "parameters": params,
+        "uncertainties": errors,
+        "reduced_chi2": m.fit.as_ref().map_or(Json::Null, |f| Json::from(f.reduced_chi2)),
+        "residual_rms_sigma": rms_by_channel(m),
+        "failure": m.failure,
+    })
+}
+
+/// `discrepancy.json` as a value.
+pub fn result_json(r: &DiscrepancyResult, provenance: &Json) -> Json {
+    let named: Vec<Json> = r
+        .named_effects
+        .iter()
+        .map(|name| {
+            let (params, errors) = values_json(&r.chosen.effect_values(name));
+            json!({
+                "name": name,
+                "title": crate::config::effect_spec(name).map_or("", |e| e.title),
+                "parameters": params,
+                "uncertainties": errors,
+                "residual_before": rms_by_channel(&r.baseline),
+                "residual_after": rms_by_channel(&r.chosen),
+            })
+        })
+        .collect();
+    json!({
+        "format": FORMAT,
+        "provenance": provenance,
+        "test": r.test_name,
+        "verdict": r.verdict.name(),
+        "summary": summary_sentence(r),
+        "named_effects": named,
+        "trigger_offset_s": r.trigger_offset_s(),
+        "ambiguity": r.ambiguity.as_ref().map_or(Json::Null, |a| json!({
+            "effects": a.effects, "separating_channel": a.separating_channel,
+            "separating_time_s": a.separating_time_s, "separation_sigma": a.separation_sigma,
+        })),
+        "disagreement_before": r.disagreement_before,
+        "disagreement_after": r.disagreement_after,
+        "baseline": model_json(&r.baseline),
+        "chosen": model_json(&r.chosen),
+        "candidates": r.candidates.iter().map(model_json).collect::<Vec<_>>(),
+        "second_round": r.second_round.iter().map(model_json).collect::<Vec<_>>(),
+        "diagnosis_before": diagnosis_json(&r.baseline.diagnosis),
+        "diagnosis_after": diagnosis_json(&r.chosen.diagnosis),
+        "settings": {
+            "ordinary": r.baseline.values().iter().filter(|v| !v.path.starts_with("effects.")).map(|v| v.path.clone()).collect::<Vec<_>>(),
+            "rtol": r.spec.rtol, "max_effects": r.spec.max_effects, "min_gain": r.spec.min_gain,
+            "ambiguity_margin": r.spec.ambiguity_margin,
+            "noise_test": {
+                "max_rms_sigma": r.spec.noise_test.max_rms_sigma, "max_excess_z": r.spec.noise_test.max_excess_z,
+                "max_correlation_z": r.spec.noise_test.max_correlation_z, "max_power_ratio": r.spec.noise_test.max_power_ratio,
+            },
+        },
+        "wall_time_s": r.wall_time_s,
+        "model_runs": r.model_runs,
+    })
+}
+
+fn effect_words(name: &str) -> String {
+    crate::config::effect_spec(name).map_or(name.to_string(), |e| e.title.to_string())
+}
+
+/// The verdict in one sentence.
+pub fn summary_sentence(r: &DiscrepancyResult) -> String {
+    match r.verdict {
+        Verdict::EffectFound => {
+            let names: Vec<String> = r.named_effects.iter().map(|n| format!("{n} ({})", effect_words(n))).collect();
+            format!("effect found: {}", names.join(" and "))
+        }
+        Verdict::NoMissingEffect => {
+            "no missing effect found: the calibrated model explains the test to its noise; nothing is changed".to_string()
+        }
+        Verdict::Ambiguous => match &r.ambiguity {
+            Some(a) => format!(
+                "ambiguous: {} and {} explain these channels equally well; a measurement of {} would separate them (they differ by {:.1} noise levels at {:.2} ms)",
+                a.effects[0], a.effects[1], a.separating_channel, a.separation_sigma, a.separating_time_s * 1e3
+            ),
+            None => "ambiguous".to_string(),
+        },
+        Verdict::Unexplained => {
+            let left = r.disagreement_after.first().cloned().unwrap_or_default();
+            format!("unexplained: not in the library; the gap that remains: {left}")
+        }
+    }
+}
+
+fn series(label: &str, t: &[f64], v: &[f64], scale: f64, color: usize, kind: SeriesKind, style: LineStyle) -> Series {
+    Series {
+        label: label.to_string(),
+        points: t.iter().zip(v).map(|(t, v)| (t * 1e3, v * scale)).collect(),
+        color,
+        kind,
+        style,
+        axis: Axis::Left,
+    }
+}
+
+fn with_offset(f: &CalibrationResult, c: usize) -> Vec<f64> {
+    let off = f.tests[0].channels[c].offset;
+    f.curves_after.model[0][c].iter().map(|m| m + off).collect()
+}
+
+fn residual_curve(f: &CalibrationResult, c: usize) -> Vec<f64> {
+    let ch = &f.problem.tests[0].channels[c];
+    let sigma = ch.noise.sigma();
+    with_offset(f, c)
+        .iter()
+        .zip(&ch.values)
+        .zip(&f.curves_after.weights[0][c])
+        .map(|((m, y), w)| if *w > 0.0 { (m - y) / sigma } else { f64::NAN })
+        .collect()
+}
+
+/// The overlay and residual figures: measured, baseline and chosen model per channel.
+pub fn figures(r: &DiscrepancyResult) -> Option<(Figure, Figure)> {
+    let base = r.baseline.fit.as_ref()?;
+    let chosen = r.chosen.fit.as_ref().unwrap_or(base);
+    let label = if r.chosen.effects.is_empty() {
+        "baseline".to_string()
+    } else {
+        format!("with {}", r.chosen.effects.join(" + "))
+    };
+    let mut overlay = Vec::new();
+    let mut resid = Vec::new();
+    for (c, ch) in base.problem.tests[0].channels.iter().enumerate() {
+        let (scale, unit) = display_unit(&ch.unit);
+        let mut s = vec![
+            series("measured", &ch.times_s, &ch.values, scale, 7, SeriesKind::Points, LineStyle::Solid),
+            series(
+                "baseline (calibrated)",
+                &ch.times_s,
+                &with_offset(base, c),
+                scale,
+                0,
+                SeriesKind::Line,
+                LineStyle::Dashed,
+            ),
+        ];
+        let mut rs = vec![series(
+            "baseline",
+            &ch.times_s,
+            &residual_curve(base, c),
+            1.0,
+            0,
+            SeriesKind::Line,
+            LineStyle::Dashed,
+        )];
+        if !r.chosen.effects.is_empty() {
+            s.push(series(&label, &ch.times_s, &with_offset(chosen, c), scale, 1, SeriesKind::Line, LineStyle::Solid));
+            rs.push(series(
+                &label,
+                &ch.times_s,
+                &residual_curve(chosen, c),
+                1.0,
+                1,
+                SeriesKind::Line,
+                LineStyle::Solid,
+            ));
+        }
+        overlay.push(Panel {
+            title: format!("{} (noise {:.3} {unit})", ch.name, ch.noise.sigma() * scale),
+            x_label: "recorder time [ms]".to_string(),
+            y_label: format!("[{unit}]"),
+            series: s,
+            ..Panel::default()
+        });
+        resid.push(Panel {
+            title: format!("{}: (model - measured) / noise", ch.name),
+            x_label: "recorder time [ms]".to_string(),
+            y_label: "[sigma]".to_string(),
+            series: rs,
+            ..Panel::default()
+        });
+    }
+    let rows = overlay.len().div_ceil(2);
+    let cols = overlay.len().min(2);
+    let fig = |title: String, panels| Figure { title, rows, cols, size: (1400, 420 * rows as u32 + 60), panels };
+    Some((
+        fig(format!("{}: measured, baseline and {label}", r.test_name), overlay),
+        fig(format!("{}: residuals before and after (gaps: event windows)", r.test_name), resid),
+    ))
+}
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+}
+
+fn fmt_value(v: &Value) -> String {
+    match v.standard_error {
+        Some(se) => format!("{:.5e} ± {:.2e} {}", v.value, se, v.unit),
+        None => format!("{:.5e} {} (not determined)", v.value, v.unit),
+    }
+}
+
+/// `report.html`: the verdict, the diagnosis before and after, the ranking, the figures.
+pub fn report_html(r: &DiscrepancyResult, overlay_svg: &str, residual_svg: &str) -> String {
+    let mut h = String::new();
+    let _ = write!(
+        h,
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>Model gap: {}</title>\n<style>body{{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em}}table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #bbb;padding:3px 8px;text-align:right}}th{{background:#eee}}td.l,th.l{{text-align:left}}.verdict{{font-size:1.3em;padding:.6em;border-left:6px solid #246;background:#eef}}svg{{max-width:100%;height:auto}}</style></head><body>\n",
+        esc(&r.test_name)
+    );
+    let _ = writeln!(h, "<h1>Model gap of test {}</h1>", esc(&r.test_name));
+    let _ = writeln!(h, "<p class=\"verdict\"><b>{}</b></p>", esc(&summary_sentence(r)));
+    for name in &r.named_effects {
+        if let Some(e) = crate::config::effect_spec(name) {
+            let _ = writeln!(h, "<h2>{}</h2><p>{}</p><ul>", esc(e.title), esc(e.story));
+            for v in r.chosen.effect_values(name) {
+                let _ = writeln!(h, "<li><code>{}</code> = {}</li>", esc(&v.path), esc(&fmt_value(&v)));
+            }
+            let _ = writeln!(h, "</ul>");
+        }
+    }
+    let _ = writeln!(h, "<h2>Where model and test disagree</h2><p>After calibrating the ordinary parameters ({}), trigger offset {:.4} ms:</p><ul>",
+        esc(&r.baseline.values().iter().filter(|v| !v.path.starts_with("effects.")).map(|v| format!("{} = {}", v.path, fmt_value(v))).collect::<Vec<_>>().join("; ")),
+        r.baseline.fit.as_ref().map_or(f64::NAN, |f| f.tests[0].trigger_offset_s) * 1e3);
+    if r.disagreement_before.is_empty() {
+        let _ = writeln!(h, "<li>nowhere beyond the noise</li>");
+    }
+    for s in &r.disagreement_before {
+        let _ = writeln!(h, "<li>{}</li>", esc(s));
+    }
+    let _ = writeln!(h, "</ul>");
+    if !r.chosen.effects.is_empty() {
+        let _ = writeln!(h, "<p>With {}:</p><ul>", esc(&r.chosen.effects.join(" + ")));
+        if r.disagreement_after.is_empty() {
+            let _ = writeln!(h, "<li>nowhere beyond the noise</li>");
+        }
+        for s in &r.disagreement_after {
+            let _ = writeln!(h, "<li>{}</li>", esc(s));
+        }
+        let _ = writeln!(h, "</ul>");
+    }
+    // The gap per channel and phase, before and after.
+    let _ = writeln!(h, "<h2>The gap per channel and phase (RMS and bias in noise units)</h2><table><tr><th class=\"l\">channel</th><th class=\"l\">phase</th><th>samples</th><th>RMS before</th><th>bias before</th><th>RMS after</th><th>bias after</th></tr>");
+    for (c, d) in r.baseline.diagnosis.iter().enumerate() {
+        let after = r.chosen.diagnosis.get(c);
+        let _ = writeln!(
+            h,
+            "<tr><td class=\"l\"><b>{}</b></td><td class=\"l\">whole record</td><td>{}</td><td>{:.2}</td><td>{:+.2}</td><td>{}</td><td>{}</td></tr>",
+            esc(&d.channel),
+            d.whole.n,
+            d.whole.rms_sigma,
+            d.whole.bias_sigma,
+            after.map_or("-".to_string(), |a| format!("{:.2}", a.whole.rms_sigma)),
+            after.map_or("-".to_string(), |a| format!("{:+.2}", a.whole.bias_sigma))
+        );
+        for (k, (p, s)) in d.phases.iter().enumerate().filter(|(_, (_, s))| s.n > 0) {
+            let a = after.and_then(|a| a.phases.get(k)).map(|(_, s)| *s);
+            let _ = writeln!(
+                h,
+                "<tr><td></td><td class=\"l\">{}</td><td>{}</td><td>{:.2}</td><td>{:+.2}</td><td>{}</td><td>{}</td></tr>",
+                esc(&describe_window(p)),
+                s.n,
+                s.rms_sigma,
+                s.bias_sigma,
+                a.map_or("-".to_string(), |a| format!("{:.2}", a.rms_sigma)),
+                a.map_or("-".to_string(), |a| format!("{:+.2}", a.bias_sigma))
+            );
+        }
+    }
+    let _ = writeln!(h, "</table>");
+    let _ = writeln!(h, "<h2>Candidates, best first</h2><p>Gain: decrease of the effective Bayesian information criterion over the baseline (significant above {:.0}).</p><table><tr><th class=\"l\">effect</th><th>gain</th><th>Δχ² (effective)</th><th>effective samples</th><th class=\"l\">fitted parameters</th><th class=\"l\">residual RMS per channel</th></tr>", r.spec.min_gain);
+    for m in r.candidates.iter().chain(&r.second_round) {
+        let params = m
+            .effects
+            .iter()
+            .flat_map(|e| m.effect_values(e))
+            .map(|v| format!("{} = {}", v.path.rsplit('.').next().unwrap_or(""), fmt_value(&v)))
+            .collect::<Vec<_>>()
+            .join("<br>");
+        let rms = m
+            .diagnosis
+            .iter()
+            .map(|d| format!("{} {:.2}", d.channel, d.whole.rms_sigma))
+            .collect::<Vec<_>>()
+            .join(", ");
+        match (&m.gain, &m.failure) {
+            (Some(g), _) => {
+                let _ = writeln!(
+                    h,
+                    "<tr><td class=\"l\">{}</td><td>{:.1}</td><td>{:.1}</td><td>{:.0}</td><td class=\"l\">{}</td><td class=\"l\">{}</td></tr>",
+                    esc(&m.effects.join(" + ")),
+                    g.gain,
+                    g.delta_chi2_eff,
+                    g.n_eff,
+                    esc(&params).replace("&lt;br&gt;", "<br>"),
+                    esc(&rms)
+                );
+            }
+            (None, Some(f)) => {
+                let _ = writeln!(
+                    h,
+                    "<tr><td class=\"l\">{}</td><td colspan=\"5\" class=\"l\">fit failed: {}</td></tr>",
+                    esc(&m.effects.join(" + ")),
+                    esc(f)
+                );
+            }
+            _ => {}
+        }
+    }
+    let _ = writeln!(h, "</table>");
+    let _ = writeln!(h, "<h2>Measured and model</h2>{overlay_svg}\n<h2>Residuals</h2>{residual_svg}");
+    let _ = writeln!(
+        h,
+        "<p>{} model runs, {:.1} s. Method: docs/effects.md.</p></body></html>",
+        r.model_runs, r.wall_time_s
+    );
+    h
+}
+
+fn io_err<'a>(file: &'a Path) -> impl Fn(std::io::Error) -> Error + 'a {
+    move |source| Error::Io { file: file.to_path_buf(), action: "write", source }
+}
+
+/// Writes every output into `dir`. Returns the files written.
+pub fn write_outputs(r: &DiscrepancyResult, dir: &Path, provenance: &Json) -> Result<Vec<PathBuf>, Error> {
+    write_folder(dir, |tmp| {
+        let mut files = Vec::new();
+        let js = tmp.join("discrepancy.json");
+        let text = serde_json::to_string_pretty(&result_json(r, provenance)).unwrap_or_default();
+        write_atomically(&js, text.as_bytes()).map_err(io_err(&js))?;
+        files.push("discrepancy.json".to_string());
+        if let Some(cfg) = &r.updated {
+            let p = tmp.join("updated.json");
+            write_atomically(&p, cfg.to_json().as_bytes()).map_err(io_err(&p))?;
+            files.push("updated.json".to_string());
+        }
+        let (mut overlay_svg, mut residual_svg) = (String::new(), String::new());
+        if let Some((overlay, residuals)) = figures(r) {
+            for p in write_figure(&overlay, tmp, "overlay")? {
+                files.push(file_name(&p));
+            }
+            for p in write_figure(&residuals, tmp, "residuals")? {
+                files.push(file_name(&p));
+            }
+            overlay_svg = figure_svg(&overlay)?;
+            residual_svg = figure_svg(&residuals)?;
+        }
+        let p = tmp.join("report.html");
+        write_atomically(&p, report_html(r, &overlay_svg, &residual_svg).as_bytes()).map_err(io_err(&p))?;
+        files.push("report.html".to_string());
+        Ok(files)
+    })
+}
