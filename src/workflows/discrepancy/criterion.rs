@@ -42,7 +42,12 @@ fn residuals(r: &CalibrationResult, c: usize) -> (Vec<f64>, &[f64]) {
 
 /// The gain of `candidate` over `reference` (fits of the same test and channels), which adds
 /// `k_extra` parameters. Both residuals are in the reference's noise units, so the χ² compare.
-pub fn gain(reference: &CalibrationResult, candidate: &CalibrationResult, k_extra: usize) -> Gain {
+///
+/// `rest_ratio[c]` is channel c's noise at rest over its weighting level
+/// ([`super::diagnosis::ChannelDiagnosis::rest_ratio`]): the χ² differences are counted in units
+/// of the sensor's own noise, so that noise the high-pass estimate underrates does not pass for
+/// evidence.
+pub fn gain(reference: &CalibrationResult, candidate: &CalibrationResult, k_extra: usize, rest_ratio: &[f64]) -> Gain {
     let (mut d, mut d_eff, mut n_eff) = (0.0, 0.0, 0.0);
     let channels = reference.problem.tests[0].channels.len().min(candidate.problem.tests[0].channels.len());
     for c in 0..channels {
@@ -55,10 +60,11 @@ pub fn gain(reference: &CalibrationResult, candidate: &CalibrationResult, k_extr
         let chi_a: f64 = both.iter().map(|&i| ra[i] * ra[i]).sum();
         let chi_b: f64 = both.iter().map(|&i| (rb[i] * scale).powi(2)).sum();
         let tail: Vec<f64> = both.iter().map(|&i| rb[i]).collect();
-        let f = Stretch::of(&tail).independence();
+        let ratio = rest_ratio.get(c).copied().unwrap_or(1.0).max(1.0);
+        let f = Stretch::of(&tail).independence() / (ratio * ratio);
         d += chi_a - chi_b;
         d_eff += f * (chi_a - chi_b);
-        n_eff += f * both.len() as f64;
+        n_eff += f * ratio * ratio * both.len() as f64;
     }
     let n_eff = n_eff.max(1.0);
     Gain { delta_chi2: d, delta_chi2_eff: d_eff, n_eff, k_extra, gain: d_eff - k_extra as f64 * n_eff.ln() }

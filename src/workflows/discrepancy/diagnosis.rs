@@ -80,6 +80,11 @@ pub struct ChannelDiagnosis {
     pub channel: String,
     pub unit: String,
     pub noise_sigma: f64,
+    /// The sensor at rest (the record before the firing command): its standard deviation over
+    /// `noise_sigma`, and its lag-1 autocorrelation. White noise gives 1 and 0; the residual of
+    /// a model that explains the test has the same structure, and is judged against it.
+    pub rest_ratio: f64,
+    pub rest_rho1: f64,
     pub whole: Stretch,
     pub phases: Vec<(PhaseWindow, Stretch)>,
     pub peak: Option<SpectralPeak>,
@@ -112,22 +117,38 @@ impl ChannelDiagnosis {
     pub fn failures(&self, test: &NoiseTest) -> Vec<String> {
         let mut out = Vec::new();
         let w = &self.whole;
-        if w.rms_sigma > test.max_rms_sigma {
+        // The residual in units of the sensor's noise at rest, its correlation beyond the
+        // sensor's own.
+        let ratio = self.rest_ratio;
+        let excess = |s: &Stretch| {
+            let n = s.n as f64;
+            (s.chi2 / (ratio * ratio) - n) / (2.0 * n).sqrt()
+        };
+        let correlation = |s: &Stretch| (s.rho1 - self.rest_rho1) * (s.n as f64).sqrt();
+        if w.rms_sigma > test.max_rms_sigma * ratio {
             out.push(format!("{}: RMS {:.2} times the noise level", self.channel, w.rms_sigma));
         }
         let stretches = std::iter::once((None, w))
             .chain(self.phases.iter().filter(|(_, s)| s.n >= MIN_PHASE_SAMPLES).map(|(p, s)| (Some(p), s)));
         for (phase, s) in stretches {
             let at = phase.map_or(String::new(), |p| format!(" {}", describe_window(p)));
-            if s.excess_z > test.max_excess_z {
+            if excess(s) > test.max_excess_z {
                 out.push(format!(
-                    "{}{at}: residual {:.2}σ RMS, bias {:+.2}σ (χ² {:.0} over {} samples, {:.1} standard deviations above noise)",
-                    self.channel, s.rms_sigma, s.bias_sigma, s.chi2, s.n, s.excess_z
+                    "{}{at}: residual {:.2}σ RMS, bias {:+.2}σ (χ² {:.0} over {} samples, {:.1} standard deviations above the noise)",
+                    self.channel,
+                    s.rms_sigma,
+                    s.bias_sigma,
+                    s.chi2,
+                    s.n,
+                    excess(s)
                 ));
-            } else if s.correlation_z > test.max_correlation_z {
+            } else if correlation(s) > test.max_correlation_z {
                 out.push(format!(
-                    "{}{at}: structured residual (lag-1 autocorrelation {:.2}, {:.1} standard deviations above white noise)",
-                    self.channel, s.rho1, s.correlation_z
+                    "{}{at}: structured residual (lag-1 autocorrelation {:.2} against the sensor's {:.2} at rest, {:.1} standard deviations above it)",
+                    self.channel,
+                    s.rho1,
+                    self.rest_rho1,
+                    correlation(s)
                 ));
             }
         }
@@ -265,16 +286,36 @@ pub fn diagnose(r: &CalibrationResult, ti: usize) -> Vec<ChannelDiagnosis> {
             let start = times.partition_point(|t| *t < windows.first().map_or(0.0, |w| w.end_s));
             let end = (start + MAX_SPECTRUM_SAMPLES).min(res.len());
             let peak = spectral_peak(&res[start..end], ch.dt_s);
+            let (rest_ratio, rest_rho1) = rest_noise(ch, r.tests[ti].trigger_offset_s);
             ChannelDiagnosis {
                 channel: ch.name.clone(),
                 unit: ch.unit.clone(),
                 noise_sigma: ch.noise.sigma(),
+                rest_ratio,
+                rest_rho1,
                 whole,
                 phases,
                 peak,
             }
         })
         .collect()
+}
+
+/// The sensor's noise at rest: its standard deviation over the weighting level and its lag-1
+/// autocorrelation, from the samples before the firing command (recorder time below `-d`);
+/// (1, 0), white noise, when the record has too few of them.
+fn rest_noise(ch: &crate::workflows::calibrate::problem::ChannelData, d_s: f64) -> (f64, f64) {
+    let rest: Vec<f64> = ch.times_s.iter().zip(&ch.values).filter(|(t, _)| **t < -d_s).map(|(_, v)| *v).collect();
+    if rest.len() < crate::workflows::calibrate::noise::MIN_BASELINE_SAMPLES {
+        return (1.0, 0.0);
+    }
+    let mean = rest.iter().sum::<f64>() / rest.len() as f64;
+    let centred: Vec<f64> = rest.iter().map(|v| (v - mean) / ch.noise.sigma()).collect();
+    let s = Stretch::of(&centred);
+    // A short record's autocorrelation is itself uncertain by 1/sqrt(n): only what stands out
+    // of that is the sensor's.
+    let rho = if s.correlation_z.abs() > 3.0 { s.rho1 } else { 0.0 };
+    (s.rms_sigma.max(1.0), rho)
 }
 
 /// Sentences saying where and when model and test disagree (empty when they agree to the
@@ -286,7 +327,7 @@ pub fn disagreement_text(diagnosis: &[ChannelDiagnosis], test: &NoiseTest) -> Ve
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::SeedableRng;
+    use rand_chacha::rand_core::SeedableRng;
     use rand_distr::{Distribution, StandardNormal};
 
     fn white(n: usize, seed: u64) -> Vec<f64> {

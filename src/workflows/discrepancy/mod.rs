@@ -312,14 +312,13 @@ impl Fitter<'_> {
         match self.fit(start, effects, hints) {
             Ok(fit) => {
                 let diagnosis = diagnosis::diagnose(&fit, 0);
-                let extra = effects.len().saturating_sub(reference.map_or(0, |r| r.effects.len()));
                 let k_extra: usize = effects
                     .iter()
                     .filter(|e| reference.is_none_or(|r| !r.effects.iter().any(|n| n == e.name)))
                     .map(|e| e.parameters.iter().filter(|p| p.fitted).count())
                     .sum();
-                let _ = extra;
-                let gain = reference.and_then(|r| r.fit.as_ref()).map(|rf| criterion::gain(rf, &fit, k_extra));
+                let rest: Vec<f64> = diagnosis.iter().map(|d| d.rest_ratio).collect();
+                let gain = reference.and_then(|r| r.fit.as_ref()).map(|rf| criterion::gain(rf, &fit, k_extra, &rest));
                 (self.progress)(&format!(
                     "{label:<40} chi2/dof {:>8.4}  {}  ({:.1} s)",
                     fit.reduced_chi2,
@@ -383,7 +382,7 @@ pub fn discrepancy(
         ordinary.join(", ")
     ));
     let baseline = fitter.model(&test.config, &[], None, &[]);
-    let Some(base_fit) = &baseline.fit else {
+    if baseline.fit.is_none() {
         return Err(DiscrepancyError::Fit(format!(
             "the baseline model cannot be fitted to {}: {}",
             test.measured.source,
@@ -392,7 +391,6 @@ pub fn discrepancy(
     };
     let disagreement_before = diagnosis::disagreement_text(&baseline.diagnosis, &spec.noise_test);
     let base_start = fitted_config(&test.config, &baseline).map_err(DiscrepancyError::Fit)?;
-    let _ = base_fit;
     // Round 1: every candidate on the baseline.
     let mut first: Vec<ModelFit> = candidates
         .iter()
