@@ -12,10 +12,13 @@
 
 use crate::physics::gas::{mass_fractions, Component, Mixture, AIR_ONLY, N_COMPONENTS};
 use crate::physics::grain::GrainPhase;
-use crate::physics::heat::{gas_generator_wall_area_m2, lumped_wall_temperature_k, plenum_wall_area_m2};
+use crate::physics::heat::{
+    gas_generator_wall_area_m2, lumped_wall_temperature_k, plenum_wall_area_m2, pressure_scaled_convection_w,
+};
 use crate::physics::initiators::legacy_pressure_pa;
 use crate::physics::mechanics::{
-    coulomb_friction_n, damper_force_n, drag_force_n, friction_share_n, gravity_force_n, pressure_force_n, SlideState,
+    coulomb_friction_n, damper_force_n, drag_force_n, friction_share_n, gravity_force_n, mount_filter_rates,
+    pressure_force_n, snag_friction_n, SlideState,
 };
 use crate::physics::orifice::{mass_flow_kg_s, vent_curtain_area_eff_m2, FlowState};
 use crate::physics::propellant::mass_generation_rate_kg_s;
@@ -47,6 +50,8 @@ pub struct Evaluation<D = f64> {
     pub mdot_initiators_kg_s: D,
     pub mdot_orifices_kg_s: D,
     pub mdot_vent_kg_s: D,
+    /// Leak from the plenum (or tank) to ambient, effect `seal_blowby` (docs/effects.md §2).
+    pub mdot_leak_kg_s: D,
     pub heat_gg_w: D,
     pub heat_pl_w: D,
     pub force_gas_n: D,
@@ -72,6 +77,10 @@ pub struct Evaluation<D = f64> {
     /// What a load cell under the mount reads when it was tared with the device at rest: the
     /// pressure form less its value at rest (docs/model.md §9, "mount load").
     pub mount_load_tared_n: D,
+    /// What the load cell reads: the tared mount load, or with the effect `mount_compliance`
+    /// the reading of the load cell that carries the mortar through a spring-damper
+    /// (docs/effects.md §6).
+    pub mount_load_n: D,
     /// Vent opening (Cd times area), m2.
     pub vent_area_eff_m2: D,
 }
@@ -98,6 +107,7 @@ impl<D: Scalar> Evaluation<D> {
             mdot_initiators_kg_s: z,
             mdot_orifices_kg_s: z,
             mdot_vent_kg_s: z,
+            mdot_leak_kg_s: z,
             heat_gg_w: z,
             heat_pl_w: z,
             force_gas_n: z,
@@ -119,6 +129,7 @@ impl<D: Scalar> Evaluation<D> {
             reaction_force_n: z,
             reaction_force_pressure_n: z,
             mount_load_tared_n: z,
+            mount_load_n: z,
             vent_area_eff_m2: z,
         }
     }
@@ -321,7 +332,9 @@ pub fn evaluate_with_gas<D: Scalar>(
     ev.m_pl_kg = pl.mass_kg;
 
     // --- propellant: burn law and grain surface (eq 2.33, 3.41, 3.59-3.77) ---
-    let burning = ph.grain != GrainPhase::BurntOut;
+    // Before the ignition delay of the effect `ignition_delay` has passed the grain does not
+    // burn (docs/effects.md §4).
+    let burning = ph.grain != GrainPhase::BurntOut && ph.grain_lit;
     ev.burn_rate_m_s = if burning { params.burn_law.rate_m_s(p_gg, z.t_gg_k) } else { D::zero() };
     ev.burning_surface_m2 = if burning { params.grain.surface_m2(x[WEB]) * params.n_grains } else { D::zero() };
     ev.mdot_propellant_kg_s = mass_generation_rate_kg_s(
@@ -344,7 +357,13 @@ pub fn evaluate_with_gas<D: Scalar>(
     let mdot_or = if ph.burst == BurstDisk::Closed {
         D::zero()
     } else {
-        mass_flow_kg_s(constant(params.orifice_area_eff_m2), &gg_flow, &pl_flow)
+        // The burst disk's petals open the orifice area over t_open (effect
+        // `burst_disk_opening`, docs/effects.md §5); the full area otherwise.
+        let opened = match &dev.effects.burst_disk_opening {
+            Some(e) => ph.orifice_fraction(t, e.t_open_s),
+            None => 1.0,
+        };
+        mass_flow_kg_s(constant(params.orifice_area_eff_m2 * opened), &gg_flow, &pl_flow)
     };
     let (y_or, h_or) = if mdot_or >= 0.0 {
         (mass_fractions(&masses(x, M_GG)), gg.specific_enthalpy_j_kg(z.t_gg_k, p_gg))
@@ -364,6 +383,21 @@ pub fn evaluate_with_gas<D: Scalar>(
     };
     ev.mdot_vent_kg_s = mdot_vent;
 
+    // --- leak plenum (or tank) <-> surroundings for the whole run, either direction (effect
+    // `seal_blowby`, docs/effects.md §2: the orifice law of eq 3.43 through Cd A_leak) ---
+    let (mdot_leak, y_leak, h_leak) = match &dev.effects.seal_blowby {
+        Some(e) => {
+            let mdot = mass_flow_kg_s(constant(e.leak_area_eff_m2), &pl_flow, &params.ambient.lift());
+            if mdot >= 0.0 {
+                (mdot, mass_fractions(&masses(x, M_PL)), pl.specific_enthalpy_j_kg(z.t_pl_k, p_pl))
+            } else {
+                (mdot, AIR_ONLY.map(constant), constant(params.h_ambient_j_kg))
+            }
+        }
+        None => (D::zero(), [D::zero(); N_COMPONENTS], D::zero()),
+    };
+    ev.mdot_leak_kg_s = mdot_leak;
+
     // --- heat to the walls, convective + radiative, lumped walls (eq 3.44-3.49, docs/model.md §8) ---
     let a_gg = constant(gas_generator_wall_area_m2(ch.combustion_wall_area_m2, ch.post_wall_area_m2, phi));
     let a_pl = plenum_wall_area_m2(params.pl_area0_m2, params.bore_perimeter_m, plenum_travel(params, ph, x));
@@ -371,25 +405,46 @@ pub fn evaluate_with_gas<D: Scalar>(
     ev.t_wall_gg_k = lumped_wall_temperature_k(t0_wall, x[Q_WALL_GG], params.gg_wall_capacity_j_km2, a_gg);
     ev.t_wall_pl_k = lumped_wall_temperature_k(t0_wall, x[Q_WALL_PL], params.pl_wall_capacity_j_km2, a_pl);
     ev.heat_gg_w = params.gg_exchange.heat_rate_w(a_gg, z.t_gg_k, ev.t_wall_gg_k);
+    if let Some(e) = &dev.effects.gg_heat_loss {
+        // Pressure-dependent extra convection on the same lumped wall (docs/effects.md §3).
+        ev.heat_gg_w +=
+            pressure_scaled_convection_w(e.hc_extra_w_m2k, e.p_h_pa, e.n_p, p_gg, a_gg, z.t_gg_k, ev.t_wall_gg_k);
+    }
     ev.heat_pl_w = params.pl_exchange.heat_rate_w(a_pl, z.t_pl_k, ev.t_wall_pl_k);
 
     // --- mechanics: gas force, pack spring and damper, friction, gravity, drag ---
     let (dv_pl_dt, w_ambient_rate) = mechanics(params, ph, x, p_pl, &mut ev);
+    // --- load cell under a compliant mount, one-way coupled (docs/effects.md §6) ---
+    ev.mount_load_n = ev.mount_load_tared_n;
+    if let Some((omega, zeta)) = params.mount_filter {
+        let (dy, dydot) = mount_filter_rates(omega, zeta, ev.mount_load_tared_n, x[Y_MOUNT], x[YDOT_MOUNT]);
+        ev.rates[Y_MOUNT] = dy;
+        ev.rates[YDOT_MOUNT] = dydot;
+        ev.mount_load_n = x[Y_MOUNT];
+    }
     let r = &mut ev.rates;
 
     // --- mass balances (eq 3.5, 3.11 with component masses; docs/model.md §3.2, §7) ---
     let pcc = &params.fill_pcc;
     let mut source = [D::zero(); N_COMPONENTS];
-    source[Component::Products.index()] = ev.mdot_propellant_kg_s;
+    // Only the gas fraction of the burnt propellant joins the gas; the condensed rest keeps its
+    // share of the products' energy and leaves the gas balance (effect `condensed_phase`,
+    // docs/effects.md §8; gas_yield is 1 without it).
+    let mdot_gas = ev.mdot_propellant_kg_s * params.gas_yield;
+    source[Component::Products.index()] = mdot_gas;
     source[Component::Initiator.index()] = constant(mdot_init);
     for i in 0..N_COMPONENTS {
         r[M_GG[i]] = source[i] + phi_rate * pcc.masses_kg[i] - mdot_or * y_or[i];
         r[M_PL[i]] = mdot_or * y_or[i] - mdot_vent * y_vent[i];
     }
+    if dev.effects.seal_blowby.is_some() {
+        for i in 0..N_COMPONENTS {
+            r[M_PL[i]] -= mdot_leak * y_leak[i];
+        }
+    }
     // --- energy balances (eq 3.6, 3.16 corrected: extensive U, Noble-Abel enthalpy, p dV) ---
-    r[U_GG] = ev.mdot_propellant_kg_s * params.e_products_j_kg + e_init_w + phi_rate * pcc.internal_energy_j
-        - mdot_or * h_or
-        - ev.heat_gg_w;
+    r[U_GG] =
+        mdot_gas * params.e_products_j_kg + e_init_w + phi_rate * pcc.internal_energy_j - mdot_or * h_or - ev.heat_gg_w;
     r[U_PL] = mdot_or * h_or - mdot_vent * h_vent - ev.heat_pl_w - p_pl * dv_pl_dt;
     // --- charges, walls and running totals ---
     r[WEB] = ev.burn_rate_m_s;
@@ -399,6 +454,12 @@ pub fn evaluate_with_gas<D: Scalar>(
     r[Q_WALL_PL] = ev.heat_pl_w;
     r[M_VENTED] = mdot_vent;
     r[H_VENTED] = mdot_vent * h_vent;
+    if dev.effects.seal_blowby.is_some() {
+        // The leak is counted with the vent in the running totals, so the balances close.
+        r[U_PL] -= mdot_leak * h_leak;
+        r[M_VENTED] += mdot_leak;
+        r[H_VENTED] += mdot_leak * h_leak;
+    }
     r[W_AMBIENT] = w_ambient_rate;
     Ok(ev)
 }
@@ -439,10 +500,19 @@ fn mechanics<D: Scalar>(params: &ModelParams, ph: &Phase, x: &[D], p_pl: D, ev: 
     let pressure_force = pressure_force_n(p_pl, p_env, params.bore_area_m2);
     ev.force_gas_n = if in_tube { pressure_force } else { D::zero() };
     let seals = constant::<D>(params.seal.friction_n(ph.rings));
-    let pack_friction = if ph.pack_in_tube && ph.plenum_above_ambient {
+    let mut pack_friction = if ph.pack_in_tube && ph.plenum_above_ambient {
         params.pack_wall.friction_n(p_pl, p_env, xk)
     } else {
         D::zero()
+    };
+    if let (Some(snag), true) = (&params.device.effects.pack_snag, ph.pack_in_tube) {
+        // A local snag on the tube wall, C1 in the pack's displacement (docs/effects.md §9).
+        pack_friction += snag_friction_n(snag.f_snag_n, snag.x_start_m, snag.x_end_m, xk);
+    }
+    // Ice between piston and bore holds the stack until it first moves (docs/effects.md §1).
+    let ice = match (&params.device.effects.piston_breakaway, ph.iced) {
+        (Some(e), true) => e.f_breakaway_n,
+        _ => 0.0,
     };
     let g = params.g_axial_m_s2;
     let r = &mut ev.rates;
@@ -455,8 +525,13 @@ fn mechanics<D: Scalar>(params: &ModelParams, ph: &Phase, x: &[D], p_pl: D, ev: 
         ev.gravity_piston_n = constant(gravity_force_n(mass, g));
         ev.drive_piston_n = ev.force_gas_n - ev.force_spring_n - ev.force_damper_n - ev.gravity_piston_n;
         ev.friction_limit_piston_n = seals + pack_friction;
+        // The ice acts at the piston, with the seals.
+        let seals_and_ice = if ice > 0.0 { seals + ice } else { seals };
+        if ice > 0.0 {
+            ev.friction_limit_piston_n += ice;
+        }
         let friction = coulomb_friction_n(ph.piston_slide, ev.drive_piston_n, ev.friction_limit_piston_n);
-        ev.friction_seals_n = friction_share_n(friction, seals, ev.friction_limit_piston_n);
+        ev.friction_seals_n = friction_share_n(friction, seals_and_ice, ev.friction_limit_piston_n);
         ev.friction_pack_n = friction - ev.friction_seals_n;
         let a = if ph.piston_slide == SlideState::Stuck { D::zero() } else { (ev.drive_piston_n + friction) / mass };
         ev.accel_piston_m_s2 = a;

@@ -115,6 +115,16 @@ pub fn root(params: &ModelParams, ph: &Phase, event: Event, t: f64, x: &[f64], e
         // The closed bomb's end: after burnout the gas generator falls to the tank pressure.
         Event::TankSettled => (params.closed_bomb && ph.grain == GrainPhase::BurntOut && ph.burst != BurstDisk::Closed)
             .then(|| (ev.p_gg_pa - ev.p_pl_pa) / ev.p_pl_pa),
+        // The ignition delay has passed (docs/effects.md §4).
+        Event::GrainIgnition => match (ph.grain_lit, params.t_grain_ignition_s) {
+            (false, Some(t_ign_s)) => Some(t - t_ign_s),
+            _ => None,
+        },
+        // The orifice area has grown to full (docs/effects.md §5).
+        Event::OrificeFullyOpen => match (ph.orifice_opening_since_s, &dev.effects.burst_disk_opening) {
+            (Some(t_e1_s), Some(e)) => Some(t - t_e1_s - e.t_open_s),
+            _ => None,
+        },
     }
 }
 
@@ -202,6 +212,10 @@ pub enum EventKind {
     Ground,
     /// The closed bomb's end (no thesis code).
     TankSettled,
+    /// The grain ignites after the ignition delay (effect `ignition_delay`).
+    GrainIgnition,
+    /// The orifice area has grown to full (effect `burst_disk_opening`).
+    OrificeFullyOpen,
 }
 
 impl EventKind {
@@ -238,6 +252,8 @@ impl EventKind {
             Event::PlenumAmbient => EventKind::PlenumAmbient { above: after.plenum_above_ambient },
             Event::Ground => EventKind::Ground,
             Event::TankSettled => EventKind::TankSettled,
+            Event::GrainIgnition => EventKind::GrainIgnition,
+            Event::OrificeFullyOpen => EventKind::OrificeFullyOpen,
         }
     }
 
@@ -280,6 +296,8 @@ impl EventKind {
             EventKind::PlenumAmbient { above: false } => "plenum below ambient",
             EventKind::Ground => "E6 ground",
             EventKind::TankSettled => "tank settled (GG down to tank pressure)",
+            EventKind::GrainIgnition => "grain ignites (ignition delay passed)",
+            EventKind::OrificeFullyOpen => "orifices fully open (burst-disk petals)",
             EventKind::Slide { body, change } => {
                 let verb = match change {
                     SlideChange::StartsMoving => "starts moving",
@@ -314,7 +332,12 @@ fn slide_change(before: SlideState, after: SlideState) -> SlideChange {
 pub fn apply(params: &ModelParams, ph: &mut Phase, event: Event, t: f64, x: &mut [f64], ev: &Evaluation) -> bool {
     let dev = &params.device;
     match event {
-        Event::BurstDisk => ph.burst = BurstDisk::Opening { t_open_s: t },
+        Event::BurstDisk => {
+            ph.burst = BurstDisk::Opening { t_open_s: t };
+            if dev.effects.burst_disk_opening.is_some() {
+                ph.orifice_opening_since_s = Some(t);
+            }
+        }
         Event::BurstOpen => ph.burst = BurstDisk::Open,
         Event::ShearPins => {
             ph.pins_broken = true;
@@ -350,14 +373,18 @@ pub fn apply(params: &ModelParams, ph: &mut Phase, event: Event, t: f64, x: &mut
             // by burning what is left into products, which conserves mass and energy exactly.
             let left = x[M_PROP];
             x[M_PROP] = 0.0;
-            x[M_GG[Component::Products.index()]] += left;
-            x[U_GG] += left * params.e_products_j_kg;
+            // Only the gas fraction joins the gas (effect `condensed_phase`; 1 without it).
+            let gas = left * params.gas_yield;
+            x[M_GG[Component::Products.index()]] += gas;
+            x[U_GG] += gas * params.e_products_j_kg;
         }
         Event::IgnitionTemperature => ph.ignited = !ph.ignited,
         Event::PistonStartsUpOrStops | Event::PistonStartsDown => {
             let on_base = !ph.pins_broken && x[X_PISTON] <= 0.0;
             ph.piston_slide = match ph.piston_slide {
                 SlideState::Stuck => {
+                    // The first motion breaks the ice for good (docs/effects.md §1).
+                    ph.iced = false;
                     if event == Event::PistonStartsUpOrStops {
                         SlideState::SlidingPositive
                     } else {
@@ -401,6 +428,8 @@ pub fn apply(params: &ModelParams, ph: &mut Phase, event: Event, t: f64, x: &mut
             return true;
         }
         Event::TankSettled => return true,
+        Event::GrainIgnition => ph.grain_lit = true,
+        Event::OrificeFullyOpen => ph.orifice_opening_since_s = None,
     }
     false
 }

@@ -70,7 +70,7 @@ impl DaeForm {
     /// The exact iteration matrix `dF/dy + cj dF/dy'` at (t, y), entry (i, j) handed to `set`.
     /// F is linear in y' with `dF/dy' = diag(1, .., 1, 0, 0, 0, 0)` (the differential states,
     /// then the algebraic ones), and `dF/dy` comes from one evaluation of the residual in dual
-    /// numbers seeded on all 27 states. F does not depend on y' otherwise, so y' is not needed.
+    /// numbers seeded on all N_DAE states. F does not depend on y' otherwise, so y' is not needed.
     pub fn jacobian_entries(
         &self,
         t: f64,
@@ -152,7 +152,7 @@ impl OdeForm {
     }
 
     /// The exact Jacobian `df/dx` at (t, x), entry (i, j) handed to `set`: one evaluation of the
-    /// right-hand side in dual numbers seeded on the 23 differential states, the equation of
+    /// right-hand side in dual numbers seeded on the N_DIFF differential states, the equation of
     /// state solved inside it, so the pressures and temperatures carry their derivatives.
     pub fn jacobian_entries(
         &self,

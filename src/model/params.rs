@@ -16,6 +16,8 @@ use crate::physics::mechanics::{
 use crate::physics::orifice::{annulus_area_m2, circle_area_m2, effective_area_m2, FlowState};
 use crate::physics::propellant::{BurnLaw, BurnLawConstants};
 
+use super::phase::Phase;
+
 /// The device as the equations use it.
 #[derive(Debug, Clone)]
 pub struct ModelParams {
@@ -82,6 +84,14 @@ pub struct ModelParams {
     pub fill_pcc: InitialFill,
     pub fill_pl: InitialFill,
     pub v_pl0_m3: f64,
+    /// Mass fraction of the burnt propellant that joins the gas, 1 - x_condensed (1 without
+    /// the effect `condensed_phase`, docs/effects.md §8).
+    pub gas_yield: f64,
+    /// Natural angular frequency 2 pi f_mount and damping ratio of the load cell (effect
+    /// `mount_compliance`, docs/effects.md §6).
+    pub mount_filter: Option<(f64, f64)>,
+    /// Time the grain ignites, t_delay + t_ign (effect `ignition_delay`), s.
+    pub t_grain_ignition_s: Option<f64>,
 }
 
 impl ModelParams {
@@ -187,7 +197,14 @@ impl ModelParams {
                 m.seals.contact_area_m2,
                 m.seals.mu,
             ),
-            spring: PackSpring { c_pack_n: m.pack.spring_c_n, k_pack_per_m: m.pack.spring_k_per_m },
+            // The firing's spring is the bench law times the effect's factor (docs/effects.md §7).
+            spring: PackSpring {
+                c_pack_n: match device.effects.pack_stiffness {
+                    Some(e) => m.pack.spring_c_n * e.stiffness_factor,
+                    None => m.pack.spring_c_n,
+                },
+                k_pack_per_m: m.pack.spring_k_per_m,
+            },
             pack_wall: PackWallFriction::new(m.pack.wall_mu, m.pack.nu, bore_area_m2, m.pack.length_m),
             gg_exchange: exchange(gg.heat.hc_w_m2k, gg.heat.wall_emissivity),
             pl_exchange: exchange(m.heat.hc_w_m2k, m.heat.wall_emissivity),
@@ -216,10 +233,22 @@ impl ModelParams {
             fill_pcc,
             fill_pl,
             v_pl0_m3,
+            gas_yield: device.effects.condensed_phase.map_or(1.0, |e| 1.0 - e.x_condensed),
+            mount_filter: device.effects.mount_compliance.map(|e| (2.0 * PI * e.f_mount_hz, e.zeta_mount)),
+            t_grain_ignition_s: device.effects.ignition_delay.map(|e| gg.initiators.delay_s + e.t_ign_s),
             device: device.clone(),
         };
         params.rest_mount_load_n = rest_pressure_form_n(&params)?;
         Ok(params)
+    }
+
+    /// The phase at t = 0: [`Phase::initial`] with the flags of the effects that are on.
+    pub fn initial_phase(&self) -> Phase {
+        let mut phase = Phase::initial(self.closed_bomb, self.initiators.phase_at(0.0));
+        let effects = &self.device.effects;
+        phase.iced = effects.piston_breakaway.is_some() && !self.closed_bomb;
+        phase.grain_lit = self.t_grain_ignition_s.is_none();
+        phase
     }
 
     /// Total mass in the system at t = 0 (gas, propellant, initiator charges), kg.
@@ -235,8 +264,7 @@ impl ModelParams {
 /// The mount load's pressure form with the device at rest (t = 0, initial state and phase).
 fn rest_pressure_form_n(params: &ModelParams) -> Result<f64, String> {
     use super::assembly::{algebraic_from_state, evaluate};
-    use super::phase::Phase;
-    let phase = Phase::initial(params.closed_bomb, params.initiators.phase_at(0.0));
+    let phase = params.initial_phase();
     let x0 = super::simulate::initial_state(params);
     let z = algebraic_from_state(params, &phase, 0.0, &x0).map_err(|e| e.0)?;
     let ev = evaluate(params, &phase, 0.0, &x0, &z).map_err(|e| e.0)?;

@@ -48,6 +48,15 @@ pub struct Phase {
     pub pack_slide: SlideState,
     pub apex: bool,
     pub ground: bool,
+    /// Ice holds the stack (effect `piston_breakaway`): its friction limit carries the
+    /// break-away force until the stack first moves (docs/effects.md §1).
+    pub iced: bool,
+    /// The grain burns; false only before the ignition delay of the effect `ignition_delay`
+    /// has passed (docs/effects.md §4).
+    pub grain_lit: bool,
+    /// Time of E1 while the orifice area still grows (effect `burst_disk_opening`,
+    /// docs/effects.md §5), s; None when it is at its full size (or the disk is closed).
+    pub orifice_opening_since_s: Option<f64>,
 }
 
 /// The events, in the order of their root-function slots.
@@ -83,9 +92,13 @@ pub enum Event {
     /// pressure, so the flow into the tank has stopped and the tank pressure no longer rises
     /// (it has passed its peak; from here the walls only cool the gas).
     TankSettled,
+    /// The grain ignites after the ignition delay (effect `ignition_delay`).
+    GrainIgnition,
+    /// The orifice area has grown to its full size (effect `burst_disk_opening`).
+    OrificeFullyOpen,
 }
 
-pub const EVENTS: [Event; 23] = [
+pub const EVENTS: [Event; 25] = [
     Event::BurstDisk,
     Event::BurstOpen,
     Event::ShearPins,
@@ -109,6 +122,8 @@ pub const EVENTS: [Event; 23] = [
     Event::PlenumAmbient,
     Event::Ground,
     Event::TankSettled,
+    Event::GrainIgnition,
+    Event::OrificeFullyOpen,
 ];
 
 pub const N_ROOTS: usize = EVENTS.len();
@@ -145,6 +160,19 @@ impl Phase {
             pack_slide: SlideState::Stuck,
             apex: false,
             ground: false,
+            iced: false,
+            grain_lit: true,
+            orifice_opening_since_s: None,
+        }
+    }
+
+    /// Fraction of the full orifice area open at t: 1, or while the burst disk's petals open
+    /// (effect `burst_disk_opening`) `(t - t_E1) / t_open`, unclamped like
+    /// [`Phase::burst_fraction`] for the same reason.
+    pub fn orifice_fraction(&self, t_s: f64, t_open_s: f64) -> f64 {
+        match self.orifice_opening_since_s {
+            Some(t_e1_s) => ((t_s - t_e1_s) / t_open_s).max(0.0),
+            None => 1.0,
         }
     }
 

@@ -37,15 +37,19 @@ pub const W_FRICTION: usize = 19;
 pub const W_DAMPER: usize = 20;
 pub const W_DRAG: usize = 21;
 pub const W_AMBIENT: usize = 22;
+/// Load-cell reading and its rate with the effect `mount_compliance` on, N and N/s
+/// (docs/effects.md §6); 0 with rate 0 when it is off.
+pub const Y_MOUNT: usize = 23;
+pub const YDOT_MOUNT: usize = 24;
 /// Number of differential states (the ODE form's whole state).
-pub const N_DIFF: usize = 23;
+pub const N_DIFF: usize = 25;
 /// Algebraic states of the DAE form.
-pub const P_GG: usize = 23;
-pub const T_GG: usize = 24;
-pub const P_PL: usize = 25;
-pub const T_PL: usize = 26;
+pub const P_GG: usize = 25;
+pub const T_GG: usize = 26;
+pub const P_PL: usize = 27;
+pub const T_PL: usize = 28;
 /// Number of DAE states.
-pub const N_DAE: usize = 27;
+pub const N_DAE: usize = 29;
 
 /// What the outputs and the tolerances need to know of one state.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -87,6 +91,8 @@ pub const STATES: [StateInfo; N_DAE] = [
     info("w_damper", "J", 1.0),
     info("w_drag", "J", 1.0),
     info("w_ambient", "J", 1.0),
+    info("mount_reading", "N", 1.0),
+    info("mount_reading_rate", "N/s", 1e3),
     info("p_gg", "Pa", 1e5),
     info("t_gg", "K", 1e2),
     info("p_pl", "Pa", 1e5),

@@ -36,6 +36,24 @@ pub fn radiative_heat_rate_w<D: Scalar>(radiation_w_m2_k4: f64, area_m2: D, t_ga
     area_m2 * radiation_w_m2_k4 * (tg.powi(4) - tw.powi(4))
 }
 
+/// Convective heat flow gas -> wall with a coefficient that grows with the gas pressure,
+/// `h_ref (p / p_ref)^n A (T_g - T_w)`, W (docs/effects.md §3: turbulent forced convection
+/// `Nu ~ Re^0.8` gives `h ~ rho^0.8`, and at a nearly constant temperature `rho ~ p`). A
+/// non-positive pressure (a trial step) counts as 0.
+pub fn pressure_scaled_convection_w<D: Scalar>(
+    h_ref_w_m2_k: f64,
+    p_ref_pa: f64,
+    exponent: f64,
+    p_gas_pa: D,
+    area_m2: D,
+    t_gas_k: D,
+    t_wall_k: D,
+) -> D {
+    let ratio = at_least(p_gas_pa / p_ref_pa, 0.0);
+    let scale = if ratio > 0.0 { ratio.powf(exponent) } else { D::zero() };
+    convective_heat_rate_w(h_ref_w_m2_k, area_m2 * scale, t_gas_k, t_wall_k)
+}
+
 /// Parameters of the heat exchange between one gas volume and its wall.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WallExchange {
@@ -91,6 +109,16 @@ pub fn plenum_wall_area_m2<D: Scalar>(a_pl0_m2: f64, bore_perimeter_m: f64, trav
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn pressure_scaled_convection_by_hand() {
+        // At the reference pressure it is the plain convection; at 4 times it, 4^0.8 times more.
+        let at_ref = pressure_scaled_convection_w(1e3, 1e7, 0.8, 1e7, 4e-3, 2900.0, 300.0);
+        assert!((at_ref - convective_heat_rate_w(1e3, 4e-3, 2900.0, 300.0)).abs() < 1e-9);
+        let at_4 = pressure_scaled_convection_w(1e3, 1e7, 0.8, 4e7, 4e-3, 2900.0, 300.0);
+        assert!((at_4 / at_ref - 4f64.powf(0.8)).abs() < 1e-12);
+        assert_eq!(pressure_scaled_convection_w(1e3, 1e7, 0.8, -1.0, 4e-3, 2900.0, 300.0), 0.0);
+    }
 
     #[test]
     fn convective_and_radiative_by_hand() {

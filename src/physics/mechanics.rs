@@ -167,6 +167,26 @@ pub fn pressure_force_n<D: Scalar>(p_pl_pa: D, p_env_pa: f64, area_m2: f64) -> D
     (p_pl_pa - p_env_pa) * area_m2
 }
 
+/// Extra Coulomb friction limit of a local snag on the tube wall at the pack displacement x,
+/// N (docs/effects.md §9): `F_snag sin^2(pi (x - x_s) / (x_e - x_s))` for `x_s <= x <= x_e`,
+/// 0 outside. The profile and its slope vanish at both ends, so the force is C1 in x and the
+/// solver needs no event at its edges.
+pub fn snag_friction_n<D: Scalar>(f_snag_n: f64, x_start_m: f64, x_end_m: f64, x_m: D) -> D {
+    if x_m <= x_start_m || x_m >= x_end_m || x_end_m <= x_start_m {
+        return D::zero();
+    }
+    let s = ((x_m - x_start_m) * (std::f64::consts::PI / (x_end_m - x_start_m))).sin();
+    s * s * f_snag_n
+}
+
+/// Rates `(dy/dt, d2y/dt2)` of a load cell that carries the mortar through a spring-damper
+/// of natural angular frequency `omega` and damping ratio `zeta`, driven by the mount load
+/// `f`: `y'' = omega^2 (f - y) - 2 zeta omega y'` (docs/effects.md §6). Its reading `y`
+/// follows a step in f with the overshoot `exp(-zeta pi / sqrt(1 - zeta^2))`.
+pub fn mount_filter_rates<D: Scalar>(omega_rad_s: f64, zeta: f64, f_n: D, y_n: D, ydot_n_s: D) -> (D, D) {
+    (ydot_n_s, (f_n - y_n) * (omega_rad_s * omega_rad_s) - ydot_n_s * (2.0 * zeta * omega_rad_s))
+}
+
 /// Coulomb friction state of a body that can rest on a support.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SlideState {
@@ -228,6 +248,26 @@ pub fn state_after_stop(drive_force_n: f64, friction_limit_n: f64, on_base: bool
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn snag_profile_is_c1_and_peaks_in_the_middle() {
+        let f = |x: f64| snag_friction_n(200.0, 0.05, 0.1, x);
+        assert_eq!(f(0.04), 0.0);
+        assert_eq!(f(0.11), 0.0);
+        assert!((f(0.075) - 200.0).abs() < 1e-9);
+        // The slope vanishes at the edges: the one-sided difference is O(h) there.
+        let h = 1e-6;
+        assert!(f(0.05 + h) / h < 1e-3, "slope at the start {}", f(0.05 + h) / h);
+        assert!(f(0.1 - h) / h < 1e-3, "slope at the end {}", f(0.1 - h) / h);
+    }
+
+    #[test]
+    fn mount_filter_at_rest_and_in_equilibrium() {
+        assert_eq!(mount_filter_rates(1e4, 0.3, 0.0, 0.0, 0.0), (0.0, 0.0));
+        assert_eq!(mount_filter_rates(1e4, 0.3, 500.0, 500.0, 0.0), (0.0, 0.0));
+        let (_, a) = mount_filter_rates(1e4, 0.3, 600.0, 500.0, 0.0);
+        assert!((a - 1e8 * 100.0).abs() < 1e-3);
+    }
 
     /// The thesis' fit of its compression test (eq 2.85).
     const THESIS_SPRING: PackSpring = PackSpring { c_pack_n: 34.66, k_pack_per_m: 73.56 };

@@ -28,8 +28,11 @@ pub fn balances(params: &ModelParams, ph: &Phase, t: f64, y: &[f64]) -> (f64, f6
     let (phi, _) = ph.burst_fraction(t, ch.burst_open_time_s);
     let pcc_mass: f64 = params.fill_pcc.masses_kg.iter().sum();
     let gas: f64 = M_GG.iter().chain(M_PL.iter()).map(|&i| y[i]).sum();
-    let mass = gas + y[M_PROP] + y[M_INIT] + y[M_VENTED] + (1.0 - phi) * pcc_mass;
     let m0_prop = dev.gas_generator.propellant.load_mass_kg;
+    // The condensed part of the burnt propellant (effect `condensed_phase`) is a function of
+    // the burnt mass, with its share of the products' energy (docs/effects.md §8).
+    let condensed_kg = if params.gas_yield < 1.0 { (1.0 - params.gas_yield) * (m0_prop - y[M_PROP]) } else { 0.0 };
+    let mass = gas + y[M_PROP] + y[M_INIT] + y[M_VENTED] + (1.0 - phi) * pcc_mass + condensed_kg;
     let init = &params.initiators;
     let supplied = params.fill_cc.internal_energy_j
         + params.fill_pcc.internal_energy_j
@@ -68,7 +71,8 @@ pub fn balances(params: &ModelParams, ph: &Phase, t: f64, y: &[f64]) -> (f64, f6
         + y[W_AMBIENT]
         + kinetic
         + potential
-        + spring;
+        + spring
+        + condensed_kg * params.e_products_j_kg;
     (mass, accounted, supplied)
 }
 

@@ -446,7 +446,7 @@ impl<'a> Setup<'a> {
 
     fn run(&self, recorder: Option<&mut Recorder>) -> Result<RunMetrics, SimError> {
         let params = self.params.as_ref();
-        let phase = Phase::initial(params.closed_bomb, params.initiators.phase_at(0.0));
+        let phase = params.initial_phase();
         let x0 = initial_state(params);
         let n = match self.options.formulation {
             Formulation::Ida => N_DAE,

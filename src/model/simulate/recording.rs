@@ -53,7 +53,7 @@ channels! {
     "compression", "m", "timeseries", "pack compression", |e, y| e.compression_m;
     "reaction_force", "N", "timeseries", "force on the mortar mount, kinematic form: sum of m a of the ejected bodies", |e, y| e.reaction_force_n;
     "reaction_force_pressure", "N", "timeseries", "force on the mortar mount, pressure form: (p_pl - p_env) A_bore less wall friction and pin load", |e, y| e.reaction_force_pressure_n;
-    "mount_load", "N", "timeseries", "load on the mount as a load cell tared at rest reads it: the pressure form less the weight at rest", |e, y| e.mount_load_tared_n;
+    "mount_load", "N", "timeseries", "load on the mount as a load cell tared at rest reads it: the pressure form less the weight at rest (with the effect mount_compliance, the reading of the load cell carrying the mortar through a spring-damper)", |e, y| e.mount_load_n;
     "web_regressed", "m", "timeseries", "distance each grain surface has regressed", |e, y| y[WEB];
     "propellant_mass", "kg", "timeseries", "unburnt propellant", |e, y| y[M_PROP];
     "force_gas", "N", "derived", "(p_pl - p_env) A_bore on the piston", |e, y| e.force_gas_n;
