@@ -25,7 +25,7 @@ use rayon::prelude::*;
 use crate::config::{Device, DeviceConfig};
 use crate::io::measured::{archive_channel_for, MeasuredRun};
 use crate::model::events::EventKind;
-use crate::model::simulate::{simulate_at, Formulation, RunOptions, CHANNELS};
+use crate::model::simulate::{simulate_at, Formulation, RunOptions, RunOutcome, CHANNELS};
 
 use super::noise::{self, NoiseEstimate};
 use super::parameters::FitParameter;
@@ -80,6 +80,10 @@ pub struct TestProblem {
 
 /// A test's model at its samples: per channel the curve, and the event times.
 type ModelAtSamples = (Vec<Vec<f64>>, Vec<(EventKind, f64)>);
+
+/// Wall-clock limit of one model run in a fit, s: a hundred times a slow run of the reference
+/// device.
+pub const MODEL_RUN_TIME_LIMIT_S: f64 = 5.0;
 
 /// Scale of the trigger offset in the fit vector: one unit is 0.1 ms.
 pub const TRIGGER_SCALE_S: f64 = 1e-4;
@@ -232,7 +236,17 @@ impl TestProblem {
         let t_last = model_times.last().copied().unwrap_or(0.0);
         // Just past the last sample, so that the run covers every one.
         options.t_end_s = Some(t_last * (1.0 + 1e-9) + 1e-9);
+        // A trial point far from the data can make the model very slow (a mount resonance
+        // far above the sampling rate, resolved in microsecond steps): it is refused like a
+        // point the model cannot run, and the optimiser steps back.
+        options.time_limit_s = Some(MODEL_RUN_TIME_LIMIT_S);
         let run = simulate_at(&device, &options, &model_times).map_err(|e| e.to_string())?;
+        if let RunOutcome::TimeLimit { t_s, .. } = run.outcome {
+            return Err(format!(
+                "the model run took longer than {MODEL_RUN_TIME_LIMIT_S} s (stopped at {:.4} ms of the firing)",
+                t_s * 1e3
+            ));
+        }
         let grid = &run.grid;
         if grid.is_empty() {
             return Err("the run recorded no sample".to_string());

@@ -93,7 +93,7 @@ pub fn run(
     spec: &DiscrepancySpec,
     out_dir: &Path,
     command_line: &str,
-    progress: &dyn Fn(&str),
+    progress: &(dyn Fn(&str) + Sync),
 ) -> Result<(DiscrepancyResult, String, Vec<PathBuf>), CommandError> {
     check_output_folder(out_dir)?;
     let fitted: Vec<String> = spec.ordinary.clone();

@@ -21,12 +21,15 @@ pub mod criterion;
 pub mod diagnosis;
 pub mod output;
 
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use crate::config::{effect_spec, Device, DeviceConfig, EffectSpec, TestKind, EFFECTS};
 use crate::io::measured::CHANNELS;
 use crate::model::simulate::{simulate_at, Formulation, RunOptions};
-use crate::workflows::calibrate::{calibrate, CalibrationError, CalibrationResult, CalibrationSpec, TestInput};
+use rayon::prelude::*;
+
+use crate::workflows::calibrate::{calibrate, setup, CalibrationError, CalibrationResult, CalibrationSpec, TestInput};
 
 use criterion::Gain;
 use diagnosis::{ChannelDiagnosis, NoiseTest};
@@ -255,12 +258,33 @@ fn start_hints(effect: &EffectSpec, baseline: &[ChannelDiagnosis]) -> Vec<(&'sta
     Vec::new()
 }
 
+/// The values a candidate's first fitted parameter is scanned over before its fit: the fit
+/// starts from the one with the smallest cost. A least-squares fit from one start value finds
+/// an effect only near it (a break-away force below the friction already there changes
+/// nothing, so its gradient is zero; a resonance fit converges only near its frequency); a
+/// scan of a few model runs over the parameter's physical span finds the basin first.
+pub const SCANS: &[(&str, &[f64])] = &[
+    ("effects.piston_breakaway.F_breakaway", &[300.0, 1e3, 3e3, 1e4, 3e4]),
+    ("effects.seal_blowby.A_leak", &[3e-7, 1e-6, 3e-6, 1e-5, 3e-5]),
+    ("effects.gg_heat_loss.hc_extra", &[300.0, 1e3, 3e3, 1e4, 3e4]),
+    ("effects.ignition_delay.t_ign", &[3e-5, 1e-4, 3e-4, 1e-3, 3e-3]),
+    ("effects.burst_disk_opening.t_open", &[2e-5, 6e-5, 2e-4, 6e-4, 2e-3]),
+    ("effects.mount_compliance.f_mount", &[400.0, 800.0, 1500.0, 3000.0, 6000.0, 12000.0]),
+    ("effects.pack_stiffness.stiffness_factor", &[0.6, 0.8, 0.9, 1.1, 1.25, 1.6]),
+    ("effects.condensed_phase.x_condensed", &[0.005, 0.015, 0.04, 0.1, 0.25]),
+];
+
+/// The scan of a parameter path, if it has one.
+pub fn scan_values(path: &str) -> Option<&'static [f64]> {
+    SCANS.iter().find(|(p, _)| *p == path).map(|(_, v)| *v)
+}
+
 struct Fitter<'a> {
     test: &'a TestInput,
     spec: &'a DiscrepancySpec,
     ordinary: Vec<String>,
-    runs: std::cell::Cell<usize>,
-    progress: &'a dyn Fn(&str),
+    runs: AtomicUsize,
+    progress: &'a (dyn Fn(&str) + Sync),
 }
 
 impl Fitter<'_> {
@@ -294,8 +318,67 @@ impl Fitter<'_> {
             CalibrationError::Start { reason, .. } => reason,
             other => other.to_string(),
         })?;
-        self.runs.set(self.runs.get() + r.model_runs);
+        self.runs.fetch_add(r.model_runs, Ordering::Relaxed);
         Ok(r)
+    }
+
+    /// The cost of the model with `effects` on at the start values and `hints`, the trigger
+    /// and channel offsets aligned as a fit starts them (None where the model cannot run).
+    fn start_cost(&self, start: &DeviceConfig, effects: &[&'static EffectSpec], hints: &[(&str, f64)]) -> Option<f64> {
+        let mut config = start.clone();
+        for e in effects {
+            if !config.effects_on().contains(&e.name) {
+                config.enable_effect(e.name).ok()?;
+            }
+        }
+        for (path, v) in hints {
+            config.set(path, *v).ok()?;
+        }
+        let input =
+            TestInput { name: self.test.name.clone(), config: config.clone(), measured: self.test.measured.clone() };
+        let spec = CalibrationSpec {
+            fit: fit_paths(&self.ordinary, effects),
+            channels: self.spec.channels.clone(),
+            rtol: self.spec.rtol,
+            ..Default::default()
+        };
+        let problem = setup(&config, &[input], &spec).ok()?;
+        let e = problem.evaluate(&problem.start()).ok()?;
+        self.runs.fetch_add(3, Ordering::Relaxed);
+        Some(e.residuals.iter().map(|r| r * r).sum())
+    }
+
+    /// The start of the newest effect's scanned parameter: the scan value of smallest cost.
+    fn scan(
+        &self,
+        start: &DeviceConfig,
+        effects: &[&'static EffectSpec],
+        hints: &[(&'static str, f64)],
+    ) -> Vec<(&'static str, f64)> {
+        let mut hints = hints.to_vec();
+        let Some(newest) = effects.last() else { return hints };
+        let Some((path, values)) =
+            newest.parameters.iter().filter(|p| p.fitted).find_map(|p| scan_values(p.path).map(|v| (p.path, v)))
+        else {
+            return hints;
+        };
+        if hints.iter().any(|(p, _)| *p == path) {
+            return hints;
+        }
+        let costs: Vec<Option<f64>> = values
+            .par_iter()
+            .map(|v| {
+                let mut h = hints.clone();
+                h.push((path, *v));
+                self.start_cost(start, effects, &h)
+            })
+            .collect();
+        if let Some((v, _)) =
+            values.iter().zip(&costs).filter_map(|(v, c)| c.map(|c| (*v, c))).min_by(|a, b| a.1.total_cmp(&b.1))
+        {
+            hints.push((path, v));
+        }
+        hints
     }
 
     /// A [`ModelFit`] of `effects`, judged against `reference` (the model it extends).
@@ -304,12 +387,13 @@ impl Fitter<'_> {
         start: &DeviceConfig,
         effects: &[&'static EffectSpec],
         reference: Option<&ModelFit>,
-        hints: &[(&str, f64)],
+        hints: &[(&'static str, f64)],
     ) -> ModelFit {
         let names: Vec<String> = effects.iter().map(|e| e.name.to_string()).collect();
         let label = if names.is_empty() { "baseline".to_string() } else { names.join(" + ") };
         let started = Instant::now();
-        match self.fit(start, effects, hints) {
+        let hints = if effects.is_empty() { hints.to_vec() } else { self.scan(start, effects, hints) };
+        match self.fit(start, effects, &hints) {
             Ok(fit) => {
                 let diagnosis = diagnosis::diagnose(&fit, 0);
                 let k_extra: usize = effects
@@ -363,7 +447,7 @@ pub fn discrepancy(
     user: &DeviceConfig,
     test: &TestInput,
     spec: &DiscrepancySpec,
-    progress: &dyn Fn(&str),
+    progress: &(dyn Fn(&str) + Sync),
 ) -> Result<DiscrepancyResult, DiscrepancyError> {
     let started = Instant::now();
     let kind = test.config.test_kind();
@@ -376,7 +460,7 @@ pub fn discrepancy(
         )));
     }
     let ordinary = if spec.ordinary.is_empty() { default_ordinary(kind) } else { spec.ordinary.clone() };
-    let fitter = Fitter { test, spec, ordinary: ordinary.clone(), runs: std::cell::Cell::new(0), progress };
+    let fitter = Fitter { test, spec, ordinary: ordinary.clone(), runs: AtomicUsize::new(0), progress };
     progress(&format!(
         "baseline: the test's conditions, then {} with the trigger and channel offsets",
         ordinary.join(", ")
@@ -476,7 +560,7 @@ pub fn discrepancy(
         updated,
         spec: spec.clone(),
         wall_time_s: started.elapsed().as_secs_f64(),
-        model_runs: fitter.runs.get(),
+        model_runs: fitter.runs.load(Ordering::Relaxed),
     })
 }
 
