@@ -113,11 +113,11 @@ mod tests {
     #[test]
     fn pressure_scaled_convection_by_hand() {
         // At the reference pressure it is the plain convection; at 4 times it, 4^0.8 times more.
-        let at_ref = pressure_scaled_convection_w(1e3, 1e7, 0.8, 1e7, 4e-3, 2900.0, 300.0);
+        let at_ref: f64 = pressure_scaled_convection_w(1e3, 1e7, 0.8, 1e7, 4e-3, 2900.0, 300.0);
         assert!((at_ref - convective_heat_rate_w(1e3, 4e-3, 2900.0, 300.0)).abs() < 1e-9);
-        let at_4 = pressure_scaled_convection_w(1e3, 1e7, 0.8, 4e7, 4e-3, 2900.0, 300.0);
+        let at_4: f64 = pressure_scaled_convection_w(1e3, 1e7, 0.8, 4e7, 4e-3, 2900.0, 300.0);
         assert!((at_4 / at_ref - 4f64.powf(0.8)).abs() < 1e-12);
-        assert_eq!(pressure_scaled_convection_w(1e3, 1e7, 0.8, -1.0, 4e-3, 2900.0, 300.0), 0.0);
+        assert_eq!(pressure_scaled_convection_w::<f64>(1e3, 1e7, 0.8, -1.0, 4e-3, 2900.0, 300.0), 0.0);
     }
 
     #[test]

@@ -251,7 +251,7 @@ mod tests {
 
     #[test]
     fn snag_profile_is_c1_and_peaks_in_the_middle() {
-        let f = |x: f64| snag_friction_n(200.0, 0.05, 0.1, x);
+        let f = |x: f64| -> f64 { snag_friction_n(200.0, 0.05, 0.1, x) };
         assert_eq!(f(0.04), 0.0);
         assert_eq!(f(0.11), 0.0);
         assert!((f(0.075) - 200.0).abs() < 1e-9);
@@ -263,9 +263,9 @@ mod tests {
 
     #[test]
     fn mount_filter_at_rest_and_in_equilibrium() {
-        assert_eq!(mount_filter_rates(1e4, 0.3, 0.0, 0.0, 0.0), (0.0, 0.0));
-        assert_eq!(mount_filter_rates(1e4, 0.3, 500.0, 500.0, 0.0), (0.0, 0.0));
-        let (_, a) = mount_filter_rates(1e4, 0.3, 600.0, 500.0, 0.0);
+        assert_eq!(mount_filter_rates::<f64>(1e4, 0.3, 0.0, 0.0, 0.0), (0.0, 0.0));
+        assert_eq!(mount_filter_rates::<f64>(1e4, 0.3, 500.0, 500.0, 0.0), (0.0, 0.0));
+        let (_, a): (f64, f64) = mount_filter_rates(1e4, 0.3, 600.0, 500.0, 0.0);
         assert!((a - 1e8 * 100.0).abs() < 1e-3);
     }
 
