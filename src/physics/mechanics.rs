@@ -255,10 +255,12 @@ mod tests {
         assert_eq!(f(0.04), 0.0);
         assert_eq!(f(0.11), 0.0);
         assert!((f(0.075) - 200.0).abs() < 1e-9);
-        // The slope vanishes at the edges: the one-sided difference is O(h) there.
+        // The slope vanishes at the edges: the one-sided difference there is O(h), a tiny part
+        // of the largest slope F pi / (x_e - x_s).
         let h = 1e-6;
-        assert!(f(0.05 + h) / h < 1e-3, "slope at the start {}", f(0.05 + h) / h);
-        assert!(f(0.1 - h) / h < 1e-3, "slope at the end {}", f(0.1 - h) / h);
+        let steepest = 200.0 * std::f64::consts::PI / 0.05;
+        assert!(f(0.05 + h) / h < 1e-4 * steepest, "slope at the start {}", f(0.05 + h) / h);
+        assert!(f(0.1 - h) / h < 1e-4 * steepest, "slope at the end {}", f(0.1 - h) / h);
     }
 
     #[test]
