@@ -121,6 +121,36 @@ fn the_reference_has_no_effect_and_an_empty_group_changes_nothing() {
     assert_eq!(a.events, b.events);
 }
 
+/// The reference run at rtol 1e-10 as the model gave it before the effects existed (commit
+/// 8077509, `pdd run --rtol 1e-10 --json`). Without effects the model must be that model: the
+/// tolerance is round-off, far below the 1e-9 that the load cell's two states, were they left
+/// in the solver's error norm, would move these numbers by.
+const REFERENCE_BEFORE_EFFECTS: [(&str, f64); 6] = [
+    ("p_gg_max", 88824898.27632293),
+    ("p_pl_max", 2322077.7182786013),
+    ("force_max", 13502.044225581867),
+    ("v_exit", 43.0877518874348),
+    ("E2", 0.009735089305915602),
+    ("E4", 0.03708394142364406),
+];
+
+#[test]
+fn without_effects_the_reference_run_is_the_model_before_them() {
+    let r = simulate_metrics(&Device::reference(), &RunOptions::new(Formulation::Ida, 1e-10)).unwrap();
+    let s = &r.summary;
+    let now = [
+        s.p_gg_max.value,
+        s.p_pl_max.value,
+        s.force_max.value,
+        s.v_exit_m_s.unwrap(),
+        r.thesis_event_time(2).unwrap(),
+        r.thesis_event_time(4).unwrap(),
+    ];
+    for ((what, before), now) in REFERENCE_BEFORE_EFFECTS.iter().zip(now) {
+        assert!(rel(now, *before) < 1e-12, "{what}: {now:.17e} now, {before:.17e} before the effects");
+    }
+}
+
 #[test]
 fn enabling_and_disabling_round_trips_and_lists_the_parameters_only_when_on() {
     let reference = DeviceConfig::reference();

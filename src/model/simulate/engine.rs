@@ -2,7 +2,7 @@
 //! layer's [`Integrator`] trait, with a model form as its system, read and restarted in the
 //! model's full state (differential and algebraic).
 
-use crate::solver::{Integrator, Outcome, SolverError, Stats};
+use crate::solver::{CallbackError, DaeSystem, DenseMatrixView, Integrator, OdeSystem, Outcome, SolverError, Stats};
 
 use super::super::assembly::{algebraic_from_state, evaluate, Evaluation, OutOfDomain};
 use super::super::forms::{DaeForm, OdeForm};
@@ -112,6 +112,183 @@ impl ModelForm for OdeForm {
     }
     fn restart_point(&self, _t: f64, y: &FullState) -> Result<(FullState, Option<FullState>), OutOfDomain> {
         Ok((*y, None))
+    }
+}
+
+/// Which of a form's states its integrator holds: all of them, less the load cell's two
+/// (`Y_MOUNT`, `YDOT_MOUNT`) when the effect `mount_compliance` is off. Off, they stay 0 with
+/// rate 0, but the solver's weighted root-mean-square error norm divides by the number of
+/// states it holds: left in, they would change every step size, and a run without the effect
+/// would not be the model without it bit for bit.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Layout {
+    /// The model index of each solver state, in order (the first `len` entries).
+    keep: [usize; N_DAE],
+    len: usize,
+    /// The number of the form's own states.
+    n_model: usize,
+    /// The solver index of each model state, None for a state left out.
+    solver_index: [Option<usize>; N_DAE],
+}
+
+impl Layout {
+    /// The layout of a form with `n_model` states (N_DAE for the DAE, N_DIFF for the ODE).
+    pub(crate) fn new(params: &ModelParams, n_model: usize) -> Self {
+        let mut layout = Layout { keep: [0; N_DAE], len: 0, n_model, solver_index: [None; N_DAE] };
+        for i in 0..n_model {
+            if params.mount_filter.is_none() && (i == Y_MOUNT || i == YDOT_MOUNT) {
+                continue;
+            }
+            layout.keep[layout.len] = i;
+            layout.solver_index[i] = Some(layout.len);
+            layout.len += 1;
+        }
+        layout
+    }
+
+    pub(crate) fn len(&self) -> usize {
+        self.len
+    }
+
+    /// The solver's states of the model vector `model`, into `out[..len]`.
+    pub(crate) fn compact<T: Copy>(&self, model: &[T], out: &mut [T]) {
+        for (o, &i) in out.iter_mut().zip(&self.keep[..self.len]) {
+            *o = model[i];
+        }
+    }
+
+    /// The solver's states `solver` into their places of the model vector `out`; the states
+    /// left out keep the value `out` holds (0).
+    pub(crate) fn expand(&self, solver: &[f64], out: &mut [f64]) {
+        for (&v, &i) in solver.iter().zip(&self.keep[..self.len]) {
+            out[i] = v;
+        }
+    }
+}
+
+/// A model form as its integrator sees it: the states of its [`Layout`]. The callbacks work
+/// in the form's own vectors (buffers held here, so they allocate nothing).
+pub(crate) struct SolverForm<F> {
+    pub(crate) form: F,
+    layout: Layout,
+    y: FullState,
+    yp: FullState,
+    r: FullState,
+}
+
+impl<F> SolverForm<F> {
+    pub(crate) fn new(form: F, layout: Layout) -> Self {
+        SolverForm { form, layout, y: [0.0; N_DAE], yp: [0.0; N_DAE], r: [0.0; N_DAE] }
+    }
+}
+
+fn recoverable(e: OutOfDomain) -> CallbackError {
+    CallbackError::Recoverable(e.0)
+}
+
+impl DaeSystem for SolverForm<DaeForm> {
+    fn residual(&mut self, t: f64, y: &[f64], yp: &[f64], r: &mut [f64]) -> Result<(), CallbackError> {
+        self.layout.expand(y, &mut self.y);
+        self.layout.expand(yp, &mut self.yp);
+        self.form.residual(t, &self.y, &self.yp, &mut self.r)?;
+        self.layout.compact(&self.r, r);
+        Ok(())
+    }
+
+    fn state_name(&self, i: usize) -> Option<&str> {
+        self.form.state_name(*self.layout.keep[..self.layout.len].get(i)?)
+    }
+
+    fn has_jacobian(&self) -> bool {
+        true
+    }
+
+    fn jacobian(
+        &mut self,
+        t: f64,
+        cj: f64,
+        y: &[f64],
+        _yp: &[f64],
+        _r: &[f64],
+        jac: &mut DenseMatrixView<'_>,
+    ) -> Result<(), CallbackError> {
+        self.layout.expand(y, &mut self.y);
+        let at = self.layout.solver_index;
+        self.form
+            .jacobian_entries(t, cj, &self.y, |i, j, v| {
+                if let (Some(a), Some(b)) = (at[i], at[j]) {
+                    jac.set(a, b, v);
+                }
+            })
+            .map_err(recoverable)
+    }
+
+    fn roots(&mut self, t: f64, y: &[f64], _yp: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
+        self.layout.expand(y, &mut self.y);
+        self.form.roots(t, &self.y, &self.yp, g)
+    }
+}
+
+impl OdeSystem for SolverForm<OdeForm> {
+    fn rhs(&mut self, t: f64, x: &[f64], xdot: &mut [f64]) -> Result<(), CallbackError> {
+        self.layout.expand(x, &mut self.y[..N_DIFF]);
+        self.form.rhs(t, &self.y[..N_DIFF], &mut self.r[..N_DIFF])?;
+        self.layout.compact(&self.r[..N_DIFF], xdot);
+        Ok(())
+    }
+
+    fn state_name(&self, i: usize) -> Option<&str> {
+        self.form.state_name(*self.layout.keep[..self.layout.len].get(i)?)
+    }
+
+    fn has_jacobian(&self) -> bool {
+        true
+    }
+
+    fn jacobian(&mut self, t: f64, x: &[f64], _fx: &[f64], jac: &mut DenseMatrixView<'_>) -> Result<(), CallbackError> {
+        self.layout.expand(x, &mut self.y[..N_DIFF]);
+        let at = self.layout.solver_index;
+        self.form
+            .jacobian_entries(t, &self.y[..N_DIFF], |i, j, v| {
+                if let (Some(a), Some(b)) = (at[i], at[j]) {
+                    jac.set(a, b, v);
+                }
+            })
+            .map_err(recoverable)
+    }
+
+    fn roots(&mut self, t: f64, x: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
+        self.layout.expand(x, &mut self.y[..N_DIFF]);
+        self.form.roots(t, &self.y[..N_DIFF], g)
+    }
+}
+
+impl<F: ModelForm> ModelForm for SolverForm<F> {
+    fn phase(&self) -> Phase {
+        self.form.phase()
+    }
+    fn set_phase(&mut self, ph: Phase) {
+        self.form.set_phase(ph);
+    }
+    fn full_state(&self, t: f64, y: &[f64], out: &mut FullState) -> Result<(), OutOfDomain> {
+        let mut model = [0.0; N_DAE];
+        self.layout.expand(y, &mut model);
+        self.form.full_state(t, &model[..self.layout.n_model], out)
+    }
+    fn params(&self) -> &ModelParams {
+        self.form.params()
+    }
+    // The integrator's (y, y') in its own layout, in the first `len` entries.
+    fn restart_point(&self, t: f64, y: &FullState) -> Result<(FullState, Option<FullState>), OutOfDomain> {
+        let (y0, yp0) = self.form.restart_point(t, y)?;
+        let mut y_solver = [0.0; N_DAE];
+        self.layout.compact(&y0, &mut y_solver);
+        let yp_solver = yp0.map(|yp0| {
+            let mut out = [0.0; N_DAE];
+            self.layout.compact(&yp0, &mut out);
+            out
+        });
+        Ok((y_solver, yp_solver))
     }
 }
 

@@ -42,7 +42,7 @@ pub use balances::{balance_bound, balances, initial_state, BALANCE_BOUND_FACTOR,
 pub use peaks::Peak;
 pub use recording::{ChannelSpec, Recording, TracePoint, CHANNELS, DT_FLIGHT_DEFAULT_S, MAX_GRID_POINTS};
 
-use engine::{consistent_dae_start, full_from_diff, Engine, FullState, SolverEngine};
+use engine::{consistent_dae_start, full_from_diff, Engine, FullState, Layout, SolverEngine, SolverForm};
 use peaks::PeakLocator;
 use recording::Recorder;
 
@@ -448,27 +448,37 @@ impl<'a> Setup<'a> {
         let params = self.params.as_ref();
         let phase = params.initial_phase();
         let x0 = initial_state(params);
-        let n = match self.options.formulation {
-            Formulation::Ida => N_DAE,
-            Formulation::Cvode => N_DIFF,
-        };
-        let mut solver_options =
-            SolverOptions::new(self.options.rtol, AbsTol::Vector(abs_tolerances(self.options.atol_scale, n)));
+        let layout = Layout::new(
+            params,
+            match self.options.formulation {
+                Formulation::Ida => N_DAE,
+                Formulation::Cvode => N_DIFF,
+            },
+        );
+        let n = layout.len();
+        let mut atol = [0.0; N_DAE];
+        layout.compact(&abs_tolerances(self.options.atol_scale, N_DAE), &mut atol);
+        let mut solver_options = SolverOptions::new(self.options.rtol, AbsTol::Vector(atol[..n].to_vec()));
         solver_options.max_steps = self.options.max_steps;
         solver_options.max_step = Some((self.t_end_s / 50.0).max(1e-6));
         solver_options.linear_solver = NEWTON_LINEAR_SOLVER;
         let t_first = self.first_output_time();
         let err = |e: SolverError| SimError::Solver { error: Box::new(e), phase: describe_phase(&phase) };
         let directions = EVENTS.map(|e| e.direction());
+        let (mut y_solver, mut yp_solver) = ([0.0; N_DAE], [0.0; N_DAE]);
         match self.options.formulation {
             Formulation::Ida => {
                 let (y0, yp0) =
                     consistent_dae_start(params, &phase, 0.0, &x0).map_err(|e| SimError::InitialState(e.0))?;
-                let form = DaeForm { params: self.params.clone(), phase };
-                let mut ida = Ida::new(form, 0.0, &y0, &yp0, &solver_options).map_err(err)?;
-                let mut kinds = vec![VariableKind::Differential; N_DIFF];
-                kinds.extend([VariableKind::Algebraic; N_DAE - N_DIFF]);
-                ida.set_variable_kinds(&kinds).map_err(err)?;
+                layout.compact(&y0, &mut y_solver);
+                layout.compact(&yp0, &mut yp_solver);
+                let form = SolverForm::new(DaeForm { params: self.params.clone(), phase }, layout);
+                let mut ida = Ida::new(form, 0.0, &y_solver[..n], &yp_solver[..n], &solver_options).map_err(err)?;
+                let mut kinds = [VariableKind::Differential; N_DAE];
+                kinds[N_DIFF..].fill(VariableKind::Algebraic);
+                let mut solver_kinds = [VariableKind::Differential; N_DAE];
+                layout.compact(&kinds, &mut solver_kinds);
+                ida.set_variable_kinds(&solver_kinds[..n]).map_err(err)?;
                 ida.set_roots(&directions).map_err(err)?;
                 ida.set_stop_time(self.t_end_s).map_err(err)?;
                 ida.make_consistent(t_first).map_err(err)?;
@@ -476,8 +486,9 @@ impl<'a> Setup<'a> {
                 EventLoop::new(self, engine).run(recorder)
             }
             Formulation::Cvode => {
-                let form = OdeForm { params: self.params.clone(), phase };
-                let mut cvode = Cvode::new(form, 0.0, &x0, &solver_options).map_err(err)?;
+                layout.compact(&x0, &mut y_solver);
+                let form = SolverForm::new(OdeForm { params: self.params.clone(), phase }, layout);
+                let mut cvode = Cvode::new(form, 0.0, &y_solver[..n], &solver_options).map_err(err)?;
                 cvode.set_roots(&directions).map_err(err)?;
                 cvode.set_stop_time(self.t_end_s).map_err(err)?;
                 let engine = SolverEngine::new(cvode);
