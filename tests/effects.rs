@@ -56,10 +56,13 @@ fn max_rel_difference(r: &RunResult, base: &RunResult, channel: &str) -> f64 {
     (0..n).map(|i| (x[i] - y[i]).abs()).fold(0.0, f64::max) / pk
 }
 
+/// An effect, its parameters (SI), the channel that shows it and the least relative change.
+type Strong = (&'static str, &'static [(&'static str, f64)], &'static str, f64);
+
 /// Each effect at the "strong" strength of docs/effects.md, with the channel that shows it
 /// best and the least change of that channel's curve it must cause (well above the 0.5 %
 /// pressure and 2 % force noise).
-const STRONG: &[(&str, &[(&str, f64)], &str, f64)] = &[
+const STRONG: &[Strong] = &[
     ("piston_breakaway", &[("effects.piston_breakaway.F_breakaway", 2000.0)], "mount_load", 0.05),
     ("seal_blowby", &[("effects.seal_blowby.A_leak", 2e-5)], "p_pl", 0.05),
     ("gg_heat_loss", &[("effects.gg_heat_loss.hc_extra", 5e4)], "p_gg", 0.2),
