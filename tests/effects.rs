@@ -541,3 +541,22 @@ fn the_load_cell_filter_overshoots_a_step_as_a_second_order_system() {
         assert!((y_max - 1.0 - overshoot).abs() < 1e-6, "zeta {zeta}: {} against {overshoot}", y_max - 1.0);
     }
 }
+
+#[test]
+fn the_load_cell_does_not_start_the_stack_early() {
+    // Regression: with the load cell's states in the Newton system, the stuck stack's travel
+    // took round-off values below 0, where the no-contact spring law gave 0 instead of C_pack,
+    // and the stack "started" 1.7 us early and chattered (IDA, rtol 1e-9, 1500 Hz).
+    let cfg = config_with(&[(
+        "mount_compliance",
+        &[("effects.mount_compliance.f_mount", 1500.0), ("effects.mount_compliance.zeta_mount", 0.3)],
+    )]);
+    let o = RunOptions::new(Formulation::Ida, 1e-9);
+    let with = simulate_metrics(&device(&cfg), &o).unwrap();
+    let without = simulate_metrics(&Device::reference(), &o).unwrap();
+    let names = |r: &pddsim::model::simulate::RunMetrics| r.events.iter().map(|e| e.name()).collect::<Vec<_>>();
+    assert_eq!(names(&with), names(&without));
+    for (a, b) in with.events.iter().zip(&without.events) {
+        assert!((a.time_s - b.time_s).abs() < 1e-8, "{}: {:e} s against {:e} s", a.name(), a.time_s, b.time_s);
+    }
+}

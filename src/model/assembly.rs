@@ -520,7 +520,7 @@ fn mechanics<D: Scalar>(params: &ModelParams, ph: &Phase, x: &[D], p_pl: D, ev: 
         // One body: piston, pack and lid (eq 2.96); the pack is compressed by the piston travel.
         let mass = params.stack_mass_kg;
         ev.compression_m = xp;
-        ev.force_spring_n = params.spring.force_n(xp);
+        ev.force_spring_n = params.spring.stack_force_n(xp);
         ev.force_damper_n = damper_force_n(m.pack.damping_n_s_m, vp);
         ev.gravity_piston_n = constant(gravity_force_n(mass, g));
         ev.drive_piston_n = ev.force_gas_n - ev.force_spring_n - ev.force_damper_n - ev.gravity_piston_n;

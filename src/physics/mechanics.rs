@@ -74,6 +74,20 @@ impl PackSpring {
         }
     }
 
+    /// Spring force of the stack before E2, whose compression is the piston travel, N: the law
+    /// of [`PackSpring::force_n`] for `x >= 0`, and its smooth continuation `C exp(k x)` below
+    /// 0. A stack resting on the base has travel 0, but the Newton corrections of a solver
+    /// whose other states are coupled to the travel (the load cell of docs/effects.md §6) leave
+    /// it at round-off either side; the jump to 0 of the no-contact law there would be a
+    /// spurious force step of C.
+    pub fn stack_force_n<D: Scalar>(&self, x_travel_m: D) -> D {
+        if x_travel_m >= 0.0 {
+            self.force_n(x_travel_m)
+        } else {
+            (x_travel_m * self.k_pack_per_m).exp() * self.c_pack_n
+        }
+    }
+
     /// Work to compress from 0 to x, `integral_0^x C exp(k s) ds = C/k (exp(k x) - 1)`, J
     /// (0 for x <= 0).
     pub fn energy_j(&self, x_compression_m: f64) -> f64 {
