@@ -789,6 +789,9 @@ struct SynthArgs {
     /// Leave the test conditions (# temperature_c, ...) out of the header
     #[arg(long)]
     no_conditions: bool,
+    /// Significant digits of the written samples, as a recorder's resolution (default: every digit)
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=17))]
+    digits: Option<u32>,
 }
 
 fn synth_options(args: &SynthArgs) -> Result<pddsim::workflows::synth::SynthOptions, pddsim::workflows::Error> {
@@ -801,6 +804,7 @@ fn synth_options(args: &SynthArgs) -> Result<pddsim::workflows::synth::SynthOpti
         seed: args.seed,
         rtol: args.rtol,
         conditions: !args.no_conditions,
+        digits: args.digits,
         ..SynthOptions::default()
     };
     if let Some(c) = &args.channels {

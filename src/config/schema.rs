@@ -85,6 +85,9 @@ pub const OPEN_UNIT: Range = Range::real(0.0, true, 1.0, true);
 pub const SENSITIVITY: Range = Range::real(-0.1, false, 0.1, false);
 pub const FRICTION: Range = Range::real(0.0, false, 2.0, false);
 pub const DRAG: Range = Range::real(0.0, false, 5.0, false);
+/// A test stand's mount resonance: from a soft isolation mount to a stiff load cell; above
+/// 20 kHz no rig records it, and the load cell's states would need microsecond steps.
+pub const MOUNT_FREQUENCY: Range = Range::real(10.0, false, 2e4, false);
 pub const ANGLE: Range = Range::real(-std::f64::consts::PI, false, std::f64::consts::PI, false);
 
 /// When a parameter must (and may) appear in a file.
@@ -449,7 +452,7 @@ device_schema! {
             },
             mount_compliance: MountCompliance = effect_group {
                 //! The mortar on the load cell through a spring-damper (docs/effects.md §6).
-                f_mount_hz: f64 = param("effects.mount_compliance.f_mount", "Hz", POSITIVE,
+                f_mount_hz: f64 = param("effects.mount_compliance.f_mount", "Hz", MOUNT_FREQUENCY,
                     "Natural frequency of the mortar on its load cell (docs/effects.md §6)"),
                 zeta_mount: f64 = param("effects.mount_compliance.zeta_mount", "-", FRACTION,
                     "Damping ratio of the mortar on its load cell (docs/effects.md §6)"),

@@ -57,6 +57,9 @@ pub struct SynthOptions {
     pub rtol: f64,
     /// Write the test conditions into the header (`# temperature_c:` and the others).
     pub conditions: bool,
+    /// Significant digits of the written samples (a recorder's resolution, and a file a third
+    /// the size); `None`: every digit of the `f64`.
+    pub digits: Option<u32>,
 }
 
 impl Default for SynthOptions {
@@ -73,6 +76,7 @@ impl Default for SynthOptions {
             seed: 1,
             rtol: 1e-8,
             conditions: true,
+            digits: None,
         }
     }
 }
@@ -352,6 +356,11 @@ pub fn synthesize(config: &DeviceConfig, options: &SynthOptions) -> Result<Measu
                 *v += sigma * z;
             }
         }
+        if let Some(d) = options.digits {
+            for v in &mut values {
+                *v = round_significant(*v, d);
+            }
+        }
         channels.push(Channel {
             name: info.name.to_string(),
             unit: info.unit.to_string(),
@@ -360,6 +369,15 @@ pub fn synthesize(config: &DeviceConfig, options: &SynthOptions) -> Result<Measu
         });
     }
     Ok(MeasuredRun { source: format!("pdd synth {}", config.name()), meta, channels })
+}
+
+/// `v` rounded to `digits` significant digits (at least 1).
+pub fn round_significant(v: f64, digits: u32) -> f64 {
+    if v == 0.0 || !v.is_finite() {
+        return v;
+    }
+    // Through the decimal text, so the written value is exactly the rounded one.
+    format!("{:.*e}", digits.max(1) as usize - 1, v).parse().unwrap_or(v)
 }
 
 /// Reads a `CHANNEL=VALUE[UNIT]` option (`--noise p_gg_pa=0.1MPa`, `--offset force_n=-50`): the

@@ -42,23 +42,23 @@ CASES=$(cat <<'TABLE'
 1|reference||-|none
 2|reference|environment.operation.T_op=243.15K environment.assembly.T_as=243.15K|-|none
 3|heavy-pack.json||-|none
-4|reference|environment.operation.T_op=243.15K environment.assembly.T_as=243.15K|effects.piston_breakaway.F_breakaway=1500N|piston_breakaway:weak
-5|reference|environment.operation.T_op=243.15K environment.assembly.T_as=243.15K|effects.piston_breakaway.F_breakaway=5000N|piston_breakaway:strong
-6|reference||effects.seal_blowby.A_leak=1.5e-6m2|seal_blowby:weak
-7|reference||effects.seal_blowby.A_leak=5e-6m2|seal_blowby:strong
+4|reference|environment.operation.T_op=243.15K environment.assembly.T_as=243.15K|effects.piston_breakaway.F_breakaway=3000N|piston_breakaway:weak
+5|reference|environment.operation.T_op=243.15K environment.assembly.T_as=243.15K|effects.piston_breakaway.F_breakaway=8000N|piston_breakaway:strong
+6|reference||effects.seal_blowby.A_leak=3e-6m2|seal_blowby:weak
+7|reference||effects.seal_blowby.A_leak=1.5e-5m2|seal_blowby:strong
 8|reference||effects.gg_heat_loss.hc_extra=2000W/m2K|gg_heat_loss:weak
-9|reference||effects.gg_heat_loss.hc_extra=6000W/m2K|gg_heat_loss:strong
-10|reference|gas_generator.initiators.n_init=1|effects.ignition_delay.t_ign=0.4ms|ignition_delay:weak
-11|reference|gas_generator.initiators.n_init=1|effects.ignition_delay.t_ign=1.2ms|ignition_delay:strong
-12|reference||effects.burst_disk_opening.t_open=0.15ms|burst_disk_opening:weak
-13|reference||effects.burst_disk_opening.t_open=0.5ms|burst_disk_opening:strong
-14|heavy-pack.json||effects.mount_compliance.f_mount=3000Hz effects.mount_compliance.zeta_mount=0.1|mount_compliance:weak
-15|heavy-pack.json||effects.mount_compliance.f_mount=1800Hz effects.mount_compliance.zeta_mount=0.05|mount_compliance:strong
+9|reference||effects.gg_heat_loss.hc_extra=10000W/m2K|gg_heat_loss:strong
+10|reference||effects.ignition_delay.t_ign=0.4ms|ignition_delay:weak
+11|reference||effects.ignition_delay.t_ign=1.2ms|ignition_delay:strong
+12|reference||effects.burst_disk_opening.t_open=0.1ms|burst_disk_opening:weak
+13|reference||effects.burst_disk_opening.t_open=0.4ms|burst_disk_opening:strong
+14|heavy-pack.json||effects.mount_compliance.f_mount=2500Hz effects.mount_compliance.zeta_mount=0.2|mount_compliance:weak
+15|heavy-pack.json||effects.mount_compliance.f_mount=1200Hz effects.mount_compliance.zeta_mount=0.08|mount_compliance:strong
 16|reference|environment.operation.T_op=243.15K environment.assembly.T_as=243.15K|effects.pack_stiffness.stiffness_factor=1.15|pack_stiffness:weak
-17|reference|environment.operation.T_op=243.15K environment.assembly.T_as=243.15K|effects.pack_stiffness.stiffness_factor=1.5|pack_stiffness:strong
-18|reference|gas_generator.initiators.n_init=1|effects.condensed_phase.x_condensed=0.03|condensed_phase:weak
-19|reference|gas_generator.initiators.n_init=1|effects.condensed_phase.x_condensed=0.1|condensed_phase:strong
-20|reference||effects.gg_heat_loss.hc_extra=5000W/m2K effects.mount_compliance.f_mount=2500Hz effects.mount_compliance.zeta_mount=0.08|gg_heat_loss+mount_compliance:strong
+17|reference|environment.operation.T_op=243.15K environment.assembly.T_as=243.15K|effects.pack_stiffness.stiffness_factor=1.4|pack_stiffness:strong
+18|reference|gas_generator.initiators.n_init=1|effects.condensed_phase.x_condensed=0.01|condensed_phase:weak
+19|reference|gas_generator.initiators.n_init=1|effects.condensed_phase.x_condensed=0.05|condensed_phase:strong
+20|reference||effects.gg_heat_loss.hc_extra=5000W/m2K effects.mount_compliance.f_mount=2000Hz effects.mount_compliance.zeta_mount=0.1|gg_heat_loss+mount_compliance:strong
 21|reference||effects.pack_snag.F_snag=3000N effects.pack_snag.x_start=0.12m effects.pack_snag.x_end=0.2m|out_of_library:pack_snag
 TABLE
 )
@@ -87,7 +87,7 @@ while IFS='|' read -r id device variant effects label; do
         if [ "$effects" != - ]; then for e in $effects; do sets+=(--set "$e"); done; fi
         file=$(printf '%s-s%02d.csv' "$firing" "$seed")
         "$PDD" synth "$config" -o "$OUT.tmp/$file" "${sets[@]}" --seed $((1000 * id + seed)) \
-            --rate $RATE --velocity-rate $VELOCITY_RATE --pre-trigger 0.01 --trigger-offset "$trig" \
+            --rate $RATE --velocity-rate $VELOCITY_RATE --digits 6 --pre-trigger 0.01 --trigger-offset "$trig" \
             --offset "p_gg_pa=$off_gg" --offset "p_pl_pa=$off_pl" --offset "force_n=$off_f" 2> /dev/null
         # The device named in the header's source line is the one the engineer would use.
         dev_file=data/reference.json

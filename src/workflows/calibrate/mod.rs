@@ -298,30 +298,21 @@ pub fn setup(base: &DeviceConfig, tests: &[TestInput], spec: &CalibrationSpec) -
     Ok(problem)
 }
 
-/// A trigger offset to start from: the modelled E2 against the largest step of a channel
-/// that jumps there (the tared mount load), else the modelled against the measured pressure
-/// rise (first sample above a fifth of the rise).
+/// A trigger offset to start from. First the modelled against the measured pressure rise
+/// (the first sample above a fifth of the rise); then, where a channel jumps at E2 (the tared
+/// mount load), the modelled E2 against the measured step of that sign nearest to where the
+/// pressure rise puts it (within [`E2_SEARCH_S`]). The largest step of the whole record is not
+/// taken for E2: another jump (ice breaking loose, a vent) can be larger.
 fn initial_trigger_offset(t: &TestProblem, model: &[Vec<f64>], events: &[(EventKind, f64)]) -> f64 {
     // The model was run with the recorder's zero at the firing command (d = 0).
     let d = t.trigger_start_s;
-    if let Some(te) = problem::event_time(events, EventKind::ShearPins) {
-        for (c, ch) in t.channels.iter().enumerate() {
-            let m = &model[c];
-            let j = ch.times_s.partition_point(|x| *x <= te - d);
-            if let Some(jump) = problem::model_jump(m, j, 8.0 * ch.noise.sigma()) {
-                if let Some(i) = problem::largest_step(&ch.times_s, &ch.values, jump.signum(), None) {
-                    let measured = 0.5 * (ch.times_s[i - 1] + ch.times_s[i]);
-                    return te - measured;
-                }
-            }
-        }
-    }
     let onset = |times: &[f64], v: &[f64]| -> Option<f64> {
         let base = v.first().copied()?;
         let peak = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let level = base + 0.2 * (peak - base);
         v.iter().position(|x| *x > level).map(|i| times[i])
     };
+    let mut from_rise = None;
     for name in ["p_gg_pa", "p_pl_pa"] {
         if let Some(c) = t.channels.iter().position(|c| c.name == name) {
             let ch = &t.channels[c];
@@ -331,12 +322,30 @@ fn initial_trigger_offset(t: &TestProblem, model: &[Vec<f64>], events: &[(EventK
             let mut y = ch.values.clone();
             y[0] = base;
             if let (Some(tm), Some(ty)) = (onset(&ch.times_s, &model[c]), onset(&ch.times_s, &y)) {
-                return d + tm - ty;
+                from_rise = Some(d + tm - ty);
+                break;
             }
         }
     }
-    d
+    if let Some(te) = problem::event_time(events, EventKind::ShearPins) {
+        for (c, ch) in t.channels.iter().enumerate() {
+            let m = &model[c];
+            let j = ch.times_s.partition_point(|x| *x <= te - d);
+            if let Some(jump) = problem::model_jump(m, j, 8.0 * ch.noise.sigma()) {
+                let near = from_rise.map(|dr| (te - dr, E2_SEARCH_S));
+                if let Some(i) = problem::largest_step(&ch.times_s, &ch.values, jump.signum(), near) {
+                    let measured = 0.5 * (ch.times_s[i - 1] + ch.times_s[i]);
+                    return te - measured;
+                }
+            }
+        }
+    }
+    from_rise.unwrap_or(d)
 }
+
+/// How far from where the pressure rise puts it the measured E2 step is looked for, s: an
+/// effect that delays the stroke (ice, a slow ignition) moves E2 by a few milliseconds.
+pub const E2_SEARCH_S: f64 = 3e-3;
 
 struct LmAdapter<'a> {
     problem: &'a Problem,

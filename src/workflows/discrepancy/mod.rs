@@ -236,6 +236,11 @@ pub fn candidate_effects(spec: &DiscrepancySpec, kind: TestKind) -> Result<Vec<&
     }
 }
 
+/// The measured channel an effect shows in only, where there is one: a compliant mount
+/// changes the load cell's reading and nothing else, so without a force channel it is no
+/// candidate.
+const ONLY_IN: &[(&str, &str)] = &[("mount_compliance", "force_n")];
+
 /// The fitted parameters of a model with `effects` on: the ordinary ones, then each effect's.
 fn fit_paths(ordinary: &[String], effects: &[&'static EffectSpec]) -> Vec<String> {
     let mut paths = ordinary.to_vec();
@@ -355,30 +360,43 @@ impl Fitter<'_> {
         effects: &[&'static EffectSpec],
         hints: &[(&'static str, f64)],
     ) -> Vec<(&'static str, f64)> {
-        let mut hints = hints.to_vec();
-        let Some(newest) = effects.last() else { return hints };
-        let Some((path, values)) =
-            newest.parameters.iter().filter(|p| p.fitted).find_map(|p| scan_values(p.path).map(|v| (p.path, v)))
-        else {
-            return hints;
-        };
-        if hints.iter().any(|(p, _)| *p == path) {
-            return hints;
-        }
-        let costs: Vec<Option<f64>> = values
-            .par_iter()
-            .map(|v| {
-                let mut h = hints.clone();
-                h.push((path, *v));
-                self.start_cost(start, effects, &h)
+        let Some(newest) = effects.last() else { return hints.to_vec() };
+        let scanned =
+            newest.parameters.iter().filter(|p| p.fitted).find_map(|p| scan_values(p.path).map(|v| (p.path, v)));
+        // Two starts for the ordinary parameters: the values of the model this one extends,
+        // and the device file's. A strong effect pulls the baseline's ordinary parameters far
+        // from their values (an iced piston looks like a slow propellant), and from there the
+        // effect may not be found.
+        let nominal: Vec<(&'static str, f64)> = self
+            .ordinary
+            .iter()
+            .filter_map(|p| {
+                let spec = crate::config::spec(p)?;
+                Some((spec.path, self.test.config.get(p).ok()?))
             })
             .collect();
-        if let Some((v, _)) =
-            values.iter().zip(&costs).filter_map(|(v, c)| c.map(|c| (*v, c))).min_by(|a, b| a.1.total_cmp(&b.1))
-        {
-            hints.push((path, v));
+        let mut trials: Vec<Vec<(&'static str, f64)>> = Vec::new();
+        for ordinary in [Vec::new(), nominal] {
+            let mut base = hints.to_vec();
+            base.extend(ordinary);
+            match scanned {
+                Some((path, values)) if !hints.iter().any(|(p, _)| *p == path) => {
+                    for v in values.iter() {
+                        let mut h = base.clone();
+                        h.push((path, *v));
+                        trials.push(h);
+                    }
+                }
+                _ => trials.push(base),
+            }
         }
-        hints
+        let costs: Vec<Option<f64>> = trials.par_iter().map(|h| self.start_cost(start, effects, h)).collect();
+        trials
+            .into_iter()
+            .zip(costs)
+            .filter_map(|(h, c)| c.map(|c| (h, c)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map_or_else(|| hints.to_vec(), |(h, _)| h)
     }
 
     /// A [`ModelFit`] of `effects`, judged against `reference` (the model it extends).
@@ -451,7 +469,17 @@ pub fn discrepancy(
 ) -> Result<DiscrepancyResult, DiscrepancyError> {
     let started = Instant::now();
     let kind = test.config.test_kind();
-    let candidates = candidate_effects(spec, kind)?;
+    let measured: Vec<&str> = test
+        .measured
+        .channels
+        .iter()
+        .map(|c| c.name.as_str())
+        .filter(|n| spec.channels.as_ref().is_none_or(|w| w.iter().any(|x| x == n)))
+        .collect();
+    let candidates: Vec<&'static EffectSpec> = candidate_effects(spec, kind)?
+        .into_iter()
+        .filter(|e| ONLY_IN.iter().all(|(name, ch)| *name != e.name || measured.contains(ch)))
+        .collect();
     if !test.config.effects_on().is_empty() {
         return Err(DiscrepancyError::Input(format!(
             "{}: the configuration already has effects on ({}); the workflow starts from the model without them",
