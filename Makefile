@@ -6,7 +6,7 @@ DEBIAN_PACKAGES := libsundials-dev libhdf5-dev libclang-dev pkg-config hdf5-tool
 export HDF5_DIR := /usr/lib/x86_64-linux-gnu/hdf5/serial
 PDD := target/release/pdd
 
-.PHONY: deps build run test check-linkage clean
+.PHONY: deps build run test check-linkage hidden-effect-data hidden-effect-table clean
 
 deps:
 	@missing=""; for p in $(DEBIAN_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
@@ -32,6 +32,15 @@ check-linkage: build
 
 test: check-linkage
 	cargo test --release --locked
+
+# The model-gap workflow on every seed of data/hidden-effect (make test runs two): writes the
+# confusion table of docs/effects.md to target/hidden-effect-confusion.md. About 30 minutes.
+hidden-effect-table: build
+	PDD_HIDDEN_EFFECT_SEEDS=10 cargo test --release --locked --test discrepancy hidden -- --nocapture
+
+# Rebuilds data/hidden-effect and tests/hidden-effect/answers.json from the current model.
+hidden-effect-data: build
+	tests/hidden-effect/build.sh 10
 
 clean:
 	cargo clean

@@ -346,9 +346,13 @@ mod tests {
             let p = spectral_peak(&r, 1e-5).unwrap();
             assert!(p.power_ratio < test.max_power_ratio, "seed {seed}: {p:?}");
         }
-        // A slow drift of half the noise level is structure, though its RMS is small.
-        let drift: Vec<f64> =
-            white(4000, 9).iter().enumerate().map(|(i, v)| v + 0.5 * (i as f64 / 4000.0 * 3.0).sin()).collect();
+        // A slow wave of 0.6 noise levels (three periods over the record) is structure,
+        // though it adds only 9 % to the RMS.
+        let drift: Vec<f64> = white(4000, 9)
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v + 0.6 * (2.0 * PI * 3.0 * i as f64 / 4000.0).sin())
+            .collect();
         let s = Stretch::of(&drift);
         assert!(s.rms_sigma < 1.2 && s.correlation_z > 6.0, "{s:?}");
         assert!(s.independence() < 0.95);

@@ -145,7 +145,9 @@ impl ModelFit {
 
     /// Whether the residual is noise on every channel.
     pub fn is_noise(&self, test: &NoiseTest) -> bool {
-        self.fit.is_some() && self.diagnosis.iter().all(|d| d.failures(test).is_empty())
+        self.failure.is_none()
+            && !self.diagnosis.is_empty()
+            && self.diagnosis.iter().all(|d| d.failures(test).is_empty())
     }
 }
 
@@ -518,12 +520,14 @@ pub fn discrepancy(
         chosen = best.clone();
         named = best.effects.clone();
         // A rival within the margin that also leaves noise is not told apart from the best.
-        if let Some(rival) = first.get(1).filter(|r| {
-            significant(r)
-                && r.is_noise(&spec.noise_test)
-                && best.gain.map_or(0.0, |g| g.gain) - r.gain.map_or(0.0, |g| g.gain) < spec.ambiguity_margin
-        }) {
-            ambiguity = separation(&test.config, best, rival, spec.rtol).ok();
+        if let Some(rival) = first.get(1).filter(|r| ties(best, r, spec)) {
+            // Where the separating run cannot be made, the tie is still reported.
+            ambiguity = Some(separation(&test.config, best, rival, spec.rtol).unwrap_or_else(|_| Ambiguity {
+                effects: [best.effects.join(" + "), rival.effects.join(" + ")],
+                separating_channel: String::new(),
+                separating_time_s: f64::NAN,
+                separation_sigma: f64::NAN,
+            }));
         }
         // Round 2: while the residual is not noise, a second effect on top.
         while named.len() < spec.max_effects && !chosen.is_noise(&spec.noise_test) && ambiguity.is_none() {
@@ -551,19 +555,12 @@ pub fn discrepancy(
         }
     }
     sort_by_gain(&mut second);
-    let verdict = if named.is_empty() {
-        if baseline.is_noise(&spec.noise_test) {
-            Verdict::NoMissingEffect
-        } else {
-            Verdict::Unexplained
-        }
-    } else if !chosen.is_noise(&spec.noise_test) {
-        Verdict::Unexplained
-    } else if ambiguity.is_some() {
-        Verdict::Ambiguous
-    } else {
-        Verdict::EffectFound
-    };
+    let verdict = decide(
+        !named.is_empty(),
+        baseline.is_noise(&spec.noise_test),
+        chosen.is_noise(&spec.noise_test),
+        ambiguity.is_some(),
+    );
     // Only a model that explains the data is named; otherwise the baseline stands and the
     // candidates are reported as tried.
     let (named_effects, updated) = match verdict {
@@ -590,6 +587,29 @@ pub fn discrepancy(
         wall_time_s: started.elapsed().as_secs_f64(),
         model_runs: fitter.runs.load(Ordering::Relaxed),
     })
+}
+
+/// Whether `rival` explains the test as well as `best`: both significant, the rival's residual
+/// noise too, and their gains closer than the margin.
+pub fn ties(best: &ModelFit, rival: &ModelFit, spec: &DiscrepancySpec) -> bool {
+    let gain = |m: &ModelFit| m.gain.map_or(f64::NEG_INFINITY, |g| g.gain);
+    gain(rival) > spec.min_gain
+        && rival.is_noise(&spec.noise_test)
+        && best.is_noise(&spec.noise_test)
+        && gain(best) - gain(rival) < spec.ambiguity_margin
+}
+
+/// The verdict: `named` whether a significant model was kept, whether the baseline's and the
+/// kept model's residuals are noise, and whether a rival ties with the kept one.
+pub fn decide(named: bool, baseline_is_noise: bool, chosen_is_noise: bool, tie: bool) -> Verdict {
+    match (named, baseline_is_noise, chosen_is_noise, tie) {
+        (false, true, _, _) => Verdict::NoMissingEffect,
+        (false, false, _, _) => Verdict::Unexplained,
+        // The least bad candidate is not named when it does not explain the test.
+        (true, _, false, _) => Verdict::Unexplained,
+        (true, _, true, true) => Verdict::Ambiguous,
+        (true, _, true, false) => Verdict::EffectFound,
+    }
 }
 
 /// Where the fitted models of two candidates differ most against each channel's noise (the
@@ -649,4 +669,77 @@ fn separation(test_config: &DeviceConfig, a: &ModelFit, b: &ModelFit, rtol: f64)
         separating_time_s: best.1,
         separation_sigma: best.2,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::DeviceConfig;
+
+    #[test]
+    fn verdicts_follow_the_noise_tests() {
+        assert_eq!(decide(false, true, true, false), Verdict::NoMissingEffect);
+        assert_eq!(decide(false, false, false, false), Verdict::Unexplained);
+        assert_eq!(decide(true, false, false, false), Verdict::Unexplained);
+        assert_eq!(decide(true, false, true, true), Verdict::Ambiguous);
+        assert_eq!(decide(true, false, true, false), Verdict::EffectFound);
+    }
+
+    fn fit_with_gain(name: &str, gain: f64, noise: bool) -> ModelFit {
+        use diagnosis::{ChannelDiagnosis, Stretch};
+        let whole = if noise {
+            Stretch { n: 1000, chi2: 1000.0, rms_sigma: 1.0, ..Default::default() }
+        } else {
+            Stretch { n: 1000, chi2: 4000.0, rms_sigma: 2.0, excess_z: 67.0, ..Default::default() }
+        };
+        ModelFit {
+            effects: vec![name.to_string()],
+            fit: None,
+            diagnosis: vec![ChannelDiagnosis {
+                channel: "p_pl_pa".into(),
+                unit: "Pa".into(),
+                noise_sigma: 1.0,
+                rest_ratio: 1.0,
+                rest_rho1: 0.0,
+                whole,
+                phases: Vec::new(),
+                peak: None,
+            }],
+            gain: Some(criterion::Gain { delta_chi2: gain, delta_chi2_eff: gain, n_eff: 1000.0, k_extra: 1, gain }),
+            failure: None,
+        }
+    }
+
+    #[test]
+    fn a_tie_needs_two_significant_candidates_that_both_leave_noise() {
+        let spec = DiscrepancySpec::default();
+        let best = fit_with_gain("seal_blowby", 500.0, true);
+        assert!(best.is_noise(&spec.noise_test));
+        assert!(ties(&best, &fit_with_gain("condensed_phase", 495.0, true), &spec));
+        // Told apart by more than the margin.
+        assert!(!ties(&best, &fit_with_gain("condensed_phase", 400.0, true), &spec));
+        // The rival leaves structure: it does not explain the test.
+        assert!(!ties(&best, &fit_with_gain("condensed_phase", 499.0, false), &spec));
+        // Neither is significant.
+        assert!(!ties(&fit_with_gain("a", 8.0, true), &fit_with_gain("b", 7.0, true), &spec));
+        // A failed fit never explains anything.
+        let mut failed = fit_with_gain("condensed_phase", 499.0, true);
+        failed.failure = Some("the model cannot be run".into());
+        assert!(!ties(&best, &failed, &spec));
+    }
+
+    #[test]
+    fn every_fitted_effect_parameter_has_a_scan_inside_its_range() {
+        let cfg = DeviceConfig::reference();
+        for e in EFFECTS.iter().filter(|e| e.candidate) {
+            let first = e.parameters.iter().find(|p| p.fitted).expect("a candidate fits a parameter");
+            let values = scan_values(first.path).unwrap_or_else(|| panic!("{} has no scan", first.path));
+            let spec = crate::config::spec(first.path).unwrap();
+            assert!(values.len() >= 4, "{}", first.path);
+            for v in values {
+                assert!(spec.range.contains(*v), "{} = {v} outside {}", first.path, spec.range.describe());
+            }
+            let _ = &cfg;
+        }
+    }
 }
