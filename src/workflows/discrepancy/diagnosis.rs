@@ -217,7 +217,7 @@ pub fn residual(r: &CalibrationResult, ti: usize, c: usize) -> (Vec<f64>, Vec<f6
 /// third of the sampling rate, on a grid four times finer than the record's resolution.
 pub fn spectral_peak(r: &[f64], dt_s: f64) -> Option<SpectralPeak> {
     let n = r.len();
-    if n < 64 || !(dt_s > 0.0) {
+    if n < 64 || dt_s.is_nan() || dt_s <= 0.0 {
         return None;
     }
     let mean = r.iter().sum::<f64>() / n as f64;

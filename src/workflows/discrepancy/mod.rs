@@ -653,7 +653,7 @@ fn separation(test_config: &DeviceConfig, a: &ModelFit, b: &ModelFit, rtol: f64)
             .iter()
             .find(|(n, _)| n == info.name)
             .map_or_else(|| crate::workflows::synth::default_sigma(info.name, peak), |(_, s)| *s);
-        if !(sigma > 0.0) {
+        if sigma.is_nan() || sigma <= 0.0 {
             continue;
         }
         for (i, (x, y)) in ca.iter().zip(cb).enumerate() {
