@@ -490,6 +490,16 @@ pub fn discrepancy(
         )));
     }
     let ordinary = if spec.ordinary.is_empty() { default_ordinary(kind) } else { spec.ordinary.clone() };
+    // A path that cannot be fitted is bad input, refused before any run.
+    for path in &ordinary {
+        crate::workflows::calibrate::FitParameter::new(&test.config, path)
+            .map_err(|e| DiscrepancyError::Input(e.to_string()))?;
+        if path.starts_with("effects.") {
+            return Err(DiscrepancyError::Input(format!(
+                "--fit {path}: an effect's parameter is fitted with its effect, as a candidate, not as an ordinary parameter"
+            )));
+        }
+    }
     let fitter = Fitter { test, spec, ordinary: ordinary.clone(), runs: AtomicUsize::new(0), progress };
     progress(&format!(
         "baseline: the test's conditions, then {} with the trigger and channel offsets",
