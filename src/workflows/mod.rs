@@ -15,6 +15,7 @@ pub mod converge;
 pub mod discrepancy;
 pub mod error;
 pub mod export;
+pub mod metrics;
 pub mod plot;
 pub mod report;
 pub mod run;

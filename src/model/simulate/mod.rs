@@ -241,6 +241,9 @@ pub struct Summary {
     pub force_max: Peak,
     /// Peak reaction force, pressure form ((p_pl - p_env) A_bore less friction and pin load).
     pub force_pressure_max: Peak,
+    /// Peak gas temperature in the gas generator and in the plenum (closed bomb: tank), K.
+    pub t_gg_max: Peak,
+    pub t_pl_max: Peak,
     /// Pack velocity as it leaves the tube, m/s.
     pub v_exit_m_s: Option<f64>,
     /// Pack compression when the shear pins break, m.
@@ -639,8 +642,14 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
             RunOutcome::EndTime { t_end_s: t_end, missing }
         };
         self.stats.accumulate(&self.engine.stats());
-        [self.summary.p_gg_max, self.summary.p_pl_max, self.summary.force_max, self.summary.force_pressure_max] =
-            self.peaks.peaks;
+        [
+            self.summary.p_gg_max,
+            self.summary.p_pl_max,
+            self.summary.force_max,
+            self.summary.force_pressure_max,
+            self.summary.t_gg_max,
+            self.summary.t_pl_max,
+        ] = self.peaks.peaks;
         Ok(RunMetrics {
             events: self.events,
             summary: self.summary,

@@ -20,12 +20,13 @@ pub struct Peak {
     pub time_s: f64,
 }
 
-/// The curves whose maxima the summary reports: p_gg, p_pl, the reaction force (kinematic)
-/// and the reaction force (pressure form).
-pub(super) const N_PEAKS: usize = 4;
+/// The curves whose maxima the summary reports: p_gg, p_pl, the reaction force (kinematic),
+/// the reaction force (pressure form), and the gas temperatures of the gas generator and the
+/// plenum (thesis 5.2.3-5.2.4).
+pub(super) const N_PEAKS: usize = 6;
 
 pub(super) fn peak_metrics(ev: &Evaluation) -> [f64; N_PEAKS] {
-    [ev.p_gg_pa, ev.p_pl_pa, ev.reaction_force_n, ev.reaction_force_pressure_n]
+    [ev.p_gg_pa, ev.p_pl_pa, ev.reaction_force_n, ev.reaction_force_pressure_n, ev.t_gg_k, ev.t_pl_k]
 }
 
 /// Running maxima and the curve values at the start of the current step.
