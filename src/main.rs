@@ -417,6 +417,45 @@ enum Command {
     /// velocity at pack-out).
     ///
     /// Example: pdd report out/reference.h5 --measured firing.csv -o out/report
+    /// Which parameters matter: sensitivities of event times, peaks and exit velocity.
+    ///
+    /// For each parameter of --params (default: the parameters of thesis Tables 20-23: orifice
+    /// Cd and count, GG and plenum heat-transfer coefficients, burst pressure, pin strength,
+    /// chamber and post-combustion volumes, plenum length and bore) it prints three tables:
+    /// the percent change of every metric at the thesis' steps (full runs, like Tables 20-23);
+    /// the normalised sensitivity d ln M / d ln p computed two ways, by forward sensitivities on
+    /// CVODES (with the jumps at every event) and by central finite differences of full IDA
+    /// runs, with their relative difference ('!' beyond 1e-4); with --all, the five parameters
+    /// with the largest normalised sensitivity of each metric among every numeric parameter.
+    /// Counts: n_orifices and N_pins are differentiated through the product they enter
+    /// (Cd n A, N F_pin). Method: docs/sensitivities.md; the thesis' tables: docs/validation.md.
+    ///
+    /// Example: pdd sensitivity --params gas_generator.orifices.Cd,mortar.tube.L_PL0 -o out/sens.h5
+    Sensitivity {
+        /// Device input file; default: the embedded reference device
+        config: Option<PathBuf>,
+        /// Parameters by dotted path, comma-separated (default: thesis Tables 20-23)
+        #[arg(long, value_delimiter = ',', value_name = "PATH[,PATH...]")]
+        params: Vec<String>,
+        /// Replace a parameter or switch first, as for pdd run (repeatable)
+        #[arg(long = "set", value_name = "PATH=VALUE[UNIT]")]
+        set: Vec<String>,
+        /// Relative tolerance of the full IDA runs (finite differences, thesis steps)
+        #[arg(long, default_value_t = 1e-10)]
+        rtol: f64,
+        /// Relative tolerance of the forward-sensitivity runs (CVODES)
+        #[arg(long, default_value_t = 1e-12)]
+        rtol_forward: f64,
+        /// Relative step of the central finite differences
+        #[arg(long, default_value_t = pddsim::workflows::sensitivity::FD_STEP)]
+        fd_step: f64,
+        /// Also rank every numeric parameter of the device by its normalised sensitivity
+        #[arg(long)]
+        all: bool,
+        /// HDF5 file for the tables (format pddsim-sensitivity/1)
+        #[arg(short, long, value_name = "OUT.h5")]
+        output: Option<PathBuf>,
+    },
     Report {
         /// Run archive
         run: PathBuf,
@@ -615,6 +654,58 @@ struct RunArgs {
 }
 
 /// The device file's text and name (the embedded reference without a file).
+#[allow(clippy::too_many_arguments)]
+fn sensitivity(
+    config: &Option<PathBuf>,
+    params: &[String],
+    set: &[String],
+    rtol: f64,
+    rtol_forward: f64,
+    fd_step: f64,
+    all: bool,
+    output: Option<&std::path::Path>,
+) -> ExitCode {
+    use pddsim::workflows::sensitivity as sens;
+    let input =
+        read_input(config).and_then(|(text, source)| pddsim::workflows::check::load_edited(&text, &source, set));
+    let input = match input {
+        Ok(x) => x,
+        Err(e) => return input_error(e),
+    };
+    for (name, v, lo, hi) in [
+        ("--rtol", rtol, 1e-14, 1e-2),
+        ("--rtol-forward", rtol_forward, 1e-14, 1e-2),
+        ("--fd-step", fd_step, 1e-8, 0.1),
+    ] {
+        if !(lo..=hi).contains(&v) {
+            return input_error(format!("{name} {v} is out of range [{lo:e}, {hi:e}]"));
+        }
+    }
+    if let Some(path) = output {
+        if let Err(e) = pddsim::io::archive::check_output_file(path) {
+            return input_error(e);
+        }
+    }
+    let paths: Vec<String> = if params.is_empty() {
+        sens::THESIS_PARAMETERS.iter().map(|p| p.path.to_string()).collect()
+    } else {
+        params.to_vec()
+    };
+    let study = match sens::study(&input.config, &paths, rtol, rtol_forward, fd_step, all) {
+        Ok(s) => s,
+        Err(e) => return input_error(e),
+    };
+    out!("{}", sens::text(&study));
+    if let Some(path) = output {
+        if let Err(e) = sens::write_hdf5(&study, path, &input.config.to_json()) {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_RUN);
+        }
+        eprintln!("wrote {}", path.display());
+    }
+    ExitCode::SUCCESS
+}
+
 fn read_input(config: &Option<PathBuf>) -> Result<(String, String), String> {
     match config {
         None => Ok((REFERENCE_JSON.to_string(), REFERENCE_SOURCE.to_string())),
@@ -1033,6 +1124,9 @@ fn main() -> ExitCode {
                     ExitCode::from(EXIT_RUN)
                 }
             }
+        }
+        Command::Sensitivity { config, params, set, rtol, rtol_forward, fd_step, all, output } => {
+            sensitivity(&config, &params, &set, rtol, rtol_forward, fd_step, all, output.as_deref())
         }
         Command::Calibrate {
             config,

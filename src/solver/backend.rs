@@ -83,6 +83,9 @@ macro_rules! delegate_to_core {
         fn sensitivities_into(&self, i: usize, out: &mut [f64]) -> Result<(), SolverError> {
             self.core.sensitivities_into(i, out)
         }
+        fn sensitivity_at_into(&mut self, t: f64, k: i32, i: usize, out: &mut [f64]) -> Result<(), SolverError> {
+            self.core.sensitivity_at_into(t, k, i, out)
+        }
     };
 }
 pub(crate) use delegate_to_core;
@@ -103,6 +106,7 @@ type ErrHandlerSetFn = unsafe extern "C" fn(Mem, sys::CVErrHandlerFn, *mut c_voi
 type LinSolSetFn = unsafe extern "C" fn(Mem, sys::SUNLinearSolver, sys::SUNMatrix) -> c_int;
 type SensGetFn = unsafe extern "C" fn(Mem, *mut f64, *mut sys::N_Vector) -> c_int;
 type SensParamsFn = unsafe extern "C" fn(Mem, *mut f64, *mut f64, *mut c_int) -> c_int;
+type SensDkyFn = unsafe extern "C" fn(Mem, f64, c_int, c_int, sys::N_Vector) -> c_int;
 type IntegratorStatsFn = unsafe extern "C" fn(
     Mem,
     *mut c_long,
@@ -159,6 +163,8 @@ pub(crate) struct Api {
     pub(crate) set_sens_params: Named<SensParamsFn>,
     pub(crate) sens_ee_tolerances: Named<MemFn>,
     pub(crate) set_sens_err_con: Named<IntFn>,
+    /// `*GetSensDky1`: the k-th derivative of one sensitivity's interpolant at t.
+    pub(crate) get_sens_dky1: Named<SensDkyFn>,
 }
 
 /// The calls whose C signatures differ between CVODES and IDAS, and the system's hooks. Each
@@ -174,6 +180,11 @@ pub(crate) trait Backend {
     fn has_jacobian(system: &Self::System) -> bool;
     fn state_name(system: &Self::System, i: usize) -> Option<&str>;
     fn set_sens_params(system: &mut Self::System, p: &[f64]);
+    /// True when the system computes its sensitivity right-hand sides itself (CVODES only);
+    /// otherwise SUNDIALS forms them by difference quotients.
+    fn has_sensitivity_rhs(_system: &Self::System) -> bool {
+        false
+    }
     /// `CVodeCreate(CV_BDF)` or `IDACreate`.
     unsafe fn create(ctx: sys::SUNContext) -> Mem;
     /// `CVodeInit` or `IDAInit`, registering the residual or right-hand side trampoline.
@@ -185,7 +196,14 @@ pub(crate) trait Backend {
     unsafe fn solve(mem: Mem, t_out: f64, y: sys::N_Vector, yp: sys::N_Vector, t: &mut f64, task: c_int) -> c_int;
     const SOLVE: &'static str;
     unsafe fn reinit(mem: Mem, t0: f64, y: sys::N_Vector, yp: sys::N_Vector) -> (&'static str, c_int);
-    unsafe fn sens_init(mem: Mem, ns: c_int, ys: *mut sys::N_Vector, yps: *mut sys::N_Vector) -> (&'static str, c_int);
+    /// `*SensInit`; `analytic` registers the system's own sensitivity right-hand side.
+    unsafe fn sens_init(
+        mem: Mem,
+        ns: c_int,
+        ys: *mut sys::N_Vector,
+        yps: *mut sys::N_Vector,
+        analytic: bool,
+    ) -> (&'static str, c_int);
     unsafe fn sens_reinit(mem: Mem, ys: *mut sys::N_Vector, yps: *mut sys::N_Vector) -> (&'static str, c_int);
 }
 
@@ -722,6 +740,7 @@ impl<B: Backend> Core<B> {
         }
         self.check_sens_shape(ns, ys0, yps0)?;
         let first = self.sens.is_none();
+        let analytic = B::has_sensitivity_rhs(&self.ud_mut().system);
         let mut s = match self.sens.take() {
             Some(s) => s,
             None => {
@@ -736,7 +755,7 @@ impl<B: Backend> Core<B> {
         // *SensReInit copy.
         let (name, flag) = unsafe {
             if first {
-                B::sens_init(self.mem, ns_c, ys, yps)
+                B::sens_init(self.mem, ns_c, ys, yps, analytic)
             } else {
                 B::sens_reinit(self.mem, ys, yps)
             }
@@ -775,6 +794,16 @@ impl<B: Backend> Core<B> {
         Ok(())
     }
 
+    /// Whether the sensitivities take part in the local error test (on after
+    /// [`Core::enable_sensitivities`]); off, the steps follow the states alone.
+    pub(crate) fn set_sensitivity_error_control(&mut self, on: bool) -> Result<(), SolverError> {
+        let f = B::API.set_sens_err_con;
+        // SAFETY: `mem` is live; the call only sets a flag (sensitivities must be initialised,
+        // which SUNDIALS checks and reports by its flag).
+        let flag = unsafe { (f.f)(self.mem, c_int::from(on)) };
+        self.check(f.name, flag).map(|_| ())
+    }
+
     /// Restarts the sensitivities from `ys0` (and `yps0` for IDAS) after an event.
     pub(crate) fn reinit_sensitivities(
         &mut self,
@@ -795,6 +824,26 @@ impl<B: Backend> Core<B> {
 
     pub(crate) fn sensitivity_count(&self) -> usize {
         self.sens.as_ref().map_or(0, |s| s.count)
+    }
+
+    /// The k-th time derivative of dy/dp_i at `t` (within the last step) from the
+    /// sensitivities' interpolating polynomial, into `out`, through the persistent vector.
+    pub(crate) fn sensitivity_at_into(&mut self, t: f64, k: i32, i: usize, out: &mut [f64]) -> Result<(), SolverError> {
+        let count = self.sensitivity_count();
+        if i >= count || out.len() != self.len() {
+            return Err(SolverError::InvalidInput(format!(
+                "sensitivity_at_into: parameter {i} of {count}, output of {} entries for {} states",
+                out.len(),
+                self.len()
+            )));
+        }
+        let f = B::API.get_sens_dky1;
+        // SAFETY: `mem` and `dky` are live, sensitivities are initialised with `count` > i
+        // vectors, and `dky` has the system's length.
+        let flag = unsafe { (f.f)(self.mem, t, k, i as c_int, self.dky.raw()) };
+        self.check(f.name, flag)?;
+        out.copy_from_slice(self.dky.as_slice());
+        Ok(())
     }
 
     /// dy/dp_i at [`Core::t`] into `out`.

@@ -37,6 +37,24 @@ pub trait OdeSystem {
     /// Receives the current values of the sensitivity parameters before every evaluation
     /// while sensitivities are on (SUNDIALS perturbs them for its difference quotients).
     fn set_sens_params(&mut self, _p: &[f64]) {}
+    /// True when [`OdeSystem::sensitivity_rhs`] is implemented; otherwise SUNDIALS forms the
+    /// sensitivity right-hand sides by difference quotients over the parameters.
+    fn has_sensitivity_rhs(&self) -> bool {
+        false
+    }
+    /// Writes the right-hand side of sensitivity `i`, `s_i' = (df/dy) s_i + df/dp_i` at
+    /// (t, y) with `ydot` = f(t, y), into `s_dot`.
+    fn sensitivity_rhs(
+        &mut self,
+        _t: f64,
+        _y: &[f64],
+        _ydot: &[f64],
+        _i: usize,
+        _s: &[f64],
+        _s_dot: &mut [f64],
+    ) -> Result<(), CallbackError> {
+        Err(CallbackError::Fatal("this system has no sensitivity right-hand side".into()))
+    }
     /// The name of state `i`, used when a failure names the states with the largest errors.
     fn state_name(&self, _i: usize) -> Option<&str> {
         None
@@ -79,6 +97,7 @@ const CVODES_API: Api = Api {
     set_sens_params: named!(CVodeSetSensParams),
     sens_ee_tolerances: named!(CVodeSensEEtolerances),
     set_sens_err_con: named!(CVodeSetSensErrCon),
+    get_sens_dky1: named!(CVodeGetSensDky1),
 };
 
 /// CVODES for a system `S`: the type-level choice of the function table and callbacks.
@@ -97,6 +116,9 @@ impl<S: OdeSystem> Backend for Cvodes<S> {
     }
     fn set_sens_params(system: &mut S, p: &[f64]) {
         system.set_sens_params(p)
+    }
+    fn has_sensitivity_rhs(system: &S) -> bool {
+        system.has_sensitivity_rhs()
     }
     unsafe fn create(ctx: sys::SUNContext) -> Mem {
         // SAFETY: CVodeCreate allocates memory in the caller's live context.
@@ -128,7 +150,15 @@ impl<S: OdeSystem> Backend for Cvodes<S> {
         ns: c_int,
         ys: *mut sys::N_Vector,
         _yps: *mut sys::N_Vector,
+        analytic: bool,
     ) -> (&'static str, c_int) {
+        if analytic {
+            // SAFETY: live memory; `ys` holds `ns` vectors shaped like y (CVodeSensInit1 copies
+            // them); the trampoline reaches the system through the registered user data.
+            return ("CVodeSensInit1", unsafe {
+                sys::CVodeSensInit1(mem, ns, sys::CV_SIMULTANEOUS, Some(sens_rhs_trampoline::<S>), ys)
+            });
+        }
         // SAFETY: live memory; `ys` holds `ns` vectors shaped like y (CVodeSensInit copies them).
         ("CVodeSensInit", unsafe { sys::CVodeSensInit(mem, ns, sys::CV_SIMULTANEOUS, None, ys) })
     }
@@ -165,6 +195,30 @@ extern "C" fn root_trampoline<S: OdeSystem>(t: f64, y: sys::N_Vector, gout: *mut
 }
 
 #[allow(clippy::too_many_arguments)]
+extern "C" fn sens_rhs_trampoline<S: OdeSystem>(
+    _ns: c_int,
+    t: f64,
+    y: sys::N_Vector,
+    ydot: sys::N_Vector,
+    i_s: c_int,
+    ys: sys::N_Vector,
+    ysdot: sys::N_Vector,
+    data: *mut c_void,
+    _tmp1: sys::N_Vector,
+    _tmp2: sys::N_Vector,
+) -> c_int {
+    // SAFETY: as in rhs_trampoline; SUNDIALS passes distinct live vectors of length n for y,
+    // f(t, y), the sensitivity i_s and its right-hand side (CVSensRhs1Fn contract).
+    let ud = unsafe { &mut *(data as *mut UserData<S>) };
+    // SAFETY: as above.
+    let (y, ydot, s, s_dot) =
+        unsafe { (slice_of(y, ud.n), slice_of(ydot, ud.n), slice_of(ys, ud.n), slice_of_mut(ysdot, ud.n)) };
+    let system = &mut ud.system;
+    let i = usize::try_from(i_s).unwrap_or(usize::MAX);
+    guarded(&mut ud.log, "sensitivity right-hand side", t, || system.sensitivity_rhs(t, y, ydot, i, s, s_dot))
+}
+
+#[allow(clippy::too_many_arguments)]
 extern "C" fn jac_trampoline<S: OdeSystem>(
     t: f64,
     y: sys::N_Vector,
@@ -193,6 +247,12 @@ impl<S: OdeSystem> Cvode<S> {
     /// Creates a BDF/Newton integrator with a dense linear solver at (t0, y0).
     pub fn new(system: S, t0: f64, y0: &[f64], options: &SolverOptions) -> Result<Self, SolverError> {
         Ok(Cvode { core: Core::new(system, t0, y0, None, options)? })
+    }
+
+    /// Whether the sensitivities take part in the local error test (on once they are
+    /// enabled); off, the steps are chosen for the states alone.
+    pub fn set_sensitivity_error_control(&mut self, on: bool) -> Result<(), SolverError> {
+        self.core.set_sensitivity_error_control(on)
     }
 }
 

@@ -108,6 +108,7 @@ const IDAS_API: Api = Api {
     set_sens_params: named!(IDASetSensParams),
     sens_ee_tolerances: named!(IDASensEEtolerances),
     set_sens_err_con: named!(IDASetSensErrCon),
+    get_sens_dky1: named!(IDAGetSensDky1),
 };
 
 /// IDAS for a system `S`: the type-level choice of the function table and callbacks.
@@ -152,7 +153,13 @@ impl<S: DaeSystem> Backend for Idas<S> {
         // SAFETY: live memory after IDAInit; IDAReInit copies y and yp.
         ("IDAReInit", unsafe { sys::IDAReInit(mem, t0, y, yp) })
     }
-    unsafe fn sens_init(mem: Mem, ns: c_int, ys: *mut sys::N_Vector, yps: *mut sys::N_Vector) -> (&'static str, c_int) {
+    unsafe fn sens_init(
+        mem: Mem,
+        ns: c_int,
+        ys: *mut sys::N_Vector,
+        yps: *mut sys::N_Vector,
+        _analytic: bool,
+    ) -> (&'static str, c_int) {
         // SAFETY: live memory; `ys` and `yps` hold `ns` vectors shaped like y (IDASensInit
         // copies them).
         ("IDASensInit", unsafe { sys::IDASensInit(mem, ns, sys::IDA_SIMULTANEOUS, None, ys, yps) })

@@ -85,4 +85,7 @@ pub trait Integrator {
     fn sensitivity_count(&self) -> usize;
     /// dy/dp_i at [`Integrator::t`] into `out` (length n).
     fn sensitivities_into(&self, i: usize, out: &mut [f64]) -> Result<(), SolverError>;
+    /// The k-th time derivative of dy/dp_i at `t` within the last step (the sensitivities'
+    /// dense output) into `out` (length n).
+    fn sensitivity_at_into(&mut self, t: f64, k: i32, i: usize, out: &mut [f64]) -> Result<(), SolverError>;
 }

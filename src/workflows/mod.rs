@@ -19,6 +19,7 @@ pub mod metrics;
 pub mod plot;
 pub mod report;
 pub mod run;
+pub mod sensitivity;
 pub mod synth;
 
 pub use error::Error;

@@ -20,6 +20,7 @@ mod balances;
 mod engine;
 mod peaks;
 mod recording;
+pub mod sensitivity;
 
 use std::fmt;
 use std::sync::Arc;
@@ -710,7 +711,7 @@ fn domain(t: f64, e: super::assembly::OutOfDomain) -> SimError {
 
 /// Applies one event and records it; returns true when the run ends.
 #[allow(clippy::too_many_arguments)]
-fn fire(
+pub(super) fn fire(
     params: &ModelParams,
     ph: &mut Phase,
     event: Event,
@@ -778,7 +779,7 @@ fn is_due(params: &ModelParams, ph: &Phase, event: Event, t: f64, x: &[f64], ev:
 /// an event, a threshold met exactly is decided by the direction of motion, not by the last
 /// bit. An event fires at most once per instant, so toggles (contact, ignition) cannot chatter
 /// on round-off.
-fn settle(
+pub(super) fn settle(
     params: &ModelParams,
     ph: &mut Phase,
     t: f64,

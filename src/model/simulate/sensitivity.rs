@@ -1,0 +1,745 @@
+//! Forward sensitivities of a firing with respect to device parameters, on CVODES (the ODE
+//! form), carried across every event. The derivation is in docs/sensitivities.md; in short:
+//!
+//! - between events CVODES integrates `s' = (df/dy) s + df/dp + (df/dq) dq/dp` with this
+//!   module's right-hand side: `(df/dy) s` exact, from one evaluation of the model in dual
+//!   numbers seeded with `s` (the same residual as every run); `df/dp` and `df/dq` from a
+//!   fourth-order central difference in the parameter alone at the fixed state, with the model
+//!   constants rebuilt at `p ± h` and `p ± 2h` once per run. `q` are the reals an event stores
+//!   in the phase (the time of E1, the piston travel at E2, ...), whose sensitivities are
+//!   carried with the states.
+//! - at an event at `tau` with root function `g`: `dtau/dp = -(dg/dp + g_y s-) / (g_t + g_y f-)`;
+//!   the state after the event `y+ = h(tau, y-, p, q)` has the total derivative
+//!   `dy+/dp = d h / d(tau, y, p, q) . (dtau/dp, s- + f- dtau/dp, e_p, dq/dp)` (the event map
+//!   and the cascade of events it sets off, differentiated along that direction), and the
+//!   sensitivities restart from `s+ = dy+/dp - f+ dtau/dp` (for an event that changes no state,
+//!   the textbook jump `s+ = s- + (f- - f+) dtau/dp`).
+//! - a peak inside a step has `dM/dp = c_y s(t*) + c_p` (its time derivative vanishes there);
+//!   a peak on an event has the one-sided total derivative along the event's direction.
+//!
+//! Where the event map is not smooth in the parameter (the perturbed firings take a different
+//! branch at an event: a stick/slip decision, a cascade that differs), the sensitivities after
+//! it are marked as not smooth rather than reported as if they were derivatives.
+
+use std::sync::Arc;
+
+use num_dual::Dual64;
+
+use crate::solver::{AbsTol, CallbackError, Cvode, Integrator, OdeSystem, Outcome, SolverError, SolverOptions};
+
+use super::super::assembly::{algebraic_from_gas, evaluate_with_gas, gas_volumes, Evaluation, OutOfDomain};
+use super::super::events::{root, EventKind};
+use super::super::forms::OdeForm;
+use super::super::params::ModelParams;
+use super::super::phase::{BurstDisk, Event, Phase, EVENTS};
+use super::super::state::*;
+use super::{fire, initial_state, settle, SimError, Summary, NEWTON_LINEAR_SOLVER};
+use crate::physics::grain::GrainPhase;
+
+/// Offsets of the parameter in units of its step h, and their weights: the fourth-order
+/// central difference `f'(0) = (f(-2h) - 8 f(-h) + 8 f(h) - f(2h)) / (12 h) + O(h^4)`.
+const STENCIL: [(f64, f64); 4] = [(-2.0, 1.0 / 12.0), (-1.0, -8.0 / 12.0), (1.0, 8.0 / 12.0), (2.0, -1.0 / 12.0)];
+
+/// The reals an event stores in the phase, in a fixed order: the time of E1 (the post-combustion
+/// volume's opening), the piston travel at E2, the time the orifice area started to grow.
+const N_Q: usize = 3;
+
+fn phase_reals(ph: &Phase) -> [Option<f64>; N_Q] {
+    let t_open = match ph.burst {
+        BurstDisk::Opening { t_open_s } => Some(t_open_s),
+        _ => None,
+    };
+    [t_open, ph.pins_broken.then_some(ph.x_break_m), ph.orifice_opening_since_s]
+}
+
+/// `ph` with its stored reals moved by `dq * eps`.
+fn shifted_phase(ph: &Phase, dq: &[f64; N_Q], eps: f64) -> Phase {
+    let mut out = *ph;
+    if let BurstDisk::Opening { t_open_s } = ph.burst {
+        out.burst = BurstDisk::Opening { t_open_s: t_open_s + eps * dq[0] };
+    }
+    if ph.pins_broken {
+        out.x_break_m = ph.x_break_m + eps * dq[1];
+    }
+    if let Some(t) = ph.orifice_opening_since_s {
+        out.orifice_opening_since_s = Some(t + eps * dq[2]);
+    }
+    out
+}
+
+/// Two phases that differ at most in their stored reals.
+fn same_branch(a: &Phase, b: &Phase) -> bool {
+    shifted_phase(a, &[0.0; N_Q], 0.0) == {
+        let mut b2 = *b;
+        b2.burst = match (a.burst, b.burst) {
+            (BurstDisk::Opening { t_open_s }, BurstDisk::Opening { .. }) => BurstDisk::Opening { t_open_s },
+            (_, other) => other,
+        };
+        if a.pins_broken && b.pins_broken {
+            b2.x_break_m = a.x_break_m;
+        }
+        if let (Some(t), Some(_)) = (a.orifice_opening_since_s, b.orifice_opening_since_s) {
+            b2.orifice_opening_since_s = Some(t);
+        }
+        b2
+    }
+}
+
+/// One sensitivity parameter: its value, its step and the model constants at the stencil's
+/// four offsets.
+pub struct SensitivityParameter {
+    /// Dotted path of the parameter in the device file.
+    pub path: String,
+    /// Its value, SI.
+    pub value: f64,
+    /// The step h of the difference in the parameter, SI.
+    pub step: f64,
+    /// The model constants at value + k h for the stencil's k.
+    pub worlds: [Arc<ModelParams>; 4],
+    /// The model constants at the value itself (the run's own).
+    pub base: Arc<ModelParams>,
+}
+
+/// The ODE form with the sensitivity right-hand side of every parameter.
+struct SensitiveForm {
+    form: OdeForm,
+    parameters: Arc<Vec<SensitivityParameter>>,
+    /// d q / d p_i of the phase's stored reals, per parameter.
+    dq: Vec<[f64; N_Q]>,
+}
+
+impl SensitiveForm {
+    /// `sum_k w_k F(world k, phase shifted by k h dq) / h`: the derivative of `F` in the
+    /// parameter (and the phase reals along it) at fixed t and state.
+    fn in_parameter<const M: usize>(
+        &self,
+        i: usize,
+        mut value: impl FnMut(&ModelParams, &Phase, f64) -> Result<[f64; M], OutOfDomain>,
+    ) -> Result<[f64; M], OutOfDomain> {
+        let par = &self.parameters[i];
+        let mut out = [0.0; M];
+        for ((k, w), world) in STENCIL.iter().zip(&par.worlds) {
+            let ph = shifted_phase(&self.form.phase, &self.dq[i], k * par.step);
+            let v = value(world, &ph, k * par.step)?;
+            for (o, vi) in out.iter_mut().zip(v) {
+                *o += w * vi;
+            }
+        }
+        for o in &mut out {
+            *o /= par.step;
+        }
+        Ok(out)
+    }
+}
+
+fn rates(params: &ModelParams, ph: &Phase, t: f64, x: &[f64]) -> Result<[f64; N_DIFF], OutOfDomain> {
+    let gas = gas_volumes(params, ph, t, x);
+    let z = algebraic_from_gas(&gas, t, x)?;
+    Ok(evaluate_with_gas(params, ph, t, x, &z, &gas)?.rates)
+}
+
+fn evaluation(params: &ModelParams, ph: &Phase, t: f64, x: &[f64]) -> Result<Evaluation, OutOfDomain> {
+    let gas = gas_volumes(params, ph, t, x);
+    let z = algebraic_from_gas(&gas, t, x)?;
+    evaluate_with_gas(params, ph, t, x, &z, &gas)
+}
+
+impl SensitiveForm {
+    /// The model in dual numbers at x with derivative direction s; `phase_side` holds the web
+    /// on the phase's side of its next grain boundary for the derivative's evaluation.
+    fn directional(&self, t: f64, x: &[f64], s: &[f64], phase_side: bool) -> Result<Evaluation<Dual64>, OutOfDomain> {
+        let mut xd = [Dual64::from(0.0); N_DIFF];
+        for (d, (&v, &si)) in xd.iter_mut().zip(x.iter().zip(s)) {
+            *d = Dual64::new(v, si);
+        }
+        if phase_side {
+            let b = self.form.params.grain.phase_boundaries_m();
+            // The phase's web interval, held a relative 1e-9 inside both ends: the sliver
+            // surfaces have a square-root onset at burnthrough and a square-root end at
+            // burnout, whose slopes are infinite on the boundary itself.
+            let (lo, hi) = match self.form.phase.grain {
+                GrainPhase::PreBurnthrough => (0.0, b[0]),
+                GrainPhase::Slivers => (b[0], b[1]),
+                GrainPhase::LastSlivers => (b[1], b[2]),
+                GrainPhase::BurntOut => (b[2], f64::INFINITY),
+            };
+            let (lo, hi) = (lo * (1.0 + 1e-9), hi * (1.0 - 1e-9));
+            let e = xd[WEB].re;
+            if e > hi {
+                xd[WEB] = Dual64::new(hi, s[WEB]);
+            } else if e < lo {
+                xd[WEB] = Dual64::new(lo, s[WEB]);
+            }
+        }
+        let gas = gas_volumes(&self.form.params, &self.form.phase, t, &xd);
+        let z = algebraic_from_gas(&gas, t, &xd)?;
+        evaluate_with_gas(&self.form.params, &self.form.phase, t, &xd, &z, &gas)
+    }
+}
+
+impl OdeSystem for SensitiveForm {
+    fn rhs(&mut self, t: f64, x: &[f64], xdot: &mut [f64]) -> Result<(), CallbackError> {
+        self.form.rhs(t, x, xdot)
+    }
+    fn has_jacobian(&self) -> bool {
+        true
+    }
+    fn jacobian(
+        &mut self,
+        t: f64,
+        x: &[f64],
+        fx: &[f64],
+        jac: &mut crate::solver::DenseMatrixView<'_>,
+    ) -> Result<(), CallbackError> {
+        self.form.jacobian(t, x, fx, jac)
+    }
+    fn roots(&mut self, t: f64, x: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
+        self.form.roots(t, x, g)
+    }
+    fn state_name(&self, i: usize) -> Option<&str> {
+        self.form.state_name(i)
+    }
+    fn has_sensitivity_rhs(&self) -> bool {
+        true
+    }
+    fn sensitivity_rhs(
+        &mut self,
+        t: f64,
+        x: &[f64],
+        _xdot: &[f64],
+        i: usize,
+        s: &[f64],
+        s_dot: &mut [f64],
+    ) -> Result<(), CallbackError> {
+        let bad = |e: OutOfDomain| CallbackError::Recoverable(e.0);
+        if i >= self.parameters.len() {
+            return Err(CallbackError::Fatal(format!("sensitivity {i} of {}", self.parameters.len())));
+        }
+        // (df/dy) s: the residual in dual numbers whose derivative part is the direction s.
+        let mut ev = self.directional(t, x, s, false).map_err(bad)?;
+        if ev.rates.iter().any(|r| !r.eps.is_finite()) {
+            // A trial state past a grain boundary the phase has not yet crossed: the grain's
+            // geometry is chosen by the web, and the sliver surface has an infinite slope where
+            // it begins. The phase's own branch gives the derivative (docs/sensitivities.md §4).
+            ev = self.directional(t, x, s, true).map_err(bad)?;
+        }
+        // + df/dp + (df/dq) dq/dp at the fixed state.
+        let fp = self.in_parameter(i, |params, ph, _| rates(params, ph, t, x)).map_err(bad)?;
+        for (o, (r, p)) in s_dot.iter_mut().zip(ev.rates.iter().zip(fp)) {
+            *o = r.eps + p;
+        }
+        if let Some(j) = s_dot.iter().position(|v| !v.is_finite()) {
+            return Err(CallbackError::Recoverable(format!(
+                "sensitivity {i}: right-hand side of {} is not finite at t = {t:e} s",
+                STATES[j].name
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// A located maximum with its derivative in every parameter.
+#[derive(Debug, Clone, Default)]
+pub struct PeakSensitivity {
+    pub value: f64,
+    pub time_s: f64,
+    pub gradient: Vec<f64>,
+}
+
+/// One event with the derivative of its time in every parameter.
+#[derive(Debug, Clone)]
+pub struct EventSensitivity {
+    pub kind: EventKind,
+    pub time_s: f64,
+    pub gradient: Vec<f64>,
+}
+
+/// What a forward-sensitivity run gives.
+#[derive(Debug, Clone)]
+pub struct ForwardSensitivities {
+    pub paths: Vec<String>,
+    pub values: Vec<f64>,
+    pub steps: Vec<f64>,
+    pub events: Vec<EventSensitivity>,
+    /// p_gg, p_pl, reaction force (kinematic), reaction force (pressure form), T_gg, T_pl.
+    pub peaks: [PeakSensitivity; N_CURVES],
+    /// Pack velocity at "pack out" with its gradient.
+    pub v_exit: Option<(f64, Vec<f64>)>,
+    /// Per parameter, the first time after which the sensitivities are not derivatives (an
+    /// event the perturbed firings do not pass through the same way), if any.
+    pub not_smooth_after_s: Vec<Option<f64>>,
+    pub steps_taken: i64,
+    pub completed: bool,
+}
+
+pub const N_CURVES: usize = 6;
+
+fn curves(ev: &Evaluation) -> [f64; N_CURVES] {
+    [ev.p_gg_pa, ev.p_pl_pa, ev.reaction_force_n, ev.reaction_force_pressure_n, ev.t_gg_k, ev.t_pl_k]
+}
+
+/// The derivative along a direction of a quantity of (world, phase, t, x), from the stencil:
+/// `t = t0 + eps dt`, `x = x0 + eps dx`, the parameter `+ eps`, the phase reals `+ eps dq`.
+#[allow(clippy::too_many_arguments)]
+fn along<const M: usize>(
+    par: &SensitivityParameter,
+    ph: &Phase,
+    dq: &[f64; N_Q],
+    t0: f64,
+    dt: f64,
+    x0: &[f64],
+    dx: &[f64],
+    mut value: impl FnMut(&ModelParams, &Phase, f64, &[f64]) -> Result<[f64; M], SimError>,
+) -> Result<[f64; M], SimError> {
+    let mut out = [0.0; M];
+    let mut x = [0.0; N_DIFF];
+    for ((k, w), world) in STENCIL.iter().zip(&par.worlds) {
+        let eps = k * par.step;
+        for j in 0..N_DIFF {
+            x[j] = x0[j] + eps * dx[j];
+        }
+        let phk = shifted_phase(ph, dq, eps);
+        let v = value(world, &phk, t0 + eps * dt, &x)?;
+        for (o, vi) in out.iter_mut().zip(v) {
+            *o += w * vi;
+        }
+    }
+    for o in &mut out {
+        *o /= par.step;
+    }
+    Ok(out)
+}
+
+fn domain(t: f64, e: OutOfDomain) -> SimError {
+    SimError::OutOfDomain { t_s: t, message: e.0 }
+}
+
+/// The events fired at (t, y) in `ph` by the root slots `flagged`, then the cascade `settle`
+/// adds; returns the state and phase after them, and whether the run ends there.
+fn event_map(
+    params: &ModelParams,
+    ph: &Phase,
+    flagged: &[Event],
+    t: f64,
+    x: &[f64],
+    summary: &mut Summary,
+    records: &mut Vec<super::EventRecord>,
+) -> Result<(FullStateVec, Phase, bool), SimError> {
+    let mut y = [0.0; N_DAE];
+    super::engine::full_from_diff(params, ph, t, x, &mut y).map_err(|e| domain(t, e))?;
+    let ev = evaluation(params, ph, t, x).map_err(|e| domain(t, e))?;
+    let mut phase = *ph;
+    let mut terminal = false;
+    let mut fired = Vec::new();
+    for &event in flagged {
+        terminal |= fire(params, &mut phase, event, t, &mut y, &ev, records, summary);
+        fired.push(event);
+    }
+    terminal |= settle(params, &mut phase, t, &mut y, records, summary, &mut fired)?;
+    let mut out = [0.0; N_DIFF];
+    out.copy_from_slice(&y[..N_DIFF]);
+    Ok((out, phase, terminal))
+}
+
+type FullStateVec = [f64; N_DIFF];
+
+/// Runs the device with forward sensitivities in every parameter of `parameters` (built by
+/// the caller from the device file at the stencil's offsets), on CVODES with the exact
+/// Jacobian, to E4 (or the closed bomb's end) or `t_end_s`.
+pub fn forward_sensitivities(
+    params: Arc<ModelParams>,
+    parameters: Vec<SensitivityParameter>,
+    rtol: f64,
+    t_end_s: f64,
+    max_steps: i64,
+) -> Result<ForwardSensitivities, SimError> {
+    let np = parameters.len();
+    if np == 0 {
+        return Err(SimError::Options("forward sensitivities need at least one parameter".into()));
+    }
+    let parameters = Arc::new(parameters);
+    let base = params.as_ref();
+    let mut phase = base.initial_phase();
+    let x0 = initial_state(base);
+    // s(0) = dy0/dp: the initial fill at the stencil's offsets.
+    let mut s: Vec<Vec<f64>> = parameters
+        .iter()
+        .map(|par| {
+            let mut d = vec![0.0; N_DIFF];
+            for ((_, w), world) in STENCIL.iter().zip(&par.worlds) {
+                for (dj, xj) in d.iter_mut().zip(initial_state(world)) {
+                    *dj += w * xj / par.step;
+                }
+            }
+            d
+        })
+        .collect();
+    let mut dq = vec![[0.0; N_Q]; np];
+
+    let mut options = SolverOptions::new(rtol, AbsTol::Vector(abs_tolerances(rtol, N_DIFF)));
+    options.max_steps = max_steps;
+    options.max_step = Some((t_end_s / 50.0).max(1e-6));
+    options.linear_solver = NEWTON_LINEAR_SOLVER;
+    let solver_err = |e: SolverError| SimError::Solver { error: Box::new(e), phase: "sensitivity run".into() };
+
+    let mut summary = Summary::default();
+    let mut records = Vec::new();
+    let mut result = ForwardSensitivities {
+        paths: parameters.iter().map(|p| p.path.clone()).collect(),
+        values: parameters.iter().map(|p| p.value).collect(),
+        steps: parameters.iter().map(|p| p.step).collect(),
+        events: Vec::new(),
+        peaks: Default::default(),
+        v_exit: None,
+        not_smooth_after_s: vec![None; np],
+        steps_taken: 0,
+        completed: false,
+    };
+    for p in &mut result.peaks {
+        p.value = f64::NEG_INFINITY;
+        p.gradient = vec![0.0; np];
+    }
+
+    // Events already due at t = 0 (thresholds met by the initial state).
+    let mut x = [0.0; N_DIFF];
+    x.copy_from_slice(&x0);
+    {
+        let (x_after, ph_after, _) = event_map(base, &phase, &[], 0.0, &x, &mut summary, &mut records)?;
+        if ph_after != phase {
+            let zero = [0.0; N_DIFF];
+            for i in 0..np {
+                let (ds, dqi, smooth) = jump(&parameters[i], &phase, &dq[i], &[], 0.0, &x, &s[i], &zero, 0.0)?;
+                s[i] = ds;
+                dq[i] = dqi;
+                if !smooth {
+                    result.not_smooth_after_s[i].get_or_insert(0.0);
+                }
+            }
+            x = x_after;
+            phase = ph_after;
+        }
+        records.clear();
+    }
+
+    let form = SensitiveForm {
+        form: OdeForm { params: params.clone(), phase },
+        parameters: parameters.clone(),
+        dq: dq.clone(),
+    };
+    let mut cvode = Cvode::new(form, 0.0, &x, &options).map_err(solver_err)?;
+    cvode.set_roots(&EVENTS.map(|e| e.direction())).map_err(solver_err)?;
+    cvode.set_stop_time(t_end_s).map_err(solver_err)?;
+    let pbar: Vec<f64> = parameters.iter().map(|p| p.value.abs().max(p.step)).collect();
+    let values: Vec<f64> = parameters.iter().map(|p| p.value).collect();
+    cvode.enable_sensitivities(&values, &pbar, &s, None).map_err(solver_err)?;
+    cvode.set_sensitivity_error_control(error_control(&phase)).map_err(solver_err)?;
+
+    let ev0 = evaluation(base, &phase, 0.0, &x).map_err(|e| domain(0.0, e))?;
+    let mut start = curves(&ev0);
+    observe_peaks(&mut result.peaks, &start, 0.0, |m| peak_gradient(&parameters, &phase, &dq, 0.0, &x, &s, m, None))?;
+    let mut t_prev = 0.0;
+    let mut buffer = [0.0; N_DIFF];
+    let mut s_at = vec![vec![0.0; N_DIFF]; np];
+    loop {
+        let outcome = cvode.step(t_end_s).map_err(solver_err)?;
+        let t = cvode.t();
+        x.copy_from_slice(cvode.state());
+        for (i, si) in s.iter_mut().enumerate() {
+            cvode.sensitivities_into(i, si).map_err(solver_err)?;
+        }
+        let ev = evaluation(base, &phase, t, &x).map_err(|e| domain(t, e))?;
+        let end = curves(&ev);
+        // Interior maxima: golden section on the dense output where the step's three points
+        // say the curve turns inside it, as the run's own peak location does.
+        if t > t_prev {
+            let tm = 0.5 * (t_prev + t);
+            cvode.interpolate_into(tm, 0, &mut buffer).map_err(solver_err)?;
+            let mid = curves(&evaluation(base, &phase, tm, &buffer).map_err(|e| domain(tm, e))?);
+            for m in 0..N_CURVES {
+                let (a, c, b) = (start[m], mid[m], end[m]);
+                let (sl, cu) = (0.5 * (b - a), 0.5 * (a + b) - c);
+                let interior = c > a.max(b) || (cu < 0.0 && (sl / (2.0 * cu)).abs() < 1.0);
+                if !interior {
+                    continue;
+                }
+                let (t_star, v_star) = golden_section(&mut cvode, base, &phase, m, t_prev, t, &mut buffer)?;
+                if v_star > result.peaks[m].value && v_star > b {
+                    cvode.interpolate_into(t_star, 0, &mut buffer).map_err(solver_err)?;
+                    for (i, si) in s_at.iter_mut().enumerate() {
+                        cvode.sensitivity_at_into(t_star, 0, i, si).map_err(solver_err)?;
+                    }
+                    let g = peak_gradient(&parameters, &phase, &dq, t_star, &buffer, &s_at, m, None)?;
+                    result.peaks[m] = PeakSensitivity { value: v_star, time_s: t_star, gradient: g };
+                }
+            }
+        }
+        let root_step = matches!(outcome, Outcome::Root(_));
+        // A maximum at the step's end: on an event (pre-event side) it needs dtau first.
+        let mut pending = [false; N_CURVES];
+        for m in 0..N_CURVES {
+            if end[m] > result.peaks[m].value {
+                if root_step {
+                    result.peaks[m].value = end[m];
+                    result.peaks[m].time_s = t;
+                    pending[m] = true;
+                } else {
+                    let g = peak_gradient(&parameters, &phase, &dq, t, &x, &s, m, None)?;
+                    result.peaks[m] = PeakSensitivity { value: end[m], time_s: t, gradient: g };
+                }
+            }
+        }
+        start = end;
+        t_prev = t;
+        let Outcome::Root(info) = outcome else {
+            if t >= t_end_s {
+                break;
+            }
+            continue;
+        };
+        let flagged: Vec<Event> =
+            info.iter().enumerate().filter(|(_, f)| **f != 0).map(|(slot, _)| EVENTS[slot]).collect();
+        let f_minus = ev.rates;
+        // dtau/dp for every parameter from the first root that fired.
+        let trigger = flagged[0];
+        let mut dtau = vec![0.0; np];
+        for i in 0..np {
+            dtau[i] = event_time_derivative(&parameters[i], &phase, &dq[i], trigger, t, &x, &s[i], &f_minus)?;
+        }
+        for m in 0..N_CURVES {
+            if pending[m] {
+                let mut g = vec![0.0; np];
+                for i in 0..np {
+                    let w: Vec<f64> = (0..N_DIFF).map(|j| s[i][j] + f_minus[j] * dtau[i]).collect();
+                    g[i] = along(&parameters[i], &phase, &dq[i], t, dtau[i], &x, &w, |pm, ph, tk, xk| {
+                        Ok([curves(&evaluation(pm, ph, tk, xk).map_err(|e| domain(tk, e))?)[m]])
+                    })?[0];
+                }
+                result.peaks[m].gradient = g;
+            }
+        }
+        records.clear();
+        let (x_after, ph_after, ended) = event_map(base, &phase, &flagged, t, &x, &mut summary, &mut records)?;
+        // The interior ballistics end at E4, as the reference run's do.
+        let terminal = ended || ph_after.vent_complete;
+        for r in &records {
+            if !result.events.iter().any(|e| e.kind == r.kind) {
+                result.events.push(EventSensitivity { kind: r.kind, time_s: t, gradient: dtau.clone() });
+            }
+            if r.kind == EventKind::PackOut && result.v_exit.is_none() {
+                let g = (0..np).map(|i| s[i][V_PACK] + f_minus[V_PACK] * dtau[i]).collect();
+                result.v_exit = Some((r.state[V_PACK], g));
+            }
+        }
+        // The sensitivities after the event.
+        for i in 0..np {
+            let (si, dqi, smooth) = jump(&parameters[i], &phase, &dq[i], &flagged, t, &x, &s[i], &f_minus, dtau[i])?;
+            s[i] = si;
+            dq[i] = dqi;
+            if !smooth {
+                result.not_smooth_after_s[i].get_or_insert(t);
+            }
+        }
+        phase = ph_after;
+        x = x_after;
+        let ev_after = evaluation(base, &phase, t, &x).map_err(|e| domain(t, e))?;
+        let after = curves(&ev_after);
+        for m in 0..N_CURVES {
+            if after[m] > result.peaks[m].value {
+                let g = peak_gradient(&parameters, &phase, &dq, t, &x, &s, m, Some((&ev_after.rates, &dtau)))?;
+                result.peaks[m] = PeakSensitivity { value: after[m], time_s: t, gradient: g };
+            }
+        }
+        start = after;
+        if terminal || t >= t_end_s {
+            result.completed = terminal;
+            break;
+        }
+        {
+            let sys = cvode.system_mut();
+            sys.form.phase = phase;
+            sys.dq.clone_from(&dq);
+        }
+        cvode.reinit(t, &x, None).map_err(solver_err)?;
+        cvode.reinit_sensitivities(&s, None).map_err(solver_err)?;
+        cvode.set_sensitivity_error_control(error_control(&phase)).map_err(solver_err)?;
+    }
+    result.steps_taken = cvode.stats().steps;
+    Ok(result)
+}
+
+/// Whether the sensitivities take part in the error test in this phase: not while the grain
+/// burns as slivers, whose surface starts (burnthrough) and ends (burnout) like a square root
+/// of the web, so the sensitivity equations have an integrable singularity at both ends that
+/// no step passes (docs/sensitivities.md §4). The steps there follow the states.
+fn error_control(phase: &Phase) -> bool {
+    !matches!(phase.grain, GrainPhase::Slivers | GrainPhase::LastSlivers)
+}
+
+/// The gradient of curve `m` at (t, x) with sensitivities `s`; `post_event` carries the rates
+/// after an event and dtau, for a maximum the event itself sets (the curve jumps there).
+#[allow(clippy::too_many_arguments)]
+fn peak_gradient(
+    parameters: &[SensitivityParameter],
+    phase: &Phase,
+    dq: &[[f64; N_Q]],
+    t: f64,
+    x: &[f64],
+    s: &[Vec<f64>],
+    m: usize,
+    post_event: Option<(&[f64; N_DIFF], &[f64])>,
+) -> Result<Vec<f64>, SimError> {
+    let mut g = vec![0.0; parameters.len()];
+    for (i, par) in parameters.iter().enumerate() {
+        let (dt, w): (f64, Vec<f64>) = match post_event {
+            Some((f_plus, dtau)) => (dtau[i], (0..N_DIFF).map(|j| s[i][j] + f_plus[j] * dtau[i]).collect()),
+            None => (0.0, s[i].clone()),
+        };
+        g[i] = along(par, phase, &dq[i], t, dt, x, &w, |pm, ph, tk, xk| {
+            Ok([curves(&evaluation(pm, ph, tk, xk).map_err(|e| domain(tk, e))?)[m]])
+        })?[0];
+    }
+    Ok(g)
+}
+
+fn observe_peaks(
+    peaks: &mut [PeakSensitivity; N_CURVES],
+    values: &[f64; N_CURVES],
+    t: f64,
+    mut gradient: impl FnMut(usize) -> Result<Vec<f64>, SimError>,
+) -> Result<(), SimError> {
+    for m in 0..N_CURVES {
+        if values[m] > peaks[m].value {
+            peaks[m] = PeakSensitivity { value: values[m], time_s: t, gradient: gradient(m)? };
+        }
+    }
+    Ok(())
+}
+
+/// dtau/dp = -(dg/dp + g_y s) / (g_t + g_y f): the numerator along (s, e_p, dq) at fixed t,
+/// the denominator along the trajectory's tangent (1, f), both from the stencil.
+#[allow(clippy::too_many_arguments)]
+fn event_time_derivative(
+    par: &SensitivityParameter,
+    phase: &Phase,
+    dq: &[f64; N_Q],
+    event: Event,
+    t: f64,
+    x: &[f64],
+    s: &[f64],
+    f: &[f64; N_DIFF],
+) -> Result<f64, SimError> {
+    let g = |pm: &ModelParams, ph: &Phase, tk: f64, xk: &[f64]| -> Result<[f64; 1], SimError> {
+        let ev = evaluation(pm, ph, tk, xk).map_err(|e| domain(tk, e))?;
+        Ok([root(pm, ph, event, tk, xk, &ev).unwrap_or(0.0)])
+    };
+    let numerator = along(par, phase, dq, t, 0.0, x, s, g)?[0];
+    // The tangent: a step delta in time with the state moved by delta f, the parameter fixed.
+    let delta = 1e-6 * t.max(1e-4);
+    let base = par.worlds_base();
+    let mut xk = [0.0; N_DIFF];
+    let mut denominator = 0.0;
+    for (k, w) in STENCIL {
+        for j in 0..N_DIFF {
+            xk[j] = x[j] + k * delta * f[j];
+        }
+        denominator += w * g(base, phase, t + k * delta, &xk)?[0];
+    }
+    denominator /= delta;
+    if denominator == 0.0 || !denominator.is_finite() {
+        return Err(SimError::OutOfDomain {
+            t_s: t,
+            message: format!("event {event:?} is crossed tangentially: its time has no derivative"),
+        });
+    }
+    Ok(-numerator / denominator)
+}
+
+/// The sensitivities and phase-real sensitivities after the events `flagged` at t (and their
+/// cascade): the event map differentiated along (dtau, s + f dtau, e_p, dq), less f+ dtau.
+/// Also says whether the perturbed firings take the same branch.
+#[allow(clippy::too_many_arguments)]
+fn jump(
+    par: &SensitivityParameter,
+    phase: &Phase,
+    dq: &[f64; N_Q],
+    flagged: &[Event],
+    t: f64,
+    x: &[f64],
+    s: &[f64],
+    f_minus: &[f64; N_DIFF],
+    dtau: f64,
+) -> Result<(Vec<f64>, [f64; N_Q], bool), SimError> {
+    let mut scratch_summary = Summary::default();
+    let mut scratch = Vec::new();
+    let (x_base, ph_base, _) = event_map(par.worlds_base(), phase, flagged, t, x, &mut scratch_summary, &mut scratch)?;
+    let w: Vec<f64> = (0..N_DIFF).map(|j| s[j] + f_minus[j] * dtau).collect();
+    let mut smooth = true;
+    let mut dq_after = [0.0; N_Q];
+    let q_base = phase_reals(&ph_base);
+    let dy = along(par, phase, dq, t, dtau, x, &w, |pm, ph, tk, xk| {
+        scratch.clear();
+        let (xa, pa, _) = event_map(pm, ph, flagged, tk, xk, &mut scratch_summary, &mut scratch)?;
+        if !same_branch(&ph_base, &pa) {
+            smooth = false;
+        }
+        let mut out = [0.0; N_DIFF + N_Q];
+        out[..N_DIFF].copy_from_slice(&xa);
+        for (o, (qa, qb)) in out[N_DIFF..].iter_mut().zip(phase_reals(&pa).iter().zip(&q_base)) {
+            *o = match (qa, qb) {
+                (Some(a), Some(_)) => *a,
+                _ => 0.0,
+            };
+        }
+        Ok(out)
+    })?;
+    dq_after.copy_from_slice(&dy[N_DIFF..]);
+    let f_plus = rates(par.worlds_base(), &ph_base, t, &x_base).map_err(|e| domain(t, e))?;
+    let s_after = (0..N_DIFF).map(|j| dy[j] - f_plus[j] * dtau).collect();
+    Ok((s_after, dq_after, smooth))
+}
+
+impl SensitivityParameter {
+    /// The model constants at the parameter's own value, which every parameter shares.
+    fn worlds_base(&self) -> &ModelParams {
+        self.base.as_ref()
+    }
+}
+
+fn golden_section<S: OdeSystem>(
+    cvode: &mut Cvode<S>,
+    params: &ModelParams,
+    phase: &Phase,
+    m: usize,
+    t0: f64,
+    t1: f64,
+    buffer: &mut [f64; N_DIFF],
+) -> Result<(f64, f64), SimError> {
+    let solver_err = |e: SolverError| SimError::Solver { error: Box::new(e), phase: "sensitivity run".into() };
+    let mut at = |t: f64, buffer: &mut [f64; N_DIFF]| -> Result<f64, SimError> {
+        cvode.interpolate_into(t, 0, buffer).map_err(solver_err)?;
+        Ok(curves(&evaluation(params, phase, t, buffer).map_err(|e| domain(t, e))?)[m])
+    };
+    let gr = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut a, mut b) = (t0, t1);
+    let (mut c, mut d) = (b - gr * (b - a), a + gr * (b - a));
+    let (mut fc, mut fd) = (at(c, buffer)?, at(d, buffer)?);
+    for _ in 0..100 {
+        if (b - a) <= 4.0 * f64::EPSILON * t1.abs().max(1e-9) {
+            break;
+        }
+        if fc > fd {
+            b = d;
+            d = c;
+            fd = fc;
+            c = b - gr * (b - a);
+            fc = at(c, buffer)?;
+        } else {
+            a = c;
+            c = d;
+            fc = fd;
+            d = a + gr * (b - a);
+            fd = at(d, buffer)?;
+        }
+    }
+    Ok(if fc > fd { (c, fc) } else { (d, fd) })
+}

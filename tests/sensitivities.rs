@@ -1,0 +1,118 @@
+//! Forward sensitivities (CVODES with the sensitivity right-hand side of
+//! `model::simulate::sensitivity` and the jumps at every event) against central finite
+//! differences of full IDA runs on the reference device (docs/sensitivities.md).
+//!
+//! What is asserted is what agrees today: the parameters whose change leaves E1 where it is
+//! (orifice Cd, post-combustion volume, pin strength), on event times, peaks and the exit
+//! velocity after several events (E1 to E3, the pins, the pack out); and the time of the event
+//! a parameter is the threshold of. A parameter that moves E1 (V_cc, P_burst, hc_GG) does not
+//! agree yet beyond 1e-3 after E1: docs/sensitivities.md §7 says so, and `pdd sensitivity`
+//! marks those rows.
+
+use std::process::Command;
+
+use pddsim::config::DeviceConfig;
+use pddsim::workflows::metrics::{Metric, ALL};
+use pddsim::workflows::sensitivity::{agreement, finite_differences, forward, forward_derivative, FD_STEP};
+
+const RTOL_FULL: f64 = 1e-10;
+const RTOL_FORWARD: f64 = 1e-12;
+
+fn check(path: &str, metrics: &[Metric]) {
+    let cfg = DeviceConfig::reference();
+    let fs = forward(&cfg, &[path], RTOL_FORWARD).unwrap_or_else(|e| panic!("{path}: {e}"));
+    assert!(fs.completed, "{path}: the sensitivity run did not reach E4");
+    let fd = finite_differences(&cfg, &[path.to_string()], FD_STEP, RTOL_FULL);
+    let nominal = pddsim::workflows::sensitivity::run_metrics(&cfg, RTOL_FULL).unwrap();
+    let value = cfg.get(path).unwrap();
+    for m in metrics {
+        let k = ALL.iter().position(|x| x == m).unwrap();
+        let a = forward_derivative(&fs, *m, 0, false).unwrap_or_else(|| panic!("{path}: no forward {m:?}"));
+        let b = fd.derivatives[0][k].unwrap_or_else(|| panic!("{path}: no finite difference {m:?}"));
+        let mv = m.value(&nominal, false).unwrap();
+        let (rel, ok) = agreement(a, b, value, mv);
+        assert!(ok, "{path}, {}: forward {a:e} vs finite differences {b:e} (relative {rel:.2e})", m.label());
+        // A derivative that is zero in both would pass trivially: these are not.
+        assert!(
+            (b * value / mv).abs() > 1e-3,
+            "{path}, {}: normalised {:.2e} is too small to test",
+            m.label(),
+            b * value / mv
+        );
+    }
+}
+
+#[test]
+fn orifice_cd_event_times_peaks_and_exit_velocity_agree_with_finite_differences() {
+    check(
+        "gas_generator.orifices.Cd",
+        &[Metric::E2, Metric::E3, Metric::E4, Metric::PggMax, Metric::PplMax, Metric::VExit, Metric::ForceMax],
+    );
+}
+
+#[test]
+fn post_combustion_volume_and_pin_strength_agree_with_finite_differences() {
+    check("gas_generator.chamber.V_pcc", &[Metric::E2, Metric::E3, Metric::E4, Metric::PplMax, Metric::VExit]);
+    check("mortar.shear_pins.F_pin", &[Metric::E2, Metric::E3, Metric::PplMax, Metric::VExit, Metric::ForceMax]);
+}
+
+#[test]
+fn the_time_of_an_event_moves_with_its_own_threshold_as_the_finite_differences_say() {
+    // E1 with the burst pressure, E2 with the pin strength: dtau/dp = -(dg/dp)/(dg/dt) alone.
+    check("gas_generator.chamber.P_burst", &[Metric::E1]);
+    check("mortar.shear_pins.F_pin", &[Metric::E2]);
+}
+
+#[test]
+fn an_orifice_count_is_differentiated_through_the_effective_area_it_enters() {
+    // n enters only Cd n A: d ln M / d ln n = d ln M / d ln Cd. The two runs' stencils hold
+    // the same effective areas up to the last bits of Cd (n + h)/n against Cd + h', which the
+    // integrator at rtol 1e-12 carries to about 1e-8 of the derivative (measured 1.6e-8).
+    let cfg = DeviceConfig::reference();
+    let by_n = forward(&cfg, &["gas_generator.orifices.n_orifices"], RTOL_FORWARD).unwrap();
+    let by_cd = forward(&cfg, &["gas_generator.orifices.Cd"], RTOL_FORWARD).unwrap();
+    let (n, cd) =
+        (cfg.get("gas_generator.orifices.n_orifices").unwrap(), cfg.get("gas_generator.orifices.Cd").unwrap());
+    for m in [Metric::E2, Metric::PggMax, Metric::VExit] {
+        let a = forward_derivative(&by_n, m, 0, false).unwrap() * n;
+        let b = forward_derivative(&by_cd, m, 0, false).unwrap() * cd;
+        assert!((a - b).abs() <= 1e-6 * b.abs(), "{m:?}: {a:e} vs {b:e}");
+    }
+}
+
+#[test]
+fn pdd_sensitivity_prints_its_tables_writes_hdf5_and_refuses_a_count_without_a_derivative() {
+    let dir = std::env::temp_dir().join(format!("pdd-sensitivity-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let h5 = dir.join("sens.h5");
+    let out = Command::new(env!("CARGO_BIN_EXE_pdd"))
+        .args(["sensitivity", "--params", "gas_generator.orifices.Cd,mortar.tube.L_PL0", "-o"])
+        .arg(&h5)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        text.contains("Percent change at the thesis' steps") && text.contains("+10%") && text.contains("-20%"),
+        "{text}"
+    );
+    assert!(text.contains("d ln M / d ln p") && text.contains("mortar.tube.L_PL0 = 1.000000e-2 m"), "{text}");
+    let f = pddsim::io::archive::ArchiveReader::open(&h5).unwrap();
+    assert_eq!(f.read_scalar_str("/format").unwrap(), "pddsim-sensitivity/1");
+    let (fw, rows, cols) = f.read_f64_2d("/forward").unwrap();
+    assert_eq!((rows, cols), (2, ALL.len()));
+    let (fd, _, _) = f.read_f64_2d("/finite_difference").unwrap();
+    // Cd's E2 column agrees between the two tables of the file.
+    assert!((fw[1] - fd[1]).abs() < 1e-4 * fd[1].abs(), "{} vs {}", fw[1], fd[1]);
+
+    let bad = Command::new(env!("CARGO_BIN_EXE_pdd"))
+        .args(["sensitivity", "--params", "gas_generator.initiators.n_init"])
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("n_init"));
+    let unknown =
+        Command::new(env!("CARGO_BIN_EXE_pdd")).args(["sensitivity", "--params", "mortar.tube.nope"]).output().unwrap();
+    assert_eq!(unknown.status.code(), Some(2));
+    std::fs::remove_dir_all(&dir).ok();
+}
