@@ -169,13 +169,31 @@ enum Command {
     },
     /// Validate a device file without running it: every error at once, exit code 2 on any.
     ///
+    /// With --write, the edited device is written as a new device file (only when it checks
+    /// clean, whole or not at all): every parameter with its unit, description and source, an
+    /// edited value with the --source text given for it, else with the edit and its old value.
+    ///
     /// Example: pdd check data/reference.json --set mortar.pack.m_pack=3kg
+    ///
+    /// Example: pdd check data/reference.json --set environment.operation.T_op=-40degC --source environment.operation.T_op="cold conditioning" --name cold --write cold.json
     Check {
         /// Device input file (JSON, format pddsim-device/1)
         config: PathBuf,
         /// Replace a parameter or switch first, as for pdd run (repeatable)
         #[arg(long = "set", value_name = "PATH=VALUE[UNIT]")]
         set: Vec<String>,
+        /// Write the edited, validated device file here (nothing is written if it has an error)
+        #[arg(long, value_name = "OUT.json")]
+        write: Option<PathBuf>,
+        /// Name of the written device (default: the input's)
+        #[arg(long, value_name = "NAME", requires = "write")]
+        name: Option<String>,
+        /// Description of the written device (default: the input's)
+        #[arg(long, value_name = "TEXT", requires = "write")]
+        description: Option<String>,
+        /// The `source` written for a parameter, e.g. why its value was chosen (repeatable)
+        #[arg(long = "source", value_name = "PATH=TEXT", requires = "write")]
+        source: Vec<String>,
     },
     /// Measure what one run costs and where the time goes; write bench.json.
     ///
@@ -866,7 +884,11 @@ fn synth(config: &Option<PathBuf>, output: &std::path::Path, args: &SynthArgs) -
     ExitCode::SUCCESS
 }
 
-fn check(config: &std::path::Path, set: &[String]) -> ExitCode {
+fn check(
+    config: &std::path::Path,
+    set: &[String],
+    write: Option<(&std::path::Path, &pddsim::workflows::check::WriteMeta)>,
+) -> ExitCode {
     let text = match std::fs::read_to_string(config) {
         Ok(t) => t,
         Err(e) => return input_error(format!("{}: cannot read: {e}", config.display())),
@@ -882,19 +904,26 @@ fn check(config: &std::path::Path, set: &[String]) -> ExitCode {
             let device = Device::from_config(&input.config).map_err(|e| e.to_string())?;
             pddsim::model::params::ModelParams::new(&device).map_err(|e| format!("{}: device: {e}", input.source))
         });
-        return match model {
-            Ok(_) => {
-                outln!("{source}: valid");
-                ExitCode::SUCCESS
+        if let Err(e) = model {
+            return input_error(e);
+        }
+        outln!("{source}: valid");
+        if let Some((out, meta)) = write {
+            if let Err(e) = pddsim::workflows::check::write_edited_file(&text, &source, set, meta, out) {
+                return input_error(e);
             }
-            Err(e) => input_error(e),
-        };
+            outln!("wrote {}", out.display());
+        }
+        return ExitCode::SUCCESS;
     }
     for e in &errors {
         eprintln!("error: {e}");
     }
     let n = errors.len();
     eprintln!("{source}: {n} error{}", if n == 1 { "" } else { "s" });
+    if let Some((out, _)) = write {
+        eprintln!("not written: {}", out.display());
+    }
     ExitCode::from(EXIT_INPUT)
 }
 
@@ -980,7 +1009,10 @@ fn main() -> ExitCode {
             run(&config, output, &args)
         }
         Command::Synth { config, output, args } => synth(&config, &output, &args),
-        Command::Check { config, set } => check(&config, &set),
+        Command::Check { config, set, write, name, description, source } => {
+            let meta = pddsim::workflows::check::WriteMeta { name, description, sources: source };
+            check(&config, &set, write.as_deref().map(|out| (out, &meta)))
+        }
         Command::Discrepancy { config, measured, output, fit, candidates, channels, set, rtol, max_effects } => {
             let input = read_input(&config)
                 .and_then(|(text, source)| pddsim::workflows::check::load_edited(&text, &source, &set));

@@ -99,7 +99,14 @@ pub fn apply_set(root: &mut Value, arg: &str, cfg_for_suggestions: &DeviceConfig
         let (value, unit) = split_number(text)
             .ok_or_else(|| format!("--set {arg}: `{text}` is not a number with an optional unit (e.g. 2.5mm)"))?;
         let mut object = get(root, path).and_then(Value::as_object).cloned().unwrap_or_default();
-        object.insert("value".to_string(), Value::from(value));
+        // A whole number typed without a point or exponent stays one in the document (counts
+        // read `1`, not `1.0`, in a written file).
+        let typed = unit.map_or(text, |u| text.strip_suffix(u).unwrap_or(text)).trim();
+        let typed_whole = typed.chars().all(|c| c.is_ascii_digit() || c == '-' || c == '+')
+            && value.fract() == 0.0
+            && value.abs() < 9.0e15;
+        let number = if typed_whole { Value::from(value as i64) } else { Value::from(value) };
+        object.insert("value".to_string(), number);
         object.insert("unit".to_string(), Value::from(unit.unwrap_or(s.unit)));
         put(root, path, Value::Object(object));
         return Ok(());
@@ -295,6 +302,139 @@ pub fn check_text(text: &str, source: &str, sets: &[String]) -> Result<Vec<Confi
     Ok(check_document(root, &edited_source(source, sets)))
 }
 
+/// What `pdd check --write` writes beside the edited values: the document's new `name` and
+/// `description`, and the `source` of edited parameters (`PATH=TEXT`, as given to `--source`).
+#[derive(Debug, Clone, Default)]
+pub struct WriteMeta {
+    pub name: Option<String>,
+    pub description: Option<String>,
+    pub sources: Vec<String>,
+}
+
+/// The `source` an edited parameter gets when `--source` gives none: the edit as typed and
+/// what the value was before (so the written file says where each of its values comes from).
+fn edit_source(arg: &str, before: Option<&Value>, source: &str) -> String {
+    let Some(node) = before.and_then(Value::as_object) else {
+        return format!("set by --set {arg} (not in {source})");
+    };
+    let value = node.get("value").map_or_else(String::new, Value::to_string);
+    let unit = node.get("unit").and_then(Value::as_str).unwrap_or("");
+    let unit = if unit.is_empty() || unit == "-" { String::new() } else { format!(" {unit}") };
+    match node.get("source").and_then(Value::as_str) {
+        Some(old) if !old.is_empty() => format!("set by --set {arg} (was {value}{unit}: {old})"),
+        _ => format!("set by --set {arg} (was {value}{unit})"),
+    }
+}
+
+/// The `PATH=TEXT` of one `--source`, checked against the edited document's parameters.
+fn parse_source<'a>(arg: &'a str, config: &DeviceConfig) -> Result<(&'a str, &'a str), String> {
+    let usage = || format!("--source {arg}: expected PATH=TEXT, e.g. mortar.pack.m_pack=\"chosen: ballasted pack\"");
+    let (path, text) = arg.split_once('=').ok_or_else(usage)?;
+    let (path, text) = (path.trim(), text.trim());
+    if path.is_empty() || text.is_empty() {
+        return Err(usage());
+    }
+    if !config.paths().iter().any(|s| s.path == path) {
+        return Err(match config.get(path) {
+            Err(ConfigError::UnknownParameter { suggestion, .. }) => format!(
+                "--source {arg}: `{path}` is no parameter of the format{}",
+                suggestion.map_or_else(String::new, |s| format!(" (did you mean `{s}`?)"))
+            ),
+            _ => format!("--source {arg}: `{path}` is no parameter of this {} device", config.test_kind()),
+        });
+    }
+    Ok((path, text))
+}
+
+/// The device file `pdd check --write` writes: the file's text with the `--set` edits, the new
+/// name and description, and every parameter with its unit, its description (the schema's
+/// where the file gives none) and its source: the `--source` text or the edit itself for an
+/// edited value, "not given" for a value whose file gave none. Validated as a file is, and
+/// read back, before it is returned: what this returns is a file that checks clean.
+pub fn edited_file(text: &str, source: &str, sets: &[String], meta: &WriteMeta) -> Result<String, String> {
+    let original = document(text, source).map_err(|e| e.to_string())?;
+    let mut root = original.clone();
+    let reference = DeviceConfig::reference();
+    for arg in sets {
+        apply_set(&mut root, arg, &reference, source)?;
+    }
+    for (field, value) in [("name", &meta.name), ("description", &meta.description)] {
+        if let Some(value) = value {
+            if value.trim().is_empty() {
+                return Err(format!("--{field}: the {field} of a device file cannot be empty"));
+            }
+            put(&mut root, field, Value::from(value.as_str()));
+        }
+    }
+    let edited_source = edited_source(source, sets);
+    let config = DeviceConfig::from_value(root.clone(), &edited_source).map_err(|e| e.to_string())?;
+    // The last edit of a path is the one that counts, for its value and for its source.
+    let mut edits: Vec<(&str, String)> = Vec::new();
+    for arg in sets {
+        let path = arg.split_once('=').map_or(arg.as_str(), |(p, _)| p.trim());
+        if spec(path).is_some() {
+            edits.retain(|(p, _)| *p != path);
+            edits.push((path, edit_source(arg, get(&original, path), source)));
+        }
+    }
+    for arg in &meta.sources {
+        let (path, text) = parse_source(arg, &config)?;
+        edits.retain(|(p, _)| *p != path);
+        edits.push((path, text.to_string()));
+    }
+    for s in config.paths() {
+        let Some(node) = get(&root, s.path).and_then(Value::as_object).cloned() else {
+            continue;
+        };
+        let mut node = node;
+        if !node.get("description").and_then(Value::as_str).is_some_and(|d| !d.is_empty()) {
+            node.insert("description".to_string(), Value::from(s.description));
+        }
+        if let Some((_, text)) = edits.iter().find(|(p, _)| *p == s.path) {
+            node.insert("source".to_string(), Value::from(text.as_str()));
+        } else if !node.get("source").and_then(Value::as_str).is_some_and(|d| !d.is_empty()) {
+            let text = if get(&original, s.path).is_some() {
+                format!("not given in {source}")
+            } else {
+                // Only a switched-on effect adds parameters that were not edited.
+                "start value of its effect (docs/effects.md), added with the --set edits".to_string()
+            };
+            node.insert("source".to_string(), Value::from(text));
+        }
+        // A parameter's fields in the order of the format: value, unit, description, source.
+        let mut ordered = Map::new();
+        for key in ["value", "unit", "description", "source"] {
+            if let Some(v) = node.remove(key) {
+                ordered.insert(key.to_string(), v);
+            }
+        }
+        ordered.extend(node);
+        put(&mut root, s.path, Value::Object(ordered));
+    }
+    let written = DeviceConfig::from_value(root, &edited_source).map_err(|e| e.to_string())?.to_json();
+    // What is written must read back as the same device (a defect here is no user's error,
+    // but it must not leave a file that does not check).
+    let back = DeviceConfig::from_json_str(&written, &edited_source).map_err(|e| e.to_string())?;
+    let device = |c: &DeviceConfig| crate::config::Device::from_config(c).map_err(|e| e.to_string());
+    if device(&back)? != device(&config)? {
+        return Err(format!("{edited_source}: the written document does not read back to the same values"));
+    }
+    Ok(written)
+}
+
+/// Writes [`edited_file`] to `out`, whole or not at all (a temporary file renamed over it).
+pub fn write_edited_file(
+    text: &str,
+    source: &str,
+    sets: &[String],
+    meta: &WriteMeta,
+    out: &std::path::Path,
+) -> Result<(), String> {
+    let written = edited_file(text, source, sets, meta)?;
+    crate::io::text_file::write_atomically(out, written.as_bytes())
+        .map_err(|e| format!("{}: cannot write: {e}", out.display()))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -380,5 +520,102 @@ mod tests {
         let text: Vec<String> = errors.iter().map(|e| e.to_string()).collect();
         assert_eq!(text.iter().filter(|t| t.contains("mortar.pack")).count(), 1, "{text:#?}");
         assert!(text.iter().any(|t| t.contains("test.closed_bomb")), "{text:#?}");
+    }
+
+    fn node<'a>(v: &'a Value, path: &str) -> &'a Value {
+        get(v, path).unwrap_or_else(|| panic!("no {path}"))
+    }
+
+    #[test]
+    fn written_file_carries_every_parameter_with_unit_description_and_source() {
+        let sets: Vec<String> = [
+            "test.kind=closed_bomb",
+            "test.ground=false",
+            "test.closed_bomb.V_tank=250cm3",
+            "test.closed_bomb.A_tank=219.7cm2",
+            "gas_generator.initiators.n_init=1",
+            "environment.operation.T_op=-40degC",
+        ]
+        .map(String::from)
+        .to_vec();
+        let meta = WriteMeta {
+            name: Some("cb".into()),
+            description: Some("a closed bomb".into()),
+            sources: vec!["test.closed_bomb.V_tank=chosen: a small tank".into()],
+        };
+        let text = edited_file(REFERENCE_JSON, "ref.json", &sets, &meta).unwrap();
+        assert!(check_text(&text, "cb.json", &[]).unwrap().is_empty());
+        let cfg = DeviceConfig::from_json_str(&text, "cb.json").unwrap();
+        assert_eq!((cfg.name(), cfg.description()), ("cb", "a closed bomb"));
+        let v = cfg.as_value();
+        for s in cfg.paths() {
+            let n = node(v, s.path);
+            for key in ["unit", "description", "source"] {
+                assert!(n[key].as_str().is_some_and(|t| !t.is_empty()), "{}.{key}: {n}", s.path);
+            }
+        }
+        // The given source, the edit with the old value and its source, or the file's own.
+        assert_eq!(node(v, "test.closed_bomb.V_tank")["source"], "chosen: a small tank");
+        let n_init = node(v, "gas_generator.initiators.n_init");
+        assert_eq!(n_init["value"], serde_json::json!(1), "a count stays whole: {n_init}");
+        let s = n_init["source"].as_str().unwrap();
+        assert!(s.contains("--set gas_generator.initiators.n_init=1") && s.contains("was 2"), "{s}");
+        assert!(s.contains("thesis 4.1.1.1"), "the old source is kept in the new: {s}");
+        assert!(node(v, "test.closed_bomb.A_tank")["source"].as_str().unwrap().contains("not in ref.json"));
+        assert_eq!(
+            node(v, "test.closed_bomb.A_tank")["description"],
+            spec("test.closed_bomb.A_tank").unwrap().description
+        );
+        let t_op = node(v, "environment.operation.T_op");
+        assert_eq!((t_op["value"].as_f64(), t_op["unit"].as_str()), (Some(-40.0), Some("degC")));
+        assert_eq!(
+            node(v, "mortar.pack.m_pack"),
+            node(&serde_json::from_str(REFERENCE_JSON).unwrap(), "mortar.pack.m_pack")
+        );
+        // The same device as the edits applied for a run.
+        let run = load_edited(REFERENCE_JSON, "ref.json", &sets).unwrap();
+        assert_eq!(
+            cfg.resolved().unwrap().iter().map(|p| p.value).collect::<Vec<_>>(),
+            run.config.resolved().unwrap().iter().map(|p| p.value).collect::<Vec<_>>()
+        );
+    }
+
+    #[test]
+    fn a_file_that_does_not_check_is_not_written() {
+        let dir = std::env::temp_dir().join(format!("pdd-check-write-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let out = dir.join("bad.json");
+        let meta = WriteMeta::default();
+        let e = write_edited_file(REFERENCE_JSON, "ref.json", &["mortar.pack.m_pack=-1kg".into()], &meta, &out)
+            .unwrap_err();
+        assert!(e.contains("mortar.pack.m_pack") && e.contains("out of range"), "{e}");
+        // A closed bomb without its tank.
+        let e =
+            write_edited_file(REFERENCE_JSON, "ref.json", &["test.kind=closed_bomb".into()], &meta, &out).unwrap_err();
+        assert!(e.contains("test"), "{e}");
+        let bad_source = WriteMeta { sources: vec!["mortar.pack.m_pak=why".into()], ..Default::default() };
+        let e = write_edited_file(REFERENCE_JSON, "ref.json", &[], &bad_source, &out).unwrap_err();
+        assert!(e.contains("m_pak") && e.contains("did you mean `mortar.pack.m_pack`"), "{e}");
+        let tank = WriteMeta { sources: vec!["test.closed_bomb.V_tank=why".into()], ..Default::default() };
+        let e = write_edited_file(REFERENCE_JSON, "ref.json", &[], &tank, &out).unwrap_err();
+        assert!(e.contains("no parameter of this deployment device"), "{e}");
+        let e = write_edited_file(
+            REFERENCE_JSON,
+            "ref.json",
+            &[],
+            &WriteMeta { sources: vec!["x".into()], ..Default::default() },
+            &out,
+        )
+        .unwrap_err();
+        assert!(e.contains("PATH=TEXT"), "{e}");
+        let empty = WriteMeta { name: Some(" ".into()), ..Default::default() };
+        assert!(write_edited_file(REFERENCE_JSON, "ref.json", &[], &empty, &out).unwrap_err().contains("--name"));
+        assert!(!out.exists());
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0, "no temporary file left");
+        // A valid one is written whole and reads back.
+        write_edited_file(REFERENCE_JSON, "ref.json", &["mortar.pack.m_pack=3kg".into()], &meta, &out).unwrap();
+        let cfg = DeviceConfig::from_file(&out).unwrap();
+        assert_eq!(cfg.get("mortar.pack.m_pack").unwrap(), 3.0);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
