@@ -20,12 +20,21 @@ fi
 mkdir -p "$out"
 
 # Conditioning temperatures. The thesis tests at ambient, hot and cold (4.2.1.3, 4.2.2.3-4)
-# without giving the hot and cold values; its ambient is 21 C (Table 19).
+# without giving the hot and cold values; its ambient is 21 C (Table 19). Written in K, the
+# file's SI unit: 233.15 K reads as exactly the K of `# temperature_c: -40` in a measured file's
+# header (workflows::conditions), where -40 degC would convert with a round-off.
 temperature_c() {
     case "$1" in
         ambient) echo 21 ;;
         hot) echo 70 ;;
         cold) echo -40 ;;
+    esac
+}
+temperature_k() {
+    case "$1" in
+        ambient) echo 294.15 ;;
+        hot) echo 343.15 ;;
+        cold) echo 233.15 ;;
     esac
 }
 temperature_source() {
@@ -83,7 +92,7 @@ for temperature in ambient hot cold; do
         n_source="$(initiators_source "$n")"
         n_words="$(initiators_words "$n")"
         conditions=(
-            --set "environment.operation.T_op=${t_c}degC" --source "environment.operation.T_op=$t_source"
+            --set "environment.operation.T_op=$(temperature_k "$temperature")K" --source "environment.operation.T_op=$t_source"
             --set "gas_generator.initiators.n_init=$n" --source "gas_generator.initiators.n_init=$n_source"
         )
         for tank in pdd1 pdd2; do
@@ -103,6 +112,7 @@ for temperature in ambient hot cold; do
             "${conditions[@]}"
         write "ejection-$temperature-$n_name" \
             "Ejection test (thesis 4.2.2.2): the reference device on a ground stand with a higher ejected load, the pack ballasted to 4.0 kg; $temperature conditioning ($t_c C), $n_words. Built by data/campaign/build.sh from data/reference.json; every edited value says why in its source." \
+            --set test.kind=ejection \
             --set mortar.pack.m_pack=4.0kg \
             --source "mortar.pack.m_pack=chosen: ejection test with a higher ejected load: the pack ballasted from 2.5 kg to 4.0 kg (pack and lid 4.12 kg against 2.62 kg), its length and compression law kept. The thesis heads its ejection test 'Propellant Load: higher' and gives no masses; here the propellant stays at the reference 8.01 g and the higher load is the ejected mass" \
             "${conditions[@]}"
@@ -114,11 +124,11 @@ write flight-mars \
     --set test.kind=flight --set test.ground=false \
     --set environment.operation.P_op=6mbar \
     --source "environment.operation.P_op=chosen: Mars surface-level ambient pressure, about 6 mbar" \
-    --set environment.operation.T_op=-60degC \
+    --set environment.operation.T_op=213.15K \
     --source "environment.operation.T_op=chosen: Mars ambient -60 C; the model's T_op is also the propellant's conditioning temperature (thesis Table 12), so the device is taken at ambient (no heater)" \
     --set environment.assembly.P_as=101325Pa \
     --source "environment.assembly.P_as=thesis Tables 13-14: the gas generator is sealed at assembly, on Earth at 1 atm; its initial pressure is P_as T_op/T_as" \
-    --set environment.assembly.T_as=21degC \
+    --set environment.assembly.T_as=294.15K \
     --source "environment.assembly.T_as=thesis Tables 13-14: sealed on Earth at 21 C, then cooled at constant volume to T_op" \
     --set environment.air.M_air=44.01g/mol \
     --source "environment.air.M_air=CO2 atmosphere, 44.01 g/mol. The model has one ambient gas, which also fills the sealed gas generator (thesis Table 13 has a separate assembly gas): its 14 cm3 of free volume hold 25 mg of CO2 at the assembly density instead of 17 mg of air, against 8.01 g of propellant" \
