@@ -387,12 +387,12 @@ pub fn edited_file(text: &str, source: &str, sets: &[String], meta: &WriteMeta) 
             continue;
         };
         let mut node = node;
-        if !node.get("description").and_then(Value::as_str).is_some_and(|d| !d.is_empty()) {
+        if node.get("description").and_then(Value::as_str).is_none_or(str::is_empty) {
             node.insert("description".to_string(), Value::from(s.description));
         }
         if let Some((_, text)) = edits.iter().find(|(p, _)| *p == s.path) {
             node.insert("source".to_string(), Value::from(text.as_str()));
-        } else if !node.get("source").and_then(Value::as_str).is_some_and(|d| !d.is_empty()) {
+        } else if node.get("source").and_then(Value::as_str).is_none_or(str::is_empty) {
             let text = if get(&original, s.path).is_some() {
                 format!("not given in {source}")
             } else {
