@@ -361,7 +361,7 @@ fn check_closed_bomb(file: &str, case: &Case, cfg: &DeviceConfig) -> RunResult {
     let p_gg_end = *a.steps.channel("p_gg").unwrap().last().unwrap();
     let p_tank_end = a.summary.p_pl_end_pa;
     for (what, p) in [("tank", p_tank_end), ("gas generator", p_gg_end)] {
-        assert!((p - exact).abs() <= 1e-7 * exact, "{file}, adiabatic, one gas: {what} {p} Pa vs {exact} Pa");
+        assert!((p - exact).abs() <= 1e-10 * exact, "{file}, adiabatic, one gas: {what} {p} Pa vs {exact} Pa");
     }
     if case.kind == Kind::ClosedBomb(Tank::Pdd2) {
         let small = run(&case.with(|c| c.kind = Kind::ClosedBomb(Tank::Pdd1)));
@@ -459,7 +459,7 @@ fn check_flight(file: &str, cfg: &DeviceConfig, r: &RunResult) {
     let v = f.grid.channel("v_pack").unwrap();
     let i = f.grid.time_s.iter().position(|&t| t > last_contact.max(e[3]) + 0.1).unwrap();
     let predicted = f.grid.time_s[i] + apex_time_s(cfg, v[i]);
-    assert!((e5 - predicted).abs() <= 1e-6 * e5, "{file}: E5 at {e5} s, quadratic drag and weight give {predicted} s");
+    assert!((e5 - predicted).abs() <= 1e-9 * e5, "{file}: E5 at {e5} s, quadratic drag and weight give {predicted} s");
 }
 
 /// Runs one campaign file and checks it (see the module doc).
