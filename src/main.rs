@@ -905,7 +905,11 @@ fn check(
             pddsim::model::params::ModelParams::new(&device).map_err(|e| format!("{}: device: {e}", input.source))
         });
         if let Err(e) = model {
-            return input_error(e);
+            let code = input_error(e);
+            if let Some((out, _)) = write {
+                eprintln!("not written: {}", out.display());
+            }
+            return code;
         }
         outln!("{source}: valid");
         if let Some((out, meta)) = write {
