@@ -408,6 +408,83 @@ enum Command {
         #[arg(long, default_value_t = 2)]
         max_effects: usize,
     },
+    /// Key metrics over a grid of parameter values, every point run in parallel.
+    ///
+    /// Each --vary is one axis: PATH=FROM:TO:N gives N evenly spaced values from FROM to TO
+    /// (both included), PATH=V1,V2,... the values listed; values take units as --set does (a
+    /// value without a unit is in the parameter's SI unit); counts (n_orifices, n_init) take
+    /// whole numbers only. Several --vary make the grid their product, the last varying
+    /// fastest. Every value is checked against its parameter's allowed range, and every
+    /// point's device validated, before any run. Each point is run as `pdd run --set ...` of it
+    /// would run it (IDA at the file's numerics.rtol/atol, to E4), giving the same numbers.
+    /// Prints one row per point: the varied values, every event time and key metric with
+    /// units ("not reached" where the run did not get there) and the outcome. -o writes an
+    /// HDF5 file (format pddsim-sweep/1, docs/sweep.md); --plot DIR one figure per metric
+    /// against the first varied parameter, one curve per value of the others.
+    ///
+    /// Exit codes: 0 every point reached E4 (a closed bomb: its settled tank); 2 bad input,
+    /// before any run; 3 a point's run failed; 4 a point's balance residual exceeded its
+    /// bound; 5 a point ended before its terminal event. The table and the files are written
+    /// in every case but 2.
+    ///
+    /// Example: pdd sweep --vary gas_generator.orifices.D_orifice=2mm:3mm:5 --vary gas_generator.initiators.n_init=1,2 -o out/sweep.h5 --plot out/sweep
+    Sweep {
+        /// Device input file (JSON, format pddsim-device/1); default: the embedded reference device
+        config: Option<PathBuf>,
+        /// A varied parameter: PATH=FROM:TO:N or PATH=V1,V2,... (repeatable; the grid is their product)
+        #[arg(long, required = true, value_name = "PATH=FROM:TO:N", allow_hyphen_values = true)]
+        vary: Vec<String>,
+        /// Replace a parameter or switch of the base device first, as for pdd run (repeatable)
+        #[arg(long = "set", value_name = "PATH=VALUE[UNIT]")]
+        set: Vec<String>,
+        /// HDF5 file to write (format pddsim-sweep/1)
+        #[arg(short, long, value_name = "OUT.h5")]
+        output: Option<PathBuf>,
+        /// Folder for one figure per metric (PNG and SVG), created if missing
+        #[arg(long, value_name = "DIR")]
+        plot: Option<PathBuf>,
+        /// Wall-clock limit of each run, s: a run stops there, marked incomplete
+        #[arg(long, value_name = "S", allow_negative_numbers = true)]
+        time_limit: Option<f64>,
+        /// Print the results as JSON instead of a table
+        #[arg(long)]
+        json: bool,
+    },
+    /// The eight scenarios of the thesis' Table 19, with the changes from nominal of its sections 5.1-5.3.
+    ///
+    /// Each scenario is CONFIG with its propellant load a factor of CONFIG's own (nominal,
+    /// +87.5 %, -73.5 %, +143.75 %, nominal, nominal, -73.5 %, +137.5 %), the ground-test
+    /// temperature T_op (21, 21, 21, 21, -150, 300, -150, 300 C) and the assembly temperature
+    /// 21 C; the eight run in parallel as pdd run would run them. Prints every metric per
+    /// scenario, then the percent changes from the nominal scenario of event timings E1-E4,
+    /// peak GG and plenum pressures, peak gas temperatures, exit velocity and peak reaction
+    /// force, with the thesis' own figures beside them where it gives them (and notes where
+    /// they look miscopied). A scenario that misses an event is reported with that event "not
+    /// reached" and its outcome; one whose peak GG pressure is at or beyond the thesis'
+    /// ~350 MPa gas-generator failure is flagged. -o writes an HDF5 file (format
+    /// pddsim-scenarios/1, docs/sweep.md).
+    ///
+    /// Exit codes: 0 the eight ran (incomplete or flagged scenarios are findings in the
+    /// table); 2 bad input; 3 a scenario's run failed; 4 a scenario's balance residual
+    /// exceeded its bound. The table and the file are written in every case but 2.
+    ///
+    /// Example: pdd scenarios data/reference.json -o out/scenarios.h5
+    Scenarios {
+        /// Device input file (JSON, format pddsim-device/1); default: the embedded reference device
+        config: Option<PathBuf>,
+        /// Replace a parameter or switch of the device first, as for pdd run (repeatable)
+        #[arg(long = "set", value_name = "PATH=VALUE[UNIT]")]
+        set: Vec<String>,
+        /// HDF5 file to write (format pddsim-scenarios/1)
+        #[arg(short, long, value_name = "OUT.h5")]
+        output: Option<PathBuf>,
+        /// Wall-clock limit of each run, s: a run stops there, marked incomplete
+        #[arg(long, value_name = "S", allow_negative_numbers = true)]
+        time_limit: Option<f64>,
+        /// Print the results as JSON instead of tables
+        #[arg(long)]
+        json: bool,
+    },
     /// A qualification summary (HTML and Markdown) that stands without the input file.
     ///
     /// It holds the device and test, the key metrics, the event table, the figures, every
@@ -979,6 +1056,12 @@ fn main() -> ExitCode {
                 RunArgs { set, rtol, atol, solver, dt, dt_flight, t_end, time_limit, json, flight, conditions_from };
             run(&config, output, &args)
         }
+        Command::Sweep { config, vary, set, output, plot, time_limit, json } => {
+            sweep(&config, &vary, &set, output, plot, time_limit, json)
+        }
+        Command::Scenarios { config, set, output, time_limit, json } => {
+            scenarios(&config, &set, output, time_limit, json)
+        }
         Command::Synth { config, output, args } => synth(&config, &output, &args),
         Command::Check { config, set } => check(&config, &set),
         Command::Discrepancy { config, measured, output, fit, candidates, channels, set, rtol, max_effects } => {
@@ -1091,5 +1174,118 @@ fn main() -> ExitCode {
                 }
             }
         }
+    }
+}
+
+/// Before any run: the output file and the figure folder can be written, the time limit is
+/// positive.
+fn check_batch_outputs(
+    output: &Option<PathBuf>,
+    plot: &Option<PathBuf>,
+    time_limit: Option<f64>,
+) -> Result<(), String> {
+    check_positive("time-limit", time_limit)?;
+    if let Some(out) = output {
+        pddsim::io::archive::check_can_create(out).map_err(|e| e.to_string())?;
+    }
+    if let Some(dir) = plot {
+        pddsim::workflows::plot::check_output_dir("--plot", dir).map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// Writes a batch's HDF5 file, if asked; false when it could not be written.
+fn write_batch_archive(
+    output: &Option<PathBuf>,
+    write: impl FnOnce(&std::path::Path, &str) -> Result<PathBuf, pddsim::io::archive::ArchiveError>,
+) -> bool {
+    let Some(out) = output else {
+        return true;
+    };
+    let command_line = std::env::args().collect::<Vec<_>>().join(" ");
+    match write(out, &command_line) {
+        Ok(p) => {
+            eprintln!("wrote {}", p.display());
+            true
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            false
+        }
+    }
+}
+
+fn sweep(
+    config: &Option<PathBuf>,
+    vary: &[String],
+    set: &[String],
+    output: Option<PathBuf>,
+    plot: Option<PathBuf>,
+    time_limit: Option<f64>,
+    json: bool,
+) -> ExitCode {
+    let plan = read_input(config)
+        .and_then(|(text, source)| pddsim::workflows::sweep::SweepPlan::new(&text, &source, set, vary))
+        .and_then(|plan| check_batch_outputs(&output, &plot, time_limit).map(|()| plan));
+    let plan = match plan {
+        Ok(p) => p,
+        Err(e) => return input_error(e),
+    };
+    let sweep = plan.run(time_limit);
+    if json {
+        outln!("{}", serde_json::to_string_pretty(&sweep.to_json()).unwrap_or_default());
+    } else {
+        out!("{}", sweep.table());
+    }
+    let mut written = write_batch_archive(&output, |out, line| sweep.write_archive(out, line));
+    if let Some(dir) = &plot {
+        match sweep.plot(dir) {
+            Ok(files) => eprintln!("wrote {} figures to {}", files.len(), dir.display()),
+            Err(e) => {
+                eprintln!("error: {e}");
+                written = false;
+            }
+        }
+    }
+    let results: Vec<_> = sweep.points.iter().map(|p| &p.result).collect();
+    if !written || results.iter().any(|r| r.is_err()) {
+        ExitCode::from(EXIT_RUN)
+    } else if results.iter().any(|r| r.as_ref().is_ok_and(|r| !r.balances_within_bound)) {
+        ExitCode::from(EXIT_BALANCE)
+    } else if !sweep.all_complete() {
+        ExitCode::from(EXIT_INCOMPLETE)
+    } else {
+        ExitCode::SUCCESS
+    }
+}
+
+fn scenarios(
+    config: &Option<PathBuf>,
+    set: &[String],
+    output: Option<PathBuf>,
+    time_limit: Option<f64>,
+    json: bool,
+) -> ExitCode {
+    use pddsim::workflows::scenarios;
+    let plan = read_input(config)
+        .and_then(|(text, source)| scenarios::plan(&text, &source, set))
+        .and_then(|plan| check_batch_outputs(&output, &None, time_limit).map(|()| plan));
+    let (base, devices) = match plan {
+        Ok(p) => p,
+        Err(e) => return input_error(e),
+    };
+    let result = scenarios::run(base, set, &devices, time_limit);
+    if json {
+        outln!("{}", serde_json::to_string_pretty(&result.to_json()).unwrap_or_default());
+    } else {
+        out!("{}", result.table());
+    }
+    let written = write_batch_archive(&output, |out, line| result.write_archive(out, line));
+    if !written || result.any_failed() {
+        ExitCode::from(EXIT_RUN)
+    } else if result.any_balance_failed() {
+        ExitCode::from(EXIT_BALANCE)
+    } else {
+        ExitCode::SUCCESS
     }
 }

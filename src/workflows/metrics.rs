@@ -84,6 +84,23 @@ impl Metric {
         }
     }
 
+    /// A table's column head: short, in the thesis' symbols.
+    pub fn short_label(self) -> &'static str {
+        match self {
+            Metric::E1 => "E1",
+            Metric::E2 => "E2",
+            Metric::E3 => "E3",
+            Metric::E4 => "E4",
+            Metric::PggMax => "p_GG max",
+            Metric::PplMax => "p_PL max",
+            Metric::TggMax => "T_GG max",
+            Metric::TplMax => "T_PL max",
+            Metric::VExit => "v_exit",
+            Metric::ForceMax => "F max",
+            Metric::ForcePressureMax => "F_mount max",
+        }
+    }
+
     /// SI unit of [`Metric::value`].
     pub fn unit(self) -> &'static str {
         match self {

@@ -3,9 +3,12 @@
 //! ladder ([`converge`]), comparison with another run or with measured data ([`compare`]),
 //! figures ([`plot`]), the qualification report ([`report`]), the curves as a CSV table
 //! ([`export`]), the cost of a run ([`mod@bench`]), the conditions of a measured firing applied
-//! to a configuration ([`conditions`]) and synthetic firings ([`synth`]). Those that read
+//! to a configuration ([`conditions`]), synthetic firings ([`synth`]), many independent runs on
+//! every core ([`batch`]), grids of parameter values ([`sweep`]) and the thesis' chapter-5
+//! scenarios ([`scenarios`]). Those that read
 //! archives and CSV files do it through [`crate::io`] and share one [`Error`].
 
+pub mod batch;
 pub mod bench;
 pub mod calibrate;
 pub mod check;
@@ -19,6 +22,8 @@ pub mod metrics;
 pub mod plot;
 pub mod report;
 pub mod run;
+pub mod scenarios;
+pub mod sweep;
 pub mod synth;
 
 pub use error::Error;
