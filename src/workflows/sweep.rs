@@ -174,11 +174,17 @@ impl Axis {
                 ));
             }
             if !(si.is_finite() && s.range.contains(si)) {
-                let si_note = if unit == s.unit { String::new() } else { format!(" = {si} {}", s.unit) };
+                let with_unit = |u: &str| if u == "-" { String::new() } else { format!(" {u}") };
+                let si_note = if unit == s.unit {
+                    String::new()
+                } else {
+                    format!(" = {}{}", significant(si, 6), with_unit(s.unit))
+                };
                 return Err(format!(
-                    "--vary {arg}: {shown} {unit}{si_note} is out of range for {path} (allowed: {} {})",
+                    "--vary {arg}: {shown}{}{si_note} is out of range for {path} (allowed: {}{})",
+                    with_unit(&unit),
                     s.range.describe(),
-                    s.unit
+                    with_unit(s.unit)
                 ));
             }
             values.push(shown);
