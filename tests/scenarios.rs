@@ -13,11 +13,8 @@ use pddsim::config::{Device, DeviceConfig};
 use pddsim::model::events::{Body, EventKind, SlideChange};
 use pddsim::model::simulate::RunOutcome;
 use pddsim::model::{simulate, Formulation, RunOptions, RunResult};
-
-/// The reference device's propellant load, g (data/reference.json, m_load 8.01 g); the thesis'
-/// "Nominal" of Table 19 (its critical load 19.53 g is nominal + 143.75 %, so its nominal is
-/// 8.01 g as well).
-const NOMINAL_LOAD_G: f64 = 8.01;
+use pddsim::workflows::metrics::Metric;
+use pddsim::workflows::scenarios::{self, Scenario, TABLE_19};
 
 /// Generous: every run here takes well under a second; the limit turns a hang into a failure.
 const WALL_CLOCK_LIMIT_S: f64 = 120.0;
@@ -44,40 +41,10 @@ fn names(r: &RunResult) -> Vec<String> {
     r.events.iter().map(|e| format!("{:.9} ms {}", e.time_s * 1e3, e.name())).collect()
 }
 
-/// One row of Table 19: propellant load as a factor of nominal, ground-test (conditioning)
-/// temperature; the assembly temperature is 21 C in every row.
-struct Scenario {
-    name: &'static str,
-    load_factor: f64,
-    t_op_c: f64,
-}
-
-/// Thesis Table 19 ("Model Performance Scenarios"), rows 1 to 8 in order.
-const TABLE_19: [Scenario; 8] = [
-    // 1. Nominal: nominal load, 21 C.
-    Scenario { name: "nominal", load_factor: 1.0, t_op_c: 21.0 },
-    // 2. High propellant load: nominal + 87.5 %, 21 C.
-    Scenario { name: "high propellant load", load_factor: 1.875, t_op_c: 21.0 },
-    // 3. Low propellant load: nominal - 73.5 %, 21 C.
-    Scenario { name: "low propellant load", load_factor: 0.265, t_op_c: 21.0 },
-    // 4. Critical propellant load: nominal + 143.75 % (19.53 g), 21 C.
-    Scenario { name: "critical propellant load", load_factor: 2.4375, t_op_c: 21.0 },
-    // 5. Low temperature: nominal load, -150 C.
-    Scenario { name: "low temperature", load_factor: 1.0, t_op_c: -150.0 },
-    // 6. High temperature: nominal load, 300 C.
-    Scenario { name: "high temperature", load_factor: 1.0, t_op_c: 300.0 },
-    // 7. Extreme low: nominal - 73.5 %, -150 C.
-    Scenario { name: "extreme low", load_factor: 0.265, t_op_c: -150.0 },
-    // 8. Extreme high: nominal + 137.5 %, 300 C.
-    Scenario { name: "extreme high", load_factor: 2.375, t_op_c: 300.0 },
-];
-
+/// Table 19's scenario on the reference device (the library's definition, as `pdd scenarios`
+/// runs it).
 fn scenario_device(s: &Scenario) -> Device {
-    device(&[
-        ("gas_generator.propellant.m_load", NOMINAL_LOAD_G * s.load_factor, "g"),
-        ("environment.operation.T_op", s.t_op_c, "degC"),
-        ("environment.assembly.T_as", 21.0, "degC"),
-    ])
+    scenarios::scenario_device(&DeviceConfig::reference(), s).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// The events of the stack (piston, pack and lid before E2) changing between sticking and
@@ -250,4 +217,132 @@ fn a_wall_clock_limit_stops_the_run_with_a_named_outcome() {
     }
     assert!(!r.outcome.complete());
     assert!(r.outcome.reason().contains("wall-clock limit"), "{}", r.outcome.reason());
+}
+
+fn pdd(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_pdd")).args(args).output().expect("pdd runs")
+}
+
+fn output_text(o: &std::process::Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+#[test]
+fn the_eight_scenarios_change_from_nominal_with_the_signs_the_physics_demands() {
+    let (base, devices) =
+        scenarios::plan(pddsim::config::REFERENCE_JSON, pddsim::config::REFERENCE_SOURCE, &[]).unwrap();
+    let result = scenarios::run(base, &[], &devices, Some(WALL_CLOCK_LIMIT_S));
+    assert_eq!(result.runs.len(), 8);
+    let numbers: Vec<u8> = result.runs.iter().map(|r| r.scenario.number).collect();
+    assert_eq!(numbers, [1, 2, 3, 4, 5, 6, 7, 8]);
+    assert!(!result.any_failed() && !result.any_balance_failed());
+    let nominal_kg = DeviceConfig::reference().get("gas_generator.propellant.m_load").unwrap();
+    for r in &result.runs {
+        assert_eq!(r.m_load_kg, nominal_kg * r.scenario.load_factor, "{}", r.scenario.name);
+        assert!((r.t_as_k - 294.15).abs() < 1e-9 && (r.t_op_k - (r.scenario.t_op_c + 273.15)).abs() < 1e-9);
+    }
+    // More propellant or a hotter grain: more gas sooner, so the disk bursts and the pins break
+    // earlier, and the gas generator peaks higher; less or colder, the other way.
+    let sign = |i: usize, m: Metric| result.percent(i, m).unwrap_or_else(|| panic!("{i} {m:?}")).signum();
+    for (i, more) in [(1, true), (3, true), (5, true), (7, true), (2, false), (4, false), (6, false)] {
+        let name = result.runs[i].scenario.name;
+        let earlier = if more { -1.0 } else { 1.0 };
+        assert_eq!(sign(i, Metric::E1), earlier, "{name}: E1");
+        assert_eq!(sign(i, Metric::E2), earlier, "{name}: E2");
+        assert_eq!(sign(i, Metric::PggMax), -earlier, "{name}: peak GG pressure");
+    }
+    // The nominal against itself is no change.
+    assert_eq!(result.percent(0, Metric::PggMax), Some(0.0));
+
+    // The extreme low never reaches E3: a row with E3 and E4 not reached and its outcome.
+    let extreme_low = &result.runs[6];
+    let run = extreme_low.result.as_ref().expect("a run, not a failure");
+    assert!(run.get(Metric::E3).is_none() && run.get(Metric::E4).is_none());
+    assert!(run.get(Metric::E2).is_some() && !run.outcome.complete());
+    assert_eq!(result.percent(6, Metric::E3), None);
+    let table = result.table();
+    let row = table.lines().find(|l| l.contains(" extreme low ")).unwrap();
+    assert!(row.contains("not reached") && row.contains("came before E3 stroke end"), "{row}");
+
+    // The thesis' structural limit: the nominal is far below it; the critical load, which the
+    // thesis puts at around 350 MPa, lies near it; any flag names the limit and the thesis.
+    assert!(result.runs[0].beyond_limit().is_none());
+    let critical = result.runs[3].result.as_ref().unwrap().get(Metric::PggMax).unwrap();
+    assert!((critical / scenarios::P_GG_FAILURE_PA - 1.0).abs() < 0.15, "critical load peak {critical} Pa");
+    for r in &result.runs {
+        let p = r.result.as_ref().unwrap().get(Metric::PggMax).unwrap();
+        match r.beyond_limit() {
+            Some(flag) => {
+                assert!(p >= scenarios::P_GG_FAILURE_PA);
+                assert!(flag.contains("350 MPa") && flag.contains("thesis"), "{flag}");
+                assert!(table.contains(&flag), "{flag}");
+            }
+            None => assert!(p < scenarios::P_GG_FAILURE_PA),
+        }
+    }
+    // Every thesis figure stands beside ours, and every note is printed.
+    assert!(table.contains("-79 %") && table.contains("~3200 K") && table.contains("> 35.0 kN"), "{table}");
+    for note in scenarios::THESIS_NOTES {
+        assert!(table.contains(note), "{note}");
+    }
+}
+
+#[test]
+fn pdd_scenarios_json_parses_and_the_hdf5_file_reads_back_with_its_units() {
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("scenarios-cli");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let h5 = dir.join("scenarios.h5");
+    let o = pdd(&["scenarios", "--json", "-o", h5.to_str().unwrap()]);
+    // The extreme low's missing E3 is a finding in the table, not a failure.
+    assert_eq!(o.status.code(), Some(0), "{}", output_text(&o));
+    let json: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(json["format"], "pddsim-scenarios/1");
+    let rows = json["scenarios"].as_array().unwrap();
+    let names: Vec<&str> = rows.iter().map(|r| r["name"].as_str().unwrap()).collect();
+    assert_eq!(names, TABLE_19.map(|s| s.name));
+    assert_eq!(rows[1]["thesis"]["t_e1_s"]["kind"], "percent");
+    assert_eq!(rows[1]["thesis"]["t_e1_s"]["value"], -79.0);
+    assert_eq!(rows[6]["complete"], false);
+    assert_eq!(rows[6]["metrics"]["t_e3_s"], serde_json::Value::Null);
+    assert_eq!(rows[6]["percent_change"]["t_e3_s"], serde_json::Value::Null);
+    assert!(rows[6]["missing_events"].as_array().unwrap().iter().any(|e| e.as_str().unwrap().starts_with("E3")));
+    assert_eq!(rows[0]["percent_change"]["p_gg_max_pa"], 0.0);
+
+    let r = pddsim::io::archive::ArchiveReader::open(&h5).unwrap();
+    assert_eq!(r.attr_str("/", "format").unwrap(), "pddsim-scenarios/1");
+    assert_eq!(r.attr_f64("/", "p_gg_failure_pa").unwrap(), scenarios::P_GG_FAILURE_PA);
+    let t_op = r.read_f64_1d("/scenarios/T_op").unwrap();
+    assert_eq!(t_op.units, "K");
+    assert!((t_op.values[4] - 123.15).abs() < 1e-9, "{:?}", t_op.values);
+    for m in pddsim::workflows::metrics::ALL {
+        let values = r.read_f64_1d(&format!("/metrics/{}", m.key())).unwrap();
+        assert_eq!(values.units, m.unit());
+        let change = r.read_f64_1d(&format!("/percent_change/{}", m.key())).unwrap();
+        assert_eq!(change.units, "%");
+        for (i, row) in rows.iter().enumerate() {
+            let json = row["metrics"][m.key()].as_f64();
+            assert_eq!(values.values[i].is_nan(), json.is_none(), "{} {i}", m.key());
+            if let Some(v) = json {
+                // serde_json's parser may miss the nearest double by an ulp.
+                assert!((values.values[i] - v).abs() <= 2.0 * f64::EPSILON * v.abs(), "{} {i}", m.key());
+            }
+        }
+    }
+    let thesis = r.read_f64_1d("/thesis/p_gg_max_pa/percent").unwrap();
+    assert_eq!(thesis.units, "%");
+    assert_eq!(thesis.values[1], 137.0);
+    assert!(thesis.values[0].is_nan());
+}
+
+#[test]
+fn scenarios_stopped_by_the_wall_clock_are_rows_with_their_outcome_not_a_crash() {
+    let o = pdd(&["scenarios", "--time-limit", "1e-9"]);
+    assert_eq!(o.status.code(), Some(0), "{}", output_text(&o));
+    let table = String::from_utf8_lossy(&o.stdout);
+    let stopped = table.lines().filter(|l| l.contains("the wall-clock limit of 0.000000001 s stopped the run")).count();
+    assert_eq!(stopped, 8, "{table}");
+    let o = pdd(&["scenarios", "--time-limit", "-1"]);
+    assert_eq!(o.status.code(), Some(2), "{}", output_text(&o));
+    assert!(output_text(&o).contains("--time-limit"), "{}", output_text(&o));
 }
