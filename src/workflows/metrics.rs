@@ -142,15 +142,15 @@ impl Metric {
     /// The metric of a run, `None` where the run never reached it or the test has no such
     /// quantity.
     pub fn value(self, run: &RunMetrics, closed_bomb: bool) -> Option<f64> {
-        self.from_parts(&run.events, &run.summary, closed_bomb)
+        self.read_parts(&run.events, &run.summary, closed_bomb)
     }
 
     /// [`Metric::value`] of a run with its curves.
     pub fn of_result(self, run: &RunResult) -> Option<f64> {
-        self.from_parts(&run.events, &run.summary, run.params.closed_bomb)
+        self.read_parts(&run.events, &run.summary, run.params.closed_bomb)
     }
 
-    fn from_parts(self, events: &[EventRecord], s: &Summary, closed_bomb: bool) -> Option<f64> {
+    fn read_parts(self, events: &[EventRecord], s: &Summary, closed_bomb: bool) -> Option<f64> {
         if closed_bomb && !self.in_closed_bomb() {
             return None;
         }

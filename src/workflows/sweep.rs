@@ -568,7 +568,7 @@ impl Sweep {
         let (unit, factor) = metric.display_unit();
         let x = &self.axes[0];
         // Points that share the values of every other axis form one curve.
-        let mut curves: Vec<(Vec<usize>, Vec<(f64, f64)>)> = Vec::new();
+        let mut curves: Vec<Curve> = Vec::new();
         for p in &self.points {
             let rest = p.index[1..].to_vec();
             let y = p.result.as_ref().ok().and_then(|r| r.get(metric)).map_or(f64::NAN, |v| v * factor);
@@ -618,6 +618,9 @@ impl Sweep {
         }
     }
 }
+
+/// The points of one curve of a sweep's figure, keyed by the indices of the other axes.
+type Curve = (Vec<usize>, Vec<(f64, f64)>);
 
 /// A point's outcome and metrics as JSON.
 pub fn point_json(result: &PointResult) -> Value {
