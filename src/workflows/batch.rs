@@ -1,9 +1,9 @@
 //! Independent runs on every core: the runner that sweeps and scenarios (and any workflow
 //! that needs many separate firings) call.
 //!
-//! Each job is a device and the options to run it with. The jobs run in parallel on rayon's
+//! Each run is a device and the options to run it with. They run in parallel on rayon's
 //! pool, each on its own (a run shares nothing with another), and the results come back in the
-//! order of the jobs. A run that fails is a result, never an abort of the batch: the solver's
+//! order of the runs. A run that fails is a result, never an abort of the batch: the solver's
 //! error, or a panic caught and turned into its message, stands in its place; a run cut short
 //! (end time, wall-clock limit) is an ordinary [`RunResult`] whose outcome says so. A progress
 //! bar on stderr counts the finished runs; it is hidden when stderr is not a terminal.
@@ -19,33 +19,34 @@ use crate::model::{simulate, Formulation, RunOptions};
 
 /// One run of a batch.
 #[derive(Debug, Clone)]
-pub struct Job {
+pub struct RunSpec {
     pub device: Device,
     pub options: RunOptions,
 }
 
 /// Why a run of a batch has no result.
 #[derive(Debug, Clone, PartialEq)]
-pub enum JobError {
+pub enum RunFailure {
     /// The model or the solver refused or failed (as `pdd run` would report it).
     Simulation(SimError),
     /// The run panicked: a defect, kept as its message so that the other runs go on.
     Panic(String),
 }
 
-impl std::fmt::Display for JobError {
+impl std::fmt::Display for RunFailure {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            JobError::Simulation(e) => write!(f, "the run failed: {e}"),
-            JobError::Panic(m) => write!(f, "the run panicked: {m}"),
+            RunFailure::Simulation(e) => write!(f, "the run failed: {e}"),
+            RunFailure::Panic(m) => write!(f, "the run panicked: {m}"),
         }
     }
 }
 
-impl std::error::Error for JobError {}
+impl std::error::Error for RunFailure {}
 
-/// What a job gives: the run (complete or not, as its outcome says) or why there is none.
-pub type JobResult = Result<RunResult, JobError>;
+/// What a run of a batch gives: its result (complete or not, as its outcome says) or why there
+/// is none.
+pub type BatchResult = Result<RunResult, RunFailure>;
 
 /// The options `pdd run` uses for a device when no option is given: IDA at the file's
 /// `numerics.rtol` and `numerics.atol`, to E4, metrics only (no curves recorded). A batch run
@@ -57,14 +58,14 @@ pub fn default_options(device: &Device) -> RunOptions {
     options
 }
 
-/// Runs every job on every core; the results in the order of `jobs`. `label` names the batch
+/// Runs every run of `runs` on every core; the results in their order. `label` names the batch
 /// on the progress bar (e.g. "sweep").
-pub fn run_jobs(jobs: &[Job], label: &str) -> Vec<JobResult> {
-    let bar = progress_bar(jobs.len(), label);
-    let results = jobs
+pub fn run_batch(runs: &[RunSpec], label: &str) -> Vec<BatchResult> {
+    let bar = progress_bar(runs.len(), label);
+    let results = runs
         .par_iter()
-        .map(|job| {
-            let result = run_one(job);
+        .map(|spec| {
+            let result = run_one(spec);
             bar.inc(1);
             result
         })
@@ -73,23 +74,23 @@ pub fn run_jobs(jobs: &[Job], label: &str) -> Vec<JobResult> {
     results
 }
 
-/// Runs every device with the same options (see [`run_jobs`]).
-pub fn run_devices(devices: &[Device], options: &RunOptions, label: &str) -> Vec<JobResult> {
-    let jobs: Vec<Job> = devices.iter().map(|d| Job { device: d.clone(), options: options.clone() }).collect();
-    run_jobs(&jobs, label)
+/// Runs every device with the same options (see [`run_batch`]).
+pub fn run_devices(devices: &[Device], options: &RunOptions, label: &str) -> Vec<BatchResult> {
+    let runs: Vec<RunSpec> = devices.iter().map(|d| RunSpec { device: d.clone(), options: options.clone() }).collect();
+    run_batch(&runs, label)
 }
 
-fn run_one(job: &Job) -> JobResult {
-    match catch_unwind(AssertUnwindSafe(|| simulate(&job.device, &job.options))) {
-        Ok(Ok(run)) => Ok(run),
-        Ok(Err(e)) => Err(JobError::Simulation(e)),
+fn run_one(spec: &RunSpec) -> BatchResult {
+    match catch_unwind(AssertUnwindSafe(|| simulate(&spec.device, &spec.options))) {
+        Ok(Ok(result)) => Ok(result),
+        Ok(Err(e)) => Err(RunFailure::Simulation(e)),
         Err(payload) => {
             let message = payload
                 .downcast_ref::<&str>()
                 .map(|s| s.to_string())
                 .or_else(|| payload.downcast_ref::<String>().cloned())
                 .unwrap_or_else(|| "no message".to_string());
-            Err(JobError::Panic(message))
+            Err(RunFailure::Panic(message))
         }
     }
 }
@@ -135,16 +136,16 @@ mod tests {
         let e1: Vec<f64> = results.iter().map(|r| r.as_ref().unwrap().thesis_event_time(1).unwrap()).collect();
         assert!(e1[0] > e1[1] && e1[1] > e1[2], "{e1:?}");
 
-        // Options the model refuses fail that job only.
+        // Options the model refuses fail that run only.
         options.rtol = -1.0;
-        let jobs = vec![
-            Job { device: devices[0].clone(), options: default_options(&devices[0]) },
-            Job { device: devices[1].clone(), options },
+        let runs = vec![
+            RunSpec { device: devices[0].clone(), options: default_options(&devices[0]) },
+            RunSpec { device: devices[1].clone(), options },
         ];
-        let results = run_jobs(&jobs, "test");
+        let results = run_batch(&runs, "test");
         assert!(results[0].is_ok());
         match &results[1] {
-            Err(JobError::Simulation(SimError::Options(m))) => assert!(m.contains("rtol"), "{m}"),
+            Err(RunFailure::Simulation(SimError::Options(m))) => assert!(m.contains("rtol"), "{m}"),
             other => panic!("{other:?}"),
         }
     }

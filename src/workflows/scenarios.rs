@@ -15,7 +15,7 @@ use serde_json::{json, Value};
 
 use crate::config::{units, Device, DeviceConfig, TestKind};
 use crate::io::archive::{ArchiveError, ArchiveWriter};
-use crate::workflows::batch::{self, Job};
+use crate::workflows::batch::{self, RunSpec};
 use crate::workflows::check::{load_edited, EditedInput};
 use crate::workflows::metrics::{Metric, ALL};
 use crate::workflows::sweep::{
@@ -255,15 +255,15 @@ pub fn plan(text: &str, source: &str, sets: &[String]) -> Result<(EditedInput, V
 /// Runs the scenarios of [`plan`] on every core with `pdd run`'s default options of each
 /// device and the wall-clock limit per run.
 pub fn run(base: EditedInput, sets: &[String], devices: &[Device], time_limit_s: Option<f64>) -> Scenarios {
-    let jobs: Vec<Job> = devices
+    let runs: Vec<RunSpec> = devices
         .iter()
         .map(|d| {
             let mut options = batch::default_options(d);
             options.time_limit_s = time_limit_s;
-            Job { device: d.clone(), options }
+            RunSpec { device: d.clone(), options }
         })
         .collect();
-    let results = batch::run_jobs(&jobs, "scenarios");
+    let results = batch::run_batch(&runs, "scenarios");
     let runs = TABLE_19
         .iter()
         .zip(devices)
@@ -273,7 +273,7 @@ pub fn run(base: EditedInput, sets: &[String], devices: &[Device], time_limit_s:
             m_load_kg: d.gas_generator.propellant.load_mass_kg,
             t_op_k: d.environment.operation.temperature_k,
             t_as_k: d.environment.assembly.temperature_k,
-            result: PointRun::from_job(r),
+            result: PointRun::from_batch(r),
         })
         .collect();
     let closed_bomb = devices.first().is_some_and(|d| d.test.kind == TestKind::ClosedBomb);

@@ -19,7 +19,7 @@ use serde_json::{json, Value};
 use crate::config::{option_spec, spec, units, Device, DeviceConfig, TestKind};
 use crate::io::archive::{ArchiveError, ArchiveWriter};
 use crate::model::simulate::RunOutcome;
-use crate::workflows::batch::{self, Job, JobResult};
+use crate::workflows::batch::{self, BatchResult, RunSpec};
 use crate::workflows::check::{load_edited, split_number, EditedInput};
 use crate::workflows::metrics::{Metric, ALL};
 use crate::workflows::plot::{write_figure, Figure, LineStyle, Panel, Series, SeriesKind};
@@ -240,7 +240,7 @@ pub type PointResult = Result<PointRun, String>;
 
 impl PointRun {
     /// The metrics of a batch's result.
-    pub fn from_job(result: &JobResult) -> PointResult {
+    pub fn from_batch(result: &BatchResult) -> PointResult {
         match result {
             Ok(run) => Ok(PointRun {
                 metrics: ALL.iter().map(|m| m.of_result(run)).collect(),
@@ -412,22 +412,22 @@ impl SweepPlan {
     /// Runs every point on every core with `pdd run`'s default options of its device
     /// ([`batch::default_options`]) and the wall-clock limit per run.
     pub fn run(self, time_limit_s: Option<f64>) -> Sweep {
-        let jobs: Vec<Job> = self
+        let runs: Vec<RunSpec> = self
             .points
             .iter()
             .map(|(_, device)| {
                 let mut options = batch::default_options(device);
                 options.time_limit_s = time_limit_s;
-                Job { device: device.clone(), options }
+                RunSpec { device: device.clone(), options }
             })
             .collect();
-        let results = batch::run_jobs(&jobs, "sweep");
+        let results = batch::run_batch(&runs, "sweep");
         let closed_bomb = self.points.first().is_some_and(|(_, d)| d.test.kind == TestKind::ClosedBomb);
         let points = self
             .points
             .into_iter()
             .zip(&results)
-            .map(|((index, _), r)| SweepPoint { index, result: PointRun::from_job(r) })
+            .map(|((index, _), r)| SweepPoint { index, result: PointRun::from_batch(r) })
             .collect();
         Sweep { base: self.base, sets: self.sets, axes: self.axes, closed_bomb, points }
     }
