@@ -423,8 +423,8 @@ enum Command {
     /// against the first varied parameter, one curve per value of the others.
     ///
     /// Exit codes: 0 every point reached E4 (a closed bomb: its settled tank); 2 bad input,
-    /// before any run; 3 a point's run failed; 4 a point's balance residual exceeded its
-    /// bound; 5 a point ended before its terminal event. The table and the files are written
+    /// before any run; 3 a point's run failed, or a file could not be written; 4 a point's
+    /// balance residual exceeded its bound; 5 a point ended before its terminal event. The table and the files are written
     /// in every case but 2.
     ///
     /// Example: pdd sweep --vary gas_generator.orifices.D_orifice=2mm:3mm:5 --vary gas_generator.initiators.n_init=1,2 -o out/sweep.h5 --plot out/sweep
@@ -465,8 +465,8 @@ enum Command {
     /// pddsim-scenarios/1, docs/sweep.md).
     ///
     /// Exit codes: 0 the eight ran (incomplete or flagged scenarios are findings in the
-    /// table); 2 bad input; 3 a scenario's run failed; 4 a scenario's balance residual
-    /// exceeded its bound. The table and the file are written in every case but 2.
+    /// table); 2 bad input; 3 a scenario's run failed, or the file could not be written; 4 a
+    /// scenario's balance residual exceeded its bound. The table and the file are written in every case but 2.
     ///
     /// Example: pdd scenarios data/reference.json -o out/scenarios.h5
     Scenarios {

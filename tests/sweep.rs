@@ -199,14 +199,34 @@ fn bad_paths_values_and_ranges_are_refused_before_any_run_naming_the_field() {
         "gas_generator.orifices.D_orifice=3mm,4mm",
     ]);
     assert!(o.status.code() == Some(2) && text(&o).contains("varied twice"), "{}", text(&o));
+}
+
+#[test]
+fn a_closed_bomb_tank_set_and_varied_takes_the_varied_values_and_has_no_mechanism_metrics() {
     let o = pdd(&[
         "sweep",
-        "--vary",
-        "gas_generator.orifices.D_orifice=1mm,2mm",
         "--set",
-        "gas_generator.orifices.D_orifice=3mm",
+        "test.kind=closed_bomb",
+        "--set",
+        "test.closed_bomb.V_tank=100cm3",
+        "--set",
+        "test.closed_bomb.A_tank=200cm2",
+        "--vary",
+        "test.closed_bomb.V_tank=50cm3,200cm3",
+        "--json",
     ]);
-    assert!(o.status.code() == Some(2) && text(&o).contains("also given by --set"), "{}", text(&o));
+    assert!(o.status.success(), "{}", text(&o));
+    let sweep: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let points = sweep["points"].as_array().unwrap();
+    let v: Vec<f64> = points.iter().map(|p| p["values_si"]["test.closed_bomb.V_tank"].as_f64().unwrap()).collect();
+    assert!((v[0] - 50e-6).abs() < 1e-18 && (v[1] - 200e-6).abs() < 1e-18, "{v:?}");
+    // The same gas in four times the volume: a lower tank peak.
+    let p_tank: Vec<f64> = points.iter().map(|p| p["metrics"]["p_pl_max_pa"].as_f64().unwrap()).collect();
+    assert!(p_tank[0] > 2.0 * p_tank[1], "{p_tank:?}");
+    for p in points {
+        assert_eq!(p["outcome"], "terminal_event", "{p}");
+        assert!(p["metrics"]["v_exit_m_s"].is_null() && p["metrics"]["t_e2_s"].is_null(), "{p}");
+    }
 }
 
 #[test]

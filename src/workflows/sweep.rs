@@ -369,7 +369,9 @@ fn grid(axes: &[Axis]) -> Vec<Vec<usize>> {
 
 impl SweepPlan {
     /// Reads the base document `text` (named `source`) with the `sets` edits, the `vary`
-    /// axes, and builds and validates every point's device. Any error (a bad path, value,
+    /// axes, and builds and validates every point's device (a point's values come after the
+    /// `sets`, so they replace a `--set` of the same path: the base a group needs, such as a
+    /// closed bomb's tank, can be set and varied). Any error (a bad path, value,
     /// unit, range, a point the device checks refuse) is returned here, before any run.
     pub fn new(text: &str, source: &str, sets: &[String], vary: &[String]) -> Result<SweepPlan, String> {
         let base = load_edited(text, source, sets)?;
@@ -380,13 +382,6 @@ impl SweepPlan {
         for (i, a) in axes.iter().enumerate() {
             if axes[..i].iter().any(|b| b.path == a.path) {
                 return Err(format!("--vary {}: the path is varied twice", a.path));
-            }
-            let prefix = format!("{}=", a.path);
-            if let Some(s) = sets.iter().find(|s| s.trim_start().starts_with(&prefix)) {
-                return Err(format!(
-                    "--vary {}: the path is also given by --set {s}; give it one or the other",
-                    a.path
-                ));
             }
         }
         let count = axes.iter().try_fold(1usize, |n, a| n.checked_mul(a.values.len()).filter(|&n| n <= MAX_POINTS));
@@ -554,10 +549,12 @@ impl Sweep {
     }
 
     /// One figure per metric against the first axis, one curve per combination of the other
-    /// axes' values, as `DIR/sweep_KEY.png` and `.svg`. Returns the files written.
+    /// axes' values, as `DIR/sweep_KEY.png` and `.svg` (a closed bomb: only the metrics it
+    /// has). Returns the files written.
     pub fn plot(&self, dir: &Path) -> Result<Vec<PathBuf>, Error> {
         let mut written = Vec::new();
-        for metric in ALL {
+        // A closed bomb's figures of the pack and the forces would be empty.
+        for metric in ALL.into_iter().filter(|m| !self.closed_bomb || m.in_closed_bomb()) {
             written.extend(write_figure(&self.figure(metric), dir, &format!("sweep_{}", metric.key()))?);
         }
         Ok(written)
