@@ -193,7 +193,6 @@ pub const THESIS_NOTES: &[&str] = &[
     "5.1: extreme low has no E3 (\"-\") but an E4 of +111 %; E4 vent complete follows E3 vent start, so an E4 without an E3 cannot be; kept as printed.",
     "5.2.1: the low-temperature GG peak is \"around 24% of the nominal peak\", without a sign; read as -24 % (a drop; 24 % of the nominal would be -76 %).",
     "5.2.2: \"+185%\" is given for \"300 C and critical propellant load\"; no scenario combines those (the extreme high is nominal + 137.5 % at 300 C); read as the extreme high (8).",
-    "5.2.4: the high-temperature plenum peak \"around 2800 K\" equals the GG peak of 5.2.3, though the plenum gas comes from the GG through the orifices and cools in the plenum; likely a copy of the GG figure; kept as printed.",
 ];
 
 /// The thesis' figure for a metric in a scenario, if it gives one.
@@ -316,7 +315,10 @@ impl Scenarios {
     fn change_cell(&self, i: usize, metric: Metric) -> String {
         let r = &self.runs[i];
         let ours = if i == 0 {
-            metric_cell(&r.result, metric, self.closed_bomb) + " " + metric.display_unit().0
+            match r.result.as_ref().ok().and_then(|p| p.get(metric)) {
+                Some(_) => metric_cell(&r.result, metric, self.closed_bomb) + " " + metric.display_unit().0,
+                None => metric_cell(&r.result, metric, self.closed_bomb),
+            }
         } else {
             match (&r.result, self.percent(i, metric)) {
                 (_, Some(p)) => format!("{p:+.1} %"),

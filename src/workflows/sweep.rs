@@ -113,7 +113,10 @@ impl Axis {
                 return Err(usage(arg));
             };
             let n: usize = n.trim().parse().map_err(|_| {
-                format!("--vary {arg}: the number of values `{}` is not a whole number (FROM:TO:N)", n.trim())
+                format!(
+                    "--vary {arg}: the number of values `{}` is not a whole number from 2 to {MAX_POINTS} (FROM:TO:N)",
+                    n.trim()
+                )
             })?;
             if !(2..=MAX_POINTS).contains(&n) {
                 return Err(format!(
