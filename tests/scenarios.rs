@@ -346,3 +346,11 @@ fn scenarios_stopped_by_the_wall_clock_are_rows_with_their_outcome_not_a_crash()
     assert_eq!(o.status.code(), Some(2), "{}", output_text(&o));
     assert!(output_text(&o).contains("--time-limit"), "{}", output_text(&o));
 }
+
+#[test]
+fn the_help_of_pdd_scenarios_has_an_example_and_the_exit_codes() {
+    let help = String::from_utf8_lossy(&pdd(&["scenarios", "--help"]).stdout).into_owned();
+    assert!(help.contains("Example: pdd scenarios "), "{help}");
+    assert!(help.contains("Exit codes: 0 the eight ran"), "{help}");
+    assert!(help.contains("350 MPa"), "{help}");
+}

@@ -271,3 +271,16 @@ fn plot_writes_one_figure_per_metric_with_a_curve_per_value_of_the_second_axis()
         }
     }
 }
+
+#[test]
+fn the_example_of_the_help_runs_and_the_help_names_the_exit_codes() {
+    let help = String::from_utf8_lossy(&pdd(&["sweep", "--help"]).stdout).into_owned();
+    assert!(help.contains("Exit codes: 0 every point reached E4"), "{help}");
+    let example = help.lines().find_map(|l| l.trim().strip_prefix("Example: pdd ")).expect("an example line");
+    let d = dir("example");
+    let out = d.to_str().unwrap();
+    let args: Vec<String> = example.split_whitespace().map(|a| a.replace("out/", &format!("{out}/"))).collect();
+    let o = Command::new(env!("CARGO_BIN_EXE_pdd")).args(&args).output().unwrap();
+    assert!(o.status.success(), "{example}: {}", text(&o));
+    assert!(d.join("sweep.h5").is_file() && d.join("sweep").join("sweep_t_e1_s.png").is_file(), "{example}");
+}
