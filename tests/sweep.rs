@@ -159,6 +159,11 @@ fn bad_paths_values_and_ranges_are_refused_before_any_run_naming_the_field() {
         ("gas_generator.initiators.n_init=1,9", &["9 is out of range", "integer 1..8"]),
         ("environment.operation.T_op=-300degC,21degC", &["-300 degC", "out of range", "T_op", "> 0 K"]),
         ("test.kind=deployment,closed_bomb", &["switch"]),
+        (
+            "effects.seal_blowby.A_leak=1mm2,2mm2",
+            &["`seal_blowby` is not on", "--set effects.seal_blowby.A_leak=VALUE"],
+        ),
+        ("test.closed_bomb.V_tank=1cm3,2cm3", &["a parameter of a closed bomb only", "--set test.kind=closed_bomb"]),
     ];
     for (vary, needles) in cases {
         // A long first axis: a check made after the runs would show in the time and the output.

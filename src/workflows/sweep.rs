@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{json, Value};
 
-use crate::config::{option_spec, spec, units, Device, DeviceConfig, TestKind};
+use crate::config::{option_spec, spec, units, Device, DeviceConfig, TestKind, When};
 use crate::io::archive::{ArchiveError, ArchiveWriter};
 use crate::model::simulate::RunOutcome;
 use crate::workflows::batch::{self, BatchResult, RunSpec};
@@ -101,8 +101,19 @@ impl Axis {
                 Ok(_) => usage(arg),
             });
         };
-        // A parameter this device does not hold (a closed bomb's tank on a deployment device).
+        // A parameter this device does not hold (a closed bomb's tank on a deployment device, an
+        // effect that is off).
         if let Err(e) = base.get(path) {
+            if let Some(effect) = path.strip_prefix("effects.").and_then(|rest| rest.split('.').next()) {
+                return Err(format!(
+                    "--vary {arg}: the effect `{effect}` is not on in the base device; switch it on first with --set {path}=VALUE (docs/effects.md)"
+                ));
+            }
+            if s.when == When::ClosedBomb {
+                return Err(format!(
+                    "--vary {arg}: {e}; {path} is a parameter of a closed bomb only (--set test.kind=closed_bomb and its tank first)"
+                ));
+            }
             return Err(format!("--vary {arg}: {e}"));
         }
         let mut written: Vec<(f64, Option<String>, f64)> = Vec::new();
