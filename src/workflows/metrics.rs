@@ -84,6 +84,23 @@ impl Metric {
         }
     }
 
+    /// A table's column head: short, in the thesis' symbols.
+    pub fn short_label(self) -> &'static str {
+        match self {
+            Metric::E1 => "E1",
+            Metric::E2 => "E2",
+            Metric::E3 => "E3",
+            Metric::E4 => "E4",
+            Metric::PggMax => "p_GG max",
+            Metric::PplMax => "p_PL max",
+            Metric::TggMax => "T_GG max",
+            Metric::TplMax => "T_PL max",
+            Metric::VExit => "v_exit",
+            Metric::ForceMax => "F max",
+            Metric::ForcePressureMax => "F_mount max",
+        }
+    }
+
     /// SI unit of [`Metric::value`].
     pub fn unit(self) -> &'static str {
         match self {
@@ -125,15 +142,15 @@ impl Metric {
     /// The metric of a run, `None` where the run never reached it or the test has no such
     /// quantity.
     pub fn value(self, run: &RunMetrics, closed_bomb: bool) -> Option<f64> {
-        self.read(&run.events, &run.summary, closed_bomb)
+        self.read_parts(&run.events, &run.summary, closed_bomb)
     }
 
     /// [`Metric::value`] of a run with its curves.
     pub fn of_result(self, run: &RunResult) -> Option<f64> {
-        self.read(&run.events, &run.summary, run.params.closed_bomb)
+        self.read_parts(&run.events, &run.summary, run.params.closed_bomb)
     }
 
-    fn read(self, events: &[EventRecord], s: &Summary, closed_bomb: bool) -> Option<f64> {
+    fn read_parts(self, events: &[EventRecord], s: &Summary, closed_bomb: bool) -> Option<f64> {
         if closed_bomb && !self.in_closed_bomb() {
             return None;
         }
