@@ -222,9 +222,15 @@ pub struct FiniteDifferences {
     pub errors: Vec<Option<String>>,
 }
 
+/// A parameter's value, step and derivatives (or why a run failed).
+type FdRow = (f64, f64, Result<Vec<Option<f64>>, String>);
+
+/// A parameter's thesis steps, whether they are absolute, and the percent changes at each.
+type StepRow = ([f64; 2], bool, [Vec<Option<f64>>; 2]);
+
 pub fn finite_differences(cfg: &DeviceConfig, paths: &[String], rel_step: f64, rtol: f64) -> FiniteDifferences {
     let closed_bomb = cfg.test_kind() == crate::config::TestKind::ClosedBomb;
-    let rows: Vec<(f64, f64, Result<Vec<Option<f64>>, String>)> = paths
+    let rows: Vec<FdRow> = paths
         .par_iter()
         .map(|path| {
             let value = match cfg.get(path) {
@@ -346,7 +352,7 @@ pub fn study(
     let fd = finite_differences(cfg, paths, fd_step, rtol);
     let forward: Vec<Result<ForwardSensitivities, String>> =
         paths.par_iter().map(|p| forward(cfg, &[p.as_str()], rtol_forward)).collect();
-    let step_rows: Vec<([f64; 2], bool, [Vec<Option<f64>>; 2])> = paths
+    let step_rows: Vec<StepRow> = paths
         .par_iter()
         .map(|p| {
             let (steps, absolute) = thesis_steps(p);

@@ -505,8 +505,8 @@ pub fn forward_sensitivities(
         for i in 0..np {
             dtau[i] = event_time_derivative(&parameters[i], &phase, &dq[i], trigger, t, &x, &s[i], &f_minus)?;
         }
-        for m in 0..N_CURVES {
-            if pending[m] {
+        for (m, _) in pending.iter().enumerate().filter(|(_, p)| **p) {
+            {
                 let mut g = vec![0.0; np];
                 for i in 0..np {
                     let w: Vec<f64> = (0..N_DIFF).map(|j| s[i][j] + f_minus[j] * dtau[i]).collect();
@@ -543,10 +543,10 @@ pub fn forward_sensitivities(
         x = x_after;
         let ev_after = evaluation(base, &phase, t, &x).map_err(|e| domain(t, e))?;
         let after = curves(&ev_after);
-        for m in 0..N_CURVES {
-            if after[m] > result.peaks[m].value {
+        for (m, &value) in after.iter().enumerate() {
+            if value > result.peaks[m].value {
                 let g = peak_gradient(&parameters, &phase, &dq, t, &x, &s, m, Some((&ev_after.rates, &dtau)))?;
-                result.peaks[m] = PeakSensitivity { value: after[m], time_s: t, gradient: g };
+                result.peaks[m] = PeakSensitivity { value, time_s: t, gradient: g };
             }
         }
         start = after;
