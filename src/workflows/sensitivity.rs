@@ -216,7 +216,7 @@ pub struct FiniteDifferences {
     pub paths: Vec<String>,
     pub values: Vec<f64>,
     pub steps: Vec<f64>,
-    /// [parameter][metric]
+    /// Indexed `[parameter][metric]`.
     pub derivatives: Vec<Vec<Option<f64>>>,
     /// A run failed for this parameter (its message).
     pub errors: Vec<Option<String>>,
@@ -289,10 +289,10 @@ pub struct SensitivityStudy {
     pub units: Vec<&'static str>,
     /// Metrics of the nominal run, [`ALL`] order.
     pub nominal: Vec<Option<f64>>,
-    /// [parameter][metric] derivatives, SI per SI.
+    /// Derivatives indexed `[parameter][metric]`, SI per SI.
     pub fd: FiniteDifferences,
     pub forward: Vec<Result<ForwardSensitivities, String>>,
-    /// [parameter][step][metric] percent change at the thesis' steps (full runs).
+    /// Indexed `[parameter][step][metric]`: percent change at the thesis' steps (full runs).
     pub steps: Vec<[f64; 2]>,
     pub step_absolute: Vec<bool>,
     pub step_changes: Vec<[Vec<Option<f64>>; 2]>,
