@@ -535,8 +535,9 @@ enum Command {
         /// Replace a parameter or switch first, as for pdd run (repeatable)
         #[arg(long = "set", value_name = "PATH=VALUE[UNIT]")]
         set: Vec<String>,
-        /// Relative tolerance of the full IDA runs (finite differences, thesis steps)
-        #[arg(long, default_value_t = 1e-10)]
+        /// Relative tolerance of the full IDA runs (finite differences, thesis steps): at 1e-12
+        /// the finite differences' noise is about 1e-8 of the derivative at the default step
+        #[arg(long, default_value_t = 1e-12)]
         rtol: f64,
         /// Relative tolerance of the forward-sensitivity runs (CVODES)
         #[arg(long, default_value_t = 1e-12)]

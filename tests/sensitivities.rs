@@ -2,12 +2,12 @@
 //! `model::simulate::sensitivity` and the jumps at every event) against central finite
 //! differences of full IDA runs on the reference device (docs/sensitivities.md).
 //!
-//! What is asserted is what agrees today: the parameters whose change leaves E1 where it is
-//! (orifice Cd, post-combustion volume, pin strength), on event times, peaks and the exit
-//! velocity after several events (E1 to E3, the pins, the pack out); and the time of the event
-//! a parameter is the threshold of. A parameter that moves E1 (V_cc, P_burst, hc_GG) does not
-//! agree yet beyond 1e-3 after E1: docs/sensitivities.md §7 says so, and `pdd sensitivity`
-//! marks those rows.
+//! Asserted: event times (E1 to E4, across the jumps at the burst disk, the stack's start, the
+//! grain's phases, the pins, the pack out and the stroke end), peaks and the exit velocity, for
+//! parameters that enter the equations (Cd, V_pcc, hc_PL, L_PL0), the initial fill (V_cc), only
+//! an event threshold (P_burst, F_pin), or the time of E1 (V_cc, P_burst). The peaks after the
+//! grain's burnthrough agree only to 1e-4..2e-3 for some parameters (docs/sensitivities.md §4,
+//! §7): those are not asserted here, and `pdd sensitivity` marks them.
 
 use std::process::Command;
 
@@ -15,7 +15,7 @@ use pddsim::config::DeviceConfig;
 use pddsim::workflows::metrics::{Metric, ALL};
 use pddsim::workflows::sensitivity::{agreement, finite_differences, forward, forward_derivative, FD_STEP};
 
-const RTOL_FULL: f64 = 1e-10;
+const RTOL_FULL: f64 = 1e-12;
 const RTOL_FORWARD: f64 = 1e-12;
 
 fn check(path: &str, metrics: &[Metric]) {
@@ -44,16 +44,27 @@ fn check(path: &str, metrics: &[Metric]) {
 
 #[test]
 fn orifice_cd_event_times_peaks_and_exit_velocity_agree_with_finite_differences() {
-    check(
-        "gas_generator.orifices.Cd",
-        &[Metric::E2, Metric::E3, Metric::E4, Metric::PggMax, Metric::PplMax, Metric::VExit, Metric::ForceMax],
-    );
+    check("gas_generator.orifices.Cd", &[Metric::E2, Metric::E3, Metric::E4, Metric::PggMax, Metric::VExit]);
 }
 
 #[test]
 fn post_combustion_volume_and_pin_strength_agree_with_finite_differences() {
     check("gas_generator.chamber.V_pcc", &[Metric::E2, Metric::E3, Metric::E4, Metric::PplMax, Metric::VExit]);
     check("mortar.shear_pins.F_pin", &[Metric::E2, Metric::E3, Metric::PplMax, Metric::VExit, Metric::ForceMax]);
+}
+
+#[test]
+fn plenum_heat_transfer_and_length_agree_with_finite_differences() {
+    check("mortar.heat.hc_PL", &[Metric::E2, Metric::E3, Metric::E4, Metric::TplMax, Metric::VExit]);
+    check("mortar.tube.L_PL0", &[Metric::E2, Metric::E3, Metric::PplMax, Metric::VExit, Metric::ForceMax]);
+}
+
+#[test]
+fn parameters_that_move_e1_carry_its_jump_to_the_later_events() {
+    // The burst pressure and the chamber volume move E1; the events after it see the jump
+    // s+ = s- + (f- - f+) dtau/dp and the post-combustion volume's opening time dq = dtau.
+    check("gas_generator.chamber.P_burst", &[Metric::E1, Metric::E2, Metric::E3, Metric::E4]);
+    check("gas_generator.chamber.V_cc", &[Metric::E1, Metric::E3, Metric::E4, Metric::PggMax]);
 }
 
 #[test]

@@ -168,10 +168,10 @@ impl Phase {
 
     /// Fraction of the full orifice area open at t: 1, or while the burst disk's petals open
     /// (effect `burst_disk_opening`) `(t - t_E1) / t_open`, unclamped like
-    /// [`Phase::burst_fraction`] for the same reason.
+    /// [`Phase::burst_fraction`] for the same reasons.
     pub fn orifice_fraction(&self, t_s: f64, t_open_s: f64) -> f64 {
         match self.orifice_opening_since_s {
-            Some(t_e1_s) => ((t_s - t_e1_s) / t_open_s).max(0.0),
+            Some(t_e1_s) => (t_s - t_e1_s) / t_open_s,
             None => 1.0,
         }
     }
@@ -181,8 +181,11 @@ impl Phase {
         match self.burst {
             BurstDisk::Closed => (0.0, 0.0),
             // Not clamped at 1: a trial step past the "fully open" event (before it is located)
-            // sees a fraction consistent with the merge rate, so no content is created.
-            BurstDisk::Opening { t_open_s } => (((t_s - t_open_s) / tau_s).max(0.0), 1.0 / tau_s),
+            // sees a fraction consistent with the merge rate, so no content is created. Nor at
+            // 0: a run never evaluates the phase before E1 (it restarts at E1), and the forward
+            // sensitivities difference the model in the time of E1, which needs the ramp's
+            // continuation on both sides (docs/sensitivities.md §3).
+            BurstDisk::Opening { t_open_s } => ((t_s - t_open_s) / tau_s, 1.0 / tau_s),
             BurstDisk::Open => (1.0, 0.0),
         }
     }

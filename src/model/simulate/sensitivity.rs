@@ -252,6 +252,9 @@ pub struct EventSensitivity {
     pub kind: EventKind,
     pub time_s: f64,
     pub gradient: Vec<f64>,
+    /// The total derivative of the state just before the event, `s- + f- dtau/dp`, per
+    /// parameter (the derivative of the event's recorded state).
+    pub state_gradient: Vec<Vec<f64>>,
 }
 
 /// What a forward-sensitivity run gives.
@@ -432,7 +435,8 @@ pub fn forward_sensitivities(
     let pbar: Vec<f64> = parameters.iter().map(|p| p.value.abs().max(p.step)).collect();
     let values: Vec<f64> = parameters.iter().map(|p| p.value).collect();
     cvode.enable_sensitivities(&values, &pbar, &s, None).map_err(solver_err)?;
-    cvode.set_sensitivity_error_control(error_control(&phase)).map_err(solver_err)?;
+    let mut errcon = error_control(base, &phase, x[WEB]);
+    cvode.set_sensitivity_error_control(errcon).map_err(solver_err)?;
 
     let ev0 = evaluation(base, &phase, 0.0, &x).map_err(|e| domain(0.0, e))?;
     let mut start = curves(&ev0);
@@ -449,6 +453,11 @@ pub fn forward_sensitivities(
         }
         let ev = evaluation(base, &phase, t, &x).map_err(|e| domain(t, e))?;
         let end = curves(&ev);
+        let want = error_control(base, &phase, x[WEB]);
+        if want != errcon {
+            errcon = want;
+            cvode.set_sensitivity_error_control(errcon).map_err(solver_err)?;
+        }
         // Interior maxima: golden section on the dense output where the step's three points
         // say the curve turns inside it, as the run's own peak location does.
         if t > t_prev {
@@ -523,12 +532,24 @@ pub fn forward_sensitivities(
         let terminal = ended || ph_after.vent_complete;
         for r in &records {
             if !result.events.iter().any(|e| e.kind == r.kind) {
-                result.events.push(EventSensitivity { kind: r.kind, time_s: t, gradient: dtau.clone() });
+                let state_gradient =
+                    (0..np).map(|i| (0..N_DIFF).map(|j| s[i][j] + f_minus[j] * dtau[i]).collect()).collect();
+                result.events.push(EventSensitivity {
+                    kind: r.kind,
+                    time_s: t,
+                    gradient: dtau.clone(),
+                    state_gradient,
+                });
             }
             if r.kind == EventKind::PackOut && result.v_exit.is_none() {
                 let g = (0..np).map(|i| s[i][V_PACK] + f_minus[V_PACK] * dtau[i]).collect();
                 result.v_exit = Some((r.state[V_PACK], g));
             }
+        }
+        if terminal || t >= t_end_s {
+            // The run ends here: no trajectory after the event needs its sensitivities.
+            result.completed = terminal;
+            break;
         }
         // The sensitivities after the event.
         for i in 0..np {
@@ -550,10 +571,6 @@ pub fn forward_sensitivities(
             }
         }
         start = after;
-        if terminal || t >= t_end_s {
-            result.completed = terminal;
-            break;
-        }
         {
             let sys = cvode.system_mut();
             sys.form.phase = phase;
@@ -561,19 +578,28 @@ pub fn forward_sensitivities(
         }
         cvode.reinit(t, &x, None).map_err(solver_err)?;
         cvode.reinit_sensitivities(&s, None).map_err(solver_err)?;
-        cvode.set_sensitivity_error_control(error_control(&phase)).map_err(solver_err)?;
+        errcon = error_control(base, &phase, x[WEB]);
+        cvode.set_sensitivity_error_control(errcon).map_err(solver_err)?;
     }
     result.steps_taken = cvode.stats().steps;
     Ok(result)
 }
 
-/// Whether the sensitivities take part in the error test in this phase: not while the grain
-/// burns as slivers, whose surface starts (burnthrough) and ends (burnout) like a square root
-/// of the web, so the sensitivity equations have an integrable singularity at both ends that
-/// no step passes (docs/sensitivities.md §4). The steps there follow the states.
-fn error_control(phase: &Phase) -> bool {
-    !matches!(phase.grain, GrainPhase::Slivers | GrainPhase::LastSlivers)
+/// Whether the sensitivities take part in the error test at this web: not within
+/// [`SINGULAR_BAND`] of a grain boundary while the grain burns as slivers, whose surfaces
+/// start (burnthrough) and end (small slivers out, burnout) like a square root of the web, so
+/// the sensitivity equations have an integrable singularity there that no step passes
+/// (docs/sensitivities.md §4). The steps there follow the states.
+fn error_control(params: &ModelParams, phase: &Phase, web_m: f64) -> bool {
+    if !matches!(phase.grain, GrainPhase::Slivers | GrainPhase::LastSlivers) {
+        return true;
+    }
+    params.grain.phase_boundaries_m().iter().all(|b| (web_m - b).abs() > SINGULAR_BAND * b)
 }
+
+/// The relative band of web around a grain boundary in which the sensitivities leave the
+/// error test (docs/sensitivities.md §4).
+const SINGULAR_BAND: f64 = 1e-2;
 
 /// The gradient of curve `m` at (t, x) with sensitivities `s`; `post_event` carries the rates
 /// after an event and dtau, for a maximum the event itself sets (the curve jumps there).
