@@ -2,12 +2,13 @@
 //! `model::simulate::sensitivity` and the jumps at every event) against central finite
 //! differences of full IDA runs on the reference device (docs/sensitivities.md).
 //!
-//! Asserted: event times (E1 to E4, across the jumps at the burst disk, the stack's start, the
-//! grain's phases, the pins, the pack out and the stroke end), peaks and the exit velocity, for
-//! parameters that enter the equations (Cd, V_pcc, hc_PL, L_PL0), the initial fill (V_cc), only
-//! an event threshold (P_burst, F_pin), or the time of E1 (V_cc, P_burst). The peaks after the
-//! grain's burnthrough agree only to 1e-4..2e-3 for some parameters (docs/sensitivities.md §4,
-//! §7): those are not asserted here, and `pdd sensitivity` marks them.
+//! Asserted: every metric (event times E1 to E4 across the jumps at the burst disk, the
+//! stack's start, the grain's phases, the pins, the pack out and the stroke end; the peaks; the
+//! exit velocity) for every parameter of thesis Tables 20-23, except the three pairs
+//! docs/sensitivities.md §7 lists as open (V_cc's E2, L_PL0's and D_bore's E4), which
+//! `pdd sensitivity` marks. A metric that does not depend on the parameter (normalised
+//! sensitivity below 1e-3 by finite differences) is left out of the count, not asserted: two
+//! zeros agree trivially.
 
 use std::process::Command;
 
@@ -40,6 +41,40 @@ fn check(path: &str, metrics: &[Metric]) {
             b * value / mv
         );
     }
+}
+
+/// The pairs that do not agree yet (docs/sensitivities.md §7).
+const OPEN: [(&str, Metric); 3] =
+    [("gas_generator.chamber.V_cc", Metric::E2), ("mortar.tube.L_PL0", Metric::E4), ("mortar.tube.D_bore", Metric::E4)];
+
+/// Every metric of `path` that depends on it agrees; returns how many were compared.
+fn check_all(path: &str) -> usize {
+    let cfg = DeviceConfig::reference();
+    let nominal = pddsim::workflows::sensitivity::run_metrics(&cfg, RTOL_FULL).unwrap();
+    let fd = finite_differences(&cfg, &[path.to_string()], FD_STEP, RTOL_FULL);
+    let value = cfg.get(path).unwrap();
+    let metrics: Vec<Metric> = ALL
+        .iter()
+        .enumerate()
+        .filter(|(k, m)| {
+            let (Some(d), Some(mv)) = (fd.derivatives[0][*k], m.value(&nominal, false)) else { return false };
+            !OPEN.contains(&(path, **m)) && (d * value / mv).abs() > 1e-3
+        })
+        .map(|(_, m)| *m)
+        .collect();
+    check(path, &metrics);
+    metrics.len()
+}
+
+#[test]
+fn every_thesis_parameter_agrees_on_every_metric_that_depends_on_it() {
+    let mut compared = 0;
+    for p in pddsim::workflows::sensitivity::THESIS_PARAMETERS {
+        compared += check_all(p.path);
+    }
+    println!("{compared} parameter-metric pairs compared");
+    // Ten parameters and eleven metrics: 85 pairs depend on their parameter (measured).
+    assert!(compared >= 80, "only {compared} pairs compared");
 }
 
 #[test]

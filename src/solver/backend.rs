@@ -794,16 +794,6 @@ impl<B: Backend> Core<B> {
         Ok(())
     }
 
-    /// Whether the sensitivities take part in the local error test (on after
-    /// [`Core::enable_sensitivities`]); off, the steps follow the states alone.
-    pub(crate) fn set_sensitivity_error_control(&mut self, on: bool) -> Result<(), SolverError> {
-        let f = B::API.set_sens_err_con;
-        // SAFETY: `mem` is live; the call only sets a flag (sensitivities must be initialised,
-        // which SUNDIALS checks and reports by its flag).
-        let flag = unsafe { (f.f)(self.mem, c_int::from(on)) };
-        self.check(f.name, flag).map(|_| ())
-    }
-
     /// Restarts the sensitivities from `ys0` (and `yps0` for IDAS) after an event.
     pub(crate) fn reinit_sensitivities(
         &mut self,

@@ -248,12 +248,6 @@ impl<S: OdeSystem> Cvode<S> {
     pub fn new(system: S, t0: f64, y0: &[f64], options: &SolverOptions) -> Result<Self, SolverError> {
         Ok(Cvode { core: Core::new(system, t0, y0, None, options)? })
     }
-
-    /// Whether the sensitivities take part in the local error test (on once they are
-    /// enabled); off, the steps are chosen for the states alone.
-    pub fn set_sensitivity_error_control(&mut self, on: bool) -> Result<(), SolverError> {
-        self.core.set_sensitivity_error_control(on)
-    }
 }
 
 impl<S: OdeSystem> Integrator for Cvode<S> {

@@ -106,6 +106,29 @@ struct SensitiveForm {
     parameters: Arc<Vec<SensitivityParameter>>,
     /// d q / d p_i of the phase's stored reals, per parameter.
     dq: Vec<[f64; N_Q]>,
+    /// CVODES carries the web-aligned variables of [`WebFrame`] (while the grain burns as
+    /// slivers) instead of the sensitivities themselves.
+    web_frame: bool,
+}
+
+/// The sensitivities at a fixed web instead of at a fixed time, while the grain burns as
+/// slivers (docs/sensitivities.md §4): `D = -s_web / r` (the time by which the perturbed firing
+/// reaches the same web later) in the web's slot and `sigma = s + f D` in the others. The
+/// sliver surface's square-root onset and ends are in its explicit dependence on the web,
+/// which the sensitivities at a fixed web never differentiate: their equations stay regular.
+struct WebFrame;
+
+impl WebFrame {
+    /// The sensitivities from the web-aligned variables `z` at (t, x) with the rates `f`.
+    fn to_s(f: &[f64; N_DIFF], z: &[f64]) -> Vec<f64> {
+        let d = z[WEB];
+        (0..N_DIFF).map(|j| if j == WEB { -f[WEB] * d } else { z[j] - f[j] * d }).collect()
+    }
+    /// The web-aligned variables from the sensitivities `s` at (t, x) with the rates `f`.
+    fn from_s(f: &[f64; N_DIFF], s: &[f64]) -> Vec<f64> {
+        let d = -s[WEB] / f[WEB];
+        (0..N_DIFF).map(|j| if j == WEB { d } else { s[j] + f[j] * d }).collect()
+    }
 }
 
 impl SensitiveForm {
@@ -145,6 +168,43 @@ fn evaluation(params: &ModelParams, ph: &Phase, t: f64, x: &[f64]) -> Result<Eva
 }
 
 impl SensitiveForm {
+    /// The right-hand side of the web-aligned variables `z` ([`WebFrame`]):
+    /// `sigma' = f_y' s' + f_p + (f_y' f' + f_t) D + f D'` and
+    /// `D' = -(s_web' + r' D) / r`, where `'` on `f_y` and on a vector means without the web's
+    /// column or component (their products with the web's infinite slope cancel).
+    fn web_frame_rhs(&self, t: f64, x: &[f64], i: usize, z: &[f64], z_dot: &mut [f64]) -> Result<(), OutOfDomain> {
+        let f = rates(&self.form.params, &self.form.phase, t, x)?;
+        let s = WebFrame::to_s(&f, z);
+        let d = z[WEB];
+        let mut dir = [0.0; N_DIFF];
+        dir.copy_from_slice(&s);
+        dir[WEB] = 0.0;
+        // The web held inside its phase's interval: on a boundary the surface's infinite
+        // slope times the zero web direction would be 0 * inf in the dual numbers.
+        let a = self.directional(t, x, &dir, true)?;
+        dir.copy_from_slice(&f);
+        dir[WEB] = 0.0;
+        let b = self.directional(t, x, &dir, true)?;
+        let fp = self.in_parameter(i, |params, ph, _| rates(params, ph, t, x))?;
+        // The explicit time dependence at the fixed state (initiators, the burst disk's ramps):
+        // linear or constant in t inside a phase, so a central difference is exact.
+        let dt = 1e-9 * t.max(1e-4);
+        let (fa, fb) = (
+            rates(&self.form.params, &self.form.phase, t + dt, x)?,
+            rates(&self.form.params, &self.form.phase, t - dt, x)?,
+        );
+        let ft: Vec<f64> = fa.iter().zip(&fb).map(|(p, m)| (p - m) / (2.0 * dt)).collect();
+        let r = f[WEB];
+        let s_web_dot = a.rates[WEB].eps + fp[WEB];
+        let r_dot = b.rates[WEB].eps + ft[WEB];
+        let d_dot = -(s_web_dot + r_dot * d) / r;
+        for j in 0..N_DIFF {
+            z_dot[j] =
+                if j == WEB { d_dot } else { a.rates[j].eps + fp[j] + (b.rates[j].eps + ft[j]) * d + f[j] * d_dot };
+        }
+        Ok(())
+    }
+
     /// The model in dual numbers at x with derivative direction s; `phase_side` holds the web
     /// on the phase's side of its next grain boundary for the derivative's evaluation.
     fn directional(&self, t: f64, x: &[f64], s: &[f64], phase_side: bool) -> Result<Evaluation<Dual64>, OutOfDomain> {
@@ -215,18 +275,23 @@ impl OdeSystem for SensitiveForm {
         if i >= self.parameters.len() {
             return Err(CallbackError::Fatal(format!("sensitivity {i} of {}", self.parameters.len())));
         }
-        // (df/dy) s: the residual in dual numbers whose derivative part is the direction s.
-        let mut ev = self.directional(t, x, s, false).map_err(bad)?;
-        if ev.rates.iter().any(|r| !r.eps.is_finite()) {
-            // A trial state past a grain boundary the phase has not yet crossed: the grain's
-            // geometry is chosen by the web, and the sliver surface has an infinite slope where
-            // it begins. The phase's own branch gives the derivative (docs/sensitivities.md §4).
-            ev = self.directional(t, x, s, true).map_err(bad)?;
-        }
-        // + df/dp + (df/dq) dq/dp at the fixed state.
-        let fp = self.in_parameter(i, |params, ph, _| rates(params, ph, t, x)).map_err(bad)?;
-        for (o, (r, p)) in s_dot.iter_mut().zip(ev.rates.iter().zip(fp)) {
-            *o = r.eps + p;
+        if self.web_frame {
+            self.web_frame_rhs(t, x, i, s, s_dot).map_err(bad)?;
+        } else {
+            // (df/dy) s: the residual in dual numbers whose derivative part is the direction s.
+            let mut ev = self.directional(t, x, s, false).map_err(bad)?;
+            if ev.rates.iter().any(|r| !r.eps.is_finite()) {
+                // A trial state past a grain boundary the phase has not yet crossed: the
+                // grain's geometry is chosen by the web, and the sliver surface has an infinite
+                // slope where it begins. The phase's own branch gives the derivative
+                // (docs/sensitivities.md §4).
+                ev = self.directional(t, x, s, true).map_err(bad)?;
+            }
+            // + df/dp + (df/dq) dq/dp at the fixed state.
+            let fp = self.in_parameter(i, |params, ph, _| rates(params, ph, t, x)).map_err(bad)?;
+            for (o, (r, p)) in s_dot.iter_mut().zip(ev.rates.iter().zip(fp)) {
+                *o = r.eps + p;
+            }
         }
         if let Some(j) = s_dot.iter().position(|v| !v.is_finite()) {
             return Err(CallbackError::Recoverable(format!(
@@ -281,8 +346,13 @@ fn curves(ev: &Evaluation) -> [f64; N_CURVES] {
     [ev.p_gg_pa, ev.p_pl_pa, ev.reaction_force_n, ev.reaction_force_pressure_n, ev.t_gg_k, ev.t_pl_k]
 }
 
-/// The derivative along a direction of a quantity of (world, phase, t, x), from the stencil:
-/// `t = t0 + eps dt`, `x = x0 + eps dx`, the parameter `+ eps`, the phase reals `+ eps dq`.
+/// The derivative along a direction of a quantity of (world, phase, t, x): `t = t0 + eps dt`,
+/// `x = x0 + eps dx`, the parameter `+ eps`, the phase reals `+ eps dq`. It is linear in the
+/// direction, so it is taken in two parts, each with the stencil: the parameter and the phase
+/// reals at the fixed (t, x), with the parameter's own step; then (t, x) with the nominal
+/// constants and a step that moves no state by more than [`STATE_STEP`] of its size, as the
+/// state direction can be large (the bore's sensitivities at E4) where the parameter's step
+/// would leave the model's linear range.
 #[allow(clippy::too_many_arguments)]
 fn along<const M: usize>(
     par: &SensitivityParameter,
@@ -295,30 +365,57 @@ fn along<const M: usize>(
     mut value: impl FnMut(&ModelParams, &Phase, f64, &[f64]) -> Result<[f64; M], SimError>,
 ) -> Result<[f64; M], SimError> {
     let mut out = [0.0; M];
-    let mut x = [0.0; N_DIFF];
     for ((k, w), world) in STENCIL.iter().zip(&par.worlds) {
         let eps = k * par.step;
+        let phk = shifted_phase(ph, dq, eps);
+        let v = value(world, &phk, t0, x0)?;
+        for (o, vi) in out.iter_mut().zip(v) {
+            *o += w * vi / par.step;
+        }
+    }
+    // The largest relative move of a state (or of t) per unit of eps.
+    let mut rate = (dt / t0.abs().max(1e-4)).abs();
+    for (j, (&xj, &dj)) in x0.iter().zip(dx).enumerate() {
+        rate = rate.max((dj / xj.abs().max(STATES[j].typical)).abs());
+    }
+    if rate == 0.0 {
+        return Ok(out);
+    }
+    let delta = STATE_STEP / rate;
+    let mut x = [0.0; N_DIFF];
+    for (k, w) in STENCIL {
+        let eps = k * delta;
         for j in 0..N_DIFF {
             x[j] = x0[j] + eps * dx[j];
         }
-        let phk = shifted_phase(ph, dq, eps);
-        let v = value(world, &phk, t0 + eps * dt, &x)?;
+        let v = value(par.base.as_ref(), ph, t0 + eps * dt, &x)?;
         for (o, vi) in out.iter_mut().zip(v) {
-            *o += w * vi;
+            *o += w * vi / delta;
         }
-    }
-    for o in &mut out {
-        *o /= par.step;
     }
     Ok(out)
 }
+
+/// The largest relative change of a state in the stencil's unit step along a state direction
+/// (docs/sensitivities.md §3): the fourth-order difference's truncation is then of order
+/// 1e-16 and its round-off 1e-12 of the derivative.
+const STATE_STEP: f64 = 1e-4;
 
 fn domain(t: f64, e: OutOfDomain) -> SimError {
     SimError::OutOfDomain { t_s: t, message: e.0 }
 }
 
+/// What an event map did: the state and phase after it, the events in the order they fired,
+/// and whether the run ends there.
+struct Mapped {
+    x: FullStateVec,
+    phase: Phase,
+    fired: Vec<Event>,
+    terminal: bool,
+}
+
 /// The events fired at (t, y) in `ph` by the root slots `flagged`, then the cascade `settle`
-/// adds; returns the state and phase after them, and whether the run ends there.
+/// adds: what every run does at an event.
 fn event_map(
     params: &ModelParams,
     ph: &Phase,
@@ -327,7 +424,7 @@ fn event_map(
     x: &[f64],
     summary: &mut Summary,
     records: &mut Vec<super::EventRecord>,
-) -> Result<(FullStateVec, Phase, bool), SimError> {
+) -> Result<Mapped, SimError> {
     let mut y = [0.0; N_DAE];
     super::engine::full_from_diff(params, ph, t, x, &mut y).map_err(|e| domain(t, e))?;
     let ev = evaluation(params, ph, t, x).map_err(|e| domain(t, e))?;
@@ -341,7 +438,36 @@ fn event_map(
     terminal |= settle(params, &mut phase, t, &mut y, records, summary, &mut fired)?;
     let mut out = [0.0; N_DIFF];
     out.copy_from_slice(&y[..N_DIFF]);
-    Ok((out, phase, terminal))
+    Ok(Mapped { x: out, phase, fired, terminal })
+}
+
+/// The same events as a nominal event map fired, in its order, applied at (t, x) in `ph`:
+/// the event map of a perturbed firing, which passes the same thresholds. Its cascade is not
+/// decided again, because a threshold the nominal state sits on exactly (the plenum at ambient
+/// pressure at E1) is met by a perturbed state only to first order.
+fn replay(
+    params: &ModelParams,
+    ph: &Phase,
+    flagged: usize,
+    events: &[Event],
+    t: f64,
+    x: &[f64],
+) -> Result<(FullStateVec, Phase), SimError> {
+    let mut y = [0.0; N_DAE];
+    super::engine::full_from_diff(params, ph, t, x, &mut y).map_err(|e| domain(t, e))?;
+    let mut ev = evaluation(params, ph, t, x).map_err(|e| domain(t, e))?;
+    let mut phase = *ph;
+    let (mut summary, mut records) = (Summary::default(), Vec::new());
+    for (k, &event) in events.iter().enumerate() {
+        if k >= flagged {
+            // settle evaluates the state after the events before it.
+            ev = evaluation(params, &phase, t, &y[..N_DIFF]).map_err(|e| domain(t, e))?;
+        }
+        fire(params, &mut phase, event, t, &mut y, &ev, &mut records, &mut summary);
+    }
+    let mut out = [0.0; N_DIFF];
+    out.copy_from_slice(&y[..N_DIFF]);
+    Ok((out, phase))
 }
 
 type FullStateVec = [f64; N_DIFF];
@@ -407,7 +533,8 @@ pub fn forward_sensitivities(
     let mut x = [0.0; N_DIFF];
     x.copy_from_slice(&x0);
     {
-        let (x_after, ph_after, _) = event_map(base, &phase, &[], 0.0, &x, &mut summary, &mut records)?;
+        let Mapped { x: x_after, phase: ph_after, .. } =
+            event_map(base, &phase, &[], 0.0, &x, &mut summary, &mut records)?;
         if ph_after != phase {
             let zero = [0.0; N_DIFF];
             for i in 0..np {
@@ -428,6 +555,7 @@ pub fn forward_sensitivities(
         form: OdeForm { params: params.clone(), phase },
         parameters: parameters.clone(),
         dq: dq.clone(),
+        web_frame: false,
     };
     let mut cvode = Cvode::new(form, 0.0, &x, &options).map_err(solver_err)?;
     cvode.set_roots(&EVENTS.map(|e| e.direction())).map_err(solver_err)?;
@@ -435,8 +563,6 @@ pub fn forward_sensitivities(
     let pbar: Vec<f64> = parameters.iter().map(|p| p.value.abs().max(p.step)).collect();
     let values: Vec<f64> = parameters.iter().map(|p| p.value).collect();
     cvode.enable_sensitivities(&values, &pbar, &s, None).map_err(solver_err)?;
-    let mut errcon = error_control(base, &phase, x[WEB]);
-    cvode.set_sensitivity_error_control(errcon).map_err(solver_err)?;
 
     let ev0 = evaluation(base, &phase, 0.0, &x).map_err(|e| domain(0.0, e))?;
     let mut start = curves(&ev0);
@@ -448,16 +574,15 @@ pub fn forward_sensitivities(
         let outcome = cvode.step(t_end_s).map_err(solver_err)?;
         let t = cvode.t();
         x.copy_from_slice(cvode.state());
+        let ev = evaluation(base, &phase, t, &x).map_err(|e| domain(t, e))?;
+        let web_frame = cvode.system().web_frame;
         for (i, si) in s.iter_mut().enumerate() {
             cvode.sensitivities_into(i, si).map_err(solver_err)?;
+            if web_frame {
+                *si = WebFrame::to_s(&ev.rates, si);
+            }
         }
-        let ev = evaluation(base, &phase, t, &x).map_err(|e| domain(t, e))?;
         let end = curves(&ev);
-        let want = error_control(base, &phase, x[WEB]);
-        if want != errcon {
-            errcon = want;
-            cvode.set_sensitivity_error_control(errcon).map_err(solver_err)?;
-        }
         // Interior maxima: golden section on the dense output where the step's three points
         // say the curve turns inside it, as the run's own peak location does.
         if t > t_prev {
@@ -474,8 +599,12 @@ pub fn forward_sensitivities(
                 let (t_star, v_star) = golden_section(&mut cvode, base, &phase, m, t_prev, t, &mut buffer)?;
                 if v_star > result.peaks[m].value && v_star > b {
                     cvode.interpolate_into(t_star, 0, &mut buffer).map_err(solver_err)?;
+                    let f_star = rates(base, &phase, t_star, &buffer).map_err(|e| domain(t_star, e))?;
                     for (i, si) in s_at.iter_mut().enumerate() {
                         cvode.sensitivity_at_into(t_star, 0, i, si).map_err(solver_err)?;
+                        if web_frame {
+                            *si = WebFrame::to_s(&f_star, si);
+                        }
                     }
                     let g = peak_gradient(&parameters, &phase, &dq, t_star, &buffer, &s_at, m, None)?;
                     result.peaks[m] = PeakSensitivity { value: v_star, time_s: t_star, gradient: g };
@@ -527,7 +656,8 @@ pub fn forward_sensitivities(
             }
         }
         records.clear();
-        let (x_after, ph_after, ended) = event_map(base, &phase, &flagged, t, &x, &mut summary, &mut records)?;
+        let Mapped { x: x_after, phase: ph_after, terminal: ended, .. } =
+            event_map(base, &phase, &flagged, t, &x, &mut summary, &mut records)?;
         // The interior ballistics end at E4, as the reference run's do.
         let terminal = ended || ph_after.vent_complete;
         for r in &records {
@@ -571,35 +701,24 @@ pub fn forward_sensitivities(
             }
         }
         start = after;
+        let web_frame = matches!(phase.grain, GrainPhase::Slivers | GrainPhase::LastSlivers);
         {
             let sys = cvode.system_mut();
             sys.form.phase = phase;
             sys.dq.clone_from(&dq);
+            sys.web_frame = web_frame;
         }
         cvode.reinit(t, &x, None).map_err(solver_err)?;
-        cvode.reinit_sensitivities(&s, None).map_err(solver_err)?;
-        errcon = error_control(base, &phase, x[WEB]);
-        cvode.set_sensitivity_error_control(errcon).map_err(solver_err)?;
+        if web_frame {
+            let z: Vec<Vec<f64>> = s.iter().map(|si| WebFrame::from_s(&ev_after.rates, si)).collect();
+            cvode.reinit_sensitivities(&z, None).map_err(solver_err)?;
+        } else {
+            cvode.reinit_sensitivities(&s, None).map_err(solver_err)?;
+        }
     }
     result.steps_taken = cvode.stats().steps;
     Ok(result)
 }
-
-/// Whether the sensitivities take part in the error test at this web: not within
-/// [`SINGULAR_BAND`] of a grain boundary while the grain burns as slivers, whose surfaces
-/// start (burnthrough) and end (small slivers out, burnout) like a square root of the web, so
-/// the sensitivity equations have an integrable singularity there that no step passes
-/// (docs/sensitivities.md §4). The steps there follow the states.
-fn error_control(params: &ModelParams, phase: &Phase, web_m: f64) -> bool {
-    if !matches!(phase.grain, GrainPhase::Slivers | GrainPhase::LastSlivers) {
-        return true;
-    }
-    params.grain.phase_boundaries_m().iter().all(|b| (web_m - b).abs() > SINGULAR_BAND * b)
-}
-
-/// The relative band of web around a grain boundary in which the sensitivities leave the
-/// error test (docs/sensitivities.md §4).
-const SINGULAR_BAND: f64 = 1e-2;
 
 /// The gradient of curve `m` at (t, x) with sensitivities `s`; `post_event` carries the rates
 /// after an event and dtau, for a maximum the event itself sets (the curve jumps there).
@@ -697,15 +816,17 @@ fn jump(
 ) -> Result<(Vec<f64>, [f64; N_Q], bool), SimError> {
     let mut scratch_summary = Summary::default();
     let mut scratch = Vec::new();
-    let (x_base, ph_base, _) = event_map(par.worlds_base(), phase, flagged, t, x, &mut scratch_summary, &mut scratch)?;
+    let nominal = event_map(par.worlds_base(), phase, flagged, t, x, &mut scratch_summary, &mut scratch)?;
+    let (x_base, ph_base) = (nominal.x, nominal.phase);
     let w: Vec<f64> = (0..N_DIFF).map(|j| s[j] + f_minus[j] * dtau).collect();
     let mut smooth = true;
     let mut dq_after = [0.0; N_Q];
     let q_base = phase_reals(&ph_base);
     let dy = along(par, phase, dq, t, dtau, x, &w, |pm, ph, tk, xk| {
-        scratch.clear();
-        let (xa, pa, _) = event_map(pm, ph, flagged, tk, xk, &mut scratch_summary, &mut scratch)?;
+        let (xa, pa) = replay(pm, ph, flagged.len(), &nominal.fired, tk, xk)?;
         if !same_branch(&ph_base, &pa) {
+            // A decision inside an event (a body stopping or sliding on) that the perturbed
+            // firings take otherwise.
             smooth = false;
         }
         let mut out = [0.0; N_DIFF + N_Q];
