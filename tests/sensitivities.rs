@@ -162,3 +162,40 @@ fn pdd_sensitivity_prints_its_tables_writes_hdf5_and_refuses_a_count_without_a_d
     assert_eq!(unknown.status.code(), Some(2));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn pdd_sensitivity_all_ranks_every_numeric_parameter_and_writes_the_normalised_table() {
+    let dir = std::env::temp_dir().join(format!("pdd-sensitivity-all-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let h5 = dir.join("all.h5");
+    let out = Command::new(env!("CARGO_BIN_EXE_pdd"))
+        .args(["sensitivity", "--params", "gas_generator.orifices.Cd", "--all", "--rtol", "1e-10", "-o"])
+        .arg(&h5)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(text.contains("Which parameters matter"), "{text}");
+    let f = pddsim::io::archive::ArchiveReader::open(&h5).unwrap();
+    let names = f.read_str_1d("/all/parameters").unwrap();
+    let (norm, rows, cols) = f.read_f64_2d("/all/normalised").unwrap();
+    assert_eq!((rows, cols), (names.len(), ALL.len()));
+    // Every real parameter of the device but the run's settings, and none that is zero.
+    let cfg = DeviceConfig::reference();
+    let expected = pddsim::workflows::sensitivity::numeric_parameters(&cfg);
+    assert_eq!(names, expected);
+    assert!(names.len() > 50, "{} parameters", names.len());
+    // The ranking's row of Cd is the comparison table's finite difference of Cd, normalised.
+    let (fd, _, _) = f.read_f64_2d("/finite_difference").unwrap();
+    let nominal = f.read_f64_1d("/nominal").unwrap();
+    let cd = names.iter().position(|n| n == "gas_generator.orifices.Cd").unwrap();
+    let value = cfg.get("gas_generator.orifices.Cd").unwrap();
+    for k in 0..cols {
+        let (a, b) = (norm[cd * cols + k], fd[k] * value / nominal.values[k]);
+        assert!(a == b || (a.is_nan() && b.is_nan()) || (a - b).abs() <= 1e-12 * b.abs().max(1e-12), "{k}: {a} vs {b}");
+    }
+    // Five parameters named per metric, each with its signed normalised sensitivity.
+    let line = text.lines().find(|l| l.trim_start().starts_with("E2 shear pins break") && l.contains(", ")).unwrap();
+    assert_eq!(line.matches(", ").count(), 4, "{line}");
+    std::fs::remove_dir_all(&dir).ok();
+}
