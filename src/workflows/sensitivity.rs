@@ -140,16 +140,22 @@ pub fn forward(cfg: &DeviceConfig, paths: &[&str], rtol: f64) -> Result<ForwardS
     forward_sensitivities(params, parameters, rtol, dev.numerics.t_max_s, o.max_steps).map_err(|e| e.to_string())
 }
 
-/// The metric's derivative in parameter `i` from a forward-sensitivity run, `None` where the
-/// run has no such metric.
-pub fn forward_derivative(fs: &ForwardSensitivities, metric: Metric, i: usize, closed_bomb: bool) -> Option<f64> {
+/// Where a forward-sensitivity run holds a metric: an event, a located peak, or the exit
+/// velocity at "pack out".
+enum Held<'a> {
+    Event(&'a crate::model::simulate::sensitivity::EventSensitivity),
+    Peak(&'a crate::model::simulate::sensitivity::PeakSensitivity),
+    Exit(f64, &'a [f64], Option<f64>),
+}
+
+fn held(fs: &ForwardSensitivities, metric: Metric, closed_bomb: bool) -> Option<Held<'_>> {
     if closed_bomb && !metric.in_closed_bomb() {
         return None;
     }
     if let Some(kind) = metric.event() {
-        return fs.events.iter().find(|e| e.kind == kind).map(|e| e.gradient[i]);
+        return fs.events.iter().find(|e| e.kind == kind).map(Held::Event);
     }
-    let peak = |m: usize| Some(fs.peaks[m].gradient[i]);
+    let peak = |m: usize| Some(Held::Peak(&fs.peaks[m]));
     match metric {
         Metric::PggMax => peak(0),
         Metric::PplMax => peak(1),
@@ -157,48 +163,39 @@ pub fn forward_derivative(fs: &ForwardSensitivities, metric: Metric, i: usize, c
         Metric::ForcePressureMax => peak(3),
         Metric::TggMax => peak(4),
         Metric::TplMax => peak(5),
-        Metric::VExit => fs.v_exit.as_ref().map(|(_, g)| g[i]),
+        Metric::VExit => fs.v_exit.as_ref().map(|(v, g)| {
+            let t = fs.events.iter().find(|e| e.kind == crate::model::events::EventKind::PackOut).map(|e| e.time_s);
+            Held::Exit(*v, g, t)
+        }),
         _ => None,
     }
+}
+
+/// The metric's derivative in parameter `i` from a forward-sensitivity run, `None` where the
+/// run has no such metric.
+pub fn forward_derivative(fs: &ForwardSensitivities, metric: Metric, i: usize, closed_bomb: bool) -> Option<f64> {
+    Some(match held(fs, metric, closed_bomb)? {
+        Held::Event(e) => e.gradient[i],
+        Held::Peak(p) => p.gradient[i],
+        Held::Exit(_, g, _) => g[i],
+    })
 }
 
 /// The metric's value in a forward-sensitivity run.
 pub fn forward_value(fs: &ForwardSensitivities, metric: Metric, closed_bomb: bool) -> Option<f64> {
-    if closed_bomb && !metric.in_closed_bomb() {
-        return None;
-    }
-    if let Some(kind) = metric.event() {
-        return fs.events.iter().find(|e| e.kind == kind).map(|e| e.time_s);
-    }
-    let peak = |m: usize| Some(fs.peaks[m].value);
-    match metric {
-        Metric::PggMax => peak(0),
-        Metric::PplMax => peak(1),
-        Metric::ForceMax => peak(2),
-        Metric::ForcePressureMax => peak(3),
-        Metric::TggMax => peak(4),
-        Metric::TplMax => peak(5),
-        Metric::VExit => fs.v_exit.as_ref().map(|(v, _)| *v),
-        _ => None,
-    }
+    Some(match held(fs, metric, closed_bomb)? {
+        Held::Event(e) => e.time_s,
+        Held::Peak(p) => p.value,
+        Held::Exit(v, _, _) => v,
+    })
 }
 
 /// The time of the metric in a forward-sensitivity run (an event's, a peak's, the pack out's).
 pub fn forward_metric_time(fs: &ForwardSensitivities, metric: Metric) -> Option<f64> {
-    if let Some(kind) = metric.event() {
-        return fs.events.iter().find(|e| e.kind == kind).map(|e| e.time_s);
-    }
-    match metric {
-        Metric::PggMax => Some(fs.peaks[0].time_s),
-        Metric::PplMax => Some(fs.peaks[1].time_s),
-        Metric::ForceMax => Some(fs.peaks[2].time_s),
-        Metric::ForcePressureMax => Some(fs.peaks[3].time_s),
-        Metric::TggMax => Some(fs.peaks[4].time_s),
-        Metric::TplMax => Some(fs.peaks[5].time_s),
-        Metric::VExit => {
-            fs.events.iter().find(|e| e.kind == crate::model::events::EventKind::PackOut).map(|e| e.time_s)
-        }
-        _ => None,
+    match held(fs, metric, false)? {
+        Held::Event(e) => Some(e.time_s),
+        Held::Peak(p) => Some(p.time_s),
+        Held::Exit(_, _, t) => t,
     }
 }
 
@@ -427,7 +424,7 @@ pub fn text(study: &SensitivityStudy) -> String {
     let _ = writeln!(out, "\nPercent change at the thesis' steps (full runs; thesis Tables 20-23)");
     let _ = write!(out, "  {:<36} {:>7}", "parameter", "step");
     for &(_, m) in &metrics {
-        let _ = write!(out, " {:>9}", short(m));
+        let _ = write!(out, " {:>11}", m.short_label());
     }
     let _ = writeln!(out);
     for (i, p) in study.paths.iter().enumerate() {
@@ -437,8 +434,8 @@ pub fn text(study: &SensitivityStudy) -> String {
             let _ = write!(out, "  {:<36} {:>7}", if j == 0 { p.as_str() } else { "" }, label);
             for &(k, _) in &metrics {
                 let _ = match study.step_changes[i][j][k] {
-                    Some(c) => write!(out, " {:>8.3}%", c),
-                    None => write!(out, " {:>9}", "-"),
+                    Some(c) => write!(out, " {:>10.3}%", c),
+                    None => write!(out, " {:>11}", "-"),
                 };
             }
             let _ = writeln!(out);
@@ -502,22 +499,6 @@ pub fn text(study: &SensitivityStudy) -> String {
         }
     }
     out
-}
-
-fn short(m: Metric) -> &'static str {
-    match m {
-        Metric::E1 => "E1",
-        Metric::E2 => "E2",
-        Metric::E3 => "E3",
-        Metric::E4 => "E4",
-        Metric::PggMax => "p_GG max",
-        Metric::PplMax => "p_PL max",
-        Metric::TggMax => "T_GG max",
-        Metric::TplMax => "T_PL max",
-        Metric::VExit => "v_exit",
-        Metric::ForceMax => "F max",
-        Metric::ForcePressureMax => "F_mount",
-    }
 }
 
 /// Writes the study as HDF5 (format `pddsim-sensitivity/1`, docs/sensitivities.md §6).

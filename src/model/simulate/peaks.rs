@@ -95,29 +95,9 @@ impl PeakLocator {
     /// the time itself.
     fn search<E: Engine>(&mut self, engine: &mut E, m: usize, t0: f64, t1: f64) -> Result<(), SimError> {
         self.searches += 1;
-        let gr = 0.5 * (5f64.sqrt() - 1.0);
-        let (mut a, mut b) = (t0, t1);
-        let (mut c, mut d) = (b - gr * (b - a), a + gr * (b - a));
-        let (mut fc, mut fd) = (self.metrics_at(engine, c)?[m], self.metrics_at(engine, d)?[m]);
-        for _ in 0..100 {
-            if (b - a) <= 4.0 * f64::EPSILON * t1.abs().max(1e-9) {
-                break;
-            }
-            if fc > fd {
-                b = d;
-                d = c;
-                fd = fc;
-                c = b - gr * (b - a);
-                fc = self.metrics_at(engine, c)?[m];
-            } else {
-                a = c;
-                c = d;
-                fc = fd;
-                d = a + gr * (b - a);
-                fd = self.metrics_at(engine, d)?[m];
-            }
-        }
-        for (t, v) in [(c, fc), (d, fd)] {
+        let mut candidates = [(0.0, f64::NEG_INFINITY); 2];
+        golden_section_max(t0, t1, |t| Ok(self.metrics_at(engine, t)?[m]), &mut candidates)?;
+        for (t, v) in candidates {
             if v > self.peaks[m].value {
                 self.peaks[m] = Peak { value: v, time_s: t };
             }
@@ -130,4 +110,39 @@ impl PeakLocator {
         let ev = engine.evaluate(t, &self.buffer).map_err(|e| SimError::OutOfDomain { t_s: t, message: e.0 })?;
         Ok(peak_metrics(&ev))
     }
+}
+
+/// Golden-section search for the maximum of `f` on [t0, t1], to the resolution of the time
+/// itself; `last` receives the two final interior points with their values (the maximum is the
+/// larger). The one search of the run's peak location and of the forward sensitivities'.
+pub(super) fn golden_section_max(
+    t0: f64,
+    t1: f64,
+    mut f: impl FnMut(f64) -> Result<f64, SimError>,
+    last: &mut [(f64, f64); 2],
+) -> Result<(), SimError> {
+    let gr = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut a, mut b) = (t0, t1);
+    let (mut c, mut d) = (b - gr * (b - a), a + gr * (b - a));
+    let (mut fc, mut fd) = (f(c)?, f(d)?);
+    for _ in 0..100 {
+        if (b - a) <= 4.0 * f64::EPSILON * t1.abs().max(1e-9) {
+            break;
+        }
+        if fc > fd {
+            b = d;
+            d = c;
+            fd = fc;
+            c = b - gr * (b - a);
+            fc = f(c)?;
+        } else {
+            a = c;
+            c = d;
+            fc = fd;
+            d = a + gr * (b - a);
+            fd = f(d)?;
+        }
+    }
+    *last = [(c, fc), (d, fd)];
+    Ok(())
 }

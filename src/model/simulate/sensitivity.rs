@@ -862,31 +862,16 @@ fn golden_section<S: OdeSystem>(
     buffer: &mut [f64; N_DIFF],
 ) -> Result<(f64, f64), SimError> {
     let solver_err = |e: SolverError| SimError::Solver { error: Box::new(e), phase: "sensitivity run".into() };
-    let mut at = |t: f64, buffer: &mut [f64; N_DIFF]| -> Result<f64, SimError> {
-        cvode.interpolate_into(t, 0, buffer).map_err(solver_err)?;
-        Ok(curves(&evaluation(params, phase, t, buffer).map_err(|e| domain(t, e))?)[m])
-    };
-    let gr = 0.5 * (5f64.sqrt() - 1.0);
-    let (mut a, mut b) = (t0, t1);
-    let (mut c, mut d) = (b - gr * (b - a), a + gr * (b - a));
-    let (mut fc, mut fd) = (at(c, buffer)?, at(d, buffer)?);
-    for _ in 0..100 {
-        if (b - a) <= 4.0 * f64::EPSILON * t1.abs().max(1e-9) {
-            break;
-        }
-        if fc > fd {
-            b = d;
-            d = c;
-            fd = fc;
-            c = b - gr * (b - a);
-            fc = at(c, buffer)?;
-        } else {
-            a = c;
-            c = d;
-            fc = fd;
-            d = a + gr * (b - a);
-            fd = at(d, buffer)?;
-        }
-    }
+    let mut last = [(0.0, f64::NEG_INFINITY); 2];
+    super::peaks::golden_section_max(
+        t0,
+        t1,
+        |t| {
+            cvode.interpolate_into(t, 0, buffer).map_err(solver_err)?;
+            Ok(curves(&evaluation(params, phase, t, buffer).map_err(|e| domain(t, e))?)[m])
+        },
+        &mut last,
+    )?;
+    let [(c, fc), (d, fd)] = last;
     Ok(if fc > fd { (c, fc) } else { (d, fd) })
 }
