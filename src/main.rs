@@ -793,7 +793,8 @@ fn sensitivity(
     };
     out!("{}", sens::text(&study));
     if let Some(path) = output {
-        if let Err(e) = sens::write_hdf5(&study, path, &input.config.to_json()) {
+        let command_line = std::env::args().collect::<Vec<_>>().join(" ");
+        if let Err(e) = sens::write_hdf5(&study, path, &input.config.to_json(), &command_line) {
             eprintln!("error: {e}");
             return ExitCode::from(EXIT_RUN);
         }

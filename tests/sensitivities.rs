@@ -144,13 +144,17 @@ fn pdd_sensitivity_prints_its_tables_writes_hdf5_and_refuses_a_count_without_a_d
     );
     assert!(text.contains("d ln M / d ln p") && text.contains("mortar.tube.L_PL0 = 1.000000e-2 m"), "{text}");
     let f = pddsim::io::archive::ArchiveReader::open(&h5).unwrap();
-    assert_eq!(f.read_scalar_str("/format").unwrap(), "pddsim-sensitivity/1");
+    assert_eq!(f.attr_str("/", "format").unwrap(), "pddsim-sensitivity/1");
+    assert!(f.attr_str("/", "command_line").unwrap().contains("sensitivity --params"));
     let (fw, rows, cols) = f.read_f64_2d("/forward").unwrap();
     assert_eq!((rows, cols), (2, ALL.len()));
     let (fd, _, _) = f.read_f64_2d("/finite_difference").unwrap();
     // Cd's E2 column agrees between the two tables of the file.
     assert!((fw[1] - fd[1]).abs() < 1e-4 * fd[1].abs(), "{} vs {}", fw[1], fd[1]);
 
+    // A reader of run archives names what the file is and which command wrote it.
+    let plot = Command::new(env!("CARGO_BIN_EXE_pdd")).arg("plot").arg(&h5).output().unwrap();
+    assert!(String::from_utf8_lossy(&plot.stderr).contains("written by `pdd sensitivity -o`"));
     let bad = Command::new(env!("CARGO_BIN_EXE_pdd"))
         .args(["sensitivity", "--params", "gas_generator.initiators.n_init"])
         .output()

@@ -67,6 +67,9 @@ pub const THESIS_PARAMETERS: [ThesisParameter; 10] = [
     ThesisParameter { path: "mortar.tube.D_bore", thesis_name: "D_pl", steps: [-0.15, 0.20], absolute: false },
 ];
 
+/// The format name of the HDF5 file `pdd sensitivity -o` writes (root attribute `format`).
+pub const FORMAT: &str = "pddsim-sensitivity/1";
+
 /// Relative step of the parameter inside the forward sensitivities' fourth-order difference
 /// in the parameter alone (docs/sensitivities.md §3: its truncation error is of order 1e-12).
 pub const FORWARD_PARAMETER_STEP: f64 = 1e-3;
@@ -502,13 +505,20 @@ pub fn text(study: &SensitivityStudy) -> String {
 }
 
 /// Writes the study as HDF5 (format `pddsim-sensitivity/1`, docs/sensitivities.md §6).
-pub fn write_hdf5(study: &SensitivityStudy, path: &std::path::Path, device_json: &str) -> Result<(), String> {
+pub fn write_hdf5(
+    study: &SensitivityStudy,
+    path: &std::path::Path,
+    device_json: &str,
+    command_line: &str,
+) -> Result<(), String> {
     use crate::io::archive::ArchiveWriter;
     let e = |x: crate::io::archive::ArchiveError| x.to_string();
     let mut w = ArchiveWriter::create(path).map_err(e)?;
     let np = study.paths.len();
     let nm = ALL.len();
-    w.write_scalar_str("/format", "pddsim-sensitivity/1", "-", "file format").map_err(e)?;
+    w.set_attr_str("/", "format", FORMAT).map_err(e)?;
+    w.set_attr_str("/", "created_utc", &crate::io::run_archive::utc_now()).map_err(e)?;
+    w.set_attr_str("/", "command_line", command_line).map_err(e)?;
     w.write_scalar_str("/device", device_json, "-", "the device file the study ran (JSON)").map_err(e)?;
     w.write_str_1d("/parameters", &study.paths, "-", "dotted paths of the parameters").map_err(e)?;
     w.write_str_1d("/parameter_units", &study.units, "-", "SI unit of each parameter").map_err(e)?;

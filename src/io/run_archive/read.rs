@@ -47,6 +47,9 @@ fn writer_of(format: &str) -> Option<&'static str> {
     match format {
         FORMAT => Some("pdd run -o"),
         "pddsim-converge/1" => Some("pdd converge -o"),
+        "pddsim-sweep/1" => Some("pdd sweep -o"),
+        "pddsim-scenarios/1" => Some("pdd scenarios -o"),
+        "pddsim-sensitivity/1" => Some("pdd sensitivity -o"),
         _ => None,
     }
 }
