@@ -138,6 +138,14 @@ impl DaeSystem for DaeForm {
     }
 }
 
+/// The ODE form's evaluation at (t, x) in phase `ph`: the equation of state solved explicitly,
+/// then the balances (what [`OdeForm::evaluate`] and the forward sensitivities' stencils run).
+pub fn ode_evaluation(params: &ModelParams, ph: &Phase, t: f64, x: &[f64]) -> Result<Evaluation, OutOfDomain> {
+    let gas = gas_volumes(params, ph, t, x);
+    let z = algebraic_from_gas(&gas, t, x)?;
+    evaluate_with_gas(params, ph, t, x, &z, &gas)
+}
+
 /// The model as y' = f(t, y) for CVODE.
 pub struct OdeForm {
     pub params: Arc<ModelParams>,
@@ -146,9 +154,7 @@ pub struct OdeForm {
 
 impl OdeForm {
     pub fn evaluate(&self, t: f64, x: &[f64]) -> Result<Evaluation, OutOfDomain> {
-        let gas = gas_volumes(&self.params, &self.phase, t, x);
-        let z = algebraic_from_gas(&gas, t, x)?;
-        evaluate_with_gas(&self.params, &self.phase, t, x, &z, &gas)
+        ode_evaluation(&self.params, &self.phase, t, x)
     }
 
     /// The exact Jacobian `df/dx` at (t, x), entry (i, j) handed to `set`: one evaluation of the

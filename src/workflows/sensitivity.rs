@@ -144,11 +144,11 @@ pub fn forward(cfg: &DeviceConfig, paths: &[&str], rtol: f64) -> Result<ForwardS
 }
 
 /// Where a forward-sensitivity run holds a metric: an event, a located peak, or the exit
-/// velocity at "pack out".
+/// velocity's gradient at "pack out" (with that event's time).
 enum Held<'a> {
     Event(&'a crate::model::simulate::sensitivity::EventSensitivity),
     Peak(&'a crate::model::simulate::sensitivity::PeakSensitivity),
-    Exit(f64, &'a [f64], Option<f64>),
+    Exit(&'a [f64], Option<f64>),
 }
 
 fn held(fs: &ForwardSensitivities, metric: Metric, closed_bomb: bool) -> Option<Held<'_>> {
@@ -166,9 +166,9 @@ fn held(fs: &ForwardSensitivities, metric: Metric, closed_bomb: bool) -> Option<
         Metric::ForcePressureMax => peak(3),
         Metric::TggMax => peak(4),
         Metric::TplMax => peak(5),
-        Metric::VExit => fs.v_exit.as_ref().map(|(v, g)| {
+        Metric::VExit => fs.v_exit.as_ref().map(|(_, g)| {
             let t = fs.events.iter().find(|e| e.kind == crate::model::events::EventKind::PackOut).map(|e| e.time_s);
-            Held::Exit(*v, g, t)
+            Held::Exit(g, t)
         }),
         _ => None,
     }
@@ -180,16 +180,7 @@ pub fn forward_derivative(fs: &ForwardSensitivities, metric: Metric, i: usize, c
     Some(match held(fs, metric, closed_bomb)? {
         Held::Event(e) => e.gradient[i],
         Held::Peak(p) => p.gradient[i],
-        Held::Exit(_, g, _) => g[i],
-    })
-}
-
-/// The metric's value in a forward-sensitivity run.
-pub fn forward_value(fs: &ForwardSensitivities, metric: Metric, closed_bomb: bool) -> Option<f64> {
-    Some(match held(fs, metric, closed_bomb)? {
-        Held::Event(e) => e.time_s,
-        Held::Peak(p) => p.value,
-        Held::Exit(v, _, _) => v,
+        Held::Exit(g, _) => g[i],
     })
 }
 
@@ -198,7 +189,7 @@ pub fn forward_metric_time(fs: &ForwardSensitivities, metric: Metric) -> Option<
     match held(fs, metric, false)? {
         Held::Event(e) => Some(e.time_s),
         Held::Peak(p) => Some(p.time_s),
-        Held::Exit(_, _, t) => t,
+        Held::Exit(_, t) => t,
     }
 }
 

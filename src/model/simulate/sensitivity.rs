@@ -29,7 +29,7 @@ use crate::solver::{AbsTol, CallbackError, Cvode, Integrator, OdeSystem, Outcome
 
 use super::super::assembly::{algebraic_from_gas, evaluate_with_gas, gas_volumes, Evaluation, OutOfDomain};
 use super::super::events::{root, EventKind};
-use super::super::forms::OdeForm;
+use super::super::forms::{ode_evaluation, OdeForm};
 use super::super::params::ModelParams;
 use super::super::phase::{BurstDisk, Event, Phase, EVENTS};
 use super::super::state::*;
@@ -69,7 +69,7 @@ fn shifted_phase(ph: &Phase, dq: &[f64; N_Q], eps: f64) -> Phase {
 
 /// Two phases that differ at most in their stored reals.
 fn same_branch(a: &Phase, b: &Phase) -> bool {
-    shifted_phase(a, &[0.0; N_Q], 0.0) == {
+    *a == {
         let mut b2 = *b;
         b2.burst = match (a.burst, b.burst) {
             (BurstDisk::Opening { t_open_s }, BurstDisk::Opening { .. }) => BurstDisk::Opening { t_open_s },
@@ -156,15 +156,7 @@ impl SensitiveForm {
 }
 
 fn rates(params: &ModelParams, ph: &Phase, t: f64, x: &[f64]) -> Result<[f64; N_DIFF], OutOfDomain> {
-    let gas = gas_volumes(params, ph, t, x);
-    let z = algebraic_from_gas(&gas, t, x)?;
-    Ok(evaluate_with_gas(params, ph, t, x, &z, &gas)?.rates)
-}
-
-fn evaluation(params: &ModelParams, ph: &Phase, t: f64, x: &[f64]) -> Result<Evaluation, OutOfDomain> {
-    let gas = gas_volumes(params, ph, t, x);
-    let z = algebraic_from_gas(&gas, t, x)?;
-    evaluate_with_gas(params, ph, t, x, &z, &gas)
+    Ok(ode_evaluation(params, ph, t, x)?.rates)
 }
 
 impl SensitiveForm {
@@ -427,7 +419,7 @@ fn event_map(
 ) -> Result<Mapped, SimError> {
     let mut y = [0.0; N_DAE];
     super::engine::full_from_diff(params, ph, t, x, &mut y).map_err(|e| domain(t, e))?;
-    let ev = evaluation(params, ph, t, x).map_err(|e| domain(t, e))?;
+    let ev = ode_evaluation(params, ph, t, x).map_err(|e| domain(t, e))?;
     let mut phase = *ph;
     let mut terminal = false;
     let mut fired = Vec::new();
@@ -455,13 +447,13 @@ fn replay(
 ) -> Result<(FullStateVec, Phase), SimError> {
     let mut y = [0.0; N_DAE];
     super::engine::full_from_diff(params, ph, t, x, &mut y).map_err(|e| domain(t, e))?;
-    let mut ev = evaluation(params, ph, t, x).map_err(|e| domain(t, e))?;
+    let mut ev = ode_evaluation(params, ph, t, x).map_err(|e| domain(t, e))?;
     let mut phase = *ph;
     let (mut summary, mut records) = (Summary::default(), Vec::new());
     for (k, &event) in events.iter().enumerate() {
         if k >= flagged {
             // settle evaluates the state after the events before it.
-            ev = evaluation(params, &phase, t, &y[..N_DIFF]).map_err(|e| domain(t, e))?;
+            ev = ode_evaluation(params, &phase, t, &y[..N_DIFF]).map_err(|e| domain(t, e))?;
         }
         fire(params, &mut phase, event, t, &mut y, &ev, &mut records, &mut summary);
     }
@@ -564,7 +556,7 @@ pub fn forward_sensitivities(
     let values: Vec<f64> = parameters.iter().map(|p| p.value).collect();
     cvode.enable_sensitivities(&values, &pbar, &s, None).map_err(solver_err)?;
 
-    let ev0 = evaluation(base, &phase, 0.0, &x).map_err(|e| domain(0.0, e))?;
+    let ev0 = ode_evaluation(base, &phase, 0.0, &x).map_err(|e| domain(0.0, e))?;
     let mut start = curves(&ev0);
     observe_peaks(&mut result.peaks, &start, 0.0, |m| peak_gradient(&parameters, &phase, &dq, 0.0, &x, &s, m, None))?;
     let mut t_prev = 0.0;
@@ -574,7 +566,7 @@ pub fn forward_sensitivities(
         let outcome = cvode.step(t_end_s).map_err(solver_err)?;
         let t = cvode.t();
         x.copy_from_slice(cvode.state());
-        let ev = evaluation(base, &phase, t, &x).map_err(|e| domain(t, e))?;
+        let ev = ode_evaluation(base, &phase, t, &x).map_err(|e| domain(t, e))?;
         let web_frame = cvode.system().web_frame;
         for (i, si) in s.iter_mut().enumerate() {
             cvode.sensitivities_into(i, si).map_err(solver_err)?;
@@ -588,7 +580,7 @@ pub fn forward_sensitivities(
         if t > t_prev {
             let tm = 0.5 * (t_prev + t);
             cvode.interpolate_into(tm, 0, &mut buffer).map_err(solver_err)?;
-            let mid = curves(&evaluation(base, &phase, tm, &buffer).map_err(|e| domain(tm, e))?);
+            let mid = curves(&ode_evaluation(base, &phase, tm, &buffer).map_err(|e| domain(tm, e))?);
             for m in 0..N_CURVES {
                 let (a, c, b) = (start[m], mid[m], end[m]);
                 let (sl, cu) = (0.5 * (b - a), 0.5 * (a + b) - c);
@@ -649,7 +641,7 @@ pub fn forward_sensitivities(
                 for i in 0..np {
                     let w: Vec<f64> = (0..N_DIFF).map(|j| s[i][j] + f_minus[j] * dtau[i]).collect();
                     g[i] = along(&parameters[i], &phase, &dq[i], t, dtau[i], &x, &w, |pm, ph, tk, xk| {
-                        Ok([curves(&evaluation(pm, ph, tk, xk).map_err(|e| domain(tk, e))?)[m]])
+                        Ok([curves(&ode_evaluation(pm, ph, tk, xk).map_err(|e| domain(tk, e))?)[m]])
                     })?[0];
                 }
                 result.peaks[m].gradient = g;
@@ -692,7 +684,7 @@ pub fn forward_sensitivities(
         }
         phase = ph_after;
         x = x_after;
-        let ev_after = evaluation(base, &phase, t, &x).map_err(|e| domain(t, e))?;
+        let ev_after = ode_evaluation(base, &phase, t, &x).map_err(|e| domain(t, e))?;
         let after = curves(&ev_after);
         for (m, &value) in after.iter().enumerate() {
             if value > result.peaks[m].value {
@@ -740,7 +732,7 @@ fn peak_gradient(
             None => (0.0, s[i].clone()),
         };
         g[i] = along(par, phase, &dq[i], t, dt, x, &w, |pm, ph, tk, xk| {
-            Ok([curves(&evaluation(pm, ph, tk, xk).map_err(|e| domain(tk, e))?)[m]])
+            Ok([curves(&ode_evaluation(pm, ph, tk, xk).map_err(|e| domain(tk, e))?)[m]])
         })?[0];
     }
     Ok(g)
@@ -774,7 +766,7 @@ fn event_time_derivative(
     f: &[f64; N_DIFF],
 ) -> Result<f64, SimError> {
     let g = |pm: &ModelParams, ph: &Phase, tk: f64, xk: &[f64]| -> Result<[f64; 1], SimError> {
-        let ev = evaluation(pm, ph, tk, xk).map_err(|e| domain(tk, e))?;
+        let ev = ode_evaluation(pm, ph, tk, xk).map_err(|e| domain(tk, e))?;
         Ok([root(pm, ph, event, tk, xk, &ev).unwrap_or(0.0)])
     };
     let numerator = along(par, phase, dq, t, 0.0, x, s, g)?[0];
@@ -868,7 +860,7 @@ fn golden_section<S: OdeSystem>(
         t1,
         |t| {
             cvode.interpolate_into(t, 0, buffer).map_err(solver_err)?;
-            Ok(curves(&evaluation(params, phase, t, buffer).map_err(|e| domain(t, e))?)[m])
+            Ok(curves(&ode_evaluation(params, phase, t, buffer).map_err(|e| domain(t, e))?)[m])
         },
         &mut last,
     )?;
