@@ -503,15 +503,6 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// A qualification summary (HTML and Markdown) that stands without the input file.
-    ///
-    /// It holds the device and test, the key metrics, the event table, the figures, every
-    /// resolved parameter with its source, the solver settings and statistics, and the
-    /// provenance; with measured data, the thesis' percent-difference table (GG peak, plenum
-    /// peak, maximum reaction force, compressibility, ejection velocity: the pack's exit
-    /// velocity at pack-out).
-    ///
-    /// Example: pdd report out/reference.h5 --measured firing.csv -o out/report
     /// Which parameters matter: sensitivities of event times, peaks and exit velocity.
     ///
     /// For each parameter of --params (default: the parameters of thesis Tables 20-23: orifice
@@ -552,6 +543,15 @@ enum Command {
         #[arg(short, long, value_name = "OUT.h5")]
         output: Option<PathBuf>,
     },
+    /// A qualification summary (HTML and Markdown) that stands without the input file.
+    ///
+    /// It holds the device and test, the key metrics, the event table, the figures, every
+    /// resolved parameter with its source, the solver settings and statistics, and the
+    /// provenance; with measured data, the thesis' percent-difference table (GG peak, plenum
+    /// peak, maximum reaction force, compressibility, ejection velocity: the pack's exit
+    /// velocity at pack-out).
+    ///
+    /// Example: pdd report out/reference.h5 --measured firing.csv -o out/report
     Report {
         /// Run archive
         run: PathBuf,

@@ -76,6 +76,12 @@ fn every_command_of_the_readme_synopsis_runs_and_accepts_the_options_it_names() 
         let help = pdd(&[name, "--help"]);
         assert!(help.status.success(), "`pdd {name} --help` fails: the README names a command pdd does not have");
         let help = String::from_utf8_lossy(&help.stdout).into_owned();
+        // Its examples are its own: a doc comment that slipped onto the next command would
+        // teach one command under the other's name.
+        for line in help.lines().filter(|l| l.trim_start().starts_with("Example: pdd ")) {
+            let example = line.trim_start().trim_start_matches("Example: pdd ");
+            assert!(example.starts_with(name), "`pdd {name} --help` shows another command's example: {line}");
+        }
         // Every long option the synopsis shows is one the command documents.
         for option in command.split(|c: char| c.is_whitespace() || c == '[' || c == ']' || c == '|') {
             if let Some(opt) = option.strip_prefix("--") {

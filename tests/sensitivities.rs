@@ -4,9 +4,9 @@
 //!
 //! Asserted: every metric (event times E1 to E4 across the jumps at the burst disk, the
 //! stack's start, the grain's phases, the pins, the pack out and the stroke end; the peaks; the
-//! exit velocity) for every parameter of thesis Tables 20-23, except the three pairs
-//! docs/sensitivities.md §7 lists as open (V_cc's E2, L_PL0's and D_bore's E4), which
-//! `pdd sensitivity` marks. A metric that does not depend on the parameter (normalised
+//! exit velocity) for every parameter of thesis Tables 20-23, and the vent-complete time E4,
+//! where the plenum ends within E4_tol of ambient, for the parameters that set the plenum's
+//! pressure at a fixed state there (bore, ambient pressure). A metric that does not depend on the parameter (normalised
 //! sensitivity below 1e-3 by finite differences) is left out of the count, not asserted: two
 //! zeros agree trivially.
 
@@ -43,10 +43,6 @@ fn check(path: &str, metrics: &[Metric]) {
     }
 }
 
-/// The pairs that do not agree yet (docs/sensitivities.md §7).
-const OPEN: [(&str, Metric); 3] =
-    [("gas_generator.chamber.V_cc", Metric::E2), ("mortar.tube.L_PL0", Metric::E4), ("mortar.tube.D_bore", Metric::E4)];
-
 /// Every metric of `path` that depends on it agrees; returns how many were compared.
 fn check_all(path: &str) -> usize {
     let cfg = DeviceConfig::reference();
@@ -58,7 +54,7 @@ fn check_all(path: &str) -> usize {
         .enumerate()
         .filter(|(k, m)| {
             let (Some(d), Some(mv)) = (fd.derivatives[0][*k], m.value(&nominal, false)) else { return false };
-            !OPEN.contains(&(path, **m)) && (d * value / mv).abs() > 1e-3
+            (d * value / mv).abs() > 1e-3
         })
         .map(|(_, m)| *m)
         .collect();
@@ -73,8 +69,20 @@ fn every_thesis_parameter_agrees_on_every_metric_that_depends_on_it() {
         compared += check_all(p.path);
     }
     println!("{compared} parameter-metric pairs compared");
-    // Ten parameters and eleven metrics: 85 pairs depend on their parameter (measured).
-    assert!(compared >= 80, "only {compared} pairs compared");
+    // Ten parameters and eleven metrics: 88 pairs depend on their parameter (measured).
+    assert!(compared >= 88, "only {compared} pairs compared");
+}
+
+#[test]
+fn the_vent_complete_time_agrees_where_the_plenum_sits_near_ambient() {
+    // E4 is p_PL = P_op (1 + E4_tol): the plenum is within 1e-3 of ambient, where the vent
+    // law's regularised sqrt(dp) bends on a scale of 1e-6 p. The bore (plenum volume) and the
+    // ambient pressure move dp at a fixed state; a parameter step of 1e-3 crossed that bend
+    // and gave 263 against -1.73 (bore) and 90.5 against -0.81 (P_op), normalised.
+    check("mortar.tube.D_bore", &[Metric::E4, Metric::PplMax, Metric::VExit]);
+    check("environment.operation.P_op", &[Metric::E2, Metric::E4]);
+    check("gas_generator.chamber.V_cc", &[Metric::E2]);
+    check("mortar.tube.L_PL0", &[Metric::E4]);
 }
 
 #[test]

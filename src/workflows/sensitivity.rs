@@ -72,7 +72,7 @@ pub const FORMAT: &str = "pddsim-sensitivity/1";
 
 /// Relative step of the parameter inside the forward sensitivities' fourth-order difference
 /// in the parameter alone (docs/sensitivities.md §3: its truncation error is of order 1e-12).
-pub const FORWARD_PARAMETER_STEP: f64 = 1e-3;
+pub const FORWARD_PARAMETER_STEP: f64 = 1e-5;
 
 /// Relative step of the central finite differences of full runs (docs/sensitivities.md §5).
 pub const FD_STEP: f64 = 1e-4;
