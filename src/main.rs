@@ -249,6 +249,10 @@ enum Command {
     /// Definitions and the default tolerances: docs/compare.md; the CSV format:
     /// docs/measured-data.md (`pdd export --format measured` writes it).
     ///
+    /// Two Monte Carlo archives (pdd montecarlo, pdd merge) are compared dataset by dataset,
+    /// bit for bit (values, type and shape; the tolerances do not apply): exit code 0 when
+    /// every dataset is identical, 1 with the list of those that differ.
+    ///
     /// Example: pdd compare out/ref.h5 out/coarse.h5 --rtol 1e-6 -o out/compare
     Compare {
         /// Reference run archive
@@ -425,6 +429,80 @@ enum Command {
         /// Most effects named together
         #[arg(long, default_value_t = 2)]
         max_effects: usize,
+    },
+    /// Monte Carlo dispersion: thousands of runs over manufacturing and environmental tolerances.
+    ///
+    /// Run i of N draws every parameter of the dispersion file (docs/montecarlo.md: normal,
+    /// truncated normal, uniform, triangular, lognormal, with units and correlations) from a
+    /// stream seeded by (--seed, i) alone, so the result does not depend on the thread count,
+    /// the order or the sharding. Each run goes to its terminal event with its curves recorded
+    /// on a common grid. Prints the outcome counts (failed runs and runs that never reach an
+    /// event are counted and kept in the archive, never dropped), the inputs as drawn, and
+    /// the mean, sigma and 1/5/50/95/99 % percentiles of every metric with 95 % intervals.
+    /// -o writes the HDF5 archive (format pddsim-montecarlo/1): per-run inputs, outcome,
+    /// metrics, balances, solver steps and curves, the percentile envelopes and the
+    /// statistics. `pdd plot` draws its envelopes and histograms, `pdd report` reports it.
+    ///
+    /// --shard I/N runs only the I-th of N shares and writes its own archive; `pdd merge`
+    /// joins the shards into the archive a single run writes (docs/scaling.md: SLURM).
+    ///
+    /// Exit codes: 0 the campaign ran and its archive was written (failed runs are data, and
+    /// are counted); 2 bad input, before any run; 3 the archive could not be written.
+    ///
+    /// Example: pdd montecarlo --dispersion data/montecarlo/reference-dispersion.json --n 10000 --seed 1 -o out/mc.h5
+    Montecarlo {
+        /// Device input file; default: the embedded reference device
+        config: Option<PathBuf>,
+        /// Dispersion file (JSON, format pddsim-dispersion/1; docs/montecarlo.md)
+        #[arg(long, value_name = "FILE")]
+        dispersion: PathBuf,
+        /// Runs of the whole campaign (every shard)
+        #[arg(long = "n", value_name = "N")]
+        runs: u64,
+        /// Seed of the campaign: run i draws from ChaCha8 seeded by SEED on stream i
+        #[arg(long, value_name = "SEED")]
+        seed: u64,
+        /// Run only shard I of N (1 <= I <= N), e.g. 2/4: runs floor(N_runs (I-1)/N) to floor(N_runs I/N) - 1
+        #[arg(long, value_name = "I/N")]
+        shard: Option<String>,
+        /// Replace a parameter or switch of the device first, as for pdd run (repeatable)
+        #[arg(long = "set", value_name = "PATH=VALUE[UNIT]")]
+        set: Vec<String>,
+        /// Relative tolerance of every run (IDA): at 1e-8 a metric carries about seven digits,
+        /// far beyond the sampling error of a percentile
+        #[arg(long, default_value_t = pddsim::workflows::montecarlo::DEFAULT_RTOL)]
+        rtol: f64,
+        /// Formulation and integrator of every run: cvode (the ODE form, about 2.3 times
+        /// faster per run) or ida (the DAE form of the reference runs); the two agree to the
+        /// tolerance (docs/montecarlo.md)
+        #[arg(long, value_enum, default_value = "cvode")]
+        solver: SolverChoice,
+        /// Threads (default: every core); the archive is the same for any number
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Print the statistics as JSON instead of tables
+        #[arg(long)]
+        json: bool,
+        /// HDF5 archive to write (format pddsim-montecarlo/1)
+        #[arg(short, long, value_name = "OUT.h5")]
+        output: Option<PathBuf>,
+    },
+    /// Join the shard archives of one Monte Carlo campaign into one archive.
+    ///
+    /// The shards must come from the same device, dispersion, seed, number of runs and
+    /// tolerances, and together hold every run once (in any order on the command line). The
+    /// merged archive's datasets (per-run data, envelopes, statistics) are identical, bit for
+    /// bit, to those of a single `pdd montecarlo` of the whole campaign; `pdd compare A.h5 B.h5`
+    /// of two Monte Carlo archives checks it.
+    ///
+    /// Example: pdd merge out/shard-1.h5 out/shard-2.h5 out/shard-3.h5 out/shard-4.h5 -o out/mc.h5
+    Merge {
+        /// Shard archives written by pdd montecarlo --shard
+        #[arg(required = true)]
+        shards: Vec<PathBuf>,
+        /// Merged archive to write
+        #[arg(short, long, value_name = "OUT.h5")]
+        output: PathBuf,
     },
     /// Key metrics over a grid of parameter values, every point run in parallel.
     ///
@@ -699,6 +777,19 @@ fn compare(
     allow_incomplete: bool,
 ) -> ExitCode {
     use pddsim::workflows::compare::{compare, CompareOptions};
+    use pddsim::workflows::montecarlo::{compare_archives, is_montecarlo_archive};
+    match (is_montecarlo_archive(reference), is_montecarlo_archive(other)) {
+        (true, true) => return compare_montecarlo(reference, other, compare_archives(reference, other), json),
+        (true, false) | (false, true) => {
+            let (mc, not) = if is_montecarlo_archive(reference) { (reference, other) } else { (other, reference) };
+            return input_error(format!(
+                "{} is a Monte Carlo archive and {} is not: pdd compare holds a Monte Carlo archive against another one only",
+                mc.display(),
+                not.display()
+            ));
+        }
+        (false, false) => {}
+    }
     // The values are checked (finite, >= 0, channels that exist) by `compare`, each error
     // naming its option.
     let mut opts =
@@ -1182,6 +1273,25 @@ fn main() -> ExitCode {
                 RunArgs { set, rtol, atol, solver, dt, dt_flight, t_end, time_limit, json, flight, conditions_from };
             run(&config, output, &args)
         }
+        Command::Montecarlo { config, dispersion, runs, seed, shard, set, rtol, solver, threads, json, output } => {
+            let formulation = match solver {
+                SolverChoice::Ida => Formulation::Ida,
+                SolverChoice::Cvode => Formulation::Cvode,
+            };
+            montecarlo(
+                &config,
+                &dispersion,
+                runs,
+                seed,
+                shard.as_deref(),
+                &set,
+                (formulation, rtol),
+                threads,
+                json,
+                output,
+            )
+        }
+        Command::Merge { shards, output } => merge(&shards, &output),
         Command::Sweep { config, vary, set, output, plot, time_limit, json } => {
             sweep(&config, &vary, &set, output, plot, time_limit, json)
         }
@@ -1388,6 +1498,123 @@ fn sweep(
         ExitCode::from(EXIT_INCOMPLETE)
     } else {
         ExitCode::SUCCESS
+    }
+}
+
+/// Two Monte Carlo archives: every dataset bit for bit (exit 1 on a difference).
+fn compare_montecarlo(
+    reference: &std::path::Path,
+    other: &std::path::Path,
+    differences: Result<Vec<String>, String>,
+    json: bool,
+) -> ExitCode {
+    let differences = match differences {
+        Ok(d) => d,
+        Err(e) => return input_error(e),
+    };
+    if json {
+        outln!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "reference": reference.display().to_string(),
+                "other": other.display().to_string(),
+                "identical": differences.is_empty(),
+                "differences": differences,
+            }))
+            .unwrap_or_default()
+        );
+    } else if differences.is_empty() {
+        outln!(
+            "identical: every dataset of {} and {} (per-run data, curves, envelopes, statistics) is the same, bit for bit",
+            reference.display(),
+            other.display()
+        );
+    } else {
+        outln!("{} datasets differ between {} and {}:", differences.len(), reference.display(), other.display());
+        for d in &differences {
+            outln!("  {d}");
+        }
+    }
+    if differences.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn montecarlo(
+    config: &Option<PathBuf>,
+    dispersion: &std::path::Path,
+    runs: u64,
+    seed: u64,
+    shard: Option<&str>,
+    set: &[String],
+    (formulation, rtol): (Formulation, f64),
+    threads: Option<usize>,
+    json: bool,
+    output: Option<PathBuf>,
+) -> ExitCode {
+    use pddsim::workflows::montecarlo::{Plan, Shard};
+    let plan = (|| -> Result<Plan, String> {
+        if threads == Some(0) {
+            return Err("--threads 0: give at least one thread".into());
+        }
+        let shard = shard.map(|s| Shard::parse(s, runs)).transpose()?.unwrap_or(Shard::WHOLE);
+        if let Some(out) = &output {
+            pddsim::io::archive::check_can_create(out).map_err(|e| e.to_string())?;
+        }
+        let (text, source) = read_input(config)?;
+        let dispersion_text = std::fs::read_to_string(dispersion)
+            .map_err(|e| format!("--dispersion {}: cannot read: {e}", dispersion.display()))?;
+        Plan::new(
+            &text,
+            &source,
+            set,
+            &dispersion_text,
+            &dispersion.display().to_string(),
+            runs,
+            seed,
+            shard,
+            formulation,
+            rtol,
+        )
+    })();
+    let plan = match plan {
+        Ok(p) => p,
+        Err(e) => return input_error(e),
+    };
+    let campaign = match plan.run(threads) {
+        Ok(c) => c,
+        Err(e) => return input_error(e),
+    };
+    let stats = campaign.statistics();
+    if json {
+        outln!("{}", serde_json::to_string_pretty(&campaign.to_json(&stats)).unwrap_or_default());
+    } else {
+        out!("{}", campaign.table(&stats));
+    }
+    if write_batch_archive(&output, |out, line| campaign.write_archive(out, line)) {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(EXIT_RUN)
+    }
+}
+
+fn merge(shards: &[PathBuf], output: &std::path::Path) -> ExitCode {
+    if let Err(e) = pddsim::io::archive::check_can_create(output) {
+        return input_error(e);
+    }
+    let campaign = match pddsim::workflows::montecarlo::merge(shards) {
+        Ok(c) => c,
+        Err(e) => return input_error(e),
+    };
+    let stats = campaign.statistics();
+    out!("{}", campaign.table(&stats));
+    if write_batch_archive(&Some(output.to_path_buf()), |out, line| campaign.write_archive(out, line)) {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(EXIT_RUN)
     }
 }
 

@@ -453,6 +453,56 @@ impl ArchiveWriter {
         self.finish_dataset(&ds, &full, units, description)
     }
 
+    /// Writes a 1-D `i64` dataset (indices, counts).
+    pub fn write_i64_1d(&mut self, path: &str, data: &[i64], units: &str, description: &str) -> Result<()> {
+        let (group, leaf, full) = self.prepare_dataset(path, units, description)?;
+        let ds = group
+            .new_dataset::<i64>()
+            .obj_track_times(false)
+            .create_intermediate_group(false)
+            .shape([data.len()])
+            .create(leaf)
+            .map_err(hdf5_err(&self.tmp_path, &full, "create dataset"))?;
+        ds.as_writer().write_raw(data).map_err(hdf5_err(&self.tmp_path, &full, "write dataset"))?;
+        self.finish_dataset(&ds, &full, units, description)
+    }
+
+    /// Writes a 2-D `f32` dataset of `rows` x `cols` from row-major `data`, chunked by rows
+    /// and compressed (shuffle and deflate: the same bytes for the same data), for large
+    /// tables of curves whose seventh digit nobody reads.
+    pub fn write_f32_2d_compressed(
+        &mut self,
+        path: &str,
+        data: &[f32],
+        rows: usize,
+        cols: usize,
+        units: &str,
+        description: &str,
+    ) -> Result<()> {
+        let expected = rows.saturating_mul(cols);
+        if expected != data.len() {
+            return Err(ArchiveError::Shape {
+                file: self.tmp_path.clone(),
+                object: path.to_string(),
+                expected,
+                found: data.len(),
+            });
+        }
+        let (group, leaf, full) = self.prepare_dataset(path, units, description)?;
+        let ds = group
+            .new_dataset::<f32>()
+            .obj_track_times(false)
+            .create_intermediate_group(false)
+            .shape([rows, cols])
+            .chunk([rows.clamp(1, 256), cols.max(1)])
+            .shuffle()
+            .deflate(4)
+            .create(leaf)
+            .map_err(hdf5_err(&self.tmp_path, &full, "create dataset"))?;
+        ds.as_writer().write_raw(data).map_err(hdf5_err(&self.tmp_path, &full, "write dataset"))?;
+        self.finish_dataset(&ds, &full, units, description)
+    }
+
     /// Writes a 1-D dataset of variable-length UTF-8 strings.
     pub fn write_str_1d<S: AsRef<str>>(
         &mut self,
@@ -791,6 +841,45 @@ impl ArchiveReader {
         self.check_float(&ds, &full)?;
         let values = ds.read_raw::<f64>().map_err(hdf5_err(&self.path, &full, "read dataset"))?;
         Ok((values, shape[0], shape[1]))
+    }
+
+    /// Reads a 1-D integer dataset.
+    pub fn read_i64_1d(&self, path: &str) -> Result<Vec<i64>> {
+        let (ds, full) = self.dataset(path)?;
+        self.check_shape(&ds, &full, 1)?;
+        ds.read_raw::<i64>().map_err(hdf5_err(&self.path, &full, "read dataset"))
+    }
+
+    /// A dataset's values as bytes, with its type's name and its shape: numbers in their
+    /// stored type's little-endian bytes, strings as UTF-8 each ended by a NUL. Two datasets
+    /// with the same bytes, type and shape hold the same data (NaN included, bit for bit).
+    pub fn dataset_bytes(&self, path: &str) -> Result<(String, Vec<usize>, Vec<u8>)> {
+        use hdf5::types::{FloatSize, IntSize};
+        let (ds, full) = self.dataset(path)?;
+        let desc = ds.dtype().and_then(|t| t.to_descriptor()).map_err(hdf5_err(&self.path, &full, "read datatype"))?;
+        let read = hdf5_err(&self.path, &full, "read dataset");
+        let bytes: Vec<u8> = match &desc {
+            TypeDescriptor::Float(FloatSize::U4) => {
+                ds.read_raw::<f32>().map_err(read)?.iter().flat_map(|x| x.to_le_bytes()).collect()
+            }
+            TypeDescriptor::Float(_) => {
+                ds.read_raw::<f64>().map_err(read)?.iter().flat_map(|x| x.to_le_bytes()).collect()
+            }
+            TypeDescriptor::Integer(IntSize::U8) | TypeDescriptor::Integer(_) | TypeDescriptor::Unsigned(_) => {
+                ds.read_raw::<i64>().map_err(read)?.iter().flat_map(|x| x.to_le_bytes()).collect()
+            }
+            _ => read_strings(&self.path, &ds, &full)?
+                .iter()
+                .flat_map(|s| s.as_bytes().iter().copied().chain(std::iter::once(0)))
+                .collect(),
+        };
+        Ok((format!("{desc}"), ds.shape(), bytes))
+    }
+
+    /// The shape of a dataset.
+    pub fn shape(&self, path: &str) -> Result<Vec<usize>> {
+        let (ds, _) = self.dataset(path)?;
+        Ok(ds.shape())
     }
 
     /// Reads a scalar floating-point dataset.

@@ -61,17 +61,7 @@ pub fn default_options(device: &Device) -> RunOptions {
 /// Runs every run of `runs` on every core; the results in their order. `label` names the batch
 /// on the progress bar (e.g. "sweep").
 pub fn run_batch(runs: &[RunSpec], label: &str) -> Vec<BatchResult> {
-    let bar = progress_bar(runs.len(), label);
-    let results = runs
-        .par_iter()
-        .map(|spec| {
-            let result = run_one(spec);
-            bar.inc(1);
-            result
-        })
-        .collect();
-    bar.finish_and_clear();
-    results
+    run_indexed(runs.len(), label, |i| run_one(&runs[i]))
 }
 
 /// Runs every device with the same options (see [`run_batch`]).
@@ -80,18 +70,40 @@ pub fn run_devices(devices: &[Device], options: &RunOptions, label: &str) -> Vec
     run_batch(&runs, label)
 }
 
+/// `job(i)` for every i below `n`, on the current rayon pool (every core unless the caller
+/// installed a smaller one), with the progress bar; the results in the order of i. The job
+/// must not panic (wrap it in [`catch_panic`] when it may).
+pub fn run_indexed<T: Send>(n: usize, label: &str, job: impl Fn(usize) -> T + Sync) -> Vec<T> {
+    let bar = progress_bar(n, label);
+    let results = (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let result = job(i);
+            bar.inc(1);
+            result
+        })
+        .collect();
+    bar.finish_and_clear();
+    results
+}
+
+/// `f()`, or the message of its panic: a defect in one run is kept as that run's failure so that
+/// the other runs go on.
+pub fn catch_panic<R>(f: impl FnOnce() -> R) -> Result<R, String> {
+    catch_unwind(AssertUnwindSafe(f)).map_err(|payload| {
+        payload
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| payload.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "no message".to_string())
+    })
+}
+
 fn run_one(spec: &RunSpec) -> BatchResult {
-    match catch_unwind(AssertUnwindSafe(|| simulate(&spec.device, &spec.options))) {
+    match catch_panic(|| simulate(&spec.device, &spec.options)) {
         Ok(Ok(result)) => Ok(result),
         Ok(Err(e)) => Err(RunFailure::Simulation(e)),
-        Err(payload) => {
-            let message = payload
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| payload.downcast_ref::<String>().cloned())
-                .unwrap_or_else(|| "no message".to_string());
-            Err(RunFailure::Panic(message))
-        }
+        Err(message) => Err(RunFailure::Panic(message)),
     }
 }
 
@@ -99,7 +111,7 @@ fn progress_bar(len: usize, label: &str) -> ProgressBar {
     // The stderr target draws nothing when stderr is not a terminal.
     let bar = ProgressBar::with_draw_target(Some(len as u64), ProgressDrawTarget::stderr());
     if let Ok(style) =
-        ProgressStyle::with_template("{prefix} [{bar:40}] {pos}/{len} runs, {elapsed} elapsed, ~{eta} left")
+        ProgressStyle::with_template("{prefix} [{bar:40}] {pos}/{len} runs, {per_sec}, {elapsed} elapsed, ~{eta} left")
     {
         bar.set_style(style.progress_chars("=> "));
     }

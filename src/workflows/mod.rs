@@ -19,6 +19,7 @@ pub mod discrepancy;
 pub mod error;
 pub mod export;
 pub mod metrics;
+pub mod montecarlo;
 pub mod plot;
 pub mod report;
 pub mod run;
