@@ -292,6 +292,11 @@ enum Command {
     /// printed, one a line; without -o they go to the folder out/plots (created if missing).
     /// Each figure is drawn under a temporary name and renamed when complete.
     ///
+    /// A Monte Carlo archive (pdd montecarlo, pdd merge) gets its own two figures:
+    /// envelopes (the 1, 5, 50, 95 and 99 % percentiles of the pressures, the pack velocity,
+    /// the mount load and the GG temperature against time) and histograms (every metric, with
+    /// its 1, 50 and 99 % percentiles marked).
+    ///
     /// Example: pdd plot out/reference.h5 --measured firing.csv --channel mdot_orifices -o out/plots
     Plot {
         /// Run archives to plot (overlaid)
@@ -629,9 +634,13 @@ enum Command {
     /// peak, maximum reaction force, compressibility, ejection velocity: the pack's exit
     /// velocity at pack-out).
     ///
+    /// A Monte Carlo archive (pdd montecarlo, pdd merge) gets the campaign's report: its seed
+    /// and solver, how every run ended, the dispersion as specified and as drawn, every
+    /// metric's mean, sigma and percentiles with 95 % intervals, the envelopes and histograms.
+    ///
     /// Example: pdd report out/reference.h5 --measured firing.csv -o out/report
     Report {
-        /// Run archive
+        /// Run archive, or a Monte Carlo archive
         run: PathBuf,
         /// Measured CSV files of the same test
         #[arg(long)]
@@ -1204,7 +1213,28 @@ fn main() -> ExitCode {
             let default_dir = output.is_none();
             let out_dir = output.unwrap_or_else(|| PathBuf::from(PLOT_DIR_DEFAULT));
             let opts = pddsim::workflows::plot::PlotOptions { measured, channels: channel, out_dir };
-            match pddsim::workflows::plot::plot(&runs, &opts) {
+            let montecarlo: Vec<&PathBuf> =
+                runs.iter().filter(|r| pddsim::workflows::montecarlo::is_montecarlo_archive(r)).collect();
+            let plotted = match (montecarlo.as_slice(), runs.len()) {
+                ([], _) => pddsim::workflows::plot::plot(&runs, &opts),
+                ([mc], 1) if opts.measured.is_empty() && opts.channels.is_empty() => {
+                    pddsim::workflows::plot::check_output_dir("-o", &opts.out_dir)
+                        .and_then(|()| pddsim::workflows::montecarlo::figures::plot(mc, &opts.out_dir))
+                }
+                ([mc], 1) => {
+                    return input_error(format!(
+                        "{}: a Monte Carlo archive is plotted on its own (envelopes and histograms); --measured and --channel are for run archives",
+                        mc.display()
+                    ))
+                }
+                (mc, _) => {
+                    return input_error(format!(
+                        "{}: a Monte Carlo archive is plotted on its own, not overlaid with other archives",
+                        mc[0].display()
+                    ))
+                }
+            };
+            match plotted {
                 Ok(files) => {
                     for f in &files {
                         outln!("{}", f.display());
@@ -1235,6 +1265,25 @@ fn main() -> ExitCode {
             match written {
                 Ok(path) => {
                     eprintln!("wrote {}", path.display());
+                    ExitCode::SUCCESS
+                }
+                Err(e) => input_error(e),
+            }
+        }
+        Command::Report { run, measured, output } if pddsim::workflows::montecarlo::is_montecarlo_archive(&run) => {
+            if !measured.is_empty() {
+                return input_error(format!(
+                    "{}: a Monte Carlo archive is reported on its own; --measured is for a run archive",
+                    run.display()
+                ));
+            }
+            match pddsim::workflows::montecarlo::report::report(&run, &output) {
+                Ok(out) => {
+                    if let Some(w) = &out.warning {
+                        eprintln!("{}", w.replacen("WARNING: ", "warning: ", 1));
+                    }
+                    outln!("{}", out.html.display());
+                    outln!("{}", out.markdown.display());
                     ExitCode::SUCCESS
                 }
                 Err(e) => input_error(e),

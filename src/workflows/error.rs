@@ -77,6 +77,8 @@ pub enum Error {
     Config(ConfigError),
     /// A run a workflow made (`pdd synth`) failed.
     Simulation(SimError),
+    /// A Monte Carlo archive that cannot be read as one (the message names the file).
+    Campaign(String),
 }
 
 impl fmt::Display for Error {
@@ -116,6 +118,7 @@ impl fmt::Display for Error {
             Self::BadOption { option, value, reason } => write!(f, "{option} {value}: {reason}"),
             Self::Config(e) => write!(f, "{e}"),
             Self::Simulation(e) => write!(f, "the run failed: {e}"),
+            Self::Campaign(m) => write!(f, "{m}"),
         }
     }
 }

@@ -362,7 +362,7 @@ fn read_contents(path: &Path, measured: &[PathBuf]) -> Result<Contents, Error> {
     })
 }
 
-fn esc(s: &str) -> String {
+pub(crate) fn esc(s: &str) -> String {
     let mut out = String::with_capacity(s.len());
     for c in s.chars() {
         match c {
@@ -378,18 +378,18 @@ fn esc(s: &str) -> String {
 }
 
 /// Markdown table cells: pipes and line breaks would break the row.
-fn md(s: &str) -> String {
+pub(crate) fn md(s: &str) -> String {
     s.replace('|', "\\|").replace(['\n', '\r'], " ")
 }
 
 /// A table in both formats from one description.
-struct Table {
-    head: Vec<&'static str>,
-    rows: Vec<Vec<String>>,
+pub(crate) struct Table {
+    pub(crate) head: Vec<&'static str>,
+    pub(crate) rows: Vec<Vec<String>>,
 }
 
 impl Table {
-    fn html(&self) -> String {
+    pub(crate) fn html(&self) -> String {
         let mut s = String::from("<table>\n<thead><tr>");
         for h in &self.head {
             let _ = write!(s, "<th>{}</th>", esc(h));
@@ -406,7 +406,7 @@ impl Table {
         s
     }
 
-    fn markdown(&self) -> String {
+    pub(crate) fn markdown(&self) -> String {
         let mut s = format!("| {} |\n", self.head.join(" | "));
         let _ = writeln!(s, "|{}", "---|".repeat(self.head.len()));
         for row in &self.rows {
@@ -512,7 +512,7 @@ fn sections(c: &Contents) -> Vec<(String, String, Table)> {
     out
 }
 
-const CSS: &str = "body{font-family:sans-serif;max-width:1700px;margin:1em auto;padding:0 1em;color:#222}\
+pub(crate) const CSS: &str = "body{font-family:sans-serif;max-width:1700px;margin:1em auto;padding:0 1em;color:#222}\
 table{border-collapse:collapse;margin:0.5em 0 1.5em}th,td{border:1px solid #bbb;padding:3px 8px;\
 text-align:left;vertical-align:top;font-size:14px}th{background:#eee}figure{margin:0}\
 figure svg{max-width:100%;height:auto}pre{background:#f6f6f6;padding:0.5em;overflow-x:auto;font-size:12px}";
@@ -544,7 +544,8 @@ fn incomplete_warning(c: &Contents) -> Option<String> {
     Some(s)
 }
 
-const WARNING_STYLE: &str = "border:3px solid #c00;background:#fee;color:#900;padding:0.6em 1em;font-weight:bold";
+pub(crate) const WARNING_STYLE: &str =
+    "border:3px solid #c00;background:#fee;color:#900;padding:0.6em 1em;font-weight:bold";
 
 fn html(c: &Contents, svg: &str) -> String {
     let title = if c.title.is_empty() {

@@ -15,8 +15,8 @@
 //! envelopes and the summary statistics.
 
 pub mod dispersion;
-// pub mod figures;
-// pub mod report;
+pub mod figures;
+pub mod report;
 pub mod statistics;
 
 use std::fmt::Write as _;
