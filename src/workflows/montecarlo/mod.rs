@@ -280,7 +280,7 @@ impl Plan {
         let run = catch_panic(|| -> Result<_, String> {
             let mut cfg = self.config.clone();
             for (p, v) in h.dispersion.parameters.iter().zip(&inputs) {
-                cfg.set(&p.path, *v).map_err(|e| format!("drawn input {} = {v:e} {}: {e}", p.path, p.si_unit))?;
+                cfg.set(&p.path, *v).map_err(|e| format!("drawn input {} = {v} {}: {e}", p.path, p.si_unit))?;
             }
             let device = Device::from_config(&cfg).map_err(|e| format!("drawn inputs: {e}"))?;
             simulate_at(&device, &self.options, &h.grid_s).map_err(|e| format!("the run failed: {e}"))
