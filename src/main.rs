@@ -217,6 +217,10 @@ enum Command {
         /// Skip the flight runs
         #[arg(long)]
         no_flight: bool,
+        /// Runs of the Monte Carlo throughput measurement (the example dispersion, rtol 1e-8,
+        /// every core, CVODE and IDA); 0 skips it
+        #[arg(long, default_value_t = 1000)]
+        montecarlo_runs: u64,
     },
     /// Prove the digits: a ladder of tolerances (1e-4 to 1e-12) with both IDA and CVODE.
     ///
@@ -681,7 +685,13 @@ fn load_device(config: &Option<PathBuf>) -> Result<(String, String, DeviceConfig
     Ok((text, source, cfg, device))
 }
 
-fn bench(config: &Option<PathBuf>, output: &std::path::Path, repeats: u32, no_flight: bool) -> ExitCode {
+fn bench(
+    config: &Option<PathBuf>,
+    output: &std::path::Path,
+    repeats: u32,
+    no_flight: bool,
+    montecarlo_runs: u64,
+) -> ExitCode {
     let (text, source, cfg, device) = match load_device(config) {
         Ok(x) => x,
         Err(code) => return code,
@@ -714,6 +724,36 @@ fn bench(config: &Option<PathBuf>, output: &std::path::Path, repeats: u32, no_fl
         }
     };
     out!("{}", pddsim::workflows::bench::bench_text(&runs, &costs));
+    let mut report = report;
+    if montecarlo_runs > 0 {
+        let mut rows = Vec::new();
+        outln!("\nMonte Carlo throughput: {montecarlo_runs} runs of the example dispersion at rtol 1e-8 on every core");
+        for formulation in [Formulation::Cvode, Formulation::Ida] {
+            eprintln!("timing a {montecarlo_runs}-run Monte Carlo with {}", formulation.name());
+            let dir = std::env::temp_dir();
+            match pddsim::workflows::montecarlo::throughput(&text, &source, montecarlo_runs, formulation, &dir) {
+                Ok(t) => {
+                    outln!(
+                        "  {:<5} {:>8.1} runs/s on {} threads ({:.2} s, archive {:.2} s): 10,000 runs in about {:.1} s",
+                        formulation.name(),
+                        t.runs_per_s,
+                        t.threads,
+                        t.run_s,
+                        t.archive_s,
+                        t.projected_10000_s
+                    );
+                    rows.push(t.json());
+                }
+                Err(e) => {
+                    outln!("  {:<5} not measured: {e}", formulation.name());
+                    rows.push(serde_json::json!({"solver": formulation.name(), "error": e}));
+                }
+            }
+        }
+        if let Some(obj) = report.as_object_mut() {
+            obj.insert("montecarlo".into(), serde_json::Value::Array(rows));
+        }
+    }
     let text = serde_json::to_string_pretty(&report).unwrap_or_default() + "\n";
     match pddsim::io::write_atomically(output, text.as_bytes()) {
         Ok(()) => {
@@ -1205,7 +1245,9 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Command::Converge { config, output, tightest, json } => converge(&config, output, tightest, json),
-        Command::Bench { config, output, repeats, no_flight } => bench(&config, &output, repeats, no_flight),
+        Command::Bench { config, output, repeats, no_flight, montecarlo_runs } => {
+            bench(&config, &output, repeats, no_flight, montecarlo_runs)
+        }
         Command::Compare { reference, other, rtol, atol, event_tol, output, json, allow_incomplete } => {
             compare(&reference, &other, rtol, &atol, event_tol, output, json, allow_incomplete)
         }

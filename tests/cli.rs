@@ -207,7 +207,7 @@ fn converge_shows_eight_digits_at_the_tightest_rungs() {
 fn bench_writes_the_documented_format_with_the_solver_counts_of_a_run() {
     let dir = scratch("bench");
     let out = dir.join("bench.json");
-    let o = pdd(&["bench", "--repeats", "1", "--no-flight", "-o", out.to_str().unwrap()]);
+    let o = pdd(&["bench", "--repeats", "1", "--no-flight", "--montecarlo-runs", "8", "-o", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     let table = String::from_utf8_lossy(&o.stdout);
     assert!(table.contains("Unit costs") && table.contains("ida   1e-10 E4"), "{table}");
@@ -223,6 +223,17 @@ fn bench_writes_the_documented_format_with_the_solver_counts_of_a_run() {
         // The runs' linear solver, whose costs lu_factor_us and lu_solve_us are.
         assert_eq!(c["linear_solver"], pddsim::model::simulate::NEWTON_LINEAR_SOLVER.name(), "unit_costs.{form}");
     }
+    // The Monte Carlo throughput: both solvers, every run complete, rates that add up.
+    let mc = v["montecarlo"].as_array().expect("montecarlo");
+    assert_eq!(mc.len(), 2);
+    for m in mc {
+        assert_eq!(m["runs"], 8, "{m}");
+        assert_eq!(m["complete_runs"], 8, "{m}");
+        let (rate, run_s) = (m["runs_per_s"].as_f64().unwrap(), m["run_s"].as_f64().unwrap());
+        assert!((rate * run_s - 8.0).abs() < 1e-9, "{m}");
+        assert!(m["projected_10000_runs_s"].as_f64().unwrap() > 1e4 / rate, "{m}");
+    }
+    assert!(table.contains("Monte Carlo throughput") && table.contains("runs/s"), "{table}");
     let runs = v["runs"].as_array().expect("runs");
     assert_eq!(runs.len(), 6, "IDA and CVODE at three tolerances");
     for r in runs {

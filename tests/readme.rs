@@ -109,7 +109,7 @@ fn every_command_of_the_readme_synopsis_runs_and_accepts_the_options_it_names() 
         vec!["plot", run_s, "-o", &plot_dir],
         vec!["report", run_s, "-o", &report_dir],
         vec!["export", run_s, "--csv", csv.to_str().unwrap()],
-        vec!["bench", "--repeats", "1", "--no-flight", "-o", bench.to_str().unwrap()],
+        vec!["bench", "--repeats", "1", "--no-flight", "--montecarlo-runs", "8", "-o", bench.to_str().unwrap()],
         vec!["synth", "-o", &shot, "--seed", "3"],
         vec!["calibrate", "--measured", &shot, "--fit", "gas_generator.heat.hc_GG", "-o", &cal_dir],
     ];

@@ -54,6 +54,10 @@ pub const DEFAULT_RTOL: f64 = 1e-8;
 /// Most runs of one campaign.
 pub const MAX_RUNS: u64 = 10_000_000;
 
+/// The example dispersion of the reference device (`data/montecarlo/reference-dispersion.json`),
+/// embedded for `pdd bench`'s Monte Carlo throughput.
+pub const EXAMPLE_DISPERSION: &str = include_str!("../../../data/montecarlo/reference-dispersion.json");
+
 /// A share of a campaign: shard `index` (1-based) of `count`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Shard {
@@ -948,4 +952,81 @@ fn datasets(r: &ArchiveReader, group: &str) -> Result<Vec<String>, ArchiveError>
 /// Whether an HDF5 file is a Monte Carlo archive (its root `format`).
 pub fn is_montecarlo_archive(path: &Path) -> bool {
     ArchiveReader::open(path).and_then(|a| a.attr_str("/", "format")).is_ok_and(|f| f == FORMAT)
+}
+
+/// What a campaign costs on this machine (`pdd bench`): runs per second on every core, and
+/// the archive's writing.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Throughput {
+    pub runs: u64,
+    pub threads: usize,
+    pub formulation: Formulation,
+    pub rtol: f64,
+    /// The runs, wall clock.
+    pub run_s: f64,
+    /// Writing the archive of those runs, wall clock.
+    pub archive_s: f64,
+    pub runs_per_s: f64,
+    /// 10,000 runs at this rate, with the archive's cost scaled by the runs.
+    pub projected_10000_s: f64,
+    pub complete: usize,
+}
+
+/// Times a campaign of `runs` runs of the device in `text` with the example dispersion, at
+/// rtol 1e-8 with `formulation`, on every core, and the writing of its archive (to a file in
+/// `scratch_dir`, removed after).
+pub fn throughput(
+    text: &str,
+    source: &str,
+    runs: u64,
+    formulation: Formulation,
+    scratch_dir: &Path,
+) -> Result<Throughput, String> {
+    let plan = Plan::new(
+        text,
+        source,
+        &[],
+        EXAMPLE_DISPERSION,
+        "the example dispersion",
+        runs,
+        1,
+        Shard::WHOLE,
+        formulation,
+        DEFAULT_RTOL,
+    )?;
+    let campaign = plan.run(None)?;
+    let file = scratch_dir.join(format!("pdd-bench-montecarlo-{}.h5", std::process::id()));
+    let start = Instant::now();
+    let written = campaign.write_archive(&file, "pdd bench");
+    let archive_s = start.elapsed().as_secs_f64();
+    let _ = std::fs::remove_file(&file);
+    written.map_err(|e| e.to_string())?;
+    let runs_per_s = runs as f64 / campaign.elapsed_s;
+    Ok(Throughput {
+        runs,
+        threads: campaign.threads,
+        formulation,
+        rtol: DEFAULT_RTOL,
+        run_s: campaign.elapsed_s,
+        archive_s,
+        runs_per_s,
+        projected_10000_s: 1e4 / runs_per_s + archive_s * 1e4 / runs as f64,
+        complete: campaign.records.iter().filter(|r| r.complete).count(),
+    })
+}
+
+impl Throughput {
+    pub fn json(&self) -> Value {
+        json!({
+            "runs": self.runs,
+            "threads": self.threads,
+            "solver": self.formulation.name(),
+            "rtol": self.rtol,
+            "run_s": self.run_s,
+            "archive_s": self.archive_s,
+            "runs_per_s": self.runs_per_s,
+            "projected_10000_runs_s": self.projected_10000_s,
+            "complete_runs": self.complete,
+        })
+    }
 }
