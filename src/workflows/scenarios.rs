@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use serde_json::{json, Value};
 
 use crate::config::{units, Device, DeviceConfig, TestKind};
-use crate::io::archive::{ArchiveError, ArchiveWriter};
+use crate::io::archive::ArchiveError;
 use crate::workflows::batch::{self, RunSpec};
 use crate::workflows::check::{load_edited, EditedInput};
 use crate::workflows::metrics::{Metric, ALL};
@@ -443,10 +443,7 @@ impl Scenarios {
     /// Writes the scenarios as an HDF5 file (`pddsim-scenarios/1`, docs/sweep.md), whole or
     /// not at all.
     pub fn write_archive(&self, path: &Path, command_line: &str) -> Result<PathBuf, ArchiveError> {
-        let mut w = ArchiveWriter::create(path)?;
-        w.set_attr_str("/", "format", FORMAT)?;
-        w.set_attr_str("/", "created_utc", &crate::io::run_archive::utc_now())?;
-        w.set_attr_str("/", "command_line", command_line)?;
+        let mut w = crate::io::run_archive::create_study_archive(path, FORMAT, command_line)?;
         w.set_attr_f64("/", "p_gg_failure_pa", P_GG_FAILURE_PA)?;
         write_input(&mut w, &self.base, &self.sets)?;
         let col = |f: &dyn Fn(&ScenarioRun) -> f64| self.runs.iter().map(f).collect::<Vec<f64>>();

@@ -502,14 +502,10 @@ pub fn write_hdf5(
     device_json: &str,
     command_line: &str,
 ) -> Result<(), String> {
-    use crate::io::archive::ArchiveWriter;
     let e = |x: crate::io::archive::ArchiveError| x.to_string();
-    let mut w = ArchiveWriter::create(path).map_err(e)?;
+    let mut w = crate::io::run_archive::create_study_archive(path, FORMAT, command_line).map_err(e)?;
     let np = study.paths.len();
     let nm = ALL.len();
-    w.set_attr_str("/", "format", FORMAT).map_err(e)?;
-    w.set_attr_str("/", "created_utc", &crate::io::run_archive::utc_now()).map_err(e)?;
-    w.set_attr_str("/", "command_line", command_line).map_err(e)?;
     w.write_scalar_str("/device", device_json, "-", "the device file the study ran (JSON)").map_err(e)?;
     w.write_str_1d("/parameters", &study.paths, "-", "dotted paths of the parameters").map_err(e)?;
     w.write_str_1d("/parameter_units", &study.units, "-", "SI unit of each parameter").map_err(e)?;

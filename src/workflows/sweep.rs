@@ -524,10 +524,7 @@ impl Sweep {
     /// Writes the sweep as an HDF5 file (`pddsim-sweep/1`, docs/sweep.md), whole or not at
     /// all. `command_line` is recorded.
     pub fn write_archive(&self, path: &Path, command_line: &str) -> Result<PathBuf, ArchiveError> {
-        let mut w = ArchiveWriter::create(path)?;
-        w.set_attr_str("/", "format", FORMAT)?;
-        w.set_attr_str("/", "created_utc", &crate::io::run_archive::utc_now())?;
-        w.set_attr_str("/", "command_line", command_line)?;
+        let mut w = crate::io::run_archive::create_study_archive(path, FORMAT, command_line)?;
         write_input(&mut w, &self.base, &self.sets)?;
         let paths: Vec<&str> = self.axes.iter().map(|a| a.path.as_str()).collect();
         w.write_str_1d("/axes/path", &paths, "-", "dotted path of each varied parameter, in --vary order")?;

@@ -11,4 +11,4 @@ pub(crate) mod test_support;
 pub use read::{
     event_code, is_hdf5_file, Parameter, ReadError, RunChannel, RunData, RunStatus, MISSING_EVENTS_SEPARATOR,
 };
-pub use write::{sha256_hex, utc_now, write_run_archive, RunInput, FORMAT};
+pub use write::{create_study_archive, sha256_hex, utc_now, write_run_archive, RunInput, FORMAT};

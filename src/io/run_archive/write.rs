@@ -30,6 +30,17 @@ pub fn sha256_hex(text: &str) -> String {
     Sha256::digest(text.as_bytes()).iter().map(|b| format!("{b:02x}")).collect()
 }
 
+/// Creates the file of a study (a sweep, the scenarios, a sensitivity study, a Monte Carlo
+/// campaign) with the root attributes every such file carries: `format`, `created_utc` and
+/// `command_line` (docs/hdf5-layout.md).
+pub fn create_study_archive(path: &Path, format: &str, command_line: &str) -> Result<ArchiveWriter, ArchiveError> {
+    let mut w = ArchiveWriter::create(path)?;
+    w.set_attr_str("/", "format", format)?;
+    w.set_attr_str("/", "created_utc", &utc_now())?;
+    w.set_attr_str("/", "command_line", command_line)?;
+    Ok(w)
+}
+
 /// The current time as ISO 8601 UTC (civil date from the Unix day count).
 pub fn utc_now() -> String {
     let secs =

@@ -498,10 +498,7 @@ impl Campaign {
     pub fn write_archive(&self, path: &Path, command_line: &str) -> Result<PathBuf, ArchiveError> {
         let h = &self.header;
         let stats = self.statistics();
-        let mut w = ArchiveWriter::create(path)?;
-        w.set_attr_str("/", "format", FORMAT)?;
-        w.set_attr_str("/", "created_utc", &crate::io::run_archive::utc_now())?;
-        w.set_attr_str("/", "command_line", command_line)?;
+        let mut w = crate::io::run_archive::create_study_archive(path, FORMAT, command_line)?;
         w.set_attr_str("/", "shard", &self.shard)?;
         w.write_scalar_str(
             "/input/device_json",
