@@ -1320,28 +1320,14 @@ fn main() -> ExitCode {
                 ));
             }
             match pddsim::workflows::montecarlo::report::report(&run, &output) {
-                Ok(out) => {
-                    if let Some(w) = &out.warning {
-                        eprintln!("{}", w.replacen("WARNING: ", "warning: ", 1));
-                    }
-                    outln!("{}", out.html.display());
-                    outln!("{}", out.markdown.display());
-                    ExitCode::SUCCESS
-                }
+                Ok(out) => report_written(&out.html, &out.markdown, out.warning.as_deref()),
                 Err(e) => input_error(e),
             }
         }
         Command::Report { run, measured, output } => {
             let opts = pddsim::workflows::report::ReportOptions { measured, out_dir: output };
             match pddsim::workflows::report::report(&run, &opts) {
-                Ok(out) => {
-                    if let Some(w) = &out.warning {
-                        eprintln!("{}", w.replacen("WARNING: ", "warning: ", 1));
-                    }
-                    outln!("{}", out.html.display());
-                    outln!("{}", out.markdown.display());
-                    ExitCode::SUCCESS
-                }
+                Ok(out) => report_written(&out.html, &out.markdown, out.warning.as_deref()),
                 Err(e) => input_error(e),
             }
         }
@@ -1590,6 +1576,16 @@ fn sweep(
     } else {
         ExitCode::SUCCESS
     }
+}
+
+/// A report's files, one a line, and its warning on stderr.
+fn report_written(html: &std::path::Path, markdown: &std::path::Path, warning: Option<&str>) -> ExitCode {
+    if let Some(w) = warning {
+        eprintln!("{}", w.replacen("WARNING: ", "warning: ", 1));
+    }
+    outln!("{}", html.display());
+    outln!("{}", markdown.display());
+    ExitCode::SUCCESS
 }
 
 /// Two Monte Carlo archives: every dataset bit for bit (exit 1 on a difference).

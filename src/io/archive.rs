@@ -408,16 +408,50 @@ impl ArchiveWriter {
         write_str_attr(&self.tmp_path, ds, full, "description", description)
     }
 
-    /// Writes a 1-D `f64` dataset.
-    pub fn write_f64_1d(&mut self, path: &str, data: &[f64], units: &str, description: &str) -> Result<()> {
+    fn write_1d<T: hdf5::H5Type>(&mut self, path: &str, data: &[T], units: &str, description: &str) -> Result<()> {
         let (group, leaf, full) = self.prepare_dataset(path, units, description)?;
         let ds = group
-            .new_dataset::<f64>()
+            .new_dataset::<T>()
             .obj_track_times(false)
             .create_intermediate_group(false)
             .shape([data.len()])
             .create(leaf)
             .map_err(hdf5_err(&self.tmp_path, &full, "create dataset"))?;
+        ds.as_writer().write_raw(data).map_err(hdf5_err(&self.tmp_path, &full, "write dataset"))?;
+        self.finish_dataset(&ds, &full, units, description)
+    }
+
+    /// Writes a 1-D `f64` dataset.
+    pub fn write_f64_1d(&mut self, path: &str, data: &[f64], units: &str, description: &str) -> Result<()> {
+        self.write_1d(path, data, units, description)
+    }
+
+    /// A 2-D dataset of `rows` x `cols` from row-major `data`; `compressed` chunks it by rows
+    /// and compresses it (shuffle and deflate: the same bytes for the same data).
+    #[allow(clippy::too_many_arguments)]
+    fn write_2d<T: hdf5::H5Type>(
+        &mut self,
+        path: &str,
+        data: &[T],
+        (rows, cols): (usize, usize),
+        compressed: bool,
+        units: &str,
+        description: &str,
+    ) -> Result<()> {
+        let expected = rows.saturating_mul(cols);
+        if expected != data.len() {
+            return Err(ArchiveError::Shape {
+                file: self.tmp_path.clone(),
+                object: path.to_string(),
+                expected,
+                found: data.len(),
+            });
+        }
+        let (group, leaf, full) = self.prepare_dataset(path, units, description)?;
+        let builder = group.new_dataset::<T>().obj_track_times(false).create_intermediate_group(false);
+        let builder =
+            if compressed { builder.chunk([rows.clamp(1, 256), cols.max(1)]).shuffle().deflate(4) } else { builder };
+        let ds = builder.shape([rows, cols]).create(leaf).map_err(hdf5_err(&self.tmp_path, &full, "create dataset"))?;
         ds.as_writer().write_raw(data).map_err(hdf5_err(&self.tmp_path, &full, "write dataset"))?;
         self.finish_dataset(&ds, &full, units, description)
     }
@@ -432,39 +466,12 @@ impl ArchiveWriter {
         units: &str,
         description: &str,
     ) -> Result<()> {
-        let expected = rows.saturating_mul(cols);
-        if expected != data.len() {
-            return Err(ArchiveError::Shape {
-                file: self.tmp_path.clone(),
-                object: path.to_string(),
-                expected,
-                found: data.len(),
-            });
-        }
-        let (group, leaf, full) = self.prepare_dataset(path, units, description)?;
-        let ds = group
-            .new_dataset::<f64>()
-            .obj_track_times(false)
-            .create_intermediate_group(false)
-            .shape([rows, cols])
-            .create(leaf)
-            .map_err(hdf5_err(&self.tmp_path, &full, "create dataset"))?;
-        ds.as_writer().write_raw(data).map_err(hdf5_err(&self.tmp_path, &full, "write dataset"))?;
-        self.finish_dataset(&ds, &full, units, description)
+        self.write_2d(path, data, (rows, cols), false, units, description)
     }
 
     /// Writes a 1-D `i64` dataset (indices, counts).
     pub fn write_i64_1d(&mut self, path: &str, data: &[i64], units: &str, description: &str) -> Result<()> {
-        let (group, leaf, full) = self.prepare_dataset(path, units, description)?;
-        let ds = group
-            .new_dataset::<i64>()
-            .obj_track_times(false)
-            .create_intermediate_group(false)
-            .shape([data.len()])
-            .create(leaf)
-            .map_err(hdf5_err(&self.tmp_path, &full, "create dataset"))?;
-        ds.as_writer().write_raw(data).map_err(hdf5_err(&self.tmp_path, &full, "write dataset"))?;
-        self.finish_dataset(&ds, &full, units, description)
+        self.write_1d(path, data, units, description)
     }
 
     /// Writes a 2-D `f32` dataset of `rows` x `cols` from row-major `data`, chunked by rows
@@ -479,28 +486,7 @@ impl ArchiveWriter {
         units: &str,
         description: &str,
     ) -> Result<()> {
-        let expected = rows.saturating_mul(cols);
-        if expected != data.len() {
-            return Err(ArchiveError::Shape {
-                file: self.tmp_path.clone(),
-                object: path.to_string(),
-                expected,
-                found: data.len(),
-            });
-        }
-        let (group, leaf, full) = self.prepare_dataset(path, units, description)?;
-        let ds = group
-            .new_dataset::<f32>()
-            .obj_track_times(false)
-            .create_intermediate_group(false)
-            .shape([rows, cols])
-            .chunk([rows.clamp(1, 256), cols.max(1)])
-            .shuffle()
-            .deflate(4)
-            .create(leaf)
-            .map_err(hdf5_err(&self.tmp_path, &full, "create dataset"))?;
-        ds.as_writer().write_raw(data).map_err(hdf5_err(&self.tmp_path, &full, "write dataset"))?;
-        self.finish_dataset(&ds, &full, units, description)
+        self.write_2d(path, data, (rows, cols), true, units, description)
     }
 
     /// Writes a 1-D dataset of variable-length UTF-8 strings.

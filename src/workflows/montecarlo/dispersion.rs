@@ -351,44 +351,29 @@ impl Dispersion {
                     ))
                 }
             };
+            // A bounded support: min < max with its centre inside, both ends in range.
+            let interval = |min: f64, centre: Option<(&str, f64)>, max: f64| -> Result<(), String> {
+                let outside = centre.is_some_and(|(_, c)| c < min || c > max);
+                if min >= max || outside {
+                    let (with, centre) = match centre {
+                        Some((name, c)) => (format!(" with the {name} inside"), format!(", {name} {c}")),
+                        None => (String::new(), String::new()),
+                    };
+                    return Err(err(
+                        source,
+                        &at,
+                        format!("needs min < max{with} (min {min}{centre}, max {max} {})", s.unit),
+                    ));
+                }
+                check("min", min)?;
+                check("max", max)
+            };
             match marginal {
                 Marginal::Normal { mean, .. } => check("mean", mean)?,
                 Marginal::Lognormal { median, .. } => check("median", median)?,
-                Marginal::TruncatedNormal { mean, min, max, .. } => {
-                    if min >= max || mean < min || mean > max {
-                        return Err(err(
-                            source,
-                            &at,
-                            format!(
-                                "needs min < max with the mean inside (min {min}, mean {mean}, max {max} {})",
-                                s.unit
-                            ),
-                        ));
-                    }
-                    check("min", min)?;
-                    check("max", max)?;
-                }
-                Marginal::Uniform { min, max } => {
-                    if min >= max {
-                        return Err(err(source, &at, format!("needs min < max (min {min}, max {max} {})", s.unit)));
-                    }
-                    check("min", min)?;
-                    check("max", max)?;
-                }
-                Marginal::Triangular { min, mode, max } => {
-                    if min >= max || mode < min || mode > max {
-                        return Err(err(
-                            source,
-                            &at,
-                            format!(
-                                "needs min < max with the mode inside (min {min}, mode {mode}, max {max} {})",
-                                s.unit
-                            ),
-                        ));
-                    }
-                    check("min", min)?;
-                    check("max", max)?;
-                }
+                Marginal::TruncatedNormal { mean, min, max, .. } => interval(min, Some(("mean", mean)), max)?,
+                Marginal::Uniform { min, max } => interval(min, None, max)?,
+                Marginal::Triangular { min, mode, max } => interval(min, Some(("mode", mode)), max)?,
             }
             let text = |k: &str| obj.get(k).and_then(Value::as_str).unwrap_or("").to_string();
             parameters.push(Dispersed {

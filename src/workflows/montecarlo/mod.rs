@@ -391,37 +391,9 @@ impl Campaign {
             );
         }
         let _ = writeln!(s, "\nInputs (as drawn)");
-        let mut rows = Vec::new();
-        for (p, st) in h.dispersion.parameters.iter().zip(&stats.inputs) {
-            let (mean, sigma) = p.marginal.mean_and_sigma();
-            rows.push(vec![
-                p.path.clone(),
-                p.marginal.kind().to_string(),
-                p.si_unit.to_string(),
-                significant(p.nominal, 6),
-                significant(mean, 6),
-                significant(sigma, 4),
-                significant(st.mean, 6),
-                significant(st.std, 4),
-                significant(st.min, 6),
-                significant(st.max, 6),
-            ]);
-        }
-        let head: Vec<String> = [
-            "parameter",
-            "distribution",
-            "unit",
-            "nominal",
-            "mean",
-            "sigma",
-            "drawn mean",
-            "drawn sigma",
-            "min",
-            "max",
-        ]
-        .iter()
-        .map(|x| x.to_string())
-        .collect();
+        let rows: Vec<Vec<String>> =
+            h.dispersion.parameters.iter().zip(&stats.inputs).map(|(p, st)| input_row(p, st)).collect();
+        let head: Vec<String> = INPUT_COLUMNS.iter().map(|x| x.to_string()).collect();
         s.push_str(&columns(&head, &rows, &[0, 1, 2]));
         let _ = writeln!(s, "\nMetrics over the runs that reached them: mean, sigma and percentiles (95 % interval of the 1 % and 99 % percentiles)");
         let mut rows = Vec::new();
@@ -790,6 +762,27 @@ impl Campaign {
             threads: 0,
         })
     }
+}
+
+/// The columns of [`input_row`].
+pub(crate) const INPUT_COLUMNS: [&str; 9] =
+    ["parameter", "distribution", "SI unit", "nominal", "mean", "sigma", "drawn mean", "drawn sigma", "drawn range"];
+
+/// A dispersed parameter as specified beside its draws: the table `pdd montecarlo` prints and
+/// the report's.
+pub(crate) fn input_row(p: &dispersion::Dispersed, st: &Summary) -> Vec<String> {
+    let (mean, sigma) = p.marginal.mean_and_sigma();
+    vec![
+        p.path.clone(),
+        p.marginal.kind().to_string(),
+        p.si_unit.to_string(),
+        significant(p.nominal, 6),
+        significant(mean, 6),
+        significant(sigma, 4),
+        significant(st.mean, 6),
+        significant(st.std, 4),
+        format!("{} to {}", significant(st.min, 6), significant(st.max, 6)),
+    ]
 }
 
 fn summary_json(st: &Summary, unit: &str) -> Value {

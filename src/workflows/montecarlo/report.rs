@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use super::figures::{envelopes_figure, histograms_figure};
 use super::statistics::PERCENTILES;
-use super::{Campaign, Statistics};
+use super::{input_row, Campaign, Statistics, INPUT_COLUMNS};
 use crate::io::archive::ArchiveReader;
 use crate::workflows::metrics::ALL;
 use crate::workflows::plot::{check_output_dir, figure_svg, write_figure};
@@ -71,39 +71,15 @@ fn sections(c: &Campaign, stats: &Statistics, provenance: &[(String, String)]) -
         .iter()
         .zip(&stats.inputs)
         .map(|(p, st)| {
-            let (mean, sigma) = p.marginal.mean_and_sigma();
-            vec![
-                p.path.clone(),
-                p.marginal.kind().into(),
-                p.si_unit.into(),
-                significant(p.nominal, 6),
-                significant(mean, 6),
-                significant(sigma, 4),
-                significant(st.mean, 6),
-                significant(st.std, 4),
-                format!("{} to {}", significant(st.min, 6), significant(st.max, 6)),
-                p.source.clone(),
-            ]
+            let mut row = input_row(p, st);
+            row.push(p.source.clone());
+            row
         })
         .collect();
     out.push(Section {
         heading: "Dispersion".into(),
         note: h.dispersion.description.clone(),
-        table: Table {
-            head: vec![
-                "parameter",
-                "distribution",
-                "SI unit",
-                "nominal",
-                "mean",
-                "sigma",
-                "drawn mean",
-                "drawn sigma",
-                "drawn range",
-                "source",
-            ],
-            rows,
-        },
+        table: Table { head: INPUT_COLUMNS.iter().copied().chain(["source"]).collect(), rows },
     });
     let k = h.dispersion.parameters.len();
     let mut rows = Vec::new();
