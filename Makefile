@@ -6,7 +6,7 @@ DEBIAN_PACKAGES := libsundials-dev libhdf5-dev libclang-dev pkg-config hdf5-tool
 export HDF5_DIR := /usr/lib/x86_64-linux-gnu/hdf5/serial
 PDD := target/release/pdd
 
-.PHONY: deps build run test check-linkage hidden-effect-data hidden-effect-table clean
+.PHONY: deps build run test test-slurm check-linkage hidden-effect-data hidden-effect-table clean
 
 deps:
 	@missing=""; for p in $(DEBIAN_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
@@ -32,6 +32,13 @@ check-linkage: build
 
 test: check-linkage
 	cargo test --release --locked
+	PDD=$(PDD) scripts/slurm-montecarlo.sh
+
+# A one-node SLURM cluster on this machine (slurm-wlm and munge from Debian, installed if missing)
+# runs the Monte Carlo as a 4-task job array and a merge job; the merged archive must be identical
+# to the single-machine run (docs/scaling.md). About 2 minutes.
+test-slurm: build
+	PDD=$(PDD) scripts/slurm-montecarlo.sh
 
 # The model-gap workflow on every seed of data/hidden-effect (make test runs two): writes the
 # confusion table of docs/effects.md to target/hidden-effect-confusion.md. About 30 minutes.
