@@ -333,8 +333,8 @@ say "SLURM $SLURM_VERSION up: node $NODE ($cpus CPUs, $mem MB) idle, controller 
 
 # ---------------------------------------------------------------------------------------------
 # The jobs. The batch scripts are written out in full (docs/scaling.md has them in general form).
-# Each array task runs pdd on the one CPU it was given (rayon would otherwise start a thread per
-# core of the node: task/none binds nothing) and records its own run time to the millisecond.
+# Each array task runs pdd on the one CPU it was given (--threads; pdd would otherwise start a
+# thread per core of the node: task/none binds nothing) and records its own run time.
 q() { printf '%q' "$1"; }
 cat >"$WORK/jobs/montecarlo-shard.sbatch" <<EOF
 #!/bin/bash
@@ -343,10 +343,9 @@ cat >"$WORK/jobs/montecarlo-shard.sbatch" <<EOF
 #SBATCH --chdir=$REPO
 #SBATCH --output=$WORK/logs/shard-%a.out
 set -euo pipefail
-export RAYON_NUM_THREADS=\${SLURM_CPUS_PER_TASK:-1}
 t0=\$(date +%s.%N)
 $(q "$PDD") montecarlo --dispersion $(q "$DISPERSION") --n $N_RUNS --seed $SEED \\
-    --shard \$SLURM_ARRAY_TASK_ID/$SHARDS -o $(q "$WORK")/shard-\$SLURM_ARRAY_TASK_ID.h5
+    --shard \$SLURM_ARRAY_TASK_ID/$SHARDS --threads \$SLURM_CPUS_PER_TASK -o $(q "$WORK")/shard-\$SLURM_ARRAY_TASK_ID.h5
 echo "pdd-seconds \$(awk -v a=\$t0 -v b=\$(date +%s.%N) 'BEGIN { printf "%.2f", b - a }')"
 EOF
 shard_list=""
