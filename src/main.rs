@@ -217,6 +217,10 @@ enum Command {
         /// Skip the flight runs
         #[arg(long)]
         no_flight: bool,
+        /// Runs of the Monte Carlo throughput measurement (the example dispersion, rtol 1e-8,
+        /// every core, CVODE and IDA); 0 skips it
+        #[arg(long, default_value_t = 1000)]
+        montecarlo_runs: u64,
     },
     /// Prove the digits: a ladder of tolerances (1e-4 to 1e-12) with both IDA and CVODE.
     ///
@@ -291,6 +295,11 @@ enum Command {
     /// overlaid; each --channel gets a figure of its own. The paths of the files written are
     /// printed, one a line; without -o they go to the folder out/plots (created if missing).
     /// Each figure is drawn under a temporary name and renamed when complete.
+    ///
+    /// A Monte Carlo archive (pdd montecarlo, pdd merge) gets its own two figures:
+    /// envelopes (the 1, 5, 50, 95 and 99 % percentiles of the pressures, the pack velocity,
+    /// the mount load and the GG temperature against time) and histograms (every metric, with
+    /// its 1, 50 and 99 % percentiles marked).
     ///
     /// Example: pdd plot out/reference.h5 --measured firing.csv --channel mdot_orifices -o out/plots
     Plot {
@@ -629,9 +638,13 @@ enum Command {
     /// peak, maximum reaction force, compressibility, ejection velocity: the pack's exit
     /// velocity at pack-out).
     ///
+    /// A Monte Carlo archive (pdd montecarlo, pdd merge) gets the campaign's report: its seed
+    /// and solver, how every run ended, the dispersion as specified and as drawn, every
+    /// metric's mean, sigma and percentiles with 95 % intervals, the envelopes and histograms.
+    ///
     /// Example: pdd report out/reference.h5 --measured firing.csv -o out/report
     Report {
-        /// Run archive
+        /// Run archive, or a Monte Carlo archive
         run: PathBuf,
         /// Measured CSV files of the same test
         #[arg(long)]
@@ -672,7 +685,13 @@ fn load_device(config: &Option<PathBuf>) -> Result<(String, String, DeviceConfig
     Ok((text, source, cfg, device))
 }
 
-fn bench(config: &Option<PathBuf>, output: &std::path::Path, repeats: u32, no_flight: bool) -> ExitCode {
+fn bench(
+    config: &Option<PathBuf>,
+    output: &std::path::Path,
+    repeats: u32,
+    no_flight: bool,
+    montecarlo_runs: u64,
+) -> ExitCode {
     let (text, source, cfg, device) = match load_device(config) {
         Ok(x) => x,
         Err(code) => return code,
@@ -705,6 +724,36 @@ fn bench(config: &Option<PathBuf>, output: &std::path::Path, repeats: u32, no_fl
         }
     };
     out!("{}", pddsim::workflows::bench::bench_text(&runs, &costs));
+    let mut report = report;
+    if montecarlo_runs > 0 {
+        let mut rows = Vec::new();
+        outln!("\nMonte Carlo throughput: {montecarlo_runs} runs of the example dispersion at rtol 1e-8 on every core");
+        for formulation in [Formulation::Cvode, Formulation::Ida] {
+            eprintln!("timing a {montecarlo_runs}-run Monte Carlo with {}", formulation.name());
+            let dir = std::env::temp_dir();
+            match pddsim::workflows::montecarlo::throughput(&text, &source, montecarlo_runs, formulation, &dir) {
+                Ok(t) => {
+                    outln!(
+                        "  {:<5} {:>8.1} runs/s on {} threads ({:.2} s, archive {:.2} s): 10,000 runs in about {:.1} s",
+                        formulation.name(),
+                        t.runs_per_s,
+                        t.threads,
+                        t.run_s,
+                        t.archive_s,
+                        t.projected_10000_s
+                    );
+                    rows.push(t.json());
+                }
+                Err(e) => {
+                    outln!("  {:<5} not measured: {e}", formulation.name());
+                    rows.push(serde_json::json!({"solver": formulation.name(), "error": e}));
+                }
+            }
+        }
+        if let Some(obj) = report.as_object_mut() {
+            obj.insert("montecarlo".into(), serde_json::Value::Array(rows));
+        }
+    }
     let text = serde_json::to_string_pretty(&report).unwrap_or_default() + "\n";
     match pddsim::io::write_atomically(output, text.as_bytes()) {
         Ok(()) => {
@@ -1196,7 +1245,9 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Command::Converge { config, output, tightest, json } => converge(&config, output, tightest, json),
-        Command::Bench { config, output, repeats, no_flight } => bench(&config, &output, repeats, no_flight),
+        Command::Bench { config, output, repeats, no_flight, montecarlo_runs } => {
+            bench(&config, &output, repeats, no_flight, montecarlo_runs)
+        }
         Command::Compare { reference, other, rtol, atol, event_tol, output, json, allow_incomplete } => {
             compare(&reference, &other, rtol, &atol, event_tol, output, json, allow_incomplete)
         }
@@ -1204,7 +1255,28 @@ fn main() -> ExitCode {
             let default_dir = output.is_none();
             let out_dir = output.unwrap_or_else(|| PathBuf::from(PLOT_DIR_DEFAULT));
             let opts = pddsim::workflows::plot::PlotOptions { measured, channels: channel, out_dir };
-            match pddsim::workflows::plot::plot(&runs, &opts) {
+            let montecarlo: Vec<&PathBuf> =
+                runs.iter().filter(|r| pddsim::workflows::montecarlo::is_montecarlo_archive(r)).collect();
+            let plotted = match (montecarlo.as_slice(), runs.len()) {
+                ([], _) => pddsim::workflows::plot::plot(&runs, &opts),
+                ([mc], 1) if opts.measured.is_empty() && opts.channels.is_empty() => {
+                    pddsim::workflows::plot::check_output_dir("-o", &opts.out_dir)
+                        .and_then(|()| pddsim::workflows::montecarlo::figures::plot(mc, &opts.out_dir))
+                }
+                ([mc], 1) => {
+                    return input_error(format!(
+                        "{}: a Monte Carlo archive is plotted on its own (envelopes and histograms); --measured and --channel are for run archives",
+                        mc.display()
+                    ))
+                }
+                (mc, _) => {
+                    return input_error(format!(
+                        "{}: a Monte Carlo archive is plotted on its own, not overlaid with other archives",
+                        mc[0].display()
+                    ))
+                }
+            };
+            match plotted {
                 Ok(files) => {
                     for f in &files {
                         outln!("{}", f.display());
@@ -1235,6 +1307,25 @@ fn main() -> ExitCode {
             match written {
                 Ok(path) => {
                     eprintln!("wrote {}", path.display());
+                    ExitCode::SUCCESS
+                }
+                Err(e) => input_error(e),
+            }
+        }
+        Command::Report { run, measured, output } if pddsim::workflows::montecarlo::is_montecarlo_archive(&run) => {
+            if !measured.is_empty() {
+                return input_error(format!(
+                    "{}: a Monte Carlo archive is reported on its own; --measured is for a run archive",
+                    run.display()
+                ));
+            }
+            match pddsim::workflows::montecarlo::report::report(&run, &output) {
+                Ok(out) => {
+                    if let Some(w) = &out.warning {
+                        eprintln!("{}", w.replacen("WARNING: ", "warning: ", 1));
+                    }
+                    outln!("{}", out.html.display());
+                    outln!("{}", out.markdown.display());
                     ExitCode::SUCCESS
                 }
                 Err(e) => input_error(e),
