@@ -36,7 +36,7 @@ test: check-linkage
 
 # A one-node SLURM cluster on this machine (slurm-wlm and munge from Debian, installed if missing)
 # runs the Monte Carlo as a 4-task job array and a merge job; the merged archive must be identical
-# to the single-machine run (docs/scaling.md). About 2 minutes.
+# to the single-machine run (docs/scaling.md). About 15 s once the packages are installed.
 test-slurm: build
 	PDD=$(PDD) scripts/slurm-montecarlo.sh
 
