@@ -1681,6 +1681,9 @@ fn montecarlo(
     } else {
         out!("{}", campaign.table(&stats));
     }
+    if output.is_none() {
+        eprintln!("note: no archive written; -o OUT.h5 keeps every run's inputs, metrics and curves (pdd plot, pdd report, pdd merge read it)");
+    }
     if write_batch_archive(&output, |out, line| campaign.write_archive(out, line)) {
         ExitCode::SUCCESS
     } else {
