@@ -477,7 +477,7 @@ enum Command {
         /// Replace a parameter or switch of the device first, as for pdd run (repeatable)
         #[arg(long = "set", value_name = "PATH=VALUE[UNIT]")]
         set: Vec<String>,
-        /// Relative tolerance of every run (IDA): at 1e-8 a metric carries about seven digits,
+        /// Relative tolerance of every run (either solver): at 1e-8 a metric carries about seven digits,
         /// far beyond the sampling error of a percentile
         #[arg(long, default_value_t = pddsim::workflows::montecarlo::DEFAULT_RTOL)]
         rtol: f64,
@@ -1320,14 +1320,14 @@ fn main() -> ExitCode {
                 ));
             }
             match pddsim::workflows::montecarlo::report::report(&run, &output) {
-                Ok(out) => report_written(&out.html, &out.markdown, out.warning.as_deref()),
+                Ok(out) => report_written(&out.html, &out.markdown, &out.figures, out.warning.as_deref()),
                 Err(e) => input_error(e),
             }
         }
         Command::Report { run, measured, output } => {
             let opts = pddsim::workflows::report::ReportOptions { measured, out_dir: output };
             match pddsim::workflows::report::report(&run, &opts) {
-                Ok(out) => report_written(&out.html, &out.markdown, out.warning.as_deref()),
+                Ok(out) => report_written(&out.html, &out.markdown, &out.figures, out.warning.as_deref()),
                 Err(e) => input_error(e),
             }
         }
@@ -1579,12 +1579,20 @@ fn sweep(
 }
 
 /// A report's files, one a line, and its warning on stderr.
-fn report_written(html: &std::path::Path, markdown: &std::path::Path, warning: Option<&str>) -> ExitCode {
+fn report_written(
+    html: &std::path::Path,
+    markdown: &std::path::Path,
+    figures: &[PathBuf],
+    warning: Option<&str>,
+) -> ExitCode {
     if let Some(w) = warning {
         eprintln!("{}", w.replacen("WARNING: ", "warning: ", 1));
     }
     outln!("{}", html.display());
     outln!("{}", markdown.display());
+    for f in figures {
+        outln!("{}", f.display());
+    }
     ExitCode::SUCCESS
 }
 
@@ -1694,6 +1702,17 @@ fn montecarlo(
 fn merge(shards: &[PathBuf], output: &std::path::Path) -> ExitCode {
     if let Err(e) = pddsim::io::archive::check_can_create(output) {
         return input_error(e);
+    }
+    let same = |a: &std::path::Path, b: &std::path::Path| match (a.canonicalize(), b.canonicalize()) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => a == b,
+    };
+    if let Some(s) = shards.iter().find(|s| same(s, output)) {
+        return input_error(format!(
+            "-o {}: is one of the shards being merged ({}); write the merged archive to another file",
+            output.display(),
+            s.display()
+        ));
     }
     let campaign = match pddsim::workflows::montecarlo::merge(shards) {
         Ok(c) => c,

@@ -245,7 +245,8 @@ fn pdd_plot_and_pdd_report_take_a_montecarlo_archive() {
         }
     }
     let report = dir.join("report");
-    ok(&pdd(&["report", s(&out), "-o", s(&report)]));
+    let listed = ok(&pdd(&["report", s(&out), "-o", s(&report)]));
+    assert!(listed.contains("index.html") && listed.contains("histograms.png"), "{listed}");
     let html = std::fs::read_to_string(report.join("index.html")).unwrap();
     for needle in ["Outcomes", "Dispersion", "Metrics", "E2 shear pins break", "<svg", "mortar.pack.m_pack", "seed"] {
         assert!(html.contains(needle), "{needle}");
@@ -318,8 +319,8 @@ fn merge_refuses_shards_that_are_not_one_whole_campaign() {
     let out = dir.join("merged.h5");
     let cases = [
         (vec![&a1, &a2], "missing"),
-        (vec![&a1, &a2, &a2, &a3], "is in both"),
-        (vec![&a1, &a2, &b3], "the seed differs"),
+        (vec![&a1, &a2, &a2, &a3], "is given twice"),
+        (vec![&a1, &a2, &b3], "their seed is not the same"),
     ];
     for (parts, needle) in cases {
         let mut args = vec!["merge"];
@@ -331,6 +332,30 @@ fn merge_refuses_shards_that_are_not_one_whole_campaign() {
         assert!(err.contains(needle), "{needle}: {err}");
         assert!(!out.exists());
     }
+    // A shard file that is not there, a shard of another split, and -o over a shard.
+    let o = pdd(&["merge", s(&a1), s(&a2), s(&dir.join("s1-5.h5")), "-o", s(&out)]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("s1-5.h5: cannot read: no such file"));
+    let other_split = dir.join("half-2.h5");
+    ok(&pdd(&[
+        "montecarlo",
+        "--dispersion",
+        DISPERSION,
+        "--n",
+        "9",
+        "--seed",
+        "1",
+        "--shard",
+        "2/2",
+        "-o",
+        s(&other_split),
+    ]));
+    let o = pdd(&["merge", s(&a1), s(&a2), s(&a3), s(&other_split), "-o", s(&out)]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("(shard 2/3)") && err.contains("(shard 2/2)") && err.contains("overlap"), "{err}");
+    let o = pdd(&["merge", s(&a1), s(&a2), s(&a3), "-o", s(&a1)]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("is one of the shards"));
+    assert!(!out.exists());
     ok(&pdd(&["merge", s(&a1), s(&a2), s(&a3), "-o", s(&out)]));
     // A run archive is not a shard.
     let run = dir.join("run.h5");

@@ -327,6 +327,16 @@ pub fn metric_head(metric: Metric) -> String {
 /// Lays out rows of cells in columns, each as wide as its widest cell: numbers right-aligned,
 /// the columns in `left` (names) left-aligned, the last (free text) as it is.
 pub fn columns(head: &[String], rows: &[Vec<String>], left: &[usize]) -> String {
+    table(head, rows, left, true)
+}
+
+/// As [`columns`], with the last column aligned like the others (a table of numbers to its end).
+pub fn aligned_columns(head: &[String], rows: &[Vec<String>], left: &[usize]) -> String {
+    table(head, rows, left, false)
+}
+
+/// `last_free`: the last column is written as it is (a free-text outcome), not padded.
+fn table(head: &[String], rows: &[Vec<String>], left: &[usize], last_free: bool) -> String {
     let n = head.len();
     let mut width: Vec<usize> = head.iter().map(|h| h.chars().count()).collect();
     for row in rows {
@@ -338,7 +348,7 @@ pub fn columns(head: &[String], rows: &[Vec<String>], left: &[usize]) -> String 
     for row in std::iter::once(head).chain(rows.iter().map(Vec::as_slice)) {
         let mut line = String::from(" ");
         for (i, cell) in row.iter().enumerate() {
-            if i + 1 == n {
+            if i + 1 == n && last_free {
                 let _ = write!(line, " {cell}");
             } else if left.contains(&i) {
                 let _ = write!(line, " {cell:<w$}", w = width[i]);

@@ -143,6 +143,12 @@ pub struct Dispersion {
     pub json: String,
 }
 
+/// A number to six significant digits without trailing zeros or conversion noise (-26.85, not
+/// -26.850000000000023): for messages.
+fn short(x: f64) -> String {
+    format!("{x:.5e}").parse::<f64>().map_or_else(|_| x.to_string(), |v| v.to_string())
+}
+
 fn err(source: &str, at: &str, message: impl std::fmt::Display) -> String {
     format!("{source}: {at}: {message}")
 }
@@ -184,6 +190,12 @@ impl Fields<'_> {
         let zero = units::to_si(0.0, &self.unit, self.si_unit).ok_or_else(bad)?;
         Ok(if scale_only { x * (one - zero) } else { zero + x * (one - zero) })
     }
+    /// An SI value in the file's unit (for messages).
+    fn from_si(&self, si: f64) -> Option<f64> {
+        let one = units::to_si(1.0, &self.unit, self.si_unit)?;
+        let zero = units::to_si(0.0, &self.unit, self.si_unit)?;
+        (self.unit != self.si_unit).then(|| (si - zero) / (one - zero))
+    }
     /// A value (mean, min, ...) in SI, if present.
     fn value(&self, key: &str) -> Result<Option<f64>, String> {
         self.raw(key)?.map(|x| self.convert(x, false)).transpose()
@@ -197,7 +209,12 @@ impl Fields<'_> {
         }
     }
     fn need(&self, key: &str, v: Option<f64>) -> Result<f64, String> {
-        v.ok_or_else(|| err(self.source, &self.at, format!("`{key}` is missing")))
+        let or = match key {
+            "sigma" => " (or `sigma_rel`, a fraction of the mean)",
+            "min" | "max" => " (give `min` and `max`, or `half_width` about the centre)",
+            _ => "",
+        };
+        v.ok_or_else(|| err(self.source, &self.at, format!("`{key}` is missing{or}")))
     }
 }
 
@@ -239,8 +256,13 @@ impl Dispersion {
         }
         match root_obj.get("format").and_then(Value::as_str) {
             Some(FORMAT) => {}
-            other => {
-                return Err(err(source, "format", format!("expected \"{FORMAT}\", found {other:?}")));
+            Some(other) => return Err(err(source, "format", format!("`{other}` is not \"{FORMAT}\""))),
+            None => {
+                return Err(err(
+                    source,
+                    "format",
+                    format!("missing: a dispersion file starts with \"format\": \"{FORMAT}\""),
+                ))
             }
         }
         let text_field = |k: &str| root_obj.get(k).and_then(Value::as_str).unwrap_or("").to_string();
@@ -276,6 +298,26 @@ impl Dispersion {
                 .get("distribution")
                 .and_then(Value::as_str)
                 .ok_or_else(|| err(source, &at, "`distribution` is missing"))?;
+            // The fields each distribution reads: any other is a slip (a sigma on a uniform
+            // would be ignored silently).
+            let fields: &[&str] = match kind {
+                "normal" => &["mean", "sigma", "sigma_rel"],
+                "truncated_normal" => &["mean", "sigma", "sigma_rel", "min", "max", "half_width"],
+                "uniform" => &["min", "max", "half_width"],
+                "triangular" => &["min", "max", "half_width", "mode"],
+                "lognormal" => &["median", "sigma_ln"],
+                _ => &[],
+            };
+            const COMMON: [&str; 5] = ["path", "distribution", "unit", "source", "description"];
+            if !fields.is_empty() {
+                if let Some(k) = obj.keys().find(|k| !COMMON.contains(&k.as_str()) && !fields.contains(&k.as_str())) {
+                    return Err(err(
+                        source,
+                        &at,
+                        format!("`{k}` is not a field of a {kind} distribution (its fields: {})", fields.join(", ")),
+                    ));
+                }
+            }
             let sigma = |center: f64| -> Result<Option<f64>, String> {
                 match (f.width("sigma")?, f.raw("sigma_rel")?) {
                     (Some(_), Some(_)) => Err(err(source, &at, "give `sigma` or `sigma_rel`, not both")),
@@ -344,10 +386,16 @@ impl Dispersion {
                 if s.range.contains(v) {
                     Ok(())
                 } else {
+                    let written = f.from_si(v).map(|x| format!("{} {} = ", short(x), unit)).unwrap_or_default();
                     Err(err(
                         source,
                         &at,
-                        format!("{what} {v} {} is outside the allowed {}", s.unit, s.range.describe()),
+                        format!(
+                            "{what} {written}{}{} is outside the allowed {}",
+                            short(v),
+                            if s.unit == "-" { String::new() } else { format!(" {}", s.unit) },
+                            s.range.describe()
+                        ),
                     ))
                 }
             };
@@ -570,6 +618,23 @@ mod tests {
                 r#"{"format": "pddsim-dispersion/1", "parameters": [{"path": "gas_generator.orifices.Cd", "distribution": "normal", "sigma": 0.1, "sgima": 1}]}"#,
                 "sgima",
             ),
+            (
+                r#"{"format": "pddsim-dispersion/1", "parameters": [{"path": "gas_generator.orifices.Cd", "distribution": "uniform", "min": 0.7, "max": 0.9, "sigma": 0.5}]}"#,
+                "`sigma` is not a field of a uniform",
+            ),
+            (
+                r#"{"format": "pddsim-dispersion/1", "parameters": [{"path": "gas_generator.orifices.Cd", "distribution": "normal", "sigma": 0.02, "median": 0.5}]}"#,
+                "`median` is not a field of a normal",
+            ),
+            (
+                r#"{"format": "pddsim-dispersion/1", "parameters": [{"path": "gas_generator.orifices.Cd", "distribution": "truncated_normal", "sigma": 0.02}]}"#,
+                "or `half_width`",
+            ),
+            (
+                r#"{"format": "pddsim-dispersion/1", "parameters": [{"path": "environment.operation.T_op", "distribution": "uniform", "unit": "degC", "min": -300, "max": 20}]}"#,
+                "min -300 degC = -26.85 K is outside",
+            ),
+            (r#"{"parameters": []}"#, "format: missing"),
         ];
         for (json, needle) in cases {
             let e = parse(json).unwrap_err();

@@ -50,6 +50,10 @@ pub fn envelopes_figure(campaign: &Campaign, stats: &Statistics) -> Figure {
             let (factor, unit, description) = channel_display(SERIES[s]);
             let (env, count) = &stats.envelopes[s];
             let cols = grid_ms.len();
+            // Drawn while at least 99 % of the runs are going: later, the percentiles of the
+            // few runs left say nothing of the campaign's (the archive keeps them, with the count).
+            let most = count.iter().copied().max().unwrap_or(0);
+            let drawn = |j: usize| count[j] > 0 && count[j] as f64 >= 0.99 * most as f64;
             let series = [
                 (2, LineStyle::Solid, 0),
                 (1, LineStyle::Dashed, 1),
@@ -61,7 +65,7 @@ pub fn envelopes_figure(campaign: &Campaign, stats: &Statistics) -> Figure {
             .map(|(k, style, color)| Series {
                 label: format!("{} %", PERCENTILES[k]),
                 points: (0..cols)
-                    .map(|j| (grid_ms[j], if count[j] > 0 { env[k * cols + j] * factor } else { f64::NAN }))
+                    .map(|j| (grid_ms[j], if drawn(j) { env[k * cols + j] * factor } else { f64::NAN }))
                     .collect(),
                 color,
                 kind: SeriesKind::Line,
@@ -81,7 +85,7 @@ pub fn envelopes_figure(campaign: &Campaign, stats: &Statistics) -> Figure {
     let cols = if panels.len() > 3 { 2 } else { 1 };
     Figure {
         title: format!(
-            "pddsim Monte Carlo: percentile envelopes of {} runs (1, 5, 50, 95, 99 %)",
+            "pddsim Monte Carlo: percentile envelopes of {} runs (1, 5, 50, 95, 99 %), while 99 % of the runs are going",
             campaign.records.len()
         ),
         rows: panels.len().div_ceil(cols),
@@ -105,8 +109,14 @@ pub fn histogram_panel(metric: Metric, values: &[f64], stats: &Statistics) -> Pa
     let summary = &stats.metrics[k];
     let mut points = Vec::new();
     if let (Some(&lo), Some(&hi)) = (sorted.first(), sorted.last()) {
-        let nb = bins(sorted.len());
-        let width = if hi > lo { (hi - lo) / nb as f64 } else { 1.0 };
+        // A metric that does not vary is one bar at its value, a thousandth of it wide.
+        let (nb, lo, hi) = if hi > lo {
+            (bins(sorted.len()), lo, hi)
+        } else {
+            let half = 0.5e-3 * lo.abs().max(f64::MIN_POSITIVE);
+            (1, lo - half, lo + half)
+        };
+        let width = (hi - lo) / nb as f64;
         let mut counts = vec![0usize; nb];
         for v in &sorted {
             let b = (((v - lo) / width) as usize).min(nb - 1);

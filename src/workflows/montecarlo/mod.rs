@@ -36,7 +36,7 @@ use crate::model::{Formulation, RunOptions};
 use crate::workflows::batch::{catch_panic, run_indexed};
 use crate::workflows::check::load_edited;
 use crate::workflows::metrics::{Metric, ALL};
-use crate::workflows::sweep::{columns, significant};
+use crate::workflows::sweep::{aligned_columns, significant};
 
 /// The `format` attribute of a Monte Carlo archive.
 pub const FORMAT: &str = "pddsim-montecarlo/1";
@@ -359,9 +359,10 @@ impl Campaign {
         let _ = writeln!(s, "device: {}", h.source);
         let _ = writeln!(
             s,
-            "dispersion: {} ({} parameters{})",
+            "dispersion: {} ({} parameter{}{})",
             if h.dispersion.name.is_empty() { "unnamed" } else { &h.dispersion.name },
             h.dispersion.parameters.len(),
+            if h.dispersion.parameters.len() == 1 { "" } else { "s" },
             if h.dispersion.correlation.iter().filter(|r| **r != 0.0).count() > h.dispersion.parameters.len() {
                 ", correlated"
             } else {
@@ -394,9 +395,10 @@ impl Campaign {
         let rows: Vec<Vec<String>> =
             h.dispersion.parameters.iter().zip(&stats.inputs).map(|(p, st)| input_row(p, st)).collect();
         let head: Vec<String> = INPUT_COLUMNS.iter().map(|x| x.to_string()).collect();
-        s.push_str(&columns(&head, &rows, &[0, 1, 2]));
-        let _ = writeln!(s, "\nMetrics over the runs that reached them: mean, sigma and percentiles (95 % interval of the 1 % and 99 % percentiles)");
+        s.push_str(&aligned_columns(&head, &rows, &[0, 1, 2]));
+        let _ = writeln!(s, "\nMetrics over the runs that reached them: mean, sigma and percentiles");
         let mut rows = Vec::new();
+        let mut intervals = Vec::new();
         for m in self.metrics() {
             let k = ALL.iter().position(|x| *x == m).unwrap_or(0);
             let st = &stats.metrics[k];
@@ -408,18 +410,31 @@ impl Campaign {
                 st.count.to_string(),
                 f(st.mean),
                 significant(st.std * factor, 4),
-                format!("{} [{}, {}]", f(st.percentiles[0]), f(st.percentile_ci_low[0]), f(st.percentile_ci_high[0])),
+                f(st.percentiles[0]),
                 f(st.percentiles[1]),
                 f(st.percentiles[2]),
                 f(st.percentiles[3]),
-                format!("{} [{}, {}]", f(st.percentiles[4]), f(st.percentile_ci_low[4]), f(st.percentile_ci_high[4])),
+                f(st.percentiles[4]),
+            ]);
+            let ci = |lo: f64, hi: f64| format!("{} to {}", f(lo), f(hi));
+            intervals.push(vec![
+                m.label().to_string(),
+                unit.to_string(),
+                ci(st.mean_ci.0, st.mean_ci.1),
+                ci(st.percentile_ci_low[0], st.percentile_ci_high[0]),
+                ci(st.percentile_ci_low[2], st.percentile_ci_high[2]),
+                ci(st.percentile_ci_low[4], st.percentile_ci_high[4]),
             ]);
         }
         let head: Vec<String> = ["metric", "unit", "runs", "mean", "sigma", "1 %", "5 %", "50 %", "95 %", "99 %"]
             .iter()
             .map(|x| x.to_string())
             .collect();
-        s.push_str(&columns(&head, &rows, &[0, 1]));
+        s.push_str(&aligned_columns(&head, &rows, &[0, 1]));
+        let _ = writeln!(s, "\n95 % confidence intervals (the mean: normal; the percentiles: order statistics)");
+        let head: Vec<String> =
+            ["metric", "unit", "mean", "1 %", "50 %", "99 %"].iter().map(|x| x.to_string()).collect();
+        s.push_str(&aligned_columns(&head, &intervals, &[0, 1]));
         let failed: Vec<&RunRecord> = self.records.iter().filter(|r| !r.complete).collect();
         if !failed.is_empty() {
             let _ = writeln!(s, "\nRuns that did not complete ({}; kept in the archive), the first ten:", failed.len());
@@ -659,6 +674,12 @@ impl Campaign {
     /// Reads a Monte Carlo archive back (a shard's, a merged one or a single campaign's).
     pub fn read_archive(path: &Path) -> Result<Campaign, String> {
         let e = |e: ArchiveError| e.to_string();
+        if path.is_dir() {
+            return Err(format!("{}: is a folder, not a Monte Carlo archive", path.display()));
+        }
+        if !path.exists() {
+            return Err(format!("{}: cannot read: no such file", path.display()));
+        }
         let a = ArchiveReader::open(path).map_err(e)?;
         let format = a.attr_str("/", "format").unwrap_or_default();
         if format != FORMAT {
@@ -853,13 +874,13 @@ pub fn merge(paths: &[PathBuf]) -> Result<Campaign, String> {
             ("seed", a.seed != b.seed),
             ("number of runs", a.runs != b.runs),
             ("solver", a.formulation != b.formulation),
-            ("tolerances", a.rtol.to_bits() != b.rtol.to_bits() || a.atol.to_bits() != b.atol.to_bits()),
+            ("tolerance", a.rtol.to_bits() != b.rtol.to_bits() || a.atol.to_bits() != b.atol.to_bits()),
             ("grid", a.grid_s != b.grid_s),
             ("--set edits", a.sets != b.sets),
         ];
         if let Some((what, _)) = differs.iter().find(|(_, d)| *d) {
             return Err(format!(
-                "{} and {}: not shards of one campaign (the {what} differs)",
+                "{} and {}: not shards of one campaign (their {what} is not the same)",
                 first_path.display(),
                 p.display()
             ));
@@ -878,7 +899,18 @@ pub fn merge(paths: &[PathBuf]) -> Result<Campaign, String> {
                 ));
             };
             if let Some(other) = slot {
-                return Err(format!("run {} is in both {} and {}", r.index, parts[*other].0.display(), p.display()));
+                let first = &parts[*other];
+                if first.0 == *p {
+                    return Err(format!("{} is given twice", p.display()));
+                }
+                return Err(format!(
+                    "run {} is in both {} (shard {}) and {} (shard {}): the shards overlap; merge the shards of one --shard I/K split",
+                    r.index,
+                    first.0.display(),
+                    first.1.shard,
+                    p.display(),
+                    c.shard
+                ));
             }
             *slot = Some(k);
             records.push(r.clone());
@@ -898,7 +930,7 @@ pub fn merge(paths: &[PathBuf]) -> Result<Campaign, String> {
     records.sort_by_key(|r| r.index);
     Ok(Campaign {
         header: first.header.clone(),
-        shard: format!("merged from {} archives", parts.len()),
+        shard: format!("merged from {} archive{}", parts.len(), if parts.len() == 1 { "" } else { "s" }),
         records,
         elapsed_s: 0.0,
         threads: 0,

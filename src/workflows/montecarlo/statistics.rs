@@ -79,7 +79,10 @@ pub fn summarize(values: &[f64]) -> Summary {
     // Summed in index order (not sorted order) would differ between a shard's order and
     // another's only if the runs came in another order; they never do (index order).
     let finite: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
-    let mean = if n == 0 { f64::NAN } else { finite.iter().sum::<f64>() / n as f64 };
+    // Summed as offsets from the first value: a metric that does not vary has exactly its
+    // value as the mean and 0 as sigma (a plain sum rounds the mean off the value, above the max).
+    let base = finite.first().copied().unwrap_or(f64::NAN);
+    let mean = if n == 0 { f64::NAN } else { base + finite.iter().map(|x| x - base).sum::<f64>() / n as f64 };
     let std =
         if n < 2 { f64::NAN } else { (finite.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt() };
     let half = if n < 2 { f64::NAN } else { Z95 * std / (n as f64).sqrt() };
@@ -169,6 +172,10 @@ mod tests {
         assert!((s.std - (5.0f64 / 3.0).sqrt()).abs() < 1e-15);
         assert_eq!((s.min, s.max), (1.0, 4.0));
         assert_eq!(s.percentiles[2], 2.5);
+        // A value that does not vary: its mean and no spread, exactly.
+        let e1 = 0.0016151393688313273;
+        let c = summarize(&[e1; 1000]);
+        assert_eq!((c.mean, c.std, c.min, c.max), (e1, 0.0, e1, e1));
     }
 
     #[test]
