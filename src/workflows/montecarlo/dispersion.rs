@@ -191,7 +191,7 @@ impl Fields<'_> {
         Ok(if scale_only { x * (one - zero) } else { zero + x * (one - zero) })
     }
     /// An SI value in the file's unit (for messages).
-    fn from_si(&self, si: f64) -> Option<f64> {
+    fn in_file_unit(&self, si: f64) -> Option<f64> {
         let one = units::to_si(1.0, &self.unit, self.si_unit)?;
         let zero = units::to_si(0.0, &self.unit, self.si_unit)?;
         (self.unit != self.si_unit).then(|| (si - zero) / (one - zero))
@@ -386,7 +386,7 @@ impl Dispersion {
                 if s.range.contains(v) {
                     Ok(())
                 } else {
-                    let written = f.from_si(v).map(|x| format!("{} {} = ", short(x), unit)).unwrap_or_default();
+                    let written = f.in_file_unit(v).map(|x| format!("{} {} = ", short(x), unit)).unwrap_or_default();
                     Err(err(
                         source,
                         &at,
