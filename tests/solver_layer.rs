@@ -5,7 +5,8 @@
 //! interface over both methods, and per-step calls that allocate nothing. The two dense linear
 //! solvers (SUNDIALS' and the Rust LU): the same factors to the bit, backward stability on well-
 //! and ill-conditioned matrices, the recoverable flag of a singular matrix, no allocation in
-//! setup and solve, and the Robertson examples on the Rust solver.
+//! setup and solve, and the Robertson examples on the Rust solver. The Rust vector and matrix
+//! kernels: the runs of SUNDIALS' own, bit for bit.
 
 mod common;
 
@@ -13,8 +14,8 @@ use common::counting_alloc::{allocations, CountingAllocator};
 use common::robertson::{RobertsDae, RobertsOde};
 
 use pddsim::solver::{
-    AbsTol, CallbackError, Constraint, Cvode, DaeSystem, DenseLinearSystem, Ida, Integrator, LinearSolverKind, Method,
-    OdeSystem, Outcome, RootDirection, SolverError, SolverOptions, VariableKind,
+    AbsTol, CallbackError, Constraint, Cvode, DaeSystem, DenseLinearSystem, Ida, Integrator, Kernels, LinearSolverKind,
+    Method, OdeSystem, Outcome, RootDirection, SolverError, SolverOptions, VariableKind,
 };
 
 #[global_allocator]
@@ -1035,4 +1036,94 @@ fn the_robertson_examples_with_the_rust_solver_reach_the_roots_and_states_within
             }
         }
     }
+}
+
+#[test]
+fn the_rust_kernels_give_sundials_runs_bit_for_bit() {
+    // cvRoberts_dns and idaRoberts_dns at rtol 1e-4 and 1e-10 on both linear solvers, and the
+    // decay problems with forward sensitivities (CVODES and IDAS): every output, root time,
+    // sensitivity and counter of a run on the Rust vector and matrix kernels is that of a run
+    // on SUNDIALS' own operations. One bit off anywhere would move a step size and, from there,
+    // the digits.
+    let roberts_atol = [1.0e-8, 1.0e-14, 1.0e-6];
+    for rtol in [1.0e-4, 1.0e-10] {
+        for kind in [LinearSolverKind::SundialsDense, LinearSolverKind::Dense] {
+            let options = |kernels| {
+                let mut o = SolverOptions::new(rtol, AbsTol::Vector(roberts_atol.to_vec()));
+                o.linear_solver = kind;
+                o.kernels = kernels;
+                o.max_steps = 100_000;
+                o
+            };
+            let cv = |kernels| {
+                let cv = Cvode::new(RobertsOde, 0.0, &[1.0, 0.0, 0.0], &options(kernels)).unwrap();
+                roberts_run_bits(cv)
+            };
+            let ida = |kernels| {
+                let ida = Ida::new(RobertsDae, 0.0, &[1.0, 0.0, 0.0], &[-0.04, 0.04, 0.0], &options(kernels)).unwrap();
+                roberts_run_bits(ida)
+            };
+            assert_eq!(cv(Kernels::Sundials), cv(Kernels::Rust), "cvRoberts_dns, rtol {rtol}, {kind}");
+            assert_eq!(ida(Kernels::Sundials), ida(Kernels::Rust), "idaRoberts_dns, rtol {rtol}, {kind}");
+        }
+        let ode_sens = |kernels| {
+            let mut o = opts(rtol, rtol * 1e-2);
+            o.kernels = kernels;
+            o.max_steps = 100_000;
+            let mut cv = Cvode::new(Decay { p: 0.7, level: -1.0 }, 0.0, &[1.0], &o).unwrap();
+            cv.enable_sensitivities(&[0.7], &[0.7], &[vec![0.0]], None).unwrap();
+            sensitivity_run_bits(cv, 1)
+        };
+        assert_eq!(ode_sens(Kernels::Sundials), ode_sens(Kernels::Rust), "CVODES sensitivities, rtol {rtol}");
+        let dae_sens = |kernels| {
+            // IDAS's sensitivities of this problem need no finer tolerance (at 1e-10 the corrector
+            // fails near t = 0 on either kernels).
+            let mut o = opts(rtol.max(1e-8), 1e-12);
+            o.kernels = kernels;
+            o.max_steps = 100_000;
+            let mut ida = Ida::new(DecaySquare { p: 1.5 }, 0.0, &[1.0, 1.0], &[0.0, 0.0], &o).unwrap();
+            ida.set_variable_kinds(&[VariableKind::Differential, VariableKind::Algebraic]).unwrap();
+            ida.enable_sensitivities(&[1.5], &[1.5], &[vec![0.0, 0.0]], Some(&[vec![-1.0, -2.0]])).unwrap();
+            ida.make_consistent(0.01).unwrap();
+            sensitivity_run_bits(ida, 2)
+        };
+        assert_eq!(dae_sens(Kernels::Sundials), dae_sens(Kernels::Rust), "IDAS sensitivities, rtol {rtol}");
+    }
+}
+
+/// The Robertson examples' twelve outputs and two roots, as the bits of every time and state,
+/// then the run's counters.
+fn roberts_run_bits<I: Integrator>(mut integrator: I) -> Vec<String> {
+    integrator.set_roots(&[RootDirection::Either, RootDirection::Either]).unwrap();
+    let (mut out, mut tout, mut reached) = (Vec::new(), 0.4, 0);
+    while reached < 12 {
+        let outcome = integrator.solve_to(tout).unwrap();
+        let y: Vec<String> = integrator.state().iter().map(|v| format!("{:x}", v.to_bits())).collect();
+        out.push(format!("{outcome:?} t {:x} y {}", integrator.t().to_bits(), y.join(" ")));
+        match outcome {
+            Outcome::Root(_) => {}
+            Outcome::Reached => {
+                tout *= 10.0;
+                reached += 1;
+            }
+            other => panic!("unexpected outcome {other:?}"),
+        }
+    }
+    out.push(format!("{:?}", integrator.stats()));
+    out
+}
+
+/// A run with one sensitivity to t = 4: the bits of the state and the sensitivity at four
+/// output times, then the counters.
+fn sensitivity_run_bits<I: Integrator>(mut integrator: I, n: usize) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut s = vec![0.0; n];
+    for t in [0.5, 1.0, 2.0, 4.0] {
+        integrator.solve_to(t).unwrap();
+        integrator.sensitivities_into(0, &mut s).unwrap();
+        let bits: Vec<String> = integrator.state().iter().chain(&s).map(|v| format!("{:x}", v.to_bits())).collect();
+        out.push(format!("t {:x} {}", integrator.t().to_bits(), bits.join(" ")));
+    }
+    out.push(format!("{:?}", integrator.stats()));
+    out
 }

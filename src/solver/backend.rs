@@ -11,7 +11,8 @@ use std::ptr::{self, NonNull};
 
 use super::error::{flag_name, LocalError, Method};
 use super::handles::{record_message, CallbackLog, Context, DenseLinearSolver, NVector, SensParams, VectorArray};
-use super::{sys, AbsTol, Counters, Outcome, RootDirection, SolverError, SolverOptions, Stats};
+use super::kernels::{install_matrix_ops, install_vector_ops};
+use super::{sys, AbsTol, Counters, Kernels, Outcome, RootDirection, SolverError, SolverOptions, Stats};
 
 /// Integrator memory as SUNDIALS hands it out (`void *cvode_mem`, `void *ida_mem`).
 pub(crate) type Mem = *mut c_void;
@@ -311,6 +312,17 @@ impl<B: Backend> Core<B> {
         let yp = yp0.map(|v| NVector::from_slice(&ctx, v)).transpose()?;
         let dky = NVector::new(&ctx, n)?;
         let ls = DenseLinearSolver::new(&ctx, &y, options.linear_solver)?;
+        if options.kernels == Kernels::Rust {
+            // SAFETY: the vectors are serial vectors and the matrix a dense one, all just made
+            // and not yet handed to SUNDIALS; `init` clones y (and y') for every vector the
+            // integrator keeps, and the clones copy the table.
+            unsafe {
+                for v in [Some(&y), yp.as_ref(), Some(&dky)].into_iter().flatten() {
+                    install_vector_ops(v.raw());
+                }
+                install_matrix_ops(ls.matrix());
+            }
+        }
         // SAFETY: the context is live; `create` only allocates memory in it.
         let mem = unsafe { B::create(ctx.raw()) };
         if mem.is_null() {

@@ -37,6 +37,7 @@ mod error;
 mod handles;
 mod ida;
 mod integrator;
+mod kernels;
 mod linear_solver;
 
 pub use cvode::{Cvode, OdeSystem};
@@ -44,6 +45,7 @@ pub use dense_timing::{dense_lu_seconds, LuTiming};
 pub use error::{LocalError, Method, SolverError};
 pub use ida::{Constraint, DaeSystem, Ida, VariableKind};
 pub use integrator::Integrator;
+pub use kernels::Kernels;
 pub use linear_solver::{DenseLinearSystem, LinearSolverKind};
 pub(crate) use sundials_sys as sys;
 
@@ -100,6 +102,9 @@ pub struct SolverOptions {
     /// The dense direct solver of the Newton iterations, fixed at creation (default: SUNDIALS'
     /// own, the solver of its published example outputs).
     pub linear_solver: LinearSolverKind,
+    /// Who runs the element loops of the integrator's vectors and dense matrices (default:
+    /// the Rust kernels, SUNDIALS' arithmetic to the bit; `kernels.rs` says why).
+    pub kernels: Kernels,
 }
 
 impl SolverOptions {
@@ -113,6 +118,7 @@ impl SolverOptions {
             max_order: None,
             max_err_test_fails: None,
             linear_solver: LinearSolverKind::SundialsDense,
+            kernels: Kernels::Rust,
         }
     }
 
