@@ -141,9 +141,20 @@ impl DaeSystem for DaeForm {
 /// The ODE form's evaluation at (t, x) in phase `ph`: the equation of state solved explicitly,
 /// then the balances (what [`OdeForm::evaluate`] and the forward sensitivities' stencils run).
 pub fn ode_evaluation(params: &ModelParams, ph: &Phase, t: f64, x: &[f64]) -> Result<Evaluation, OutOfDomain> {
+    ode_evaluation_with_algebraic(params, ph, t, x).map(|(_, ev)| ev)
+}
+
+/// [`ode_evaluation`] with the pressures and temperatures it solved for.
+pub fn ode_evaluation_with_algebraic(
+    params: &ModelParams,
+    ph: &Phase,
+    t: f64,
+    x: &[f64],
+) -> Result<(Algebraic, Evaluation), OutOfDomain> {
     let gas = gas_volumes(params, ph, t, x);
     let z = algebraic_from_gas(&gas, t, x)?;
-    evaluate_with_gas(params, ph, t, x, &z, &gas)
+    let ev = evaluate_with_gas(params, ph, t, x, &z, &gas)?;
+    Ok((z, ev))
 }
 
 /// The model as y' = f(t, y) for CVODE.

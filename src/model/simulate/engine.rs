@@ -5,7 +5,8 @@
 use crate::solver::{CallbackError, DaeSystem, DenseMatrixView, Integrator, OdeSystem, Outcome, SolverError, Stats};
 
 use super::super::assembly::{algebraic_from_state, evaluate, Evaluation, OutOfDomain};
-use super::super::forms::{DaeForm, OdeForm};
+use super::super::events::root_values;
+use super::super::forms::{ode_evaluation_with_algebraic, DaeForm, OdeForm};
 use super::super::params::ModelParams;
 use super::super::phase::Phase;
 use super::super::state::*;
@@ -42,6 +43,11 @@ pub(crate) trait ModelForm {
     /// The integrator's (y, y') for a restart from the full state `y`; y' only where the
     /// integrator needs it.
     fn restart_point(&self, t: f64, y: &FullState) -> Result<(FullState, Option<FullState>), OutOfDomain>;
+    /// The balance equations at (t, full state `y`) in the current phase, if the form still
+    /// holds them from a callback at exactly that point (see [`LastEvaluation`]).
+    fn evaluation_at(&self, _t: f64, _y: &FullState) -> Option<Evaluation> {
+        None
+    }
 }
 
 /// Completes a differential state with its pressures and temperatures from the equation of
@@ -166,6 +172,24 @@ impl Layout {
     }
 }
 
+/// The point and result of the root functions' last evaluation. The integrators evaluate the
+/// root functions at the end of every step, at the state they then return, and the event loop
+/// needs the full state and the balance equations there again: it takes them from here when
+/// the time, the phase and every bit of the state match, which makes them the same
+/// computation on the same operands (the same bits) done once.
+#[derive(Debug, Clone, Copy)]
+struct LastEvaluation {
+    t: f64,
+    phase: Phase,
+    full: FullState,
+    ev: Evaluation,
+}
+
+/// The same bits (a compare of f64 would take -0 for 0, and the model may tell them apart).
+fn same_bits(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(p, q)| p.to_bits() == q.to_bits())
+}
+
 /// A model form as its integrator sees it: the states of its [`Layout`]. The callbacks work
 /// in the form's own vectors (buffers held here, so they allocate nothing).
 pub(crate) struct SolverForm<F> {
@@ -174,11 +198,24 @@ pub(crate) struct SolverForm<F> {
     y: FullState,
     yp: FullState,
     r: FullState,
+    last: Option<LastEvaluation>,
 }
 
 impl<F> SolverForm<F> {
     pub(crate) fn new(form: F, layout: Layout) -> Self {
-        SolverForm { form, layout, y: [0.0; N_DAE], yp: [0.0; N_DAE], r: [0.0; N_DAE] }
+        SolverForm { form, layout, y: [0.0; N_DAE], yp: [0.0; N_DAE], r: [0.0; N_DAE], last: None }
+    }
+}
+
+impl<F: ModelForm> SolverForm<F> {
+    /// The last evaluation if it was at `t` in the current phase with the first `model.len()`
+    /// entries of its full state equal to `model` to the bit.
+    fn last_at(&self, t: f64, model: &[f64]) -> Option<&LastEvaluation> {
+        self.last.as_ref().filter(|last| {
+            last.t.to_bits() == t.to_bits()
+                && last.phase == self.form.phase()
+                && same_bits(&last.full[..model.len()], model)
+        })
     }
 }
 
@@ -223,9 +260,14 @@ impl DaeSystem for SolverForm<DaeForm> {
             .map_err(recoverable)
     }
 
+    // DaeForm::roots, keeping the evaluation.
     fn roots(&mut self, t: f64, y: &[f64], _yp: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
         self.layout.expand(y, &mut self.y);
-        self.form.roots(t, &self.y, &self.yp, g)
+        self.last = None;
+        let ev = self.form.evaluate(t, &self.y).map_err(recoverable)?;
+        g.copy_from_slice(&root_values(&self.form.params, &self.form.phase, t, &self.y[..N_DIFF], &ev));
+        self.last = Some(LastEvaluation { t, phase: self.form.phase, full: self.y, ev });
+        Ok(())
     }
 }
 
@@ -257,9 +299,19 @@ impl OdeSystem for SolverForm<OdeForm> {
             .map_err(recoverable)
     }
 
+    // OdeForm::roots, keeping the evaluation and the full state of its equation of state (as
+    // full_from_diff completes it).
     fn roots(&mut self, t: f64, x: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
         self.layout.expand(x, &mut self.y[..N_DIFF]);
-        self.form.roots(t, &self.y[..N_DIFF], g)
+        self.last = None;
+        let x = &self.y[..N_DIFF];
+        let (z, ev) = ode_evaluation_with_algebraic(&self.form.params, &self.form.phase, t, x).map_err(recoverable)?;
+        g.copy_from_slice(&root_values(&self.form.params, &self.form.phase, t, x, &ev));
+        let mut full = [0.0; N_DAE];
+        full[..N_DIFF].copy_from_slice(x);
+        z.write_dae(&mut full);
+        self.last = Some(LastEvaluation { t, phase: self.form.phase, full, ev });
+        Ok(())
     }
 }
 
@@ -268,12 +320,21 @@ impl<F: ModelForm> ModelForm for SolverForm<F> {
         self.form.phase()
     }
     fn set_phase(&mut self, ph: Phase) {
+        self.last = None;
         self.form.set_phase(ph);
     }
     fn full_state(&self, t: f64, y: &[f64], out: &mut FullState) -> Result<(), OutOfDomain> {
         let mut model = [0.0; N_DAE];
         self.layout.expand(y, &mut model);
-        self.form.full_state(t, &model[..self.layout.n_model], out)
+        let model = &model[..self.layout.n_model];
+        if let Some(last) = self.last_at(t, model) {
+            *out = last.full;
+            return Ok(());
+        }
+        self.form.full_state(t, model, out)
+    }
+    fn evaluation_at(&self, t: f64, y: &FullState) -> Option<Evaluation> {
+        self.last_at(t, y).map(|last| last.ev)
     }
     fn params(&self) -> &ModelParams {
         self.form.params()
@@ -345,6 +406,9 @@ where
     // IDA, the equation of state's for CVODE, solved in `full_state`): not solved again here.
     fn evaluate(&self, t: f64, y: &FullState) -> Result<Evaluation, OutOfDomain> {
         let form = self.integrator.system();
+        if let Some(ev) = form.evaluation_at(t, y) {
+            return Ok(ev);
+        }
         evaluate(form.params(), &form.phase(), t, &y[..N_DIFF], &Algebraic::from_dae(y))
     }
     fn restart(&mut self, ph: Phase, t: f64, y: &FullState, t_next: f64) -> Result<(), SimError> {
