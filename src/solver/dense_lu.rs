@@ -1,4 +1,4 @@
-//! Dense LU factorisation with partial (row) pivoting and its back-solve, in safe Rust, on
+//! Dense LU factorisation with partial (row) pivoting and its back-solve, in Rust, on
 //! SUNDIALS' column-major layout: the kernels of [`LinearSolverKind::Dense`].
 //!
 //! The arithmetic is that of SUNDIALS' `SUNDlsMat_denseGETRF` and `SUNDlsMat_denseGETRS`,
@@ -12,7 +12,10 @@
 //! The speed comes from the code, not from other arithmetic: every inner loop here runs over
 //! contiguous slices that cannot alias, which LLVM turns into vector instructions, whereas
 //! SUNDIALS' C loops go through an array of column pointers that the compiler must assume may
-//! overlap, and Debian's library runs them as scalar code.
+//! overlap, and Debian's library runs them as scalar code. On a processor with AVX2 the same
+//! code is compiled a second time for its 4-wide registers and chosen at run time: a vector
+//! lane does the same IEEE multiply or subtraction as a scalar instruction (no FMA is enabled,
+//! and Rust would not fuse on its own anyway), so both builds give the same bits.
 //!
 //! [`LinearSolverKind::Dense`]: super::LinearSolverKind::Dense
 
@@ -26,6 +29,26 @@
 /// `a` must hold n * n values and `pivots` n entries (checked by the callers before any
 /// factorisation: the slicing below would panic otherwise).
 pub(crate) fn factor(a: &mut [f64], n: usize, pivots: &mut [usize]) -> Result<(), usize> {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor has AVX2, the only feature factor_avx2 is compiled for.
+        return unsafe { factor_avx2(a, n, pivots) };
+    }
+    factor_body(a, n, pivots)
+}
+
+/// [`factor`] compiled for AVX2.
+///
+/// # Safety
+/// The processor must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn factor_avx2(a: &mut [f64], n: usize, pivots: &mut [usize]) -> Result<(), usize> {
+    factor_body(a, n, pivots)
+}
+
+#[inline(always)]
+fn factor_body(a: &mut [f64], n: usize, pivots: &mut [usize]) -> Result<(), usize> {
     for k in 0..n {
         // Columns 0..=k (the finished multipliers and column k) and the columns still to update.
         let (done, rest) = a.split_at_mut((k + 1) * n);
@@ -80,6 +103,26 @@ pub(crate) fn factor(a: &mut [f64], n: usize, pivots: &mut [usize]) -> Result<()
 ///
 /// `lu` must hold n * n values and `pivots` and `b` n entries each (checked by the callers).
 pub(crate) fn solve(lu: &[f64], n: usize, pivots: &[usize], b: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor has AVX2, the only feature solve_avx2 is compiled for.
+        return unsafe { solve_avx2(lu, n, pivots, b) };
+    }
+    solve_body(lu, n, pivots, b)
+}
+
+/// [`solve`] compiled for AVX2.
+///
+/// # Safety
+/// The processor must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn solve_avx2(lu: &[f64], n: usize, pivots: &[usize], b: &mut [f64]) {
+    solve_body(lu, n, pivots, b)
+}
+
+#[inline(always)]
+fn solve_body(lu: &[f64], n: usize, pivots: &[usize], b: &mut [f64]) {
     if n == 0 {
         return;
     }
