@@ -311,9 +311,26 @@ pub fn evaluate_with_gas<D: Scalar>(
     z: &Algebraic<D>,
     gas: &GasVolumes<D>,
 ) -> Result<Evaluation<D>, OutOfDomain> {
+    let mut ev = Evaluation::zero();
+    evaluate_with_gas_into(params, ph, t, x, z, gas, &mut ev)?;
+    Ok(ev)
+}
+
+/// [`evaluate_with_gas`] into `ev`, which must come in as [`Evaluation::zero`] (a phase
+/// without a part leaves its quantities as they are). For the dual numbers of the exact
+/// Jacobians, whose evaluation is some 15 kB: returned by value it was copied twice per
+/// Jacobian (into the `Result` and out of it).
+pub fn evaluate_with_gas_into<D: Scalar>(
+    params: &ModelParams,
+    ph: &Phase,
+    t: f64,
+    x: &[D],
+    z: &Algebraic<D>,
+    gas: &GasVolumes<D>,
+    ev: &mut Evaluation<D>,
+) -> Result<(), OutOfDomain> {
     let dev = &params.device;
     let ch = &dev.gas_generator.chamber;
-    let mut ev = Evaluation::zero();
 
     // --- volumes and mixtures (eq 3.2-3.4, 3.8-3.10 with component masses) ---
     let (phi, phi_rate) = ph.burst_fraction(t, ch.burst_open_time_s);
@@ -413,7 +430,7 @@ pub fn evaluate_with_gas<D: Scalar>(
     ev.heat_pl_w = params.pl_exchange.heat_rate_w(a_pl, z.t_pl_k, ev.t_wall_pl_k);
 
     // --- mechanics: gas force, pack spring and damper, friction, gravity, drag ---
-    let (dv_pl_dt, w_ambient_rate) = mechanics(params, ph, x, p_pl, &mut ev);
+    let (dv_pl_dt, w_ambient_rate) = mechanics(params, ph, x, p_pl, ev);
     // --- load cell under a compliant mount, one-way coupled (docs/effects.md §6) ---
     ev.mount_load_n = ev.mount_load_tared_n;
     if let Some((omega, zeta)) = params.mount_filter {
@@ -461,7 +478,7 @@ pub fn evaluate_with_gas<D: Scalar>(
         r[H_VENTED] += mdot_leak * h_leak;
     }
     r[W_AMBIENT] = w_ambient_rate;
-    Ok(ev)
+    Ok(())
 }
 
 /// Effective vent area after E3: the skirt gap, then (sabot leaving with the pack) the

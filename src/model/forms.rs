@@ -17,7 +17,8 @@ use num_dual::DualSVec64;
 use crate::solver::{CallbackError, DaeSystem, DenseMatrixView, OdeSystem};
 
 use super::assembly::{
-    algebraic_from_gas, algebraic_residuals, evaluate, evaluate_with_gas, gas_volumes, Evaluation, OutOfDomain,
+    algebraic_from_gas, algebraic_residuals, evaluate, evaluate_with_gas, evaluate_with_gas_into, gas_volumes,
+    Evaluation, OutOfDomain,
 };
 use super::events::root_values;
 use super::params::ModelParams;
@@ -82,7 +83,8 @@ impl DaeForm {
         let x = &yd[..N_DIFF];
         let z = Algebraic::from_dae(&yd);
         let gas = gas_volumes(&self.params, &self.phase, t, x);
-        let ev = evaluate_with_gas(&self.params, &self.phase, t, x, &z, &gas)?;
+        let mut ev = Evaluation::zero();
+        evaluate_with_gas_into(&self.params, &self.phase, t, x, &z, &gas, &mut ev)?;
         let mut rows = [Seeded::<N_DAE>::from_re(0.0); N_DAE];
         for (row, rate) in rows.iter_mut().zip(&ev.rates) {
             *row = -*rate;
@@ -180,7 +182,8 @@ impl OdeForm {
         let xd = seeded::<N_DIFF>(x);
         let gas = gas_volumes(&self.params, &self.phase, t, &xd);
         let z = algebraic_from_gas(&gas, t, &xd)?;
-        let ev = evaluate_with_gas(&self.params, &self.phase, t, &xd, &z, &gas)?;
+        let mut ev = Evaluation::zero();
+        evaluate_with_gas_into(&self.params, &self.phase, t, &xd, &z, &gas, &mut ev)?;
         for (i, rate) in ev.rates.iter().enumerate() {
             for j in 0..N_DIFF {
                 set(i, j, finite(i, j, partial(rate, j))?);
