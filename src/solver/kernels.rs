@@ -18,6 +18,12 @@
 //! given the generic fallback's own arithmetic (`sundials_nvector.c`: `N_VLinearCombination` as
 //! one scale and a sequence of linear sums, and so on), which only saves the indirect calls.
 //!
+//! On a processor with AVX2 the element-wise kernels with the most calls (linear sums, scales
+//! and the fused operations built on them) are a second build of the same code for its 4-wide
+//! registers, chosen when the table is filled; no FMA is enabled, so each lane does the IEEE
+//! operation of the scalar code. The reductions (norms, dot products) add in index order and
+//! stay scalar.
+//!
 //! Vectors may alias (SUNDIALS passes z == x or z == y), so the kernels read and write through
 //! raw pointers, element by element in index order, as the C loops do; no slice of a vector
 //! is formed while another pointer to it writes.
@@ -114,7 +120,8 @@ unsafe fn vaxpy(a: f64, x: V, y: V) {
     }
 }
 
-pub(crate) unsafe extern "C" fn linear_sum(a: f64, x: V, b: f64, y: V, z: V) {
+#[inline(always)]
+unsafe fn linear_sum_body(a: f64, x: V, b: f64, y: V, z: V) {
     // SAFETY (every call below): SUNDIALS passes live serial vectors of one length.
     unsafe {
         if b == 1.0 && z == y {
@@ -172,7 +179,8 @@ pub(crate) unsafe extern "C" fn div(x: V, y: V, z: V) {
     unsafe { map2(x, y, z, |x, y| x / y) }
 }
 
-pub(crate) unsafe extern "C" fn scale(c: f64, x: V, z: V) {
+#[inline(always)]
+unsafe fn scale_body(c: f64, x: V, z: V) {
     // SAFETY: live serial vectors of one length. The branches are N_VScale_Serial's
     // (VScaleBy, VCopy, VNeg, the product).
     unsafe {
@@ -378,56 +386,110 @@ pub(crate) unsafe extern "C" fn min_quotient(num: V, denom: V) -> f64 {
 }
 
 /// `N_VLinearCombination`'s fallback: z = c[0] X[0], then z += c[i] X[i] by linear sums.
-pub(crate) unsafe extern "C" fn linear_combination(nvec: c_int, c: *mut f64, xs: *mut V, z: V) -> c_int {
+#[inline(always)]
+unsafe fn linear_combination_body(nvec: c_int, c: *mut f64, xs: *mut V, z: V) -> c_int {
     // SAFETY: SUNDIALS passes nvec >= 1 coefficients and live vectors of z's length.
     unsafe {
-        scale(*c, *xs, z);
+        scale_body(*c, *xs, z);
         for i in 1..nvec.max(0) as usize {
-            linear_sum(*c.add(i), *xs.add(i), 1.0, z, z);
+            linear_sum_body(*c.add(i), *xs.add(i), 1.0, z, z);
         }
     }
     0
 }
 
 /// `N_VScaleAddMulti`'s fallback: Z[i] = a[i] x + Y[i] by linear sums.
-pub(crate) unsafe extern "C" fn scale_add_multi(nvec: c_int, a: *mut f64, x: V, ys: *mut V, zs: *mut V) -> c_int {
+#[inline(always)]
+unsafe fn scale_add_multi_body(nvec: c_int, a: *mut f64, x: V, ys: *mut V, zs: *mut V) -> c_int {
     // SAFETY: SUNDIALS passes nvec coefficients and vectors, all live and of x's length.
     unsafe {
         for i in 0..nvec.max(0) as usize {
-            linear_sum(*a.add(i), x, 1.0, *ys.add(i), *zs.add(i));
+            linear_sum_body(*a.add(i), x, 1.0, *ys.add(i), *zs.add(i));
         }
     }
     0
 }
 
 /// `N_VLinearSumVectorArray`'s fallback: Z[i] = a X[i] + b Y[i] by linear sums.
-pub(crate) unsafe extern "C" fn linear_sum_vector_array(
-    nvec: c_int,
-    a: f64,
-    xs: *mut V,
-    b: f64,
-    ys: *mut V,
-    zs: *mut V,
-) -> c_int {
+#[inline(always)]
+unsafe fn linear_sum_vector_array_body(nvec: c_int, a: f64, xs: *mut V, b: f64, ys: *mut V, zs: *mut V) -> c_int {
     // SAFETY: SUNDIALS passes nvec live vectors of one length in each array.
     unsafe {
         for i in 0..nvec.max(0) as usize {
-            linear_sum(a, *xs.add(i), b, *ys.add(i), *zs.add(i));
+            linear_sum_body(a, *xs.add(i), b, *ys.add(i), *zs.add(i));
         }
     }
     0
 }
 
 /// `N_VScaleVectorArray`'s fallback: Z[i] = c[i] X[i] by scales.
-pub(crate) unsafe extern "C" fn scale_vector_array(nvec: c_int, c: *mut f64, xs: *mut V, zs: *mut V) -> c_int {
+#[inline(always)]
+unsafe fn scale_vector_array_body(nvec: c_int, c: *mut f64, xs: *mut V, zs: *mut V) -> c_int {
     // SAFETY: SUNDIALS passes nvec coefficients and live vectors of one length.
     unsafe {
         for i in 0..nvec.max(0) as usize {
-            scale(*c.add(i), *xs.add(i), *zs.add(i));
+            scale_body(*c.add(i), *xs.add(i), *zs.add(i));
         }
     }
     0
 }
+
+/// The element-wise kernels as table entries, compiled once for the baseline processor and
+/// once more, where the processor has it, for AVX2 (4-wide registers; no FMA is enabled, so
+/// each lane does the IEEE operation the scalar code does: the same bits).
+macro_rules! table_entries {
+    ($(#[$attr:meta])*, $linear_sum:ident, $scale:ident, $combination:ident, $multi:ident, $sum_array:ident, $scale_array:ident) => {
+        $(#[$attr])*
+        pub(crate) unsafe extern "C" fn $linear_sum(a: f64, x: V, b: f64, y: V, z: V) {
+            // SAFETY: the table's contract (live serial vectors of one length).
+            unsafe { linear_sum_body(a, x, b, y, z) }
+        }
+        $(#[$attr])*
+        pub(crate) unsafe extern "C" fn $scale(c: f64, x: V, z: V) {
+            // SAFETY: the table's contract.
+            unsafe { scale_body(c, x, z) }
+        }
+        $(#[$attr])*
+        pub(crate) unsafe extern "C" fn $combination(nvec: c_int, c: *mut f64, xs: *mut V, z: V) -> c_int {
+            // SAFETY: the table's contract.
+            unsafe { linear_combination_body(nvec, c, xs, z) }
+        }
+        $(#[$attr])*
+        pub(crate) unsafe extern "C" fn $multi(nvec: c_int, a: *mut f64, x: V, ys: *mut V, zs: *mut V) -> c_int {
+            // SAFETY: the table's contract.
+            unsafe { scale_add_multi_body(nvec, a, x, ys, zs) }
+        }
+        $(#[$attr])*
+        pub(crate) unsafe extern "C" fn $sum_array(
+            nvec: c_int,
+            a: f64,
+            xs: *mut V,
+            b: f64,
+            ys: *mut V,
+            zs: *mut V,
+        ) -> c_int {
+            // SAFETY: the table's contract.
+            unsafe { linear_sum_vector_array_body(nvec, a, xs, b, ys, zs) }
+        }
+        $(#[$attr])*
+        pub(crate) unsafe extern "C" fn $scale_array(nvec: c_int, c: *mut f64, xs: *mut V, zs: *mut V) -> c_int {
+            // SAFETY: the table's contract.
+            unsafe { scale_vector_array_body(nvec, c, xs, zs) }
+        }
+    };
+}
+
+table_entries!(, linear_sum, scale, linear_combination, scale_add_multi, linear_sum_vector_array, scale_vector_array);
+table_entries!(
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")],
+    linear_sum_avx2,
+    scale_avx2,
+    linear_combination_avx2,
+    scale_add_multi_avx2,
+    linear_sum_vector_array_avx2,
+    scale_vector_array_avx2
+);
 
 /// Puts the Rust operations into the table of the serial vector `v`.
 ///
@@ -463,6 +525,15 @@ pub(crate) unsafe fn install_vector_ops(v: sys::N_Vector) {
         ops.nvscaleaddmulti = Some(scale_add_multi);
         ops.nvlinearsumvectorarray = Some(linear_sum_vector_array);
         ops.nvscalevectorarray = Some(scale_vector_array);
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            ops.nvlinearsum = Some(linear_sum_avx2);
+            ops.nvscale = Some(scale_avx2);
+            ops.nvlinearcombination = Some(linear_combination_avx2);
+            ops.nvscaleaddmulti = Some(scale_add_multi_avx2);
+            ops.nvlinearsumvectorarray = Some(linear_sum_vector_array_avx2);
+            ops.nvscalevectorarray = Some(scale_vector_array_avx2);
+        }
         ops.nvdotprodlocal = Some(dot_prod);
         ops.nvmaxnormlocal = Some(max_norm);
         ops.nvminlocal = Some(min);
@@ -613,7 +684,8 @@ mod tests {
     }
 
     impl Pair {
-        fn new(seed: u64) -> Self {
+        /// `plain`: the baseline builds of the kernels that also have an AVX2 one.
+        fn new(seed: u64, plain: bool) -> Self {
             let ctx = Context::new().unwrap();
             let make = |rust: bool| -> Vec<NVector> {
                 (0..4)
@@ -626,7 +698,26 @@ mod tests {
                         if rust {
                             // SAFETY: a serial vector just made.
                             unsafe { install_vector_ops(v.raw()) };
-                            assert_eq!(table(&v), Some(linear_sum as LinearSumFn as usize));
+                            let installed = linear_sum as LinearSumFn as usize;
+                            #[cfg(target_arch = "x86_64")]
+                            let installed = if std::arch::is_x86_feature_detected!("avx2") {
+                                linear_sum_avx2 as LinearSumFn as usize
+                            } else {
+                                installed
+                            };
+                            assert_eq!(table(&v), Some(installed));
+                            if plain {
+                                // SAFETY: as above; the baseline builds of the same entries.
+                                unsafe {
+                                    let ops = &mut *(*v.raw()).ops;
+                                    ops.nvlinearsum = Some(linear_sum);
+                                    ops.nvscale = Some(scale);
+                                    ops.nvlinearcombination = Some(linear_combination);
+                                    ops.nvscaleaddmulti = Some(scale_add_multi);
+                                    ops.nvlinearsumvectorarray = Some(linear_sum_vector_array);
+                                    ops.nvscalevectorarray = Some(scale_vector_array);
+                                }
+                            }
                         } else {
                             assert_eq!(table(&v), Some(sys::N_VLinearSum_Serial as LinearSumFn as usize));
                         }
@@ -675,24 +766,24 @@ mod tests {
     #[test]
     fn every_vector_kernel_is_sundials_to_the_bit() {
         let coefficients = [1.0, -1.0, 0.0, 0.3, -0.7, 1.0 / 3.0, -1.0 / 3.0, 2.5e-7];
-        for seed in 1..4 {
+        for (seed, plain) in (1..4).flat_map(|seed| [(seed, false), (seed, true)]) {
             for &a in &coefficients {
                 for &bb in &coefficients {
                     for (zi, alias) in [(2, "z apart"), (0, "z = x"), (1, "z = y")] {
-                        let p = Pair::new(seed);
+                        let p = Pair::new(seed, plain);
                         p.run(&format!("linear sum {a} {bb} {alias}"), |v| {
                             on_vectors!(sys::N_VLinearSum(a, v[0], bb, v[1], v[zi]))
                         });
                     }
                 }
-                let p = Pair::new(seed);
+                let p = Pair::new(seed, plain);
                 p.run("scale apart", |v| on_vectors!(sys::N_VScale(a, v[0], v[2])));
                 p.run("scale in place", |v| on_vectors!(sys::N_VScale(a, v[0], v[0])));
                 p.run("const", |v| on_vectors!(sys::N_VConst(a, v[3])));
                 p.run("add const", |v| on_vectors!(sys::N_VAddConst(v[0], a, v[2])));
                 p.run("compare", |v| on_vectors!(sys::N_VCompare(a.abs(), v[1], v[2])));
             }
-            let p = Pair::new(seed);
+            let p = Pair::new(seed, plain);
             p.run("prod", |v| on_vectors!(sys::N_VProd(v[0], v[1], v[2])));
             p.run("div", |v| on_vectors!(sys::N_VDiv(v[0], v[1], v[0])));
             p.run("abs", |v| on_vectors!(sys::N_VAbs(v[1], v[1])));
