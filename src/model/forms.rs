@@ -17,7 +17,8 @@ use num_dual::DualSVec64;
 use crate::solver::{CallbackError, DaeSystem, DenseMatrixView, OdeSystem};
 
 use super::assembly::{
-    algebraic_from_gas, algebraic_residuals, evaluate, evaluate_with_gas, gas_volumes, Evaluation, OutOfDomain,
+    algebraic_from_gas, algebraic_residuals, evaluate, evaluate_with_gas, evaluate_with_gas_into, gas_volumes,
+    Evaluation, OutOfDomain,
 };
 use super::events::root_values;
 use super::params::ModelParams;
@@ -82,7 +83,8 @@ impl DaeForm {
         let x = &yd[..N_DIFF];
         let z = Algebraic::from_dae(&yd);
         let gas = gas_volumes(&self.params, &self.phase, t, x);
-        let ev = evaluate_with_gas(&self.params, &self.phase, t, x, &z, &gas)?;
+        let mut ev = Evaluation::zero();
+        evaluate_with_gas_into(&self.params, &self.phase, t, x, &z, &gas, &mut ev)?;
         let mut rows = [Seeded::<N_DAE>::from_re(0.0); N_DAE];
         for (row, rate) in rows.iter_mut().zip(&ev.rates) {
             *row = -*rate;
@@ -141,9 +143,20 @@ impl DaeSystem for DaeForm {
 /// The ODE form's evaluation at (t, x) in phase `ph`: the equation of state solved explicitly,
 /// then the balances (what [`OdeForm::evaluate`] and the forward sensitivities' stencils run).
 pub fn ode_evaluation(params: &ModelParams, ph: &Phase, t: f64, x: &[f64]) -> Result<Evaluation, OutOfDomain> {
+    ode_evaluation_with_algebraic(params, ph, t, x).map(|(_, ev)| ev)
+}
+
+/// [`ode_evaluation`] with the pressures and temperatures it solved for.
+pub fn ode_evaluation_with_algebraic(
+    params: &ModelParams,
+    ph: &Phase,
+    t: f64,
+    x: &[f64],
+) -> Result<(Algebraic, Evaluation), OutOfDomain> {
     let gas = gas_volumes(params, ph, t, x);
     let z = algebraic_from_gas(&gas, t, x)?;
-    evaluate_with_gas(params, ph, t, x, &z, &gas)
+    let ev = evaluate_with_gas(params, ph, t, x, &z, &gas)?;
+    Ok((z, ev))
 }
 
 /// The model as y' = f(t, y) for CVODE.
@@ -169,7 +182,8 @@ impl OdeForm {
         let xd = seeded::<N_DIFF>(x);
         let gas = gas_volumes(&self.params, &self.phase, t, &xd);
         let z = algebraic_from_gas(&gas, t, &xd)?;
-        let ev = evaluate_with_gas(&self.params, &self.phase, t, &xd, &z, &gas)?;
+        let mut ev = Evaluation::zero();
+        evaluate_with_gas_into(&self.params, &self.phase, t, &xd, &z, &gas, &mut ev)?;
         for (i, rate) in ev.rates.iter().enumerate() {
             for j in 0..N_DIFF {
                 set(i, j, finite(i, j, partial(rate, j))?);
