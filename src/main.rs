@@ -1692,7 +1692,7 @@ fn montecarlo(
     if output.is_none() {
         eprintln!("note: no archive written; -o OUT.h5 keeps every run's inputs, metrics and curves (pdd plot, pdd report, pdd merge read it)");
     }
-    if write_batch_archive(&output, |out, line| campaign.write_archive(out, line)) {
+    if write_batch_archive(&output, |out, line| campaign.write_archive_with(&stats, out, line)) {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(EXIT_RUN)
@@ -1720,7 +1720,7 @@ fn merge(shards: &[PathBuf], output: &std::path::Path) -> ExitCode {
     };
     let stats = campaign.statistics();
     out!("{}", campaign.table(&stats));
-    if write_batch_archive(&Some(output.to_path_buf()), |out, line| campaign.write_archive(out, line)) {
+    if write_batch_archive(&Some(output.to_path_buf()), |out, line| campaign.write_archive_with(&stats, out, line)) {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(EXIT_RUN)

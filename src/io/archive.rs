@@ -426,15 +426,12 @@ impl ArchiveWriter {
         self.write_1d(path, data, units, description)
     }
 
-    /// A 2-D dataset of `rows` x `cols` from row-major `data`; `compressed` chunks it by rows
-    /// and compresses it (shuffle and deflate: the same bytes for the same data).
-    #[allow(clippy::too_many_arguments)]
+    /// A 2-D dataset of `rows` x `cols` from row-major `data`.
     fn write_2d<T: hdf5::H5Type>(
         &mut self,
         path: &str,
         data: &[T],
         (rows, cols): (usize, usize),
-        compressed: bool,
         units: &str,
         description: &str,
     ) -> Result<()> {
@@ -448,10 +445,13 @@ impl ArchiveWriter {
             });
         }
         let (group, leaf, full) = self.prepare_dataset(path, units, description)?;
-        let builder = group.new_dataset::<T>().obj_track_times(false).create_intermediate_group(false);
-        let builder =
-            if compressed { builder.chunk([rows.clamp(1, 256), cols.max(1)]).shuffle().deflate(4) } else { builder };
-        let ds = builder.shape([rows, cols]).create(leaf).map_err(hdf5_err(&self.tmp_path, &full, "create dataset"))?;
+        let ds = group
+            .new_dataset::<T>()
+            .obj_track_times(false)
+            .create_intermediate_group(false)
+            .shape([rows, cols])
+            .create(leaf)
+            .map_err(hdf5_err(&self.tmp_path, &full, "create dataset"))?;
         ds.as_writer().write_raw(data).map_err(hdf5_err(&self.tmp_path, &full, "write dataset"))?;
         self.finish_dataset(&ds, &full, units, description)
     }
@@ -466,7 +466,7 @@ impl ArchiveWriter {
         units: &str,
         description: &str,
     ) -> Result<()> {
-        self.write_2d(path, data, (rows, cols), false, units, description)
+        self.write_2d(path, data, (rows, cols), units, description)
     }
 
     /// Writes a 1-D `i64` dataset (indices, counts).
@@ -474,10 +474,10 @@ impl ArchiveWriter {
         self.write_1d(path, data, units, description)
     }
 
-    /// Writes a 2-D `f32` dataset of `rows` x `cols` from row-major `data`, chunked by rows
-    /// and compressed (shuffle and deflate: the same bytes for the same data), for large
-    /// tables of curves whose seventh digit nobody reads.
-    pub fn write_f32_2d_compressed(
+    /// Writes a 2-D `f32` dataset of `rows` x `cols` from row-major `data`: large tables of
+    /// curves whose seventh digit nobody reads. Not compressed: deflate took seven times as
+    /// long as the rest of a 10,000-run Monte Carlo archive, to halve its 65 MB.
+    pub fn write_f32_2d(
         &mut self,
         path: &str,
         data: &[f32],
@@ -486,7 +486,7 @@ impl ArchiveWriter {
         units: &str,
         description: &str,
     ) -> Result<()> {
-        self.write_2d(path, data, (rows, cols), true, units, description)
+        self.write_2d(path, data, (rows, cols), units, description)
     }
 
     /// Writes a 1-D dataset of variable-length UTF-8 strings.

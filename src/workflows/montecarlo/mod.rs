@@ -23,6 +23,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use rayon::prelude::*;
 use serde_json::{json, Value};
 
 pub use dispersion::{Dispersion, Marginal};
@@ -329,6 +330,7 @@ impl Campaign {
             self.records.iter().filter(|r| r.outcome != "failed" && !r.balances_within_bound).count();
         let cols = self.header.grid_s.len();
         let envelopes = (0..SERIES.len())
+            .into_par_iter()
             .map(|s| {
                 let flat: Vec<f32> = self.records.iter().flat_map(|r| r.series[s].iter().copied()).collect();
                 envelopes(&flat, self.records.len(), cols)
@@ -483,8 +485,18 @@ impl Campaign {
     /// Its datasets depend on the records alone: the same campaign from one run, any thread
     /// count or merged shards gives the same datasets, bit for bit.
     pub fn write_archive(&self, path: &Path, command_line: &str) -> Result<PathBuf, ArchiveError> {
+        self.write_archive_with(&self.statistics(), path, command_line)
+    }
+
+    /// [`Campaign::write_archive`] with the statistics already computed ([`Campaign::statistics`]
+    /// of these records).
+    pub fn write_archive_with(
+        &self,
+        stats: &Statistics,
+        path: &Path,
+        command_line: &str,
+    ) -> Result<PathBuf, ArchiveError> {
         let h = &self.header;
-        let stats = self.statistics();
         let mut w = crate::io::run_archive::create_study_archive(path, FORMAT, command_line)?;
         w.set_attr_str("/", "shard", &self.shard)?;
         w.write_scalar_str(
@@ -618,7 +630,7 @@ impl Campaign {
             let spec = CHANNELS.iter().find(|c| c.name == *name);
             let (unit, desc) = spec.map_or(("1", ""), |c| (c.unit, c.description));
             let flat: Vec<f32> = r.iter().flat_map(|x| x.series[s].iter().copied()).collect();
-            w.write_f32_2d_compressed(
+            w.write_f32_2d(
                 &format!("/series/{name}"),
                 &flat,
                 r.len(),

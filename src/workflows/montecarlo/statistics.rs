@@ -15,6 +15,8 @@
 //! result depends on the set of values alone: a merged campaign gives the same bits as a
 //! single one.
 
+use rayon::prelude::*;
+
 /// The percentiles every campaign reports, in percent.
 pub const PERCENTILES: [f64; 5] = [1.0, 5.0, 50.0, 95.0, 99.0];
 
@@ -110,19 +112,21 @@ pub fn summarize(values: &[f64]) -> Summary {
 /// NaN where a run has no value); returns [`PERCENTILES`] x cols (row-major) and the number
 /// of runs with a value at each point.
 pub fn envelopes(values: &[f32], rows: usize, cols: usize) -> (Vec<f64>, Vec<usize>) {
+    // Each time of the grid on its own (in parallel: the same bits in any order).
+    let per_time: Vec<([f64; 5], usize)> = (0..cols)
+        .into_par_iter()
+        .map(|j| {
+            let column = sorted_finite((0..rows).map(|i| f64::from(values[i * cols + j])));
+            (PERCENTILES.map(|p| percentile_sorted(&column, p / 100.0)), column.len())
+        })
+        .collect();
     let mut out = vec![f64::NAN; PERCENTILES.len() * cols];
-    let mut count = vec![0; cols];
-    let mut column = Vec::with_capacity(rows);
-    for j in 0..cols {
-        column.clear();
-        column.extend((0..rows).map(|i| f64::from(values[i * cols + j])).filter(|x| x.is_finite()));
-        column.sort_by(f64::total_cmp);
-        count[j] = column.len();
-        for (k, p) in PERCENTILES.iter().enumerate() {
-            out[k * cols + j] = percentile_sorted(&column, p / 100.0);
+    for (j, (p, _)) in per_time.iter().enumerate() {
+        for k in 0..PERCENTILES.len() {
+            out[k * cols + j] = p[k];
         }
     }
-    (out, count)
+    (out, per_time.iter().map(|(_, n)| *n).collect())
 }
 
 #[cfg(test)]
