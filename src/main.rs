@@ -74,6 +74,15 @@ enum SolverChoice {
     Cvode,
 }
 
+impl From<SolverChoice> for Formulation {
+    fn from(choice: SolverChoice) -> Self {
+        match choice {
+            SolverChoice::Ida => Formulation::Ida,
+            SolverChoice::Cvode => Formulation::Cvode,
+        }
+    }
+}
+
 #[derive(Clone, Copy, ValueEnum)]
 enum ExportUnits {
     /// The archive's SI units (s, Pa, N, m, K, kg, ...), numbers as stored
@@ -827,17 +836,18 @@ fn compare(
 ) -> ExitCode {
     use pddsim::workflows::compare::{compare, CompareOptions};
     use pddsim::workflows::montecarlo::{compare_archives, is_montecarlo_archive};
-    match (is_montecarlo_archive(reference), is_montecarlo_archive(other)) {
+    let one_only = match (is_montecarlo_archive(reference), is_montecarlo_archive(other)) {
         (true, true) => return compare_montecarlo(reference, other, compare_archives(reference, other), json),
-        (true, false) | (false, true) => {
-            let (mc, not) = if is_montecarlo_archive(reference) { (reference, other) } else { (other, reference) };
-            return input_error(format!(
-                "{} is a Monte Carlo archive and {} is not: pdd compare holds a Monte Carlo archive against another one only",
-                mc.display(),
-                not.display()
-            ));
-        }
-        (false, false) => {}
+        (true, false) => Some((reference, other)),
+        (false, true) => Some((other, reference)),
+        (false, false) => None,
+    };
+    if let Some((mc, not)) = one_only {
+        return input_error(format!(
+            "{} is a Monte Carlo archive and {} is not: pdd compare holds a Monte Carlo archive against another one only",
+            mc.display(),
+            not.display()
+        ));
     }
     // The values are checked (finite, >= 0, channels that exist) by `compare`, each error
     // naming its option.
@@ -999,10 +1009,7 @@ fn run(config: &Option<PathBuf>, output: Option<PathBuf>, args: &RunArgs) -> Exi
             return input_error(e);
         }
     }
-    let formulation = match args.solver {
-        SolverChoice::Ida => Formulation::Ida,
-        SolverChoice::Cvode => Formulation::Cvode,
-    };
+    let formulation = Formulation::from(args.solver);
     let mut options = RunOptions::new(formulation, args.rtol.unwrap_or(device.numerics.rtol));
     options.atol_scale = args.atol.or(args.rtol).unwrap_or(device.numerics.atol);
     options.dt_output_s = args.dt;
@@ -1351,10 +1358,7 @@ fn main() -> ExitCode {
             run(&config, output, &args)
         }
         Command::Montecarlo { config, dispersion, runs, seed, shard, set, rtol, solver, threads, json, output } => {
-            let formulation = match solver {
-                SolverChoice::Ida => Formulation::Ida,
-                SolverChoice::Cvode => Formulation::Cvode,
-            };
+            let formulation = Formulation::from(solver);
             montecarlo(
                 &config,
                 &dispersion,
@@ -1655,7 +1659,7 @@ fn montecarlo(
         if threads == Some(0) {
             return Err("--threads 0: give at least one thread".into());
         }
-        let shard = shard.map(|s| Shard::parse(s, runs)).transpose()?.unwrap_or(Shard::WHOLE);
+        let shard = shard.map(Shard::parse).transpose()?.unwrap_or(Shard::WHOLE);
         if let Some(out) = &output {
             pddsim::io::archive::check_can_create(out).map_err(|e| e.to_string())?;
         }

@@ -68,6 +68,13 @@ impl DaeForm {
         evaluate(&self.params, &self.phase, t, &y[..N_DIFF], &Algebraic::from_dae(y))
     }
 
+    /// The root functions at (t, y) into `g`, and the evaluation they were computed from.
+    pub fn roots_and_evaluation(&self, t: f64, y: &[f64], g: &mut [f64]) -> Result<Evaluation, OutOfDomain> {
+        let ev = self.evaluate(t, y)?;
+        g.copy_from_slice(&root_values(&self.params, &self.phase, t, &y[..N_DIFF], &ev));
+        Ok(ev)
+    }
+
     /// The exact iteration matrix `dF/dy + cj dF/dy'` at (t, y), entry (i, j) handed to `set`.
     /// F is linear in y' with `dF/dy' = diag(1, .., 1, 0, 0, 0, 0)` (the differential states,
     /// then the algebraic ones), and `dF/dy` comes from one evaluation of the residual in dual
@@ -134,9 +141,7 @@ impl DaeSystem for DaeForm {
     }
 
     fn roots(&mut self, t: f64, y: &[f64], _yp: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
-        let ev = self.evaluate(t, y).map_err(recoverable)?;
-        g.copy_from_slice(&root_values(&self.params, &self.phase, t, &y[..N_DIFF], &ev));
-        Ok(())
+        self.roots_and_evaluation(t, y, g).map(|_| ()).map_err(recoverable)
     }
 }
 
@@ -147,7 +152,7 @@ pub fn ode_evaluation(params: &ModelParams, ph: &Phase, t: f64, x: &[f64]) -> Re
 }
 
 /// [`ode_evaluation`] with the pressures and temperatures it solved for.
-pub fn ode_evaluation_with_algebraic(
+fn ode_evaluation_with_algebraic(
     params: &ModelParams,
     ph: &Phase,
     t: f64,
@@ -168,6 +173,19 @@ pub struct OdeForm {
 impl OdeForm {
     pub fn evaluate(&self, t: f64, x: &[f64]) -> Result<Evaluation, OutOfDomain> {
         ode_evaluation(&self.params, &self.phase, t, x)
+    }
+
+    /// The root functions at (t, x) into `g`, and the pressures, temperatures and evaluation
+    /// they were computed from.
+    pub fn roots_and_evaluation(
+        &self,
+        t: f64,
+        x: &[f64],
+        g: &mut [f64],
+    ) -> Result<(Algebraic, Evaluation), OutOfDomain> {
+        let (z, ev) = ode_evaluation_with_algebraic(&self.params, &self.phase, t, x)?;
+        g.copy_from_slice(&root_values(&self.params, &self.phase, t, x, &ev));
+        Ok((z, ev))
     }
 
     /// The exact Jacobian `df/dx` at (t, x), entry (i, j) handed to `set`: one evaluation of the
@@ -213,8 +231,6 @@ impl OdeSystem for OdeForm {
     }
 
     fn roots(&mut self, t: f64, x: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
-        let ev = self.evaluate(t, x).map_err(recoverable)?;
-        g.copy_from_slice(&root_values(&self.params, &self.phase, t, x, &ev));
-        Ok(())
+        self.roots_and_evaluation(t, x, g).map(|_| ()).map_err(recoverable)
     }
 }

@@ -5,8 +5,7 @@
 use crate::solver::{CallbackError, DaeSystem, DenseMatrixView, Integrator, OdeSystem, Outcome, SolverError, Stats};
 
 use super::super::assembly::{algebraic_from_state, evaluate, Evaluation, OutOfDomain};
-use super::super::events::root_values;
-use super::super::forms::{ode_evaluation_with_algebraic, DaeForm, OdeForm};
+use super::super::forms::{DaeForm, OdeForm};
 use super::super::params::ModelParams;
 use super::super::phase::Phase;
 use super::super::state::*;
@@ -264,8 +263,7 @@ impl DaeSystem for SolverForm<DaeForm> {
     fn roots(&mut self, t: f64, y: &[f64], _yp: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
         self.layout.expand(y, &mut self.y);
         self.last = None;
-        let ev = self.form.evaluate(t, &self.y).map_err(recoverable)?;
-        g.copy_from_slice(&root_values(&self.form.params, &self.form.phase, t, &self.y[..N_DIFF], &ev));
+        let ev = self.form.roots_and_evaluation(t, &self.y, g).map_err(recoverable)?;
         self.last = Some(LastEvaluation { t, phase: self.form.phase, full: self.y, ev });
         Ok(())
     }
@@ -305,8 +303,7 @@ impl OdeSystem for SolverForm<OdeForm> {
         self.layout.expand(x, &mut self.y[..N_DIFF]);
         self.last = None;
         let x = &self.y[..N_DIFF];
-        let (z, ev) = ode_evaluation_with_algebraic(&self.form.params, &self.form.phase, t, x).map_err(recoverable)?;
-        g.copy_from_slice(&root_values(&self.form.params, &self.form.phase, t, x, &ev));
+        let (z, ev) = self.form.roots_and_evaluation(t, x, g).map_err(recoverable)?;
         let mut full = [0.0; N_DAE];
         full[..N_DIFF].copy_from_slice(x);
         z.write_dae(&mut full);

@@ -70,16 +70,13 @@ impl Shard {
     /// The whole campaign.
     pub const WHOLE: Shard = Shard { index: 1, count: 1 };
 
-    /// Reads `I/N` (1 <= I <= N <= runs).
-    pub fn parse(text: &str, runs: u64) -> Result<Shard, String> {
+    /// Reads `I/N` (1 <= I <= N; [`Plan::new`] checks N against the number of runs).
+    pub fn parse(text: &str) -> Result<Shard, String> {
         let bad = || format!("--shard {text}: expected I/N with 1 <= I <= N, e.g. --shard 2/4");
         let (i, n) = text.split_once('/').ok_or_else(bad)?;
         let (index, count): (u64, u64) = (i.trim().parse().map_err(|_| bad())?, n.trim().parse().map_err(|_| bad())?);
         if index == 0 || index > count {
             return Err(bad());
-        }
-        if count > runs {
-            return Err(format!("--shard {text}: {count} shards of {runs} runs would leave a shard empty"));
         }
         Ok(Shard { index, count })
     }
@@ -211,13 +208,11 @@ impl Plan {
         let input = load_edited(text, source, sets)?;
         let device = Device::from_config(&input.config).map_err(|e| e.to_string())?;
         let dispersion = Dispersion::parse(dispersion_text, dispersion_source, &input.config)?;
-        let mut options = RunOptions::new(formulation, rtol);
-        options.record = false;
+        let options = RunOptions::new(formulation, rtol);
         let nominal = simulate_metrics(&device, &options)
             .map_err(|e| format!("the nominal device does not run ({e}); a campaign needs it for its grid"))?;
         let t_end = (1.25 * nominal.t_final_s * 1e3).ceil() * 1e-3;
         let grid_s = (0..GRID_POINTS).map(|k| t_end * k as f64 / (GRID_POINTS - 1) as f64).collect();
-        options.record = true;
         Ok(Plan {
             header: Header {
                 device_json: input.config.to_json(),
@@ -747,12 +742,7 @@ impl Campaign {
         }
         let lengths =
             [outcome.len(), reason.len(), complete.len(), balances.len(), mass.len(), energy.len(), steps.len()];
-        if lengths
-            .iter()
-            .chain(inputs.iter().map(Vec::len).collect::<Vec<_>>().iter())
-            .chain(metrics.iter().map(Vec::len).collect::<Vec<_>>().iter())
-            .any(|l| *l != n)
-        {
+        if lengths.into_iter().chain(inputs.iter().map(Vec::len)).chain(metrics.iter().map(Vec::len)).any(|l| l != n) {
             return Err(format!("{}: the /runs datasets do not all have {n} rows", path.display()));
         }
         let cols = grid_s.len();
@@ -899,7 +889,6 @@ pub fn merge(paths: &[PathBuf]) -> Result<Campaign, String> {
         }
     }
     let mut owner: Vec<Option<usize>> = vec![None; first.header.runs as usize];
-    let mut records = Vec::new();
     for (k, (p, c)) in parts.iter().enumerate() {
         for r in &c.records {
             let Some(slot) = owner.get_mut(r.index as usize) else {
@@ -925,7 +914,6 @@ pub fn merge(paths: &[PathBuf]) -> Result<Campaign, String> {
                 ));
             }
             *slot = Some(k);
-            records.push(r.clone());
         }
     }
     let missing: Vec<usize> = owner.iter().enumerate().filter(|(_, o)| o.is_none()).map(|(i, _)| i).collect();
@@ -939,14 +927,11 @@ pub fn merge(paths: &[PathBuf]) -> Result<Campaign, String> {
             head.join(", ")
         ));
     }
+    let shard = format!("merged from {} archive{}", parts.len(), if parts.len() == 1 { "" } else { "s" });
+    let header = first.header.clone();
+    let mut records: Vec<RunRecord> = parts.into_iter().flat_map(|(_, c)| c.records).collect();
     records.sort_by_key(|r| r.index);
-    Ok(Campaign {
-        header: first.header.clone(),
-        shard: format!("merged from {} archive{}", parts.len(), if parts.len() == 1 { "" } else { "s" }),
-        records,
-        elapsed_s: 0.0,
-        threads: 0,
-    })
+    Ok(Campaign { header, shard, records, elapsed_s: 0.0, threads: 0 })
 }
 
 /// Every dataset of two Monte Carlo archives, compared bit for bit (values, type and shape);
