@@ -490,9 +490,9 @@ enum Command {
         /// far beyond the sampling error of a percentile
         #[arg(long, default_value_t = pddsim::workflows::montecarlo::DEFAULT_RTOL)]
         rtol: f64,
-        /// Formulation and integrator of every run: cvode (the ODE form, about 2.3 times
-        /// faster per run) or ida (the DAE form of the reference runs); the two agree to the
-        /// tolerance (docs/montecarlo.md)
+        /// Formulation and integrator of every run: cvode (the ODE form, about 2.5 times as
+        /// many runs per second) or ida (the DAE form of the reference runs); at rtol 1e-8 the
+        /// two agree to 3e-8 on E1-E3 and the peaks, to 1e-5 on E4 (docs/montecarlo.md)
         #[arg(long, value_enum, default_value = "cvode")]
         solver: SolverChoice,
         /// Threads (default: every core); the archive is the same for any number
