@@ -560,3 +560,99 @@ fn the_load_cell_does_not_start_the_stack_early() {
         assert!((a.time_s - b.time_s).abs() < 1e-8, "{}: {:e} s against {:e} s", a.name(), a.time_s, b.time_s);
     }
 }
+
+// ---- the pressures and forces, the part of the evaluation the root functions read -------------
+
+/// Every quantity `pressures_and_forces` fills must be the full evaluation's to the bit (the
+/// event loop and the root functions take it in place of the full one), and the root values
+/// from either must be the same bits.
+fn check_pressures_and_forces(dev: &Device, options: &RunOptions, what: &str) {
+    use pddsim::model::assembly::{evaluate, pressures_and_forces, Evaluation};
+    use pddsim::model::events::root_values;
+    use pddsim::model::state::{
+        Algebraic, N_DIFF, V_PACK, V_PISTON, W_DAMPER, W_DRAG, W_FRICTION, X_PACK, X_PISTON, YDOT_MOUNT, Y_MOUNT,
+    };
+    let params = ModelParams::new(dev).unwrap();
+    let points = trace_states(dev, options).unwrap_or_else(|e| panic!("{what}: {e}"));
+    assert!(points.len() > 100, "{what}: only {} points", points.len());
+    let fields = |ev: &Evaluation| {
+        let mut v = vec![
+            ev.p_gg_pa,
+            ev.p_pl_pa,
+            ev.t_gg_k,
+            ev.t_pl_k,
+            ev.v_gg_m3,
+            ev.v_pl_m3,
+            ev.m_gg_kg,
+            ev.m_pl_kg,
+            ev.vent_area_eff_m2,
+            ev.force_gas_n,
+            ev.force_spring_n,
+            ev.force_damper_n,
+            ev.friction_seals_n,
+            ev.friction_pack_n,
+            ev.gravity_piston_n,
+            ev.gravity_pack_n,
+            ev.drag_lid_n,
+            ev.drag_piston_n,
+            ev.drive_piston_n,
+            ev.drive_pack_n,
+            ev.friction_limit_piston_n,
+            ev.friction_limit_pack_n,
+            ev.accel_piston_m_s2,
+            ev.accel_pack_m_s2,
+            ev.compression_m,
+            ev.reaction_force_n,
+            ev.reaction_force_pressure_n,
+            ev.mount_load_tared_n,
+            ev.mount_load_n,
+        ];
+        // The rates the mechanics and the load cell write.
+        v.extend(
+            [X_PISTON, V_PISTON, X_PACK, V_PACK, W_FRICTION, W_DAMPER, W_DRAG, Y_MOUNT, YDOT_MOUNT]
+                .map(|i| ev.rates[i]),
+        );
+        v.into_iter().map(f64::to_bits).collect::<Vec<_>>()
+    };
+    let mut compared = 0;
+    for p in &points {
+        let x = &p.state[..N_DIFF];
+        let z = Algebraic::from_dae(&p.state);
+        let (Ok(full), Ok(part)) =
+            (evaluate(&params, &p.phase, p.time_s, x, &z), pressures_and_forces(&params, &p.phase, p.time_s, x, &z))
+        else {
+            panic!("{what}: an evaluation failed at t = {:e} s", p.time_s);
+        };
+        assert_eq!(fields(&full), fields(&part), "{what}: t = {:e} s", p.time_s);
+        let bits = |g: [f64; _]| g.map(f64::to_bits);
+        assert_eq!(
+            bits(root_values(&params, &p.phase, p.time_s, x, &full)),
+            bits(root_values(&params, &p.phase, p.time_s, x, &part)),
+            "{what}: root values at t = {:e} s",
+            p.time_s
+        );
+        compared += 1;
+    }
+    assert_eq!(compared, points.len());
+}
+
+#[test]
+fn the_pressures_and_forces_are_the_full_evaluations_bits_with_every_effect_and_in_flight() {
+    let mut to_e4 = RunOptions::new(Formulation::Ida, 1e-6);
+    to_e4.dt_output_s = 1e-5;
+    check_pressures_and_forces(&Device::reference(), &to_e4, "reference");
+    for (name, params, _, _) in STRONG {
+        check_pressures_and_forces(&device(&config_with(&[(name, params)])), &to_e4, name);
+    }
+    let mut flight = RunOptions::new(Formulation::Cvode, 1e-6);
+    flight.stop_at_e4 = false;
+    flight.t_end_s = Some(30.0);
+    check_pressures_and_forces(&Device::reference(), &flight, "flight to the ground");
+    let mut v = DeviceConfig::reference().as_value().clone();
+    v["test"]["kind"] = "closed_bomb".into();
+    v["test"]["ground"] = false.into();
+    v["test"]["closed_bomb"] = serde_json::json!({
+        "V_tank": {"value": 250e-6, "unit": "m3"}, "A_tank": {"value": 0.025, "unit": "m2"}});
+    let bomb = device(&DeviceConfig::from_value(v, "bomb").unwrap());
+    check_pressures_and_forces(&bomb, &RunOptions::new(Formulation::Ida, 1e-6), "closed bomb");
+}

@@ -331,22 +331,12 @@ pub fn evaluate_with_gas_into<D: Scalar>(
 ) -> Result<(), OutOfDomain> {
     let dev = &params.device;
     let ch = &dev.gas_generator.chamber;
+    let (dv_pl_dt, w_ambient_rate) = pressures_and_forces_into(params, ph, t, x, z, gas, ev)?;
+    let (p_gg, p_pl) = (ev.p_gg_pa, ev.p_pl_pa);
 
     // --- volumes and mixtures (eq 3.2-3.4, 3.8-3.10 with component masses) ---
     let (phi, phi_rate) = ph.burst_fraction(t, ch.burst_open_time_s);
     let (gg, pl) = (&gas.gg, &gas.pl);
-    check_domain(gas, t, z)?;
-    // Legacy mode adds the thesis' ad-hoc initiator pressure (eq 3.33) to the GG pressure.
-    let p_gg = z.p_gg_pa + legacy_offset_pa(params, ph, t);
-    let p_pl = z.p_pl_pa;
-    ev.p_gg_pa = p_gg;
-    ev.p_pl_pa = p_pl;
-    ev.t_gg_k = z.t_gg_k;
-    ev.t_pl_k = z.t_pl_k;
-    ev.v_gg_m3 = gas.v_gg_m3;
-    ev.v_pl_m3 = gas.v_pl_m3;
-    ev.m_gg_kg = gg.mass_kg;
-    ev.m_pl_kg = pl.mass_kg;
 
     // --- propellant: burn law and grain surface (eq 2.33, 3.41, 3.59-3.77) ---
     // Before the ignition delay of the effect `ignition_delay` has passed the grain does not
@@ -390,7 +380,6 @@ pub fn evaluate_with_gas_into<D: Scalar>(
     ev.mdot_orifices_kg_s = mdot_or;
 
     // --- vent plenum <-> surroundings after E3, either direction (eq 3.43) ---
-    ev.vent_area_eff_m2 = vent_area_eff_m2(params, ph, x);
     let mdot_vent =
         if ph.venting { mass_flow_kg_s(ev.vent_area_eff_m2, &pl_flow, &params.ambient.lift()) } else { D::zero() };
     let (y_vent, h_vent) = if mdot_vent >= 0.0 {
@@ -429,16 +418,6 @@ pub fn evaluate_with_gas_into<D: Scalar>(
     }
     ev.heat_pl_w = params.pl_exchange.heat_rate_w(a_pl, z.t_pl_k, ev.t_wall_pl_k);
 
-    // --- mechanics: gas force, pack spring and damper, friction, gravity, drag ---
-    let (dv_pl_dt, w_ambient_rate) = mechanics(params, ph, x, p_pl, ev);
-    // --- load cell under a compliant mount, one-way coupled (docs/effects.md §6) ---
-    ev.mount_load_n = ev.mount_load_tared_n;
-    if let Some((omega, zeta)) = params.mount_filter {
-        let (dy, dydot) = mount_filter_rates(omega, zeta, ev.mount_load_tared_n, x[Y_MOUNT], x[YDOT_MOUNT]);
-        ev.rates[Y_MOUNT] = dy;
-        ev.rates[YDOT_MOUNT] = dydot;
-        ev.mount_load_n = x[Y_MOUNT];
-    }
     let r = &mut ev.rates;
 
     // --- mass balances (eq 3.5, 3.11 with component masses; docs/model.md §3.2, §7) ---
@@ -479,6 +458,64 @@ pub fn evaluate_with_gas_into<D: Scalar>(
     }
     r[W_AMBIENT] = w_ambient_rate;
     Ok(())
+}
+
+/// The part of [`evaluate_with_gas_into`] that the root functions and the curves' maxima read:
+/// the domain check, the pressures, temperatures, volumes and gas masses, the vent opening, and
+/// the mechanics (forces, accelerations, the reaction force and the mount load, with their
+/// rates); the flows, the heat and the mass and energy balances are left as `ev` holds them.
+/// Each quantity is the full evaluation's to the bit: the full evaluation computes them here,
+/// and nothing here reads what the flows or the heat compute. Returns the plenum volume rate
+/// and the rate of work on the surroundings.
+pub fn pressures_and_forces_into<D: Scalar>(
+    params: &ModelParams,
+    ph: &Phase,
+    t: f64,
+    x: &[D],
+    z: &Algebraic<D>,
+    gas: &GasVolumes<D>,
+    ev: &mut Evaluation<D>,
+) -> Result<(D, D), OutOfDomain> {
+    check_domain(gas, t, z)?;
+    // Legacy mode adds the thesis' ad-hoc initiator pressure (eq 3.33) to the GG pressure.
+    let p_gg = z.p_gg_pa + legacy_offset_pa(params, ph, t);
+    let p_pl = z.p_pl_pa;
+    ev.p_gg_pa = p_gg;
+    ev.p_pl_pa = p_pl;
+    ev.t_gg_k = z.t_gg_k;
+    ev.t_pl_k = z.t_pl_k;
+    ev.v_gg_m3 = gas.v_gg_m3;
+    ev.v_pl_m3 = gas.v_pl_m3;
+    ev.m_gg_kg = gas.gg.mass_kg;
+    ev.m_pl_kg = gas.pl.mass_kg;
+    // The vent's opening after E3 (eq 3.43; its flow is the full evaluation's).
+    ev.vent_area_eff_m2 = vent_area_eff_m2(params, ph, x);
+
+    // --- mechanics: gas force, pack spring and damper, friction, gravity, drag ---
+    let rates = mechanics(params, ph, x, p_pl, ev);
+    // --- load cell under a compliant mount, one-way coupled (docs/effects.md §6) ---
+    ev.mount_load_n = ev.mount_load_tared_n;
+    if let Some((omega, zeta)) = params.mount_filter {
+        let (dy, dydot) = mount_filter_rates(omega, zeta, ev.mount_load_tared_n, x[Y_MOUNT], x[YDOT_MOUNT]);
+        ev.rates[Y_MOUNT] = dy;
+        ev.rates[YDOT_MOUNT] = dydot;
+        ev.mount_load_n = x[Y_MOUNT];
+    }
+    Ok(rates)
+}
+
+/// [`pressures_and_forces_into`] at (t, x) with the pressures and temperatures `z`, in a fresh
+/// evaluation whose other quantities are 0.
+pub fn pressures_and_forces(
+    params: &ModelParams,
+    ph: &Phase,
+    t: f64,
+    x: &[f64],
+    z: &Algebraic,
+) -> Result<Evaluation, OutOfDomain> {
+    let mut ev = Evaluation::zero();
+    pressures_and_forces_into(params, ph, t, x, z, &gas_volumes(params, ph, t, x), &mut ev)?;
+    Ok(ev)
 }
 
 /// Effective vent area after E3: the skirt gap, then (sabot leaving with the pack) the

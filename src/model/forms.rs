@@ -1,5 +1,6 @@
 //! The two formulations of the one model. Both call [`evaluate_with_gas`] for every rate and
-//! [`root_values`] for every event: there is no second copy of the physics.
+//! [`root_values`] for every event, on [`pressures_and_forces`] (the part of the evaluation the
+//! root functions read): there is no second copy of the physics.
 //! - [`DaeForm`]: index-1 DAE in residual form for IDA, with the pressures and temperatures of
 //!   both gas volumes as algebraic states tied by the Noble-Abel equation of state;
 //! - [`OdeForm`]: the explicit ODE in the conserved states for CVODE, with the equation of
@@ -18,7 +19,7 @@ use crate::solver::{CallbackError, DaeSystem, DenseMatrixView, OdeSystem};
 
 use super::assembly::{
     algebraic_from_gas, algebraic_residuals, evaluate, evaluate_with_gas, evaluate_with_gas_into, gas_volumes,
-    Evaluation, OutOfDomain,
+    pressures_and_forces, pressures_and_forces_into, Evaluation, OutOfDomain,
 };
 use super::events::root_values;
 use super::params::ModelParams;
@@ -68,9 +69,10 @@ impl DaeForm {
         evaluate(&self.params, &self.phase, t, &y[..N_DIFF], &Algebraic::from_dae(y))
     }
 
-    /// The root functions at (t, y) into `g`, and the evaluation they were computed from.
-    pub fn roots_and_evaluation(&self, t: f64, y: &[f64], g: &mut [f64]) -> Result<Evaluation, OutOfDomain> {
-        let ev = self.evaluate(t, y)?;
+    /// The root functions at (t, y) into `g`, and the pressures and forces they were computed
+    /// from ([`pressures_and_forces`]: the root functions read nothing else of the evaluation).
+    pub fn roots_and_forces(&self, t: f64, y: &[f64], g: &mut [f64]) -> Result<Evaluation, OutOfDomain> {
+        let ev = pressures_and_forces(&self.params, &self.phase, t, &y[..N_DIFF], &Algebraic::from_dae(y))?;
         g.copy_from_slice(&root_values(&self.params, &self.phase, t, &y[..N_DIFF], &ev));
         Ok(ev)
     }
@@ -141,27 +143,16 @@ impl DaeSystem for DaeForm {
     }
 
     fn roots(&mut self, t: f64, y: &[f64], _yp: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
-        self.roots_and_evaluation(t, y, g).map(|_| ()).map_err(recoverable)
+        self.roots_and_forces(t, y, g).map(|_| ()).map_err(recoverable)
     }
 }
 
 /// The ODE form's evaluation at (t, x) in phase `ph`: the equation of state solved explicitly,
 /// then the balances (what [`OdeForm::evaluate`] and the forward sensitivities' stencils run).
 pub fn ode_evaluation(params: &ModelParams, ph: &Phase, t: f64, x: &[f64]) -> Result<Evaluation, OutOfDomain> {
-    ode_evaluation_with_algebraic(params, ph, t, x).map(|(_, ev)| ev)
-}
-
-/// [`ode_evaluation`] with the pressures and temperatures it solved for.
-fn ode_evaluation_with_algebraic(
-    params: &ModelParams,
-    ph: &Phase,
-    t: f64,
-    x: &[f64],
-) -> Result<(Algebraic, Evaluation), OutOfDomain> {
     let gas = gas_volumes(params, ph, t, x);
     let z = algebraic_from_gas(&gas, t, x)?;
-    let ev = evaluate_with_gas(params, ph, t, x, &z, &gas)?;
-    Ok((z, ev))
+    evaluate_with_gas(params, ph, t, x, &z, &gas)
 }
 
 /// The model as y' = f(t, y) for CVODE.
@@ -175,15 +166,14 @@ impl OdeForm {
         ode_evaluation(&self.params, &self.phase, t, x)
     }
 
-    /// The root functions at (t, x) into `g`, and the pressures, temperatures and evaluation
-    /// they were computed from.
-    pub fn roots_and_evaluation(
-        &self,
-        t: f64,
-        x: &[f64],
-        g: &mut [f64],
-    ) -> Result<(Algebraic, Evaluation), OutOfDomain> {
-        let (z, ev) = ode_evaluation_with_algebraic(&self.params, &self.phase, t, x)?;
+    /// The root functions at (t, x) into `g`, and the pressures and temperatures and the
+    /// pressures and forces they were computed from ([`pressures_and_forces`]: the root
+    /// functions read nothing else of the evaluation).
+    pub fn roots_and_forces(&self, t: f64, x: &[f64], g: &mut [f64]) -> Result<(Algebraic, Evaluation), OutOfDomain> {
+        let gas = gas_volumes(&self.params, &self.phase, t, x);
+        let z = algebraic_from_gas(&gas, t, x)?;
+        let mut ev = Evaluation::zero();
+        pressures_and_forces_into(&self.params, &self.phase, t, x, &z, &gas, &mut ev)?;
         g.copy_from_slice(&root_values(&self.params, &self.phase, t, x, &ev));
         Ok((z, ev))
     }
@@ -231,6 +221,6 @@ impl OdeSystem for OdeForm {
     }
 
     fn roots(&mut self, t: f64, x: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
-        self.roots_and_evaluation(t, x, g).map(|_| ()).map_err(recoverable)
+        self.roots_and_forces(t, x, g).map(|_| ()).map_err(recoverable)
     }
 }

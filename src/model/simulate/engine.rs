@@ -4,7 +4,7 @@
 
 use crate::solver::{CallbackError, DaeSystem, DenseMatrixView, Integrator, OdeSystem, Outcome, SolverError, Stats};
 
-use super::super::assembly::{algebraic_from_state, evaluate, Evaluation, OutOfDomain};
+use super::super::assembly::{algebraic_from_state, evaluate, pressures_and_forces, Evaluation, OutOfDomain};
 use super::super::forms::{DaeForm, OdeForm};
 use super::super::params::ModelParams;
 use super::super::phase::Phase;
@@ -27,6 +27,9 @@ pub(crate) trait Engine {
     fn state_at_into(&mut self, t: f64, out: &mut FullState) -> Result<(), SimError>;
     /// The balance equations at (t, full state).
     fn evaluate(&self, t: f64, y: &FullState) -> Result<Evaluation, OutOfDomain>;
+    /// The pressures, temperatures and forces at (t, full state), the rest of the evaluation
+    /// 0 ([`pressures_and_forces`]): what the curves' maxima and the root functions read.
+    fn pressures_and_forces(&self, t: f64, y: &FullState) -> Result<Evaluation, OutOfDomain>;
     /// Restarts at (t, y) in phase `ph` with consistent initial conditions.
     fn restart(&mut self, ph: Phase, t: f64, y: &FullState, t_next: f64) -> Result<(), SimError>;
 }
@@ -42,9 +45,9 @@ pub(crate) trait ModelForm {
     /// The integrator's (y, y') for a restart from the full state `y`; y' only where the
     /// integrator needs it.
     fn restart_point(&self, t: f64, y: &FullState) -> Result<(FullState, Option<FullState>), OutOfDomain>;
-    /// The balance equations at (t, full state `y`) in the current phase, if the form still
+    /// The pressures and forces at (t, full state `y`) in the current phase, if the form still
     /// holds them from a callback at exactly that point (see [`LastEvaluation`]).
-    fn evaluation_at(&self, _t: f64, _y: &FullState) -> Option<Evaluation> {
+    fn forces_at(&self, _t: f64, _y: &FullState) -> Option<Evaluation> {
         None
     }
 }
@@ -171,11 +174,11 @@ impl Layout {
     }
 }
 
-/// The point and result of the root functions' last evaluation. The integrators evaluate the
-/// root functions at the end of every step, at the state they then return, and the event loop
-/// needs the full state and the balance equations there again: it takes them from here when
-/// the time, the phase and every bit of the state match, which makes them the same
-/// computation on the same operands (the same bits) done once.
+/// The point and result of the root functions' last evaluation (their pressures and forces).
+/// The integrators evaluate the root functions at the end of every step, at the state they then
+/// return, and the event loop needs the full state and the pressures and forces there again:
+/// it takes them from here when the time, the phase and every bit of the state match, which
+/// makes them the same computation on the same operands (the same bits) done once.
 #[derive(Debug, Clone, Copy)]
 struct LastEvaluation {
     t: f64,
@@ -259,11 +262,11 @@ impl DaeSystem for SolverForm<DaeForm> {
             .map_err(recoverable)
     }
 
-    // DaeForm::roots, keeping the evaluation.
+    // DaeForm::roots, keeping the pressures and forces.
     fn roots(&mut self, t: f64, y: &[f64], _yp: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
         self.layout.expand(y, &mut self.y);
         self.last = None;
-        let ev = self.form.roots_and_evaluation(t, &self.y, g).map_err(recoverable)?;
+        let ev = self.form.roots_and_forces(t, &self.y, g).map_err(recoverable)?;
         self.last = Some(LastEvaluation { t, phase: self.form.phase, full: self.y, ev });
         Ok(())
     }
@@ -297,13 +300,13 @@ impl OdeSystem for SolverForm<OdeForm> {
             .map_err(recoverable)
     }
 
-    // OdeForm::roots, keeping the evaluation and the full state of its equation of state (as
-    // full_from_diff completes it).
+    // OdeForm::roots, keeping the pressures and forces and the full state of its equation of
+    // state (as full_from_diff completes it).
     fn roots(&mut self, t: f64, x: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
         self.layout.expand(x, &mut self.y[..N_DIFF]);
         self.last = None;
         let x = &self.y[..N_DIFF];
-        let (z, ev) = self.form.roots_and_evaluation(t, x, g).map_err(recoverable)?;
+        let (z, ev) = self.form.roots_and_forces(t, x, g).map_err(recoverable)?;
         let mut full = [0.0; N_DAE];
         full[..N_DIFF].copy_from_slice(x);
         z.write_dae(&mut full);
@@ -330,7 +333,7 @@ impl<F: ModelForm> ModelForm for SolverForm<F> {
         }
         self.form.full_state(t, model, out)
     }
-    fn evaluation_at(&self, t: f64, y: &FullState) -> Option<Evaluation> {
+    fn forces_at(&self, t: f64, y: &FullState) -> Option<Evaluation> {
         self.last_at(t, y).map(|last| last.ev)
     }
     fn params(&self) -> &ModelParams {
@@ -403,10 +406,14 @@ where
     // IDA, the equation of state's for CVODE, solved in `full_state`): not solved again here.
     fn evaluate(&self, t: f64, y: &FullState) -> Result<Evaluation, OutOfDomain> {
         let form = self.integrator.system();
-        if let Some(ev) = form.evaluation_at(t, y) {
+        evaluate(form.params(), &form.phase(), t, &y[..N_DIFF], &Algebraic::from_dae(y))
+    }
+    fn pressures_and_forces(&self, t: f64, y: &FullState) -> Result<Evaluation, OutOfDomain> {
+        let form = self.integrator.system();
+        if let Some(ev) = form.forces_at(t, y) {
             return Ok(ev);
         }
-        evaluate(form.params(), &form.phase(), t, &y[..N_DIFF], &Algebraic::from_dae(y))
+        pressures_and_forces(form.params(), &form.phase(), t, &y[..N_DIFF], &Algebraic::from_dae(y))
     }
     fn restart(&mut self, ph: Phase, t: f64, y: &FullState, t_next: f64) -> Result<(), SimError> {
         self.integrator.system_mut().set_phase(ph);

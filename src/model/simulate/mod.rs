@@ -570,22 +570,27 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
                 self.record_grid(rec, t)?;
             }
             self.engine.state_into(&mut self.y).map_err(|e| domain(t, e))?;
-            let ev = self.engine.evaluate(t, &self.y).map_err(|e| domain(t, e))?;
+            // The curves' maxima need the pressures and forces only (the root functions'
+            // evaluation at this state, kept by the form); the whole evaluation is made where a
+            // step is recorded or an event fires.
+            let forces = self.engine.pressures_and_forces(t, &self.y).map_err(|e| domain(t, e))?;
             if options.locate_peaks {
-                self.peaks.step(&mut self.engine, t_prev, t, &ev)?;
+                self.peaks.step(&mut self.engine, t_prev, t, &forces)?;
             } else {
-                self.peaks.observe(t, &ev);
+                self.peaks.observe(t, &forces);
             }
             if let Some(rec) = recorder.as_deref_mut().filter(|rec| rec.keeps_steps()) {
+                let ev = self.engine.evaluate(t, &self.y).map_err(|e| domain(t, e))?;
                 rec.steps.push(t, &ev, &self.y);
                 if let Some(trace) = rec.trace.as_mut() {
                     trace.push(TracePoint { time_s: t, phase: self.engine.phase(), state: self.y.to_vec() });
                 }
             }
             self.check_balances(params, t);
-            self.summary.p_pl_end_pa = ev.p_pl_pa;
+            self.summary.p_pl_end_pa = forces.p_pl_pa;
             t_prev = t;
             if let Outcome::Root(info) = outcome {
+                let ev = self.engine.evaluate(t, &self.y).map_err(|e| domain(t, e))?;
                 let mut ph = self.engine.phase();
                 // IDA's algebraic states at a root are interpolated; the event records the
                 // pressures and temperatures of the conserved states exactly.
@@ -613,8 +618,8 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
                 self.restart(ph, t, &y_ev, (t + options.dt_output_s).min(t_end))?;
                 // The curves just after the event, in the new phase (a force jumps at E2).
                 self.engine.state_into(&mut self.y).map_err(|e| domain(t, e))?;
-                let ev_after = self.engine.evaluate(t, &self.y).map_err(|e| domain(t, e))?;
-                self.peaks.observe(t, &ev_after);
+                let after = self.engine.pressures_and_forces(t, &self.y).map_err(|e| domain(t, e))?;
+                self.peaks.observe(t, &after);
             } else if t >= t_end {
                 break;
             }

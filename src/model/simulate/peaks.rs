@@ -22,7 +22,9 @@ pub struct Peak {
 
 /// The curves whose maxima the summary reports: p_gg, p_pl, the reaction force (kinematic),
 /// the reaction force (pressure form), and the gas temperatures of the gas generator and the
-/// plenum (thesis 5.2.3-5.2.4).
+/// plenum (thesis 5.2.3-5.2.4); all of them in the pressures and forces
+/// ([`pressures_and_forces`](super::super::assembly::pressures_and_forces)), so the search never
+/// needs the flows and the heat.
 pub(super) const N_PEAKS: usize = 6;
 
 pub(super) fn peak_metrics(ev: &Evaluation) -> [f64; N_PEAKS] {
@@ -107,7 +109,8 @@ impl PeakLocator {
 
     fn metrics_at<E: Engine>(&mut self, engine: &mut E, t: f64) -> Result<[f64; N_PEAKS], SimError> {
         engine.state_at_into(t, &mut self.buffer)?;
-        let ev = engine.evaluate(t, &self.buffer).map_err(|e| SimError::OutOfDomain { t_s: t, message: e.0 })?;
+        let ev =
+            engine.pressures_and_forces(t, &self.buffer).map_err(|e| SimError::OutOfDomain { t_s: t, message: e.0 })?;
         Ok(peak_metrics(&ev))
     }
 }
