@@ -569,3 +569,34 @@ fn build_script_makes_the_committed_files() {
     }
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+#[test]
+fn leaving_out_the_root_functions_of_events_that_cannot_happen_changes_no_result() {
+    // The integrators get only the root functions of the events of the phase (ActiveEvents);
+    // the others are constant and never cross, so every file of the campaign, with either
+    // solver, must give the same metrics to the bit as with every root function registered
+    // (compared through `{:?}`, which tells -0 from 0).
+    let mut files: Vec<PathBuf> = std::fs::read_dir(campaign_dir())
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "json"))
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 25, "the campaign's device files");
+    for path in &files {
+        let cfg = DeviceConfig::from_file(path).unwrap_or_else(|e| panic!("{e}"));
+        let device = Device::from_config(&cfg).unwrap_or_else(|e| panic!("{e}"));
+        for formulation in [Formulation::Ida, Formulation::Cvode] {
+            let metrics = |every: bool| {
+                let o = options(&cfg, |o| {
+                    o.formulation = formulation;
+                    o.every_root_function = every;
+                });
+                let m = pddsim::model::simulate::simulate_metrics(&device, &o)
+                    .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+                format!("{:?} {:?} {:?} {}", m.events, m.summary, m.outcome, m.stats.steps)
+            };
+            assert_eq!(metrics(false), metrics(true), "{} with {formulation:?}", path.display());
+        }
+    }
+}

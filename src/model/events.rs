@@ -25,55 +25,141 @@ pub fn root_values(params: &ModelParams, ph: &Phase, t: f64, x: &[f64], ev: &Eva
     g
 }
 
-/// The root function of one event, or None when it is inactive in this phase.
-pub fn root(params: &ModelParams, ph: &Phase, event: Event, t: f64, x: &[f64], ev: &Evaluation) -> Option<f64> {
+/// The events that can happen in a phase: those whose root function is not the constant
+/// [`INACTIVE`] for every state of the phase ([`can_happen`]), in the order of [`EVENTS`]. An
+/// integrator needs only their root functions: the others never change sign, and SUNDIALS'
+/// root finding looks only at a root function that changes sign, so leaving them out changes
+/// no result, and saves the solver their checks at every step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ActiveEvents {
+    slots: [u8; N_ROOTS],
+    len: usize,
+}
+
+impl ActiveEvents {
+    pub fn new(params: &ModelParams, ph: &Phase) -> Self {
+        let mut active = ActiveEvents { slots: [0; N_ROOTS], len: 0 };
+        for (slot, event) in EVENTS.iter().enumerate() {
+            if can_happen(params, ph, *event) {
+                active.slots[active.len] = slot as u8;
+                active.len += 1;
+            }
+        }
+        active
+    }
+
+    /// Every event, whether it can happen or not.
+    pub fn every() -> Self {
+        let mut every = ActiveEvents { slots: [0; N_ROOTS], len: N_ROOTS };
+        for (slot, s) in every.slots.iter_mut().enumerate() {
+            *s = slot as u8;
+        }
+        every
+    }
+
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// The event of the integrator's root function `i`.
+    pub fn event(&self, i: usize) -> Event {
+        EVENTS[self.slots[i] as usize]
+    }
+
+    pub fn events(&self) -> impl Iterator<Item = Event> + '_ {
+        self.slots[..self.len].iter().map(|&slot| EVENTS[slot as usize])
+    }
+
+    /// The root functions of these events at (t, x) into `g` (one per event, in order), with
+    /// the value [`root_values`] gives each.
+    pub fn values_into(&self, params: &ModelParams, ph: &Phase, t: f64, x: &[f64], ev: &Evaluation, g: &mut [f64]) {
+        for (gi, event) in g.iter_mut().zip(self.events()) {
+            *gi = root(params, ph, event, t, x, ev).unwrap_or(INACTIVE);
+        }
+    }
+}
+
+/// Whether `event` can happen in phase `ph`: where it cannot, its root function is inactive
+/// whatever the state ([`root`] returns None).
+pub fn can_happen(params: &ModelParams, ph: &Phase, event: Event) -> bool {
     let dev = &params.device;
     let mech = !params.closed_bomb;
+    match event {
+        Event::BurstDisk => ph.burst == BurstDisk::Closed,
+        Event::BurstOpen => matches!(ph.burst, BurstDisk::Opening { .. }),
+        Event::ShearPins => mech && !ph.pins_broken,
+        Event::TopRingExit => mech && ph.rings == 2 && !ph.captured,
+        Event::BottomRingExit => mech && ph.rings == 1 && !ph.captured,
+        Event::PackOut => mech && ph.pack_in_tube,
+        Event::StrokeEnd => mech && !ph.venting,
+        Event::VentFullyOpen => ph.venting && !ph.vent_full && !ph.captured,
+        Event::VentComplete => ph.venting && !ph.vent_complete,
+        Event::InitiatorStart => ph.initiator == InitiatorPhase::Waiting,
+        Event::InitiatorBurnout => ph.initiator == InitiatorPhase::Burning,
+        Event::WebBurnthrough => ph.grain == GrainPhase::PreBurnthrough,
+        Event::SmallSliversOut => ph.grain == GrainPhase::Slivers,
+        Event::GrainBurnout => ph.grain == GrainPhase::LastSlivers,
+        Event::IgnitionTemperature => true,
+        // A stuck body may start up (or down: on its base the state decides, see `slide_root`),
+        // a sliding one may stop.
+        Event::PistonStartsUpOrStops => mech && !ph.captured,
+        Event::PistonStartsDown => mech && !ph.captured && ph.piston_slide == SlideState::Stuck,
+        Event::PackStartsUpOrStops => mech && ph.pins_broken,
+        Event::PackStartsDown => mech && ph.pins_broken && ph.pack_slide == SlideState::Stuck,
+        Event::Contact => mech && ph.pins_broken,
+        Event::PlenumAmbient => mech && ph.pack_in_tube,
+        Event::Ground => mech && dev.test.ground && ph.apex && !ph.ground,
+        Event::TankSettled => params.closed_bomb && ph.grain == GrainPhase::BurntOut && ph.burst != BurstDisk::Closed,
+        Event::GrainIgnition => !ph.grain_lit && params.t_grain_ignition_s.is_some(),
+        Event::OrificeFullyOpen => ph.orifice_opening_since_s.is_some() && dev.effects.burst_disk_opening.is_some(),
+    }
+}
+
+/// The root function of one event, or None when it is inactive in this phase ([`can_happen`]),
+/// or, for a body stuck on its base, while it cannot start down.
+pub fn root(params: &ModelParams, ph: &Phase, event: Event, t: f64, x: &[f64], ev: &Evaluation) -> Option<f64> {
+    if !can_happen(params, ph, event) {
+        return None;
+    }
+    let dev = &params.device;
     let p_env = dev.environment.operation.pressure_pa;
     let boundaries = params.grain.phase_boundaries_m();
     let scale_f = 1e3;
+    let toggle = |active: bool, d: f64| if active { -d } else { d };
     match event {
         // E1 (eq 3.24): pressure difference across the burst disk reaches P_burst.
-        Event::BurstDisk => (ph.burst == BurstDisk::Closed).then(|| {
-            (ev.p_gg_pa - ev.p_pl_pa - dev.gas_generator.chamber.p_burst_pa) / dev.gas_generator.chamber.p_burst_pa
-        }),
+        Event::BurstDisk => Some(
+            (ev.p_gg_pa - ev.p_pl_pa - dev.gas_generator.chamber.p_burst_pa) / dev.gas_generator.chamber.p_burst_pa,
+        ),
         Event::BurstOpen => match ph.burst {
             BurstDisk::Opening { t_open_s } => Some(t - t_open_s - dev.gas_generator.chamber.burst_open_time_s),
             _ => None,
         },
         // E2 (eq 3.25): the pack spring force reaches N F_pin - F_preload.
-        Event::ShearPins => (mech && !ph.pins_broken)
-            .then(|| (params.spring.force_n(x[X_PISTON]) - params.pin_break_force_n) / params.pin_break_force_n),
-        Event::TopRingExit => {
-            (mech && ph.rings == 2 && !ph.captured).then(|| x[X_PISTON] - dev.mortar.seals.top_exit_m)
+        Event::ShearPins => {
+            Some((params.spring.force_n(x[X_PISTON]) - params.pin_break_force_n) / params.pin_break_force_n)
         }
-        Event::BottomRingExit => {
-            (mech && ph.rings == 1 && !ph.captured).then(|| x[X_PISTON] - dev.mortar.seals.bottom_exit_m)
-        }
-        Event::PackOut => (mech && ph.pack_in_tube).then(|| x[X_PACK] - dev.mortar.pack.length_m),
+        Event::TopRingExit => Some(x[X_PISTON] - dev.mortar.seals.top_exit_m),
+        Event::BottomRingExit => Some(x[X_PISTON] - dev.mortar.seals.bottom_exit_m),
+        Event::PackOut => Some(x[X_PACK] - dev.mortar.pack.length_m),
         // E3 (eq 3.26): the piston skirt reaches the end of the stroke.
-        Event::StrokeEnd => (mech && !ph.venting).then(|| x[X_PISTON] - params.x_stroke_end_m),
-        Event::VentFullyOpen => (ph.venting && !ph.vent_full && !ph.captured)
-            .then(|| (ev.vent_area_eff_m2 - params.vent_bore_area_eff_m2) / params.vent_bore_area_eff_m2),
+        Event::StrokeEnd => Some(x[X_PISTON] - params.x_stroke_end_m),
+        Event::VentFullyOpen => {
+            Some((ev.vent_area_eff_m2 - params.vent_bore_area_eff_m2) / params.vent_bore_area_eff_m2)
+        }
         // E4 (eq 3.27, with a small tolerance since it is approached asymptotically).
-        Event::VentComplete => {
-            (ph.venting && !ph.vent_complete).then(|| (ev.p_pl_pa - params.p_vent_complete_pa) / p_env)
-        }
-        Event::InitiatorStart => (ph.initiator == InitiatorPhase::Waiting).then(|| t - params.initiators.t_start_s()),
-        Event::InitiatorBurnout => (ph.initiator == InitiatorPhase::Burning).then(|| t - params.initiators.t_end_s()),
-        Event::WebBurnthrough => {
-            (ph.grain == GrainPhase::PreBurnthrough).then(|| (x[WEB] - boundaries[0]) / boundaries[2])
-        }
-        Event::SmallSliversOut => (ph.grain == GrainPhase::Slivers).then(|| (x[WEB] - boundaries[1]) / boundaries[2]),
-        Event::GrainBurnout => (ph.grain == GrainPhase::LastSlivers).then(|| (x[WEB] - boundaries[2]) / boundaries[2]),
-        Event::IgnitionTemperature => {
-            let d = params.burn_law.ignition_root(ev.t_gg_k);
-            Some(if ph.ignited { -d } else { d })
-        }
+        Event::VentComplete => Some((ev.p_pl_pa - params.p_vent_complete_pa) / p_env),
+        Event::InitiatorStart => Some(t - params.initiators.t_start_s()),
+        Event::InitiatorBurnout => Some(t - params.initiators.t_end_s()),
+        Event::WebBurnthrough => Some((x[WEB] - boundaries[0]) / boundaries[2]),
+        Event::SmallSliversOut => Some((x[WEB] - boundaries[1]) / boundaries[2]),
+        Event::GrainBurnout => Some((x[WEB] - boundaries[2]) / boundaries[2]),
+        Event::IgnitionTemperature => Some(toggle(ph.ignited, params.burn_law.ignition_root(ev.t_gg_k))),
         Event::PistonStartsUpOrStops | Event::PistonStartsDown => {
-            if !mech || ph.captured {
-                return None;
-            }
             let on_base = !ph.pins_broken && x[X_PISTON] <= 0.0;
             slide_root(
                 ph.piston_slide,
@@ -85,41 +171,23 @@ pub fn root(params: &ModelParams, ph: &Phase, event: Event, t: f64, x: &[f64], e
                 scale_f,
             )
         }
-        Event::PackStartsUpOrStops | Event::PackStartsDown => {
-            if !mech || !ph.pins_broken {
-                return None;
-            }
-            slide_root(
-                ph.pack_slide,
-                event == Event::PackStartsUpOrStops,
-                x[V_PACK],
-                ev.drive_pack_n,
-                ev.friction_limit_pack_n,
-                false,
-                scale_f,
-            )
-        }
-        Event::Contact => {
-            (mech && ph.pins_broken).then(|| if ph.contact { -ev.compression_m } else { ev.compression_m })
-        }
-        Event::PlenumAmbient => (mech && ph.pack_in_tube).then(|| {
-            let d = (ev.p_pl_pa - p_env) / p_env;
-            if ph.plenum_above_ambient {
-                -d
-            } else {
-                d
-            }
-        }),
+        Event::PackStartsUpOrStops | Event::PackStartsDown => slide_root(
+            ph.pack_slide,
+            event == Event::PackStartsUpOrStops,
+            x[V_PACK],
+            ev.drive_pack_n,
+            ev.friction_limit_pack_n,
+            false,
+            scale_f,
+        ),
+        Event::Contact => Some(toggle(ph.contact, ev.compression_m)),
+        Event::PlenumAmbient => Some(toggle(ph.plenum_above_ambient, (ev.p_pl_pa - p_env) / p_env)),
         // E6 (eq 3.29 with ground at the start level): the pack falls back to the ground.
-        Event::Ground => (mech && dev.test.ground && ph.apex && !ph.ground).then(|| x[X_PACK]),
+        Event::Ground => Some(x[X_PACK]),
         // The closed bomb's end: after burnout the gas generator falls to the tank pressure.
-        Event::TankSettled => (params.closed_bomb && ph.grain == GrainPhase::BurntOut && ph.burst != BurstDisk::Closed)
-            .then(|| (ev.p_gg_pa - ev.p_pl_pa) / ev.p_pl_pa),
+        Event::TankSettled => Some((ev.p_gg_pa - ev.p_pl_pa) / ev.p_pl_pa),
         // The ignition delay has passed (docs/effects.md §4).
-        Event::GrainIgnition => match (ph.grain_lit, params.t_grain_ignition_s) {
-            (false, Some(t_ign_s)) => Some(t - t_ign_s),
-            _ => None,
-        },
+        Event::GrainIgnition => params.t_grain_ignition_s.map(|t_ign_s| t - t_ign_s),
         // The orifice area has grown to full (docs/effects.md §5).
         Event::OrificeFullyOpen => match (ph.orifice_opening_since_s, &dev.effects.burst_disk_opening) {
             (Some(t_e1_s), Some(e)) => Some(t - t_e1_s - e.t_open_s),
@@ -128,9 +196,6 @@ pub fn root(params: &ModelParams, ph: &Phase, event: Event, t: f64, x: &[f64], e
     }
 }
 
-/// Stick/slip roots of one body: while stuck, A is the break-away margin upwards and B
-/// downwards (none on the base, which holds the body); while sliding, A is the velocity
-/// crossing zero.
 fn slide_root(state: SlideState, a: bool, v: f64, drive: f64, limit: f64, on_base: bool, scale: f64) -> Option<f64> {
     match (state, a) {
         (SlideState::Stuck, true) => Some(breakaway_up_margin_n(drive, limit) / scale),

@@ -72,9 +72,15 @@ impl DaeForm {
     /// The root functions at (t, y) into `g`, and the pressures and forces they were computed
     /// from ([`pressures_and_forces`]: the root functions read nothing else of the evaluation).
     pub fn roots_and_forces(&self, t: f64, y: &[f64], g: &mut [f64]) -> Result<Evaluation, OutOfDomain> {
-        let ev = pressures_and_forces(&self.params, &self.phase, t, &y[..N_DIFF], &Algebraic::from_dae(y))?;
+        let ev = self.forces(t, y)?;
         g.copy_from_slice(&root_values(&self.params, &self.phase, t, &y[..N_DIFF], &ev));
         Ok(ev)
+    }
+
+    /// The pressures and forces at (t, y) ([`pressures_and_forces`]), which the root functions
+    /// read.
+    pub fn forces(&self, t: f64, y: &[f64]) -> Result<Evaluation, OutOfDomain> {
+        pressures_and_forces(&self.params, &self.phase, t, &y[..N_DIFF], &Algebraic::from_dae(y))
     }
 
     /// The exact iteration matrix `dF/dy + cj dF/dy'` at (t, y), entry (i, j) handed to `set`.
@@ -170,11 +176,18 @@ impl OdeForm {
     /// pressures and forces they were computed from ([`pressures_and_forces`]: the root
     /// functions read nothing else of the evaluation).
     pub fn roots_and_forces(&self, t: f64, x: &[f64], g: &mut [f64]) -> Result<(Algebraic, Evaluation), OutOfDomain> {
+        let (z, ev) = self.forces(t, x)?;
+        g.copy_from_slice(&root_values(&self.params, &self.phase, t, x, &ev));
+        Ok((z, ev))
+    }
+
+    /// The pressures and temperatures at (t, x) from the equation of state, and the pressures
+    /// and forces ([`pressures_and_forces`]), which the root functions read.
+    pub fn forces(&self, t: f64, x: &[f64]) -> Result<(Algebraic, Evaluation), OutOfDomain> {
         let gas = gas_volumes(&self.params, &self.phase, t, x);
         let z = algebraic_from_gas(&gas, t, x)?;
         let mut ev = Evaluation::zero();
         pressures_and_forces_into(&self.params, &self.phase, t, x, &z, &gas, &mut ev)?;
-        g.copy_from_slice(&root_values(&self.params, &self.phase, t, x, &ev));
         Ok((z, ev))
     }
 

@@ -2,12 +2,15 @@
 //! layer's [`Integrator`] trait, with a model form as its system, read and restarted in the
 //! model's full state (differential and algebraic).
 
-use crate::solver::{CallbackError, DaeSystem, DenseMatrixView, Integrator, OdeSystem, Outcome, SolverError, Stats};
+use crate::solver::{
+    CallbackError, DaeSystem, DenseMatrixView, Integrator, OdeSystem, Outcome, RootDirection, SolverError, Stats,
+};
 
 use super::super::assembly::{algebraic_from_state, evaluate, pressures_and_forces, Evaluation, OutOfDomain};
+use super::super::events::ActiveEvents;
 use super::super::forms::{DaeForm, OdeForm};
 use super::super::params::ModelParams;
-use super::super::phase::Phase;
+use super::super::phase::{Event, Phase, EVENTS};
 use super::super::state::*;
 use super::SimError;
 
@@ -30,8 +33,11 @@ pub(crate) trait Engine {
     /// The pressures, temperatures and forces at (t, full state), the rest of the evaluation
     /// 0 ([`pressures_and_forces`]): what the curves' maxima and the root functions read.
     fn pressures_and_forces(&self, t: f64, y: &FullState) -> Result<Evaluation, OutOfDomain>;
-    /// Restarts at (t, y) in phase `ph` with consistent initial conditions.
+    /// Restarts at (t, y) in phase `ph` with consistent initial conditions, with the root
+    /// functions of the events that can happen in `ph`.
     fn restart(&mut self, ph: Phase, t: f64, y: &FullState, t_next: f64) -> Result<(), SimError>;
+    /// The event of the integrator's root function `i` (of an [`Outcome::Root`]).
+    fn root_event(&self, i: usize) -> Event;
 }
 
 /// A model form as the event loop sees it: how its integrator's state maps to the full state,
@@ -49,6 +55,15 @@ pub(crate) trait ModelForm {
     /// holds them from a callback at exactly that point (see [`LastEvaluation`]).
     fn forces_at(&self, _t: f64, _y: &FullState) -> Option<Evaluation> {
         None
+    }
+    /// The directions of the form's root functions, to register with its integrator: one per
+    /// event of [`EVENTS`].
+    fn root_directions(&self) -> Vec<RootDirection> {
+        EVENTS.iter().map(|e| e.direction()).collect()
+    }
+    /// The event of root function `i`.
+    fn root_event(&self, i: usize) -> Event {
+        EVENTS[i]
     }
 }
 
@@ -197,19 +212,31 @@ fn same_bits(a: &[f64], b: &[f64]) -> bool {
 pub(crate) struct SolverForm<F> {
     pub(crate) form: F,
     layout: Layout,
+    /// The events of the phase, one root function each (see [`ActiveEvents`]), or every event
+    /// (`every_root_function`).
+    active: ActiveEvents,
+    every_root_function: bool,
     y: FullState,
     yp: FullState,
     r: FullState,
     last: Option<LastEvaluation>,
 }
 
-impl<F> SolverForm<F> {
-    pub(crate) fn new(form: F, layout: Layout) -> Self {
-        SolverForm { form, layout, y: [0.0; N_DAE], yp: [0.0; N_DAE], r: [0.0; N_DAE], last: None }
-    }
-}
-
 impl<F: ModelForm> SolverForm<F> {
+    pub(crate) fn new(form: F, layout: Layout, every_root_function: bool) -> Self {
+        let active = active_events(&form, every_root_function);
+        SolverForm {
+            form,
+            layout,
+            active,
+            every_root_function,
+            y: [0.0; N_DAE],
+            yp: [0.0; N_DAE],
+            r: [0.0; N_DAE],
+            last: None,
+        }
+    }
+
     /// The last evaluation if it was at `t` in the current phase with the first `model.len()`
     /// entries of its full state equal to `model` to the bit.
     fn last_at(&self, t: f64, model: &[f64]) -> Option<&LastEvaluation> {
@@ -218,6 +245,14 @@ impl<F: ModelForm> SolverForm<F> {
                 && last.phase == self.form.phase()
                 && same_bits(&last.full[..model.len()], model)
         })
+    }
+}
+
+fn active_events<F: ModelForm>(form: &F, every_root_function: bool) -> ActiveEvents {
+    if every_root_function {
+        ActiveEvents::every()
+    } else {
+        ActiveEvents::new(form.params(), &form.phase())
     }
 }
 
@@ -262,11 +297,12 @@ impl DaeSystem for SolverForm<DaeForm> {
             .map_err(recoverable)
     }
 
-    // DaeForm::roots, keeping the pressures and forces.
+    // The root functions of the phase's events, keeping the pressures and forces.
     fn roots(&mut self, t: f64, y: &[f64], _yp: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
         self.layout.expand(y, &mut self.y);
         self.last = None;
-        let ev = self.form.roots_and_forces(t, &self.y, g).map_err(recoverable)?;
+        let ev = self.form.forces(t, &self.y).map_err(recoverable)?;
+        self.active.values_into(&self.form.params, &self.form.phase, t, &self.y[..N_DIFF], &ev, g);
         self.last = Some(LastEvaluation { t, phase: self.form.phase, full: self.y, ev });
         Ok(())
     }
@@ -300,13 +336,14 @@ impl OdeSystem for SolverForm<OdeForm> {
             .map_err(recoverable)
     }
 
-    // OdeForm::roots, keeping the pressures and forces and the full state of its equation of
-    // state (as full_from_diff completes it).
+    // The root functions of the phase's events, keeping the pressures and forces and the full
+    // state of the equation of state (as full_from_diff completes it).
     fn roots(&mut self, t: f64, x: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
         self.layout.expand(x, &mut self.y[..N_DIFF]);
         self.last = None;
         let x = &self.y[..N_DIFF];
-        let (z, ev) = self.form.roots_and_forces(t, x, g).map_err(recoverable)?;
+        let (z, ev) = self.form.forces(t, x).map_err(recoverable)?;
+        self.active.values_into(&self.form.params, &self.form.phase, t, x, &ev, g);
         let mut full = [0.0; N_DAE];
         full[..N_DIFF].copy_from_slice(x);
         z.write_dae(&mut full);
@@ -322,6 +359,7 @@ impl<F: ModelForm> ModelForm for SolverForm<F> {
     fn set_phase(&mut self, ph: Phase) {
         self.last = None;
         self.form.set_phase(ph);
+        self.active = active_events(&self.form, self.every_root_function);
     }
     fn full_state(&self, t: f64, y: &[f64], out: &mut FullState) -> Result<(), OutOfDomain> {
         let mut model = [0.0; N_DAE];
@@ -335,6 +373,13 @@ impl<F: ModelForm> ModelForm for SolverForm<F> {
     }
     fn forces_at(&self, t: f64, y: &FullState) -> Option<Evaluation> {
         self.last_at(t, y).map(|last| last.ev)
+    }
+    // Only the events that can happen in the phase (see ActiveEvents).
+    fn root_directions(&self) -> Vec<RootDirection> {
+        self.active.events().map(|e| e.direction()).collect()
+    }
+    fn root_event(&self, i: usize) -> Event {
+        self.active.event(i)
     }
     fn params(&self) -> &ModelParams {
         self.form.params()
@@ -420,10 +465,15 @@ where
         let (y0, yp0) =
             self.integrator.system().restart_point(t, y).map_err(|e| SimError::OutOfDomain { t_s: t, message: e.0 })?;
         let n = self.integrator.len();
+        let directions = self.integrator.system().root_directions();
         let result = self
             .integrator
             .reinit(t, &y0[..n], yp0.as_ref().map(|v| &v[..n]))
+            .and_then(|()| self.integrator.set_roots(&directions))
             .and_then(|()| self.integrator.make_consistent(t_next));
         result.map_err(|e| self.solver_err(e))
+    }
+    fn root_event(&self, i: usize) -> Event {
+        self.integrator.system().root_event(i)
     }
 }

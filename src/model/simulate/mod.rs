@@ -43,7 +43,7 @@ pub use balances::{balance_bound, balances, initial_state, BALANCE_BOUND_FACTOR,
 pub use peaks::Peak;
 pub use recording::{ChannelSpec, Recording, TracePoint, CHANNELS, DT_FLIGHT_DEFAULT_S, MAX_GRID_POINTS};
 
-use engine::{consistent_dae_start, full_from_diff, Engine, FullState, Layout, SolverEngine, SolverForm};
+use engine::{consistent_dae_start, full_from_diff, Engine, FullState, Layout, ModelForm, SolverEngine, SolverForm};
 use peaks::PeakLocator;
 use recording::Recorder;
 
@@ -98,6 +98,11 @@ pub struct RunOptions {
     /// Wall-clock limit, s: when it has passed, the run stops after the step in progress with
     /// the outcome [`RunOutcome::TimeLimit`], keeping what it has computed.
     pub time_limit_s: Option<f64>,
+    /// Give the integrator the root function of every event, also of those that cannot happen
+    /// in the phase (constant, never crossing). Off, it has only the phase's events
+    /// ([`ActiveEvents`](super::events::ActiveEvents)), which gives the same results in less
+    /// time; on only to show that.
+    pub every_root_function: bool,
 }
 
 impl RunOptions {
@@ -114,6 +119,7 @@ impl RunOptions {
             locate_peaks: true,
             record: true,
             time_limit_s: None,
+            every_root_function: false,
         }
     }
 }
@@ -468,7 +474,6 @@ impl<'a> Setup<'a> {
         solver_options.linear_solver = NEWTON_LINEAR_SOLVER;
         let t_first = self.first_output_time();
         let err = |e: SolverError| SimError::Solver { error: Box::new(e), phase: describe_phase(&phase) };
-        let directions = EVENTS.map(|e| e.direction());
         let (mut y_solver, mut yp_solver) = ([0.0; N_DAE], [0.0; N_DAE]);
         match self.options.formulation {
             Formulation::Ida => {
@@ -476,7 +481,12 @@ impl<'a> Setup<'a> {
                     consistent_dae_start(params, &phase, 0.0, &x0).map_err(|e| SimError::InitialState(e.0))?;
                 layout.compact(&y0, &mut y_solver);
                 layout.compact(&yp0, &mut yp_solver);
-                let form = SolverForm::new(DaeForm { params: self.params.clone(), phase }, layout);
+                let form = SolverForm::new(
+                    DaeForm { params: self.params.clone(), phase },
+                    layout,
+                    self.options.every_root_function,
+                );
+                let directions = form.root_directions();
                 let mut ida = Ida::new(form, 0.0, &y_solver[..n], &yp_solver[..n], &solver_options).map_err(err)?;
                 let mut kinds = [VariableKind::Differential; N_DAE];
                 kinds[N_DIFF..].fill(VariableKind::Algebraic);
@@ -491,7 +501,12 @@ impl<'a> Setup<'a> {
             }
             Formulation::Cvode => {
                 layout.compact(&x0, &mut y_solver);
-                let form = SolverForm::new(OdeForm { params: self.params.clone(), phase }, layout);
+                let form = SolverForm::new(
+                    OdeForm { params: self.params.clone(), phase },
+                    layout,
+                    self.options.every_root_function,
+                );
+                let directions = form.root_directions();
                 let mut cvode = Cvode::new(form, 0.0, &y_solver[..n], &solver_options).map_err(err)?;
                 cvode.set_roots(&directions).map_err(err)?;
                 cvode.set_stop_time(self.t_end_s).map_err(err)?;
@@ -599,9 +614,10 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
                 let mut fired = Vec::new();
                 for (slot, flag) in info.iter().enumerate() {
                     if *flag != 0 {
+                        let event = self.engine.root_event(slot);
                         terminal |=
-                            fire(params, &mut ph, EVENTS[slot], t, &mut y_ev, &ev, &mut self.events, &mut self.summary);
-                        fired.push(EVENTS[slot]);
+                            fire(params, &mut ph, event, t, &mut y_ev, &ev, &mut self.events, &mut self.summary);
+                        fired.push(event);
                     }
                 }
                 terminal |= settle(params, &mut ph, t, &mut y_ev, &mut self.events, &mut self.summary, &mut fired)?;
