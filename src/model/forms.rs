@@ -1,5 +1,5 @@
 //! The two formulations of the one model. Both call [`evaluate_with_gas`] for every rate and
-//! [`root_values`] for every event, on [`pressures_and_forces`] (the part of the evaluation the
+//! [`root_values`] for every event, on [`pressures_and_forces`](super::assembly::pressures_and_forces) (the part of the evaluation the
 //! root functions read): there is no second copy of the physics.
 //! - [`DaeForm`]: index-1 DAE in residual form for IDA, with the pressures and temperatures of
 //!   both gas volumes as algebraic states tied by the Noble-Abel equation of state;
@@ -19,7 +19,7 @@ use crate::solver::{CallbackError, DaeSystem, DenseMatrixView, OdeSystem};
 
 use super::assembly::{
     algebraic_from_gas, algebraic_residuals, evaluate, evaluate_with_gas, evaluate_with_gas_into, gas_volumes,
-    pressures_and_forces, pressures_and_forces_into, Evaluation, OutOfDomain,
+    pressures_and_forces_into, Evaluation, OutOfDomain,
 };
 use super::events::root_values;
 use super::params::ModelParams;
@@ -70,17 +70,27 @@ impl DaeForm {
     }
 
     /// The root functions at (t, y) into `g`, and the pressures and forces they were computed
-    /// from ([`pressures_and_forces`]: the root functions read nothing else of the evaluation).
+    /// from ([`pressures_and_forces`](super::assembly::pressures_and_forces): the root functions read nothing else of the evaluation).
     pub fn roots_and_forces(&self, t: f64, y: &[f64], g: &mut [f64]) -> Result<Evaluation, OutOfDomain> {
         let ev = self.forces(t, y)?;
         g.copy_from_slice(&root_values(&self.params, &self.phase, t, &y[..N_DIFF], &ev));
         Ok(ev)
     }
 
-    /// The pressures and forces at (t, y) ([`pressures_and_forces`]), which the root functions
+    /// The pressures and forces at (t, y) ([`pressures_and_forces`](super::assembly::pressures_and_forces)), which the root functions
     /// read.
     pub fn forces(&self, t: f64, y: &[f64]) -> Result<Evaluation, OutOfDomain> {
-        pressures_and_forces(&self.params, &self.phase, t, &y[..N_DIFF], &Algebraic::from_dae(y))
+        let mut ev = Evaluation::zero();
+        self.forces_into(t, y, &mut ev)?;
+        Ok(ev)
+    }
+
+    /// [`DaeForm::forces`] into `ev`, which it first sets to [`Evaluation::zero`].
+    pub fn forces_into(&self, t: f64, y: &[f64], ev: &mut Evaluation) -> Result<(), OutOfDomain> {
+        let x = &y[..N_DIFF];
+        *ev = Evaluation::zero();
+        let gas = gas_volumes(&self.params, &self.phase, t, x);
+        pressures_and_forces_into(&self.params, &self.phase, t, x, &Algebraic::from_dae(y), &gas, ev).map(|_| ())
     }
 
     /// The exact iteration matrix `dF/dy + cj dF/dy'` at (t, y), entry (i, j) handed to `set`.
@@ -120,7 +130,10 @@ impl DaeSystem for DaeForm {
         let x = &y[..N_DIFF];
         let z = Algebraic::from_dae(y);
         let gas = gas_volumes(&self.params, &self.phase, t, x);
-        let ev = evaluate_with_gas(&self.params, &self.phase, t, x, &z, &gas).map_err(recoverable)?;
+        // In place: the evaluation is some 500 bytes, and a residual is called at every
+        // Newton iteration.
+        let mut ev = Evaluation::zero();
+        evaluate_with_gas_into(&self.params, &self.phase, t, x, &z, &gas, &mut ev).map_err(recoverable)?;
         for i in 0..N_DIFF {
             r[i] = yp[i] - ev.rates[i];
         }
@@ -173,7 +186,7 @@ impl OdeForm {
     }
 
     /// The root functions at (t, x) into `g`, and the pressures and temperatures and the
-    /// pressures and forces they were computed from ([`pressures_and_forces`]: the root
+    /// pressures and forces they were computed from ([`pressures_and_forces`](super::assembly::pressures_and_forces): the root
     /// functions read nothing else of the evaluation).
     pub fn roots_and_forces(&self, t: f64, x: &[f64], g: &mut [f64]) -> Result<(Algebraic, Evaluation), OutOfDomain> {
         let (z, ev) = self.forces(t, x)?;
@@ -182,13 +195,21 @@ impl OdeForm {
     }
 
     /// The pressures and temperatures at (t, x) from the equation of state, and the pressures
-    /// and forces ([`pressures_and_forces`]), which the root functions read.
+    /// and forces ([`pressures_and_forces`](super::assembly::pressures_and_forces)), which the root functions read.
     pub fn forces(&self, t: f64, x: &[f64]) -> Result<(Algebraic, Evaluation), OutOfDomain> {
+        let mut ev = Evaluation::zero();
+        let z = self.forces_into(t, x, &mut ev)?;
+        Ok((z, ev))
+    }
+
+    /// [`OdeForm::forces`] into `ev`, which it first sets to [`Evaluation::zero`]; returns the
+    /// pressures and temperatures.
+    pub fn forces_into(&self, t: f64, x: &[f64], ev: &mut Evaluation) -> Result<Algebraic, OutOfDomain> {
+        *ev = Evaluation::zero();
         let gas = gas_volumes(&self.params, &self.phase, t, x);
         let z = algebraic_from_gas(&gas, t, x)?;
-        let mut ev = Evaluation::zero();
-        pressures_and_forces_into(&self.params, &self.phase, t, x, &z, &gas, &mut ev)?;
-        Ok((z, ev))
+        pressures_and_forces_into(&self.params, &self.phase, t, x, &z, &gas, ev)?;
+        Ok(z)
     }
 
     /// The exact Jacobian `df/dx` at (t, x), entry (i, j) handed to `set`: one evaluation of the
@@ -216,7 +237,12 @@ impl OdeForm {
 
 impl OdeSystem for OdeForm {
     fn rhs(&mut self, t: f64, x: &[f64], xdot: &mut [f64]) -> Result<(), CallbackError> {
-        let ev = self.evaluate(t, x).map_err(recoverable)?;
+        // In place, as ode_evaluation computes it: the evaluation is some 500 bytes, and the
+        // right-hand side is called at every Newton iteration.
+        let gas = gas_volumes(&self.params, &self.phase, t, x);
+        let z = algebraic_from_gas(&gas, t, x).map_err(recoverable)?;
+        let mut ev = Evaluation::zero();
+        evaluate_with_gas_into(&self.params, &self.phase, t, x, &z, &gas, &mut ev).map_err(recoverable)?;
         xdot.copy_from_slice(&ev.rates);
         Ok(())
     }

@@ -6,12 +6,15 @@ use crate::solver::{
     CallbackError, DaeSystem, DenseMatrixView, Integrator, OdeSystem, Outcome, RootDirection, SolverError, Stats,
 };
 
-use super::super::assembly::{algebraic_from_state, evaluate, pressures_and_forces, Evaluation, OutOfDomain};
+use super::super::assembly::{
+    algebraic_from_state, evaluate, gas_volumes, pressures_and_forces_into, Evaluation, OutOfDomain,
+};
 use super::super::events::ActiveEvents;
 use super::super::forms::{DaeForm, OdeForm};
 use super::super::params::ModelParams;
 use super::super::phase::{Event, Phase, EVENTS};
 use super::super::state::*;
+use super::peaks::{curve_values, CurveValues};
 use super::SimError;
 
 /// The full state of the model: the differential states and the pressures and temperatures.
@@ -30,9 +33,9 @@ pub(crate) trait Engine {
     fn state_at_into(&mut self, t: f64, out: &mut FullState) -> Result<(), SimError>;
     /// The balance equations at (t, full state).
     fn evaluate(&self, t: f64, y: &FullState) -> Result<Evaluation, OutOfDomain>;
-    /// The pressures, temperatures and forces at (t, full state), the rest of the evaluation
-    /// 0 ([`pressures_and_forces`]): what the curves' maxima and the root functions read.
-    fn pressures_and_forces(&self, t: f64, y: &FullState) -> Result<Evaluation, OutOfDomain>;
+    /// The values of the curves whose maxima the summary reports at (t, full state), from the
+    /// pressures, temperatures and forces ([`pressures_and_forces`](super::super::assembly::pressures_and_forces)).
+    fn curve_values(&self, t: f64, y: &FullState) -> Result<CurveValues, OutOfDomain>;
     /// Restarts at (t, y) in phase `ph` with consistent initial conditions, with the root
     /// functions of the events that can happen in `ph`.
     fn restart(&mut self, ph: Phase, t: f64, y: &FullState, t_next: f64) -> Result<(), SimError>;
@@ -53,7 +56,7 @@ pub(crate) trait ModelForm {
     fn restart_point(&self, t: f64, y: &FullState) -> Result<(FullState, Option<FullState>), OutOfDomain>;
     /// The pressures and forces at (t, full state `y`) in the current phase, if the form still
     /// holds them from a callback at exactly that point (see [`LastEvaluation`]).
-    fn forces_at(&self, _t: f64, _y: &FullState) -> Option<Evaluation> {
+    fn forces_at(&self, _t: f64, _y: &FullState) -> Option<&Evaluation> {
         None
     }
     /// The directions of the form's root functions, to register with its integrator: one per
@@ -194,8 +197,12 @@ impl Layout {
 /// return, and the event loop needs the full state and the pressures and forces there again:
 /// it takes them from here when the time, the phase and every bit of the state match, which
 /// makes them the same computation on the same operands (the same bits) done once.
+/// Filled in place by the root callbacks (an evaluation is some 500 bytes, and they run at
+/// every step).
 #[derive(Debug, Clone, Copy)]
 struct LastEvaluation {
+    /// Whether the rest holds a complete evaluation.
+    valid: bool,
     t: f64,
     phase: Phase,
     full: FullState,
@@ -219,12 +226,13 @@ pub(crate) struct SolverForm<F> {
     y: FullState,
     yp: FullState,
     r: FullState,
-    last: Option<LastEvaluation>,
+    last: LastEvaluation,
 }
 
 impl<F: ModelForm> SolverForm<F> {
     pub(crate) fn new(form: F, layout: Layout, every_root_function: bool) -> Self {
         let active = active_events(&form, every_root_function);
+        let phase = form.phase();
         SolverForm {
             form,
             layout,
@@ -233,15 +241,16 @@ impl<F: ModelForm> SolverForm<F> {
             y: [0.0; N_DAE],
             yp: [0.0; N_DAE],
             r: [0.0; N_DAE],
-            last: None,
+            last: LastEvaluation { valid: false, t: 0.0, phase, full: [0.0; N_DAE], ev: Evaluation::zero() },
         }
     }
 
     /// The last evaluation if it was at `t` in the current phase with the first `model.len()`
     /// entries of its full state equal to `model` to the bit.
     fn last_at(&self, t: f64, model: &[f64]) -> Option<&LastEvaluation> {
-        self.last.as_ref().filter(|last| {
-            last.t.to_bits() == t.to_bits()
+        Some(&self.last).filter(|last| {
+            last.valid
+                && last.t.to_bits() == t.to_bits()
                 && last.phase == self.form.phase()
                 && same_bits(&last.full[..model.len()], model)
         })
@@ -300,10 +309,11 @@ impl DaeSystem for SolverForm<DaeForm> {
     // The root functions of the phase's events, keeping the pressures and forces.
     fn roots(&mut self, t: f64, y: &[f64], _yp: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
         self.layout.expand(y, &mut self.y);
-        self.last = None;
-        let ev = self.form.forces(t, &self.y).map_err(recoverable)?;
-        self.active.values_into(&self.form.params, &self.form.phase, t, &self.y[..N_DIFF], &ev, g);
-        self.last = Some(LastEvaluation { t, phase: self.form.phase, full: self.y, ev });
+        let last = &mut self.last;
+        last.valid = false;
+        self.form.forces_into(t, &self.y, &mut last.ev).map_err(recoverable)?;
+        self.active.values_into(&self.form.params, &self.form.phase, t, &self.y[..N_DIFF], &last.ev, g);
+        (last.t, last.phase, last.full, last.valid) = (t, self.form.phase, self.y, true);
         Ok(())
     }
 }
@@ -340,14 +350,14 @@ impl OdeSystem for SolverForm<OdeForm> {
     // state of the equation of state (as full_from_diff completes it).
     fn roots(&mut self, t: f64, x: &[f64], g: &mut [f64]) -> Result<(), CallbackError> {
         self.layout.expand(x, &mut self.y[..N_DIFF]);
-        self.last = None;
         let x = &self.y[..N_DIFF];
-        let (z, ev) = self.form.forces(t, x).map_err(recoverable)?;
-        self.active.values_into(&self.form.params, &self.form.phase, t, x, &ev, g);
-        let mut full = [0.0; N_DAE];
-        full[..N_DIFF].copy_from_slice(x);
-        z.write_dae(&mut full);
-        self.last = Some(LastEvaluation { t, phase: self.form.phase, full, ev });
+        let last = &mut self.last;
+        last.valid = false;
+        let z = self.form.forces_into(t, x, &mut last.ev).map_err(recoverable)?;
+        self.active.values_into(&self.form.params, &self.form.phase, t, x, &last.ev, g);
+        last.full[..N_DIFF].copy_from_slice(x);
+        z.write_dae(&mut last.full);
+        (last.t, last.phase, last.valid) = (t, self.form.phase, true);
         Ok(())
     }
 }
@@ -357,7 +367,7 @@ impl<F: ModelForm> ModelForm for SolverForm<F> {
         self.form.phase()
     }
     fn set_phase(&mut self, ph: Phase) {
-        self.last = None;
+        self.last.valid = false;
         self.form.set_phase(ph);
         self.active = active_events(&self.form, self.every_root_function);
     }
@@ -371,8 +381,8 @@ impl<F: ModelForm> ModelForm for SolverForm<F> {
         }
         self.form.full_state(t, model, out)
     }
-    fn forces_at(&self, t: f64, y: &FullState) -> Option<Evaluation> {
-        self.last_at(t, y).map(|last| last.ev)
+    fn forces_at(&self, t: f64, y: &FullState) -> Option<&Evaluation> {
+        self.last_at(t, y).map(|last| &last.ev)
     }
     // Only the events that can happen in the phase (see ActiveEvents).
     fn root_directions(&self) -> Vec<RootDirection> {
@@ -453,12 +463,16 @@ where
         let form = self.integrator.system();
         evaluate(form.params(), &form.phase(), t, &y[..N_DIFF], &Algebraic::from_dae(y))
     }
-    fn pressures_and_forces(&self, t: f64, y: &FullState) -> Result<Evaluation, OutOfDomain> {
+    fn curve_values(&self, t: f64, y: &FullState) -> Result<CurveValues, OutOfDomain> {
         let form = self.integrator.system();
         if let Some(ev) = form.forces_at(t, y) {
-            return Ok(ev);
+            return Ok(curve_values(ev));
         }
-        pressures_and_forces(form.params(), &form.phase(), t, &y[..N_DIFF], &Algebraic::from_dae(y))
+        let mut ev = Evaluation::zero();
+        let x = &y[..N_DIFF];
+        let gas = gas_volumes(form.params(), &form.phase(), t, x);
+        pressures_and_forces_into(form.params(), &form.phase(), t, x, &Algebraic::from_dae(y), &gas, &mut ev)?;
+        Ok(curve_values(&ev))
     }
     fn restart(&mut self, ph: Phase, t: f64, y: &FullState, t_next: f64) -> Result<(), SimError> {
         self.integrator.system_mut().set_phase(ph);

@@ -566,7 +566,7 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
         if let Some(rec) = recorder.as_deref_mut().filter(|rec| rec.keeps_steps()) {
             rec.steps.push(0.0, &ev0, &self.y);
         }
-        self.peaks.observe(0.0, &ev0);
+        self.peaks.observe(0.0, peaks::curve_values(&ev0));
         self.summary.p_pl_end_pa = ev0.p_pl_pa;
         let mut phase = self.engine.phase();
         let mut y = self.y;
@@ -588,11 +588,11 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
             // The curves' maxima need the pressures and forces only (the root functions'
             // evaluation at this state, kept by the form); the whole evaluation is made where a
             // step is recorded or an event fires.
-            let forces = self.engine.pressures_and_forces(t, &self.y).map_err(|e| domain(t, e))?;
+            let curves = self.engine.curve_values(t, &self.y).map_err(|e| domain(t, e))?;
             if options.locate_peaks {
-                self.peaks.step(&mut self.engine, t_prev, t, &forces)?;
+                self.peaks.step(&mut self.engine, t_prev, t, curves)?;
             } else {
-                self.peaks.observe(t, &forces);
+                self.peaks.observe(t, curves);
             }
             if let Some(rec) = recorder.as_deref_mut().filter(|rec| rec.keeps_steps()) {
                 let ev = self.engine.evaluate(t, &self.y).map_err(|e| domain(t, e))?;
@@ -602,7 +602,7 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
                 }
             }
             self.check_balances(params, t);
-            self.summary.p_pl_end_pa = forces.p_pl_pa;
+            self.summary.p_pl_end_pa = curves[peaks::CURVE_P_PL];
             t_prev = t;
             if let Outcome::Root(info) = outcome {
                 let ev = self.engine.evaluate(t, &self.y).map_err(|e| domain(t, e))?;
@@ -634,8 +634,8 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
                 self.restart(ph, t, &y_ev, (t + options.dt_output_s).min(t_end))?;
                 // The curves just after the event, in the new phase (a force jumps at E2).
                 self.engine.state_into(&mut self.y).map_err(|e| domain(t, e))?;
-                let after = self.engine.pressures_and_forces(t, &self.y).map_err(|e| domain(t, e))?;
-                self.peaks.observe(t, &after);
+                let after = self.engine.curve_values(t, &self.y).map_err(|e| domain(t, e))?;
+                self.peaks.observe(t, after);
             } else if t >= t_end {
                 break;
             }

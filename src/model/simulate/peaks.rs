@@ -27,9 +27,15 @@ pub struct Peak {
 /// needs the flows and the heat.
 pub(super) const N_PEAKS: usize = 6;
 
-pub(super) fn peak_metrics(ev: &Evaluation) -> [f64; N_PEAKS] {
+/// The values of those curves at one point.
+pub(super) type CurveValues = [f64; N_PEAKS];
+
+pub(super) fn curve_values(ev: &Evaluation) -> CurveValues {
     [ev.p_gg_pa, ev.p_pl_pa, ev.reaction_force_n, ev.reaction_force_pressure_n, ev.t_gg_k, ev.t_pl_k]
 }
+
+/// Where `p_pl` sits in [`CurveValues`].
+pub(super) const CURVE_P_PL: usize = 1;
 
 /// Running maxima and the curve values at the start of the current step.
 pub(super) struct PeakLocator {
@@ -52,8 +58,7 @@ impl PeakLocator {
 
     /// A value the curves take at `t` (the start, the end of a step, or the state right after
     /// an event): a candidate maximum, and the start of the next step.
-    pub(super) fn observe(&mut self, t: f64, ev: &Evaluation) {
-        let values = peak_metrics(ev);
+    pub(super) fn observe(&mut self, t: f64, values: CurveValues) {
         for (peak, &v) in self.peaks.iter_mut().zip(&values) {
             if v > peak.value {
                 *peak = Peak { value: v, time_s: t };
@@ -63,15 +68,14 @@ impl PeakLocator {
     }
 
     /// Looks inside the step (t0, t1] just taken for interior maxima, then takes the values
-    /// at its end `ev1`.
+    /// at its end `f1`.
     pub(super) fn step<E: Engine>(
         &mut self,
         engine: &mut E,
         t0: f64,
         t1: f64,
-        ev1: &Evaluation,
+        f1: CurveValues,
     ) -> Result<(), SimError> {
-        let f1 = peak_metrics(ev1);
         if t1 > t0 {
             let tm = 0.5 * (t0 + t1);
             let fm = self.metrics_at(engine, tm)?;
@@ -89,7 +93,7 @@ impl PeakLocator {
                 }
             }
         }
-        self.observe(t1, ev1);
+        self.observe(t1, f1);
         Ok(())
     }
 
@@ -107,11 +111,9 @@ impl PeakLocator {
         Ok(())
     }
 
-    fn metrics_at<E: Engine>(&mut self, engine: &mut E, t: f64) -> Result<[f64; N_PEAKS], SimError> {
+    fn metrics_at<E: Engine>(&mut self, engine: &mut E, t: f64) -> Result<CurveValues, SimError> {
         engine.state_at_into(t, &mut self.buffer)?;
-        let ev =
-            engine.pressures_and_forces(t, &self.buffer).map_err(|e| SimError::OutOfDomain { t_s: t, message: e.0 })?;
-        Ok(peak_metrics(&ev))
+        engine.curve_values(t, &self.buffer).map_err(|e| SimError::OutOfDomain { t_s: t, message: e.0 })
     }
 }
 
