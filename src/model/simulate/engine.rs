@@ -36,6 +36,9 @@ pub(crate) trait Engine {
     /// The values of the curves whose maxima the summary reports at (t, full state), from the
     /// pressures, temperatures and forces ([`pressures_and_forces`](super::super::assembly::pressures_and_forces)).
     fn curve_values(&self, t: f64, y: &FullState) -> Result<CurveValues, OutOfDomain>;
+    /// [`Engine::curve_values`] at `t` inside the last step, on the dense output (the gas
+    /// volumes computed once for the equation of state and the forces).
+    fn curve_values_at(&mut self, t: f64) -> Result<CurveValues, SimError>;
     /// Restarts at (t, y) in phase `ph` with consistent initial conditions, with the root
     /// functions of the events that can happen in `ph`.
     fn restart(&mut self, ph: Phase, t: f64, y: &FullState, t_next: f64) -> Result<(), SimError>;
@@ -50,6 +53,10 @@ pub(crate) trait ModelForm {
     fn set_phase(&mut self, ph: Phase);
     /// The full state from the integrator's state `y` at `t`.
     fn full_state(&self, t: f64, y: &[f64], out: &mut FullState) -> Result<(), OutOfDomain>;
+    /// The curve values at (t, the integrator's state `y`): the full state's pressures and
+    /// temperatures and the pressures and forces, as `full_state` and then `curve_values` on
+    /// it give them.
+    fn curves(&self, t: f64, y: &[f64]) -> Result<CurveValues, OutOfDomain>;
     fn params(&self) -> &ModelParams;
     /// The integrator's (y, y') for a restart from the full state `y`; y' only where the
     /// integrator needs it.
@@ -113,6 +120,11 @@ impl ModelForm for DaeForm {
         out.copy_from_slice(&y[..N_DAE]);
         Ok(())
     }
+    fn curves(&self, t: f64, y: &[f64]) -> Result<CurveValues, OutOfDomain> {
+        let mut ev = Evaluation::zero();
+        self.forces_into(t, y, &mut ev)?;
+        Ok(curve_values(&ev))
+    }
     fn params(&self) -> &ModelParams {
         &self.params
     }
@@ -132,6 +144,11 @@ impl ModelForm for OdeForm {
     // The ODE's state is the differential part; the equation of state gives the rest.
     fn full_state(&self, t: f64, y: &[f64], out: &mut FullState) -> Result<(), OutOfDomain> {
         full_from_diff(&self.params, &self.phase, t, y, out)
+    }
+    fn curves(&self, t: f64, y: &[f64]) -> Result<CurveValues, OutOfDomain> {
+        let mut ev = Evaluation::zero();
+        self.forces_into(t, &y[..N_DIFF], &mut ev)?;
+        Ok(curve_values(&ev))
     }
     fn params(&self) -> &ModelParams {
         &self.params
@@ -381,6 +398,15 @@ impl<F: ModelForm> ModelForm for SolverForm<F> {
         }
         self.form.full_state(t, model, out)
     }
+    fn curves(&self, t: f64, y: &[f64]) -> Result<CurveValues, OutOfDomain> {
+        let mut model = [0.0; N_DAE];
+        self.layout.expand(y, &mut model);
+        let model = &model[..self.layout.n_model];
+        if let Some(last) = self.last_at(t, model) {
+            return Ok(curve_values(&last.ev));
+        }
+        self.form.curves(t, model)
+    }
     fn forces_at(&self, t: f64, y: &FullState) -> Option<&Evaluation> {
         self.last_at(t, y).map(|last| &last.ev)
     }
@@ -456,6 +482,13 @@ where
             .system()
             .full_state(t, &self.dense[..n], out)
             .map_err(|e| SimError::OutOfDomain { t_s: t, message: e.0 })
+    }
+    fn curve_values_at(&mut self, t: f64) -> Result<CurveValues, SimError> {
+        let n = self.integrator.len();
+        if let Err(e) = self.integrator.interpolate_into(t, 0, &mut self.dense[..n]) {
+            return Err(self.solver_err(e));
+        }
+        self.integrator.system().curves(t, &self.dense[..n]).map_err(|e| SimError::OutOfDomain { t_s: t, message: e.0 })
     }
     // The full state already holds the pressures and temperatures (the integrator's own for
     // IDA, the equation of state's for CVODE, solved in `full_state`): not solved again here.

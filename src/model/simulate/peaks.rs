@@ -9,8 +9,7 @@
 //! instead of a search after every step of a monotone rise.
 
 use super::super::assembly::Evaluation;
-use super::super::state::N_DAE;
-use super::engine::{Engine, FullState};
+use super::engine::Engine;
 use super::SimError;
 
 /// A located maximum of a curve.
@@ -41,7 +40,6 @@ pub(super) const CURVE_P_PL: usize = 1;
 pub(super) struct PeakLocator {
     pub(super) peaks: [Peak; N_PEAKS],
     start: [f64; N_PEAKS],
-    buffer: FullState,
     /// Golden-section searches run (for the benchmark's account of the work).
     pub(super) searches: usize,
 }
@@ -51,7 +49,6 @@ impl PeakLocator {
         PeakLocator {
             peaks: [Peak { value: f64::NEG_INFINITY, time_s: 0.0 }; N_PEAKS],
             start: [f64::NEG_INFINITY; N_PEAKS],
-            buffer: [0.0; N_DAE],
             searches: 0,
         }
     }
@@ -78,7 +75,7 @@ impl PeakLocator {
     ) -> Result<(), SimError> {
         if t1 > t0 {
             let tm = 0.5 * (t0 + t1);
-            let fm = self.metrics_at(engine, tm)?;
+            let fm = engine.curve_values_at(tm)?;
             for m in 0..N_PEAKS {
                 let (a, mid, b) = (self.start[m], fm[m], f1[m]);
                 if mid > self.peaks[m].value {
@@ -102,18 +99,13 @@ impl PeakLocator {
     fn search<E: Engine>(&mut self, engine: &mut E, m: usize, t0: f64, t1: f64) -> Result<(), SimError> {
         self.searches += 1;
         let mut candidates = [(0.0, f64::NEG_INFINITY); 2];
-        golden_section_max(t0, t1, |t| Ok(self.metrics_at(engine, t)?[m]), &mut candidates)?;
+        golden_section_max(t0, t1, |t| Ok(engine.curve_values_at(t)?[m]), &mut candidates)?;
         for (t, v) in candidates {
             if v > self.peaks[m].value {
                 self.peaks[m] = Peak { value: v, time_s: t };
             }
         }
         Ok(())
-    }
-
-    fn metrics_at<E: Engine>(&mut self, engine: &mut E, t: f64) -> Result<CurveValues, SimError> {
-        engine.state_at_into(t, &mut self.buffer)?;
-        engine.curve_values(t, &self.buffer).map_err(|e| SimError::OutOfDomain { t_s: t, message: e.0 })
     }
 }
 
