@@ -87,6 +87,29 @@ pub fn run_indexed<T: Send>(n: usize, label: &str, job: impl Fn(usize) -> T + Sy
     results
 }
 
+/// [`run_indexed`] with a scratch value per worker: `init()` makes one for each piece of the
+/// work rayon splits off, and `job(scratch, i)` may reuse it (a document to edit in place
+/// instead of a copy per run). The results do not depend on which scratch value a job gets
+/// only if the job leaves it fit for any other (it sets what it reads).
+pub fn run_indexed_with<S, T: Send>(
+    n: usize,
+    label: &str,
+    init: impl Fn() -> S + Sync,
+    job: impl Fn(&mut S, usize) -> T + Sync,
+) -> Vec<T> {
+    let bar = progress_bar(n, label);
+    let results = (0..n)
+        .into_par_iter()
+        .map_init(&init, |scratch, i| {
+            let result = job(scratch, i);
+            bar.inc(1);
+            result
+        })
+        .collect();
+    bar.finish_and_clear();
+    results
+}
+
 /// `f()`, or the message of its panic: a defect in one run is kept as that run's failure so that
 /// the other runs go on.
 pub fn catch_panic<R>(f: impl FnOnce() -> R) -> Result<R, String> {

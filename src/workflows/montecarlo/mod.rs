@@ -34,7 +34,7 @@ use crate::io::archive::{ArchiveError, ArchiveReader, ArchiveWriter};
 use crate::model::simulate::CHANNELS;
 use crate::model::simulate::{simulate_at, simulate_metrics};
 use crate::model::{Formulation, RunOptions};
-use crate::workflows::batch::{catch_panic, run_indexed};
+use crate::workflows::batch::{catch_panic, run_indexed_with};
 use crate::workflows::check::load_edited;
 use crate::workflows::metrics::{Metric, ALL};
 use crate::workflows::sweep::{aligned_columns, significant};
@@ -236,18 +236,22 @@ impl Plan {
     /// Runs the shard's runs on `threads` threads (every core when `None`) with a progress bar.
     pub fn run(&self, threads: Option<usize>) -> Result<Campaign, String> {
         let range = self.shard.runs(self.header.runs);
-        let job = |k: usize| self.run_index(range.start + k as u64);
+        // Each worker edits its own copy of the device file in place: a run sets every
+        // dispersed parameter, so what the last run left there is overwritten (a copy per run
+        // was a few percent of a run's time).
+        let config = || self.config.clone();
+        let job = |cfg: &mut DeviceConfig, k: usize| self.run_index_in(cfg, range.start + k as u64);
         let label = format!("montecarlo {}", self.shard);
         let n = (range.end - range.start) as usize;
         let start = Instant::now();
         let (records, threads) = match threads {
-            None => (run_indexed(n, &label, job), rayon::current_num_threads()),
+            None => (run_indexed_with(n, &label, config, job), rayon::current_num_threads()),
             Some(t) => {
                 let pool = rayon::ThreadPoolBuilder::new()
                     .num_threads(t)
                     .build()
                     .map_err(|e| format!("--threads {t}: cannot start the threads: {e}"))?;
-                (pool.install(|| run_indexed(n, &label, job)), t)
+                (pool.install(|| run_indexed_with(n, &label, config, job)), t)
             }
         };
         Ok(Campaign {
@@ -261,6 +265,12 @@ impl Plan {
 
     /// Run `index`: its inputs, its outcome and its curves.
     pub fn run_index(&self, index: u64) -> RunRecord {
+        self.run_index_in(&mut self.config.clone(), index)
+    }
+
+    /// [`Plan::run_index`] on `cfg`, the campaign's device file as it is or as another run left
+    /// it: every dispersed parameter is set before the device is built.
+    fn run_index_in(&self, cfg: &mut DeviceConfig, index: u64) -> RunRecord {
         let h = &self.header;
         let inputs = h.dispersion.draw(h.seed, index);
         let cells = GRID_POINTS;
@@ -278,11 +288,10 @@ impl Plan {
             series: vec![vec![f32::NAN; cells]; SERIES.len()],
         };
         let run = catch_panic(|| -> Result<_, String> {
-            let mut cfg = self.config.clone();
             for (p, v) in h.dispersion.parameters.iter().zip(&inputs) {
                 cfg.set(&p.path, *v).map_err(|e| format!("drawn input {} = {v} {}: {e}", p.path, p.si_unit))?;
             }
-            let device = Device::from_config(&cfg).map_err(|e| format!("drawn inputs: {e}"))?;
+            let device = Device::from_config(cfg).map_err(|e| format!("drawn inputs: {e}"))?;
             simulate_at(&device, &self.options, &h.grid_s).map_err(|e| format!("the run failed: {e}"))
         });
         match run {
