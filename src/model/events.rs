@@ -1,6 +1,8 @@
 //! Root functions of the events and what each event changes. A root function is active only
-//! in the phases where its event can happen; inactive ones return a constant so SUNDIALS never
-//! sees them cross. Each is written so that the awaited crossing has the slot's direction.
+//! in the phases where its event can happen ([`can_happen`]); inactive ones return a constant
+//! so SUNDIALS never sees them cross, and the event loop gives its integrator only the active
+//! ones ([`ActiveEvents`]). Each is written so that the awaited crossing has the slot's
+//! direction.
 
 use crate::physics::gas::Component;
 use crate::physics::grain::GrainPhase;
@@ -26,7 +28,7 @@ pub fn root_values(params: &ModelParams, ph: &Phase, t: f64, x: &[f64], ev: &Eva
 }
 
 /// The events that can happen in a phase: those whose root function is not the constant
-/// [`INACTIVE`] for every state of the phase ([`can_happen`]), in the order of [`EVENTS`]. An
+/// inactive value for every state of the phase ([`can_happen`]), in the order of [`EVENTS`]. An
 /// integrator needs only their root functions: the others never change sign, and SUNDIALS'
 /// root finding looks only at a root function that changes sign, so leaving them out changes
 /// no result, and saves the solver their checks at every step.
