@@ -19,11 +19,7 @@ const INACTIVE: f64 = 1.0;
 /// Values of all root functions at (t, x) with the evaluation `ev` in phase `ph`.
 pub fn root_values(params: &ModelParams, ph: &Phase, t: f64, x: &[f64], ev: &Evaluation) -> [f64; N_ROOTS] {
     let mut g = [INACTIVE; N_ROOTS];
-    for (slot, event) in EVENTS.iter().enumerate() {
-        if let Some(v) = root(params, ph, *event, t, x, ev) {
-            g[slot] = v;
-        }
-    }
+    ActiveEvents::every().values_into(params, ph, t, x, ev, &mut g);
     g
 }
 
@@ -57,14 +53,6 @@ impl ActiveEvents {
             *s = slot as u8;
         }
         every
-    }
-
-    pub fn len(&self) -> usize {
-        self.len
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.len == 0
     }
 
     /// The event of the integrator's root function `i`.

@@ -74,17 +74,7 @@ pub fn run_devices(devices: &[Device], options: &RunOptions, label: &str) -> Vec
 /// installed a smaller one), with the progress bar; the results in the order of i. The job
 /// must not panic (wrap it in [`catch_panic`] when it may).
 pub fn run_indexed<T: Send>(n: usize, label: &str, job: impl Fn(usize) -> T + Sync) -> Vec<T> {
-    let bar = progress_bar(n, label);
-    let results = (0..n)
-        .into_par_iter()
-        .map(|i| {
-            let result = job(i);
-            bar.inc(1);
-            result
-        })
-        .collect();
-    bar.finish_and_clear();
-    results
+    run_indexed_with(n, label, || (), |_, i| job(i))
 }
 
 /// [`run_indexed`] with a scratch value per worker: `init()` makes one for each piece of the
