@@ -1,6 +1,7 @@
-//! The two formulations of the one model. Both call [`evaluate_with_gas`] for every rate and
-//! [`root_values`] for every event, on [`pressures_and_forces`](super::assembly::pressures_and_forces) (the part of the evaluation the
-//! root functions read): there is no second copy of the physics.
+//! The two formulations of the one model. Both call [`evaluate_with_gas_into`] for every rate
+//! and [`root_values`] for every event, on
+//! [`pressures_and_forces`](super::assembly::pressures_and_forces) (the part of the evaluation
+//! the root functions read): there is no second copy of the physics.
 //! - [`DaeForm`]: index-1 DAE in residual form for IDA, with the pressures and temperatures of
 //!   both gas volumes as algebraic states tied by the Noble-Abel equation of state;
 //! - [`OdeForm`]: the explicit ODE in the conserved states for CVODE, with the equation of
@@ -18,8 +19,8 @@ use num_dual::DualSVec64;
 use crate::solver::{CallbackError, DaeSystem, DenseMatrixView, OdeSystem};
 
 use super::assembly::{
-    algebraic_from_gas, algebraic_residuals, evaluate, evaluate_with_gas, evaluate_with_gas_into, gas_volumes,
-    pressures_and_forces_into, Evaluation, OutOfDomain,
+    algebraic_from_gas, algebraic_residuals, evaluate, evaluate_with_gas_into, gas_volumes, pressures_and_forces_into,
+    Evaluation, OutOfDomain,
 };
 use super::events::root_values;
 use super::params::ModelParams;
@@ -169,9 +170,23 @@ impl DaeSystem for DaeForm {
 /// The ODE form's evaluation at (t, x) in phase `ph`: the equation of state solved explicitly,
 /// then the balances (what [`OdeForm::evaluate`] and the forward sensitivities' stencils run).
 pub fn ode_evaluation(params: &ModelParams, ph: &Phase, t: f64, x: &[f64]) -> Result<Evaluation, OutOfDomain> {
+    let mut ev = Evaluation::zero();
+    ode_evaluation_into(params, ph, t, x, &mut ev)?;
+    Ok(ev)
+}
+
+/// [`ode_evaluation`] into `ev`, which must come in as [`Evaluation::zero`]: in place for the
+/// right-hand side, called at every Newton iteration (an evaluation is some 500 bytes).
+fn ode_evaluation_into(
+    params: &ModelParams,
+    ph: &Phase,
+    t: f64,
+    x: &[f64],
+    ev: &mut Evaluation,
+) -> Result<(), OutOfDomain> {
     let gas = gas_volumes(params, ph, t, x);
     let z = algebraic_from_gas(&gas, t, x)?;
-    evaluate_with_gas(params, ph, t, x, &z, &gas)
+    evaluate_with_gas_into(params, ph, t, x, &z, &gas, ev)
 }
 
 /// The model as y' = f(t, y) for CVODE.
@@ -237,12 +252,8 @@ impl OdeForm {
 
 impl OdeSystem for OdeForm {
     fn rhs(&mut self, t: f64, x: &[f64], xdot: &mut [f64]) -> Result<(), CallbackError> {
-        // In place, as ode_evaluation computes it: the evaluation is some 500 bytes, and the
-        // right-hand side is called at every Newton iteration.
-        let gas = gas_volumes(&self.params, &self.phase, t, x);
-        let z = algebraic_from_gas(&gas, t, x).map_err(recoverable)?;
         let mut ev = Evaluation::zero();
-        evaluate_with_gas_into(&self.params, &self.phase, t, x, &z, &gas, &mut ev).map_err(recoverable)?;
+        ode_evaluation_into(&self.params, &self.phase, t, x, &mut ev).map_err(recoverable)?;
         xdot.copy_from_slice(&ev.rates);
         Ok(())
     }

@@ -33,6 +33,7 @@ use super::super::forms::{ode_evaluation, OdeForm};
 use super::super::params::ModelParams;
 use super::super::phase::{BurstDisk, Event, Phase, EVENTS};
 use super::super::state::*;
+use super::peaks::curve_values;
 use super::{fire, initial_state, settle, SimError, Summary, NEWTON_LINEAR_SOLVER};
 use crate::physics::grain::GrainPhase;
 
@@ -332,11 +333,8 @@ pub struct ForwardSensitivities {
     pub completed: bool,
 }
 
-pub const N_CURVES: usize = 6;
-
-fn curves(ev: &Evaluation) -> [f64; N_CURVES] {
-    [ev.p_gg_pa, ev.p_pl_pa, ev.reaction_force_n, ev.reaction_force_pressure_n, ev.t_gg_k, ev.t_pl_k]
-}
+/// The curves whose maxima have sensitivities: those of the run's peak location.
+pub const N_CURVES: usize = super::peaks::N_PEAKS;
 
 /// The derivative along a direction of a quantity of (world, phase, t, x): `t = t0 + eps dt`,
 /// `x = x0 + eps dx`, the parameter `+ eps`, the phase reals `+ eps dq`. It is linear in the
@@ -557,7 +555,7 @@ pub fn forward_sensitivities(
     cvode.enable_sensitivities(&values, &pbar, &s, None).map_err(solver_err)?;
 
     let ev0 = ode_evaluation(base, &phase, 0.0, &x).map_err(|e| domain(0.0, e))?;
-    let mut start = curves(&ev0);
+    let mut start = curve_values(&ev0);
     observe_peaks(&mut result.peaks, &start, 0.0, |m| peak_gradient(&parameters, &phase, &dq, 0.0, &x, &s, m, None))?;
     let mut t_prev = 0.0;
     let mut buffer = [0.0; N_DIFF];
@@ -574,13 +572,13 @@ pub fn forward_sensitivities(
                 *si = WebFrame::to_s(&ev.rates, si);
             }
         }
-        let end = curves(&ev);
+        let end = curve_values(&ev);
         // Interior maxima: golden section on the dense output where the step's three points
         // say the curve turns inside it, as the run's own peak location does.
         if t > t_prev {
             let tm = 0.5 * (t_prev + t);
             cvode.interpolate_into(tm, 0, &mut buffer).map_err(solver_err)?;
-            let mid = curves(&ode_evaluation(base, &phase, tm, &buffer).map_err(|e| domain(tm, e))?);
+            let mid = curve_values(&ode_evaluation(base, &phase, tm, &buffer).map_err(|e| domain(tm, e))?);
             for m in 0..N_CURVES {
                 let (a, c, b) = (start[m], mid[m], end[m]);
                 let (sl, cu) = (0.5 * (b - a), 0.5 * (a + b) - c);
@@ -641,7 +639,7 @@ pub fn forward_sensitivities(
                 for i in 0..np {
                     let w: Vec<f64> = (0..N_DIFF).map(|j| s[i][j] + f_minus[j] * dtau[i]).collect();
                     g[i] = along(&parameters[i], &phase, &dq[i], t, dtau[i], &x, &w, |pm, ph, tk, xk| {
-                        Ok([curves(&ode_evaluation(pm, ph, tk, xk).map_err(|e| domain(tk, e))?)[m]])
+                        Ok([curve_values(&ode_evaluation(pm, ph, tk, xk).map_err(|e| domain(tk, e))?)[m]])
                     })?[0];
                 }
                 result.peaks[m].gradient = g;
@@ -685,7 +683,7 @@ pub fn forward_sensitivities(
         phase = ph_after;
         x = x_after;
         let ev_after = ode_evaluation(base, &phase, t, &x).map_err(|e| domain(t, e))?;
-        let after = curves(&ev_after);
+        let after = curve_values(&ev_after);
         for (m, &value) in after.iter().enumerate() {
             if value > result.peaks[m].value {
                 let g = peak_gradient(&parameters, &phase, &dq, t, &x, &s, m, Some((&ev_after.rates, &dtau)))?;
@@ -732,7 +730,7 @@ fn peak_gradient(
             None => (0.0, s[i].clone()),
         };
         g[i] = along(par, phase, &dq[i], t, dt, x, &w, |pm, ph, tk, xk| {
-            Ok([curves(&ode_evaluation(pm, ph, tk, xk).map_err(|e| domain(tk, e))?)[m]])
+            Ok([curve_values(&ode_evaluation(pm, ph, tk, xk).map_err(|e| domain(tk, e))?)[m]])
         })?[0];
     }
     Ok(g)
@@ -860,7 +858,7 @@ fn golden_section<S: OdeSystem>(
         t1,
         |t| {
             cvode.interpolate_into(t, 0, buffer).map_err(solver_err)?;
-            Ok(curves(&ode_evaluation(params, phase, t, buffer).map_err(|e| domain(t, e))?)[m])
+            Ok(curve_values(&ode_evaluation(params, phase, t, buffer).map_err(|e| domain(t, e))?)[m])
         },
         &mut last,
     )?;
