@@ -38,6 +38,11 @@ fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
+/// `pdd montecarlo` of the example dispersion, shard `spec` of `n` runs, into `out`.
+fn run_shard(n: &str, seed: &str, spec: &str, out: &Path) {
+    ok(&pdd(&["montecarlo", "--dispersion", DISPERSION, "--n", n, "--seed", seed, "--shard", spec, "-o", s(out)]));
+}
+
 #[test]
 fn the_same_seed_gives_the_same_datasets_on_one_or_two_threads_and_from_four_merged_shards() {
     let dir = scratch("shards");
@@ -60,20 +65,7 @@ fn the_same_seed_gives_the_same_datasets_on_one_or_two_threads_and_from_four_mer
     ]));
     let shards: Vec<PathBuf> = (1..=4).map(|i| dir.join(format!("shard-{i}.h5"))).collect();
     for (i, shard) in shards.iter().enumerate() {
-        let spec = format!("{}/4", i + 1);
-        ok(&pdd(&[
-            "montecarlo",
-            "--dispersion",
-            DISPERSION,
-            "--n",
-            n,
-            "--seed",
-            seed,
-            "--shard",
-            &spec,
-            "-o",
-            s(shard),
-        ]));
+        run_shard(n, seed, &format!("{}/4", i + 1), shard);
     }
     let merged = dir.join("merged.h5");
     // Out of order on the command line: the merge orders the runs by index.
@@ -299,20 +291,7 @@ fn merge_refuses_shards_that_are_not_one_whole_campaign() {
     let dir = scratch("merge");
     let shard = |i: usize, seed: &str| {
         let p = dir.join(format!("s{seed}-{i}.h5"));
-        let spec = format!("{i}/3");
-        ok(&pdd(&[
-            "montecarlo",
-            "--dispersion",
-            DISPERSION,
-            "--n",
-            "9",
-            "--seed",
-            seed,
-            "--shard",
-            &spec,
-            "-o",
-            s(&p),
-        ]));
+        run_shard("9", seed, &format!("{i}/3"), &p);
         p
     };
     let (a1, a2, a3, b3) = (shard(1, "1"), shard(2, "1"), shard(3, "1"), shard(3, "2"));
@@ -336,19 +315,7 @@ fn merge_refuses_shards_that_are_not_one_whole_campaign() {
     let o = pdd(&["merge", s(&a1), s(&a2), s(&dir.join("s1-5.h5")), "-o", s(&out)]);
     assert!(String::from_utf8_lossy(&o.stderr).contains("s1-5.h5: cannot read: no such file"));
     let other_split = dir.join("half-2.h5");
-    ok(&pdd(&[
-        "montecarlo",
-        "--dispersion",
-        DISPERSION,
-        "--n",
-        "9",
-        "--seed",
-        "1",
-        "--shard",
-        "2/2",
-        "-o",
-        s(&other_split),
-    ]));
+    run_shard("9", "1", "2/2", &other_split);
     let o = pdd(&["merge", s(&a1), s(&a2), s(&a3), s(&other_split), "-o", s(&out)]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("(shard 2/3)") && err.contains("(shard 2/2)") && err.contains("overlap"), "{err}");
