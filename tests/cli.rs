@@ -1,5 +1,6 @@
 //! The `pdd` command line, end to end: summaries, archives, and errors a user can cause.
 
+use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -509,28 +510,33 @@ fn kill_9_in_the_middle_of_a_run_leaves_no_file_under_the_final_name() {
             .spawn()
             .expect("pdd starts");
         let started = Instant::now();
-        // The archive being written: its temporary file, past its first megabyte (the output
-        // check before the run creates and removes an empty one).
-        let writing = || {
+        // The archive's temporary file past `bytes` (the output check before the run creates
+        // and removes an empty one).
+        let temporary_past = |bytes: u64| {
             std::fs::read_dir(&dir).unwrap().any(|e| {
                 let e = e.unwrap();
-                e.file_name().to_string_lossy().contains(".tmp-") && e.metadata().is_ok_and(|m| m.len() > 1_000_000)
+                e.file_name().to_string_lossy().contains(".tmp-") && e.metadata().is_ok_and(|m| m.len() > bytes)
             })
         };
         if wait_for_writing {
-            while !writing() && started.elapsed() < Duration::from_secs(300) {
+            while !temporary_past(1_000_000) && started.elapsed() < Duration::from_secs(300) {
                 assert!(child.try_wait().unwrap().is_none(), "the run ended before it was killed");
                 std::thread::sleep(Duration::from_millis(1));
             }
-            assert!(writing(), "the archive was never started");
+            assert!(temporary_past(1_000_000), "the archive was never started");
         } else {
-            std::thread::sleep(Duration::from_millis(150));
+            // Past the start, before the archive: the whole run takes about 0.2 s, so a fixed
+            // wait of 150 ms could land in the writing or after the end.
+            std::thread::sleep(Duration::from_millis(20));
+            assert!(!temporary_past(0), "{args:?}: the archive was started within 20 ms");
         }
         assert!(child.try_wait().unwrap().is_none(), "{args:?} ended before it was killed");
         // SIGKILL: no handler runs, no destructor; only the atomic rename protects the name.
         let status = Command::new("kill").args(["-9", &child.id().to_string()]).status().unwrap();
         assert!(status.success());
-        let _ = child.wait();
+        let exit = child.wait().unwrap();
+        // A run that ended between the check above and the signal was not killed.
+        assert_eq!(exit.signal(), Some(9), "{args:?}: the run was not killed ({exit})");
         assert!(!out.exists(), "{args:?}: a killed run left {}", out.display());
         for e in std::fs::read_dir(&dir).unwrap() {
             let _ = std::fs::remove_file(e.unwrap().path());
