@@ -701,6 +701,10 @@ fn bench(
     no_flight: bool,
     montecarlo_runs: u64,
 ) -> ExitCode {
+    // Before the runs: a benchmark is not lost to an output path that cannot be written.
+    if let Err(e) = pddsim::io::output_path::check_file("-o", output) {
+        return input_error(e);
+    }
     let (text, source, cfg, device) = match load_device(config) {
         Ok(x) => x,
         Err(code) => return code,
@@ -786,7 +790,7 @@ fn converge(config: &Option<PathBuf>, output: Option<PathBuf>, tightest: f64, js
     }
     // Before the ladder: its runs are not lost to an output path that cannot be written.
     if let Some(out) = &output {
-        if let Err(e) = pddsim::io::archive::check_can_create(out) {
+        if let Err(e) = pddsim::io::output_path::check_file("-o", out) {
             return input_error(e);
         }
     }
@@ -928,7 +932,7 @@ fn sensitivity(
         }
     }
     if let Some(path) = output {
-        if let Err(e) = pddsim::io::archive::check_output_file(path) {
+        if let Err(e) = pddsim::io::output_path::check_file("-o", path) {
             return input_error(e);
         }
     }
@@ -1005,7 +1009,7 @@ fn run(config: &Option<PathBuf>, output: Option<PathBuf>, args: &RunArgs) -> Exi
     }
     // Before any work: a run is not lost to an output path that cannot be written.
     if let Some(out) = &output {
-        if let Err(e) = pddsim::io::archive::check_can_create(out) {
+        if let Err(e) = pddsim::io::output_path::check_file("-o", out) {
             return input_error(e);
         }
     }
@@ -1173,12 +1177,8 @@ fn synth(config: &Option<PathBuf>, output: &std::path::Path, args: &SynthArgs) -
         Err(e) => return input_error(e),
     };
     // Before any work: a run is not lost to an output path that cannot be written.
-    match pddsim::io::archive::check_can_create(output) {
-        Err(pddsim::io::archive::ArchiveError::CannotCreate { file, reason }) => {
-            return input_error(format!("{}: cannot write the CSV there: {reason}", file.display()))
-        }
-        Err(e) => return input_error(e),
-        Ok(()) => {}
+    if let Err(e) = pddsim::io::output_path::check_file("-o", output) {
+        return input_error(e);
     }
     let record = match pddsim::workflows::synth::synthesize(&input.config, &options) {
         Ok(r) => r,
@@ -1206,6 +1206,11 @@ fn check(
     set: &[String],
     write: Option<(&std::path::Path, &pddsim::workflows::check::WriteMeta)>,
 ) -> ExitCode {
+    if let Some((out, _)) = write {
+        if let Err(e) = pddsim::io::output_path::check_file("--write", out) {
+            return input_error(e);
+        }
+    }
     let text = match std::fs::read_to_string(config) {
         Ok(t) => t,
         Err(e) => return input_error(format!("{}: cannot read: {e}", config.display())),
@@ -1261,13 +1266,18 @@ fn main() -> ExitCode {
         Command::Plot { runs, measured, channel, output } => {
             let default_dir = output.is_none();
             let out_dir = output.unwrap_or_else(|| PathBuf::from(PLOT_DIR_DEFAULT));
+            // The default folder is the one output made with its parent: the user named none.
+            if let Some(parent) = out_dir.parent().filter(|_| default_dir) {
+                let _ = std::fs::create_dir_all(parent);
+            }
             let opts = pddsim::workflows::plot::PlotOptions { measured, channels: channel, out_dir };
             let montecarlo: Vec<&PathBuf> =
                 runs.iter().filter(|r| pddsim::workflows::montecarlo::is_montecarlo_archive(r)).collect();
             let plotted = match (montecarlo.as_slice(), runs.len()) {
                 ([], _) => pddsim::workflows::plot::plot(&runs, &opts),
                 ([mc], 1) if opts.measured.is_empty() && opts.channels.is_empty() => {
-                    pddsim::workflows::plot::check_output_dir("-o", &opts.out_dir)
+                    pddsim::io::output_path::check_folder("-o", &opts.out_dir)
+                        .map_err(pddsim::workflows::Error::from)
                         .and_then(|()| pddsim::workflows::montecarlo::figures::plot(mc, &opts.out_dir))
                 }
                 ([mc], 1) => {
@@ -1509,10 +1519,10 @@ fn check_batch_outputs(
 ) -> Result<(), String> {
     check_positive("time-limit", time_limit)?;
     if let Some(out) = output {
-        pddsim::io::archive::check_can_create(out).map_err(|e| e.to_string())?;
+        pddsim::io::output_path::check_file("-o", out).map_err(|e| e.to_string())?;
     }
     if let Some(dir) = plot {
-        pddsim::workflows::plot::check_output_dir("--plot", dir).map_err(|e| e.to_string())?;
+        pddsim::io::output_path::check_folder("--plot", dir).map_err(|e| e.to_string())?;
     }
     Ok(())
 }
@@ -1661,7 +1671,7 @@ fn montecarlo(
         }
         let shard = shard.map(Shard::parse).transpose()?.unwrap_or(Shard::WHOLE);
         if let Some(out) = &output {
-            pddsim::io::archive::check_can_create(out).map_err(|e| e.to_string())?;
+            pddsim::io::output_path::check_file("-o", out).map_err(|e| e.to_string())?;
         }
         let (text, source) = read_input(config)?;
         let dispersion_text = std::fs::read_to_string(dispersion)
@@ -1704,7 +1714,7 @@ fn montecarlo(
 }
 
 fn merge(shards: &[PathBuf], output: &std::path::Path) -> ExitCode {
-    if let Err(e) = pddsim::io::archive::check_can_create(output) {
+    if let Err(e) = pddsim::io::output_path::check_file("-o", output) {
         return input_error(e);
     }
     let same = |a: &std::path::Path, b: &std::path::Path| match (a.canonicalize(), b.canonicalize()) {

@@ -9,9 +9,8 @@
 //!   [`ArchiveWriter::finish`], and the temporary file is removed on every failure path
 //!   (an error while writing, closing, syncing or renaming; only a killed process leaves
 //!   it, and never under the final name);
-//! - [`check_can_create`] says before any work whether an archive can be written at a path
-//!   (a file name, in an existing folder the process may write), so a long run is not lost
-//!   to a typo in `-o`;
+//! - the commands check an archive's path before any work with
+//!   [`crate::io::output_path::check_file`], so a long run is not lost to a typo in `-o`;
 //! - HDF5 object modification times are switched off (file root group, groups and
 //!   datasets), so the same sequence of calls gives the same bytes.
 //!
@@ -189,69 +188,6 @@ fn temporary_path(final_path: &Path) -> Result<PathBuf> {
         .into_owned();
     let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
     Ok(final_path.with_file_name(format!("{name}.tmp-{}-{n}", std::process::id())))
-}
-
-/// Checks that an archive can be created at `final_path`, before any work is done for it:
-/// the path names a file, not a folder, in a folder that exists and that this process may
-/// write. The check creates and removes an empty file under the temporary name the writer
-/// would use. A file already at `final_path` is fine: [`ArchiveWriter::finish`] replaces it.
-pub fn check_can_create(final_path: impl AsRef<Path>) -> Result<()> {
-    let final_path = final_path.as_ref();
-    let cannot = |reason: String| Err(ArchiveError::CannotCreate { file: final_path.to_path_buf(), reason });
-    if final_path.is_dir() {
-        return cannot("it is a folder; give a file name, e.g. run.h5 inside it".to_string());
-    }
-    let folder = match final_path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    if let Some(problem) = folder_problem(folder, false) {
-        return cannot(problem);
-    }
-    let probe = temporary_path(final_path)?;
-    match std::fs::OpenOptions::new().write(true).create_new(true).open(&probe) {
-        Ok(file) => {
-            drop(file);
-            let _ = std::fs::remove_file(&probe);
-            Ok(())
-        }
-        Err(e) => cannot(format!("cannot create a file in {}: {e}", folder.display())),
-    }
-}
-
-/// Why files cannot be written into `folder`, in words that name the culprit: a part of the
-/// path that is a file ("out/run.h5 is a file, not a folder"), or a folder that does not exist
-/// (only when `create_missing` is false: callers that create their output folder pass true).
-/// `None` when nothing on the path is in the way.
-pub fn folder_problem(folder: &Path, create_missing: bool) -> Option<String> {
-    let folder = if folder.as_os_str().is_empty() { Path::new(".") } else { folder };
-    // The deepest part of the path that exists decides: a file there blocks everything below.
-    let existing = folder.ancestors().find(|p| !p.as_os_str().is_empty() && std::fs::metadata(p).is_ok());
-    match existing {
-        Some(p) if !p.is_dir() => Some(format!("{} is a file, not a folder", p.display())),
-        Some(p) if p == folder => None,
-        _ if create_missing => None,
-        _ => Some(format!("the folder {} does not exist", folder.display())),
-    }
-}
-
-/// Checks, before any work, that a whole file can be written at `path` (an existing folder, no
-/// file in the way, not itself a folder); the message says what is wrong, without the path.
-pub fn check_output_file(path: &Path) -> std::result::Result<(), String> {
-    if path.is_dir() {
-        return Err("it is a folder; give a file name inside it".to_string());
-    }
-    let folder = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    folder_problem(folder, false).map_or(Ok(()), Err)
-}
-
-/// Checks, before any work, that `dir` is or can become the folder of a command's output files
-/// (missing folders are created); the message says what is wrong, without the path.
-pub fn check_output_dir(dir: &Path) -> std::result::Result<(), String> {
-    folder_problem(dir, true).map_or(Ok(()), Err)
 }
 
 /// Removes what killed writers left beside `final_path`: files named `NAME.tmp-PID...` (the
@@ -1019,28 +955,6 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
-    #[test]
-    fn a_file_in_the_output_path_is_named() {
-        let dir = std::env::temp_dir().join(format!("pdd-folder-problem-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        let file = dir.join("a_file");
-        std::fs::write(&file, b"x").unwrap();
-        let expected = format!("{} is a file, not a folder", file.display());
-        assert_eq!(folder_problem(&file, true).as_deref(), Some(expected.as_str()));
-        assert_eq!(folder_problem(&file.join("deeper/still"), true).as_deref(), Some(expected.as_str()));
-        assert_eq!(check_output_file(&file.join("x.csv")).unwrap_err(), expected);
-        let e = check_can_create(file.join("x.h5")).unwrap_err().to_string();
-        assert!(e.ends_with(&expected), "{e}");
-        let missing = dir.join("missing");
-        assert_eq!(folder_problem(&missing.join("sub"), true), None, "created when missing");
-        assert!(check_output_file(&missing.join("x.csv")).unwrap_err().contains("missing does not exist"));
-        assert_eq!(check_output_file(&dir).unwrap_err(), "it is a folder; give a file name inside it");
-        assert_eq!(check_output_dir(&dir), Ok(()));
-        assert_eq!(check_output_file(Path::new("x.csv")), Ok(()));
-        std::fs::remove_dir_all(&dir).unwrap();
-    }
-
     fn tmp_dir(tag: &str) -> PathBuf {
         let n = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
         let dir = std::env::temp_dir().join(format!("pddsim-archive-{tag}-{}-{n}", std::process::id()));
@@ -1150,21 +1064,6 @@ mod tests {
         let e = w.finish().unwrap_err();
         assert!(e.to_string().contains("adir"), "{e}");
         assert_eq!(listing(&dir), ["adir"], "only the folder remains");
-        let _ = std::fs::remove_dir_all(&dir);
-    }
-
-    #[test]
-    fn check_can_create_refuses_a_folder_and_a_missing_folder_and_leaves_nothing() {
-        let dir = tmp_dir("check");
-        let e = check_can_create(&dir).unwrap_err();
-        assert!(matches!(e, ArchiveError::CannotCreate { .. }) && e.to_string().contains("folder"), "{e}");
-        let e = check_can_create(dir.join("missing_dir/x.h5")).unwrap_err();
-        assert!(e.to_string().contains("missing_dir") && e.to_string().contains("does not exist"), "{e}");
-        assert!(!e.to_string().contains("HDF5"), "a plain message: {e}");
-        check_can_create(dir.join("x.h5")).unwrap();
-        std::fs::write(dir.join("old.h5"), b"previous").unwrap();
-        check_can_create(dir.join("old.h5")).unwrap();
-        assert_eq!(listing(&dir), ["old.h5"], "the probe is removed and an existing file kept");
         let _ = std::fs::remove_dir_all(&dir);
     }
 

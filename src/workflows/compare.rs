@@ -597,7 +597,7 @@ fn span(t: &[f64]) -> (f64, f64) {
 pub fn compare(reference: &Path, other: &Path, opts: &CompareOptions) -> Result<Comparison, Error> {
     opts.check()?;
     if let Some(dir) = &opts.out_dir {
-        plot::check_output_dir("-o", dir)?;
+        crate::io::output_path::check_folder("-o", dir)?;
     }
     let run = RunData::load(reference)?;
     check_time(reference, "/timeseries/time", &run.time)?;

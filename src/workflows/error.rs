@@ -8,6 +8,7 @@ use std::path::PathBuf;
 use crate::config::ConfigError;
 use crate::io::archive::ArchiveError;
 use crate::io::measured::MeasuredError;
+use crate::io::output_path::OutputPathError;
 use crate::io::run_archive::ReadError;
 use crate::model::simulate::SimError;
 
@@ -79,6 +80,8 @@ pub enum Error {
     Simulation(SimError),
     /// A Monte Carlo archive that cannot be read as one (the message names the file).
     Campaign(String),
+    /// An output path that cannot be written (io::output_path), found before any work.
+    OutputPath(OutputPathError),
 }
 
 impl fmt::Display for Error {
@@ -119,6 +122,7 @@ impl fmt::Display for Error {
             Self::Config(e) => write!(f, "{e}"),
             Self::Simulation(e) => write!(f, "the run failed: {e}"),
             Self::Campaign(m) => write!(f, "{m}"),
+            Self::OutputPath(e) => write!(f, "{e}"),
         }
     }
 }
@@ -140,6 +144,12 @@ impl std::error::Error for Error {
 impl From<ArchiveError> for Error {
     fn from(e: ArchiveError) -> Self {
         Self::Archive(e)
+    }
+}
+
+impl From<OutputPathError> for Error {
+    fn from(e: OutputPathError) -> Self {
+        Self::OutputPath(e)
     }
 }
 

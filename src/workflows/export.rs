@@ -178,11 +178,7 @@ fn write_export(
     out: &Path,
     render: impl FnOnce(&RunData) -> Result<String, Error>,
 ) -> Result<PathBuf, Error> {
-    crate::io::archive::check_output_file(out).map_err(|reason| Error::BadOption {
-        option: "--csv",
-        value: out.display().to_string(),
-        reason: format!("cannot write there: {reason}"),
-    })?;
+    crate::io::output_path::check_file("--csv", out)?;
     crate::io::archive::remove_stale_temporaries(out);
     let data = RunData::load(run)?;
     let text = render(&data)?;

@@ -621,7 +621,7 @@ fn markdown(c: &Contents) -> String {
 
 /// `pdd report RUN -o DIR`: writes `DIR/index.html`, `DIR/report.md` and the figure files.
 pub fn report(run: &Path, opts: &ReportOptions) -> Result<ReportOutput, Error> {
-    plot::check_output_dir("-o", &opts.out_dir)?;
+    crate::io::output_path::check_folder("-o", &opts.out_dir)?;
     let c = read_contents(run, &opts.measured)?;
     let measured: Vec<MeasuredData> = c.measured.iter().map(|(m, _)| m.clone()).collect();
     let fig = overview_figure(std::slice::from_ref(&c.run), &measured);

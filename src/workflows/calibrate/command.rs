@@ -181,7 +181,7 @@ pub fn run(
     progress: &dyn Fn(&str),
 ) -> Result<(String, Vec<PathBuf>), CommandError> {
     // The output folder is checked before any work.
-    output::check_output_folder(out_dir)?;
+    crate::io::output_path::check_folder("-o", out_dir).map_err(Error::from)?;
     let (tests, lines) = load_tests(base, files, &spec.fit)?;
     for l in &lines {
         progress(l);

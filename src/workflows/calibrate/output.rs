@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{json, Value};
 
-use crate::io::archive::{folder_problem, ArchiveWriter};
+use crate::io::archive::ArchiveWriter;
 use crate::io::write_atomically;
 use crate::workflows::plot::figure::{Axis, Figure, LineStyle, Panel, Series, SeriesKind};
 use crate::workflows::plot::render::write_figure;
@@ -233,18 +233,6 @@ fn figures(r: &CalibrationResult, ti: usize) -> (Figure, Figure) {
     )
 }
 
-/// Refuses an output folder that cannot be made before any work: a file where it or a folder
-/// above it should be, or a missing parent (the output folder itself is created, its parent
-/// must exist).
-pub fn check_output_folder(dir: &Path) -> Result<(), Error> {
-    let parent = dir.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let problem = folder_problem(dir, true).or_else(|| folder_problem(parent, false));
-    match problem {
-        Some(reason) => Err(Error::BadOption { option: "-o", value: dir.display().to_string(), reason }),
-        None => Ok(()),
-    }
-}
-
 /// Writes every output into `dir` (created if missing; its parent must exist). Returns the
 /// files written.
 pub fn write_outputs(r: &CalibrationResult, dir: &Path, provenance: &Value) -> Result<Vec<PathBuf>, Error> {
@@ -283,7 +271,7 @@ pub fn file_name(p: &Path) -> String {
 /// temporary folder becomes `dir`), so a failure or a kill leaves no half-written result under
 /// the final names. Returns the paths written.
 pub fn write_folder(dir: &Path, fill: impl FnOnce(&Path) -> Result<Vec<String>, Error>) -> Result<Vec<PathBuf>, Error> {
-    check_output_folder(dir)?;
+    crate::io::output_path::check_folder("-o", dir)?;
     let parent = dir.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     let name = dir.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_else(|| "output".to_string());
     let tmp = parent.join(format!(".{name}.tmp-{}", std::process::id()));

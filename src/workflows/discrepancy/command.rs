@@ -8,7 +8,6 @@ use serde_json::json;
 
 use crate::config::DeviceConfig;
 use crate::workflows::calibrate::command::{load_tests, CommandError};
-use crate::workflows::calibrate::output::check_output_folder;
 
 use super::diagnosis::describe_window;
 use super::output::{summary_sentence, write_outputs};
@@ -95,7 +94,7 @@ pub fn run(
     command_line: &str,
     progress: &(dyn Fn(&str) + Sync),
 ) -> Result<(DiscrepancyResult, String, Vec<PathBuf>), CommandError> {
-    check_output_folder(out_dir)?;
+    crate::io::output_path::check_folder("-o", out_dir).map_err(crate::workflows::Error::from)?;
     let fitted: Vec<String> = spec.ordinary.clone();
     let (mut tests, lines) = load_tests(base, &[file.to_path_buf()], &fitted)?;
     for l in &lines {

@@ -11,7 +11,7 @@ use super::statistics::PERCENTILES;
 use super::{input_row, Campaign, Statistics, INPUT_COLUMNS};
 use crate::io::archive::ArchiveReader;
 use crate::workflows::metrics::ALL;
-use crate::workflows::plot::{check_output_dir, figure_svg, write_figure};
+use crate::workflows::plot::{figure_svg, write_figure};
 use crate::workflows::report::{esc, Table, CSS, WARNING_STYLE};
 use crate::workflows::sweep::significant;
 use crate::workflows::Error;
@@ -158,7 +158,7 @@ fn warning(c: &Campaign) -> Option<String> {
 
 /// Writes `DIR/index.html`, `DIR/report.md` and the two figures of the archive.
 pub fn report(archive: &Path, dir: &Path) -> Result<McReport, Error> {
-    check_output_dir("-o", dir)?;
+    crate::io::output_path::check_folder("-o", dir)?;
     let campaign = Campaign::read_archive(archive).map_err(Error::Campaign)?;
     let stats = campaign.statistics();
     let reader = ArchiveReader::open(archive)?;

@@ -38,7 +38,7 @@ pub fn plot(runs: &[PathBuf], opts: &PlotOptions) -> Result<Vec<PathBuf>, Error>
     if runs.is_empty() {
         return Err(Error::NoRuns);
     }
-    check_output_dir("-o", &opts.out_dir)?;
+    crate::io::output_path::check_folder("-o", &opts.out_dir)?;
     let runs = runs.iter().map(RunData::load).collect::<Result<Vec<_>, _>>()?;
     let measured = opts.measured.iter().map(MeasuredData::load).collect::<Result<Vec<_>, _>>()?;
     // Check every channel name before drawing anything, so a typo costs no waiting.
@@ -56,16 +56,6 @@ pub fn plot(runs: &[PathBuf], opts: &PlotOptions) -> Result<Vec<PathBuf>, Error>
         written.extend(write_figure(&fig, &opts.out_dir, &stem)?);
     }
     Ok(written)
-}
-
-/// Refuses an output folder that cannot be made (a file in its path) before any work, naming
-/// the option and the file in the way.
-pub fn check_output_dir(option: &'static str, dir: &std::path::Path) -> Result<(), Error> {
-    crate::io::archive::check_output_dir(dir).map_err(|reason| Error::BadOption {
-        option,
-        value: dir.display().to_string(),
-        reason: format!("cannot write there: {reason}"),
-    })
 }
 
 #[cfg(test)]
