@@ -211,3 +211,19 @@ fn pdd_sensitivity_all_ranks_every_numeric_parameter_and_writes_the_normalised_t
     assert_eq!(line.matches(", ").count(), 4, "{line}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn an_unknown_parameter_gets_the_did_you_mean_of_the_rest_of_the_cli() {
+    // Broke: `--params cd` said "unknown parameter cd" with no hint.
+    for (typed, meant) in [
+        ("cd", "gas_generator.orifices.Cd"),
+        ("gas_generator.orifices.cd", "gas_generator.orifices.Cd"),
+        ("gas_generator.orifices.D_orifise", "gas_generator.orifices.D_orifice"),
+    ] {
+        let o = Command::new(env!("CARGO_BIN_EXE_pdd")).args(["sensitivity", "--params", typed]).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains(&format!("unknown parameter {typed}; did you mean `{meant}`?")), "{typed}: {err}");
+        assert!(o.stdout.is_empty(), "refused before any run");
+    }
+}

@@ -252,13 +252,19 @@ pub(crate) fn suggest<'a>(word: &str, candidates: impl IntoIterator<Item = &'a s
         .or_else(|| (prefixed.len() == 1).then(|| prefixed[0].to_string()))
 }
 
-/// Suggestion for a mistyped full path: a unique parameter with the same last segment, else the
-/// closest full path.
+/// Suggestion for a mistyped full path: a unique parameter with the same last segment (in any
+/// case: `cd` for `gas_generator.orifices.Cd`), else the closest full path.
 pub(crate) fn suggest_path<'a>(path: &str, candidates: impl Iterator<Item = &'a str> + Clone) -> Option<String> {
     let leaf = path.rsplit('.').next().unwrap_or(path);
-    let same_leaf: Vec<&str> = candidates.clone().filter(|c| c.rsplit('.').next() == Some(leaf)).collect();
+    let leaf_of = |c: &str| c.rsplit('.').next().map(str::to_string);
+    let same_leaf: Vec<&str> = candidates.clone().filter(|c| leaf_of(c).as_deref() == Some(leaf)).collect();
     if same_leaf.len() == 1 {
         return Some(same_leaf[0].to_string());
+    }
+    let same_leaf_any_case: Vec<&str> =
+        candidates.clone().filter(|c| leaf_of(c).is_some_and(|l| l.eq_ignore_ascii_case(leaf))).collect();
+    if same_leaf.is_empty() && same_leaf_any_case.len() == 1 {
+        return Some(same_leaf_any_case[0].to_string());
     }
     suggest(path, candidates)
 }

@@ -489,3 +489,12 @@ fn config_uses_no_layer_above_it() {
     assert!(files >= 8, "found only {files} files in {}", dir.display());
     assert!(offenders.is_empty(), "config uses a higher layer:\n{}", offenders.join("\n"));
 }
+
+#[test]
+fn a_leaf_in_the_wrong_case_suggests_its_full_path() {
+    use super::suggest_path;
+    let paths = ["gas_generator.orifices.Cd", "gas_generator.chamber.V_cc", "mortar.pack.m_pack"];
+    assert_eq!(suggest_path("cd", paths.iter().copied()).as_deref(), Some("gas_generator.orifices.Cd"));
+    assert_eq!(suggest_path("M_PACK", paths.iter().copied()).as_deref(), Some("mortar.pack.m_pack"));
+    assert_eq!(suggest_path("xyz", paths.iter().copied()), None);
+}

@@ -328,7 +328,11 @@ pub fn study(
     all: bool,
 ) -> Result<SensitivityStudy, String> {
     for p in paths {
-        let s = spec(p).ok_or_else(|| format!("--params: unknown parameter {p}"))?;
+        let s = spec(p).ok_or_else(|| {
+            let suggestion = crate::config::suggest_path(p, crate::config::SCHEMA.iter().map(|s| s.path));
+            let hint = suggestion.map_or_else(String::new, |s| format!("; did you mean `{s}`?"));
+            format!("--params: unknown parameter {p}{hint} (parameters are full dotted paths, as in --set)")
+        })?;
         cfg.get(p).map_err(|e| format!("--params {p}: {e}"))?;
         if s.range.integer && relaxation(p).is_none() {
             return Err(format!(
