@@ -262,6 +262,17 @@ fn the_command_writes_a_calibrated_input_file_and_a_record_and_refuses_bad_reque
     let value = js["parameters"][0]["value"].as_f64().unwrap();
     let se = js["parameters"][0]["standard_error"].as_f64().unwrap();
     assert_eq!(cal.get(HC_GG).unwrap(), value);
+    // Broke: the fitted value kept the reference's source and the device its name "reference".
+    let node = HC_GG.split('.').fold(cal.as_value(), |v, k| &v[k]);
+    let source = node["source"].as_str().filter(|s| s.starts_with("fitted by pdd calibrate"));
+    let source = source.unwrap_or_else(|| panic!("no fitted source in {node}"));
+    let date = js["provenance"].to_string();
+    for part in ["to the firing shot.csv on 20", "(standard error)", "; was ", "command: pdd calibrate --measured"] {
+        assert!(source.contains(part), "`{part}` not in {source} ({date})");
+    }
+    assert!(source.contains(&format!("{se:.1e}")) || source.contains(&format!("{:.0}", se)), "{source}: its error {se}");
+    assert!(cal.name().contains("calibrated from shot.csv"), "{}", cal.name());
+    assert!(cal.description().contains("calibrated by pdd calibrate") && cal.description().contains(HC_GG));
     assert!((value - 40_000.0).abs() < 3.5 * se, "{value} ± {se}");
     assert_eq!(js["tests"][0]["channels"].as_array().unwrap().len(), 3, "--channels chose three");
     assert!(js["tests"][0]["channels"][0]["residual_before"]["rms_sigma"].as_f64().unwrap() > 1.0);

@@ -311,6 +311,36 @@ impl DeviceConfig {
         Ok(())
     }
 
+    /// Records where a parameter's value comes from: its `source` becomes `text`, and a missing
+    /// `description` is filled from the schema (a switched-on effect's parameters have none), so
+    /// a file a fit writes says of each value what `pdd check --write` says of an edit.
+    pub fn set_source(&mut self, path: &str, text: &str) -> Result<(), ConfigError> {
+        let s = spec(path).ok_or_else(|| self.unknown_parameter(path))?;
+        let file = self.source.clone();
+        let Some(obj) = lookup_mut(&mut self.root, path).and_then(Value::as_object_mut) else {
+            return Err(ConfigError::Missing { file, path: path.to_string() });
+        };
+        if obj.get("description").and_then(Value::as_str).is_none_or(str::is_empty) {
+            obj.insert("description".to_string(), Value::from(s.description));
+        }
+        obj.insert("source".to_string(), Value::from(text));
+        Ok(())
+    }
+
+    /// Renames the device and replaces its description (the document's `name` and
+    /// `description`).
+    pub fn set_name_and_description(&mut self, name: &str, description: &str) {
+        if let Some(top) = self.root.as_object_mut() {
+            top.insert("name".to_string(), Value::from(name));
+            top.insert("description".to_string(), Value::from(description));
+        }
+    }
+
+    /// A parameter's `source` text as written in the file ("" when it has none).
+    pub fn source_of(&self, path: &str) -> &str {
+        lookup(&self.root, path).ok().and_then(|n| n.get("source")).and_then(Value::as_str).unwrap_or("")
+    }
+
     /// A switch's value.
     pub fn get_option(&self, path: &str) -> Result<OptionValue, ConfigError> {
         let o = option_spec(path).ok_or_else(|| ConfigError::UnknownParameter {

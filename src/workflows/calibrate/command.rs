@@ -11,6 +11,8 @@ use crate::io::measured::{self, CHANNELS};
 use crate::workflows::conditions::{apply_conditions, describe};
 use crate::workflows::Error;
 
+use super::provenance::{FitProvenance, FittedValue};
+
 use super::{
     calibrate, output, CalibrationError, CalibrationResult, CalibrationSpec, IterationRecord, Problem, TestInput,
 };
@@ -186,10 +188,20 @@ pub fn run(
     for l in &lines {
         progress(l);
     }
-    let result = calibrate(base, &tests, spec, &|it, p| progress(&progress_line(it, p))).map_err(|e| match e {
+    let mut result = calibrate(base, &tests, spec, &|it, p| progress(&progress_line(it, p))).map_err(|e| match e {
         CalibrationError::Start { .. } => CommandError::Fit(e.to_string()),
         other => CommandError::Input(other.to_string()),
     })?;
+    let fitted: Vec<FittedValue> = result
+        .parameters
+        .iter()
+        .map(|p| FittedValue { path: &p.path, unit: &p.unit, value: p.value, standard_error: p.standard_error })
+        .collect();
+    let mut calibrated = result.calibrated.clone();
+    FitProvenance::now("pdd calibrate", command_line, files)
+        .record(&mut calibrated, base, &fitted, "calibrated")
+        .map_err(CommandError::Fit)?;
+    result.calibrated = calibrated;
     let provenance = json!({
         "program": format!("pddsim {}", env!("CARGO_PKG_VERSION")),
         "command_line": command_line,

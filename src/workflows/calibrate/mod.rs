@@ -21,6 +21,7 @@ pub mod noise;
 pub mod output;
 pub mod parameters;
 pub mod problem;
+pub mod provenance;
 
 use std::cell::{Cell, RefCell};
 use std::fmt;
