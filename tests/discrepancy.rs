@@ -222,8 +222,43 @@ fn command_writes_the_verdict_the_updated_configuration_and_the_report() {
     let updated = DeviceConfig::from_file(out.join("updated.json")).unwrap();
     assert_eq!(updated.effects_on(), vec!["seal_blowby"]);
     assert!((updated.get("effects.seal_blowby.A_leak").unwrap() - a_leak).abs() <= 1e-12 * a_leak);
+    // Broke: the fitted values kept their old sources ("thesis 2.1.3"), the effect group had
+    // none and the device was still called "reference".
+    let firing = Path::new(&file).file_name().unwrap().to_string_lossy().to_string();
+    let chosen = js["chosen"]["parameters"].as_object().unwrap();
+    assert!(chosen.len() >= 3, "ordinary parameters and the effect's: {chosen:?}");
+    for path in chosen.keys() {
+        let node = path.split('.').fold(updated.as_value(), |v, k| &v[k]);
+        let source = node["source"].as_str().unwrap_or("");
+        let fitted_to = format!("fitted by pdd discrepancy to the firing {firing} on 20");
+        for part in [fitted_to.as_str(), "± ", "command: pdd discrepancy"] {
+            assert!(source.contains(part), "{path}: `{part}` not in `{source}`");
+        }
+        assert!(!node["description"].as_str().unwrap_or("").is_empty(), "{path} has a description");
+    }
+    assert!(updated.name().contains(&format!("updated with seal_blowby from {firing}")), "{}", updated.name());
+    assert!(updated.description().contains("pdd discrepancy"), "{}", updated.description());
+    // Broke: the ordinary parameters and the trigger offset refitted with the effect were
+    // shown nowhere.
+    let refitted = js["refitted_with_effects"].as_array().unwrap();
+    let ordinary: Vec<&str> = js["settings"]["ordinary"].as_array().unwrap().iter().filter_map(|v| v.as_str()).collect();
+    assert_eq!(refitted.len(), ordinary.len() + 1, "{refitted:?}");
+    for v in refitted {
+        let path = v["path"].as_str().unwrap();
+        assert!(v["baseline"].is_number() && v["with_effects"].is_number(), "{v}");
+        if path != "trigger_offset" {
+            assert_eq!(v["baseline"], js["baseline"]["parameters"][path]["value"]);
+            assert_eq!(v["with_effects"], js["chosen"]["parameters"][path]["value"]);
+        }
+        let line = stdout.lines().find(|l| l.trim_start().starts_with(&format!("{path} "))
+            && l.contains(" -> ")).unwrap_or_else(|| panic!("{path} not printed with baseline -> effect: {stdout}"));
+        assert!(line.contains('±'), "{line}");
+    }
+    assert!(stdout.contains("Refitted with seal_blowby on"), "{stdout}");
+    assert!(stdout.lines().any(|l| l.contains("trigger_offset") && l.matches(" ms").count() == 2), "{stdout}");
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
     assert!(html.contains("seal blow-by") && html.contains("<svg") && html.contains("Candidates"), "report.html");
+    assert!(html.contains("<h2>Refitted with seal_blowby on</h2>") && html.contains("<code>trigger_offset</code>"), "report.html shows the refitted values");
     for f in ["overlay.png", "overlay.svg", "residuals.png", "residuals.svg"] {
         assert!(out.join(f).is_file(), "{f}");
     }

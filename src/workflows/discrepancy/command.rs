@@ -8,6 +8,7 @@ use serde_json::json;
 
 use crate::config::DeviceConfig;
 use crate::workflows::calibrate::command::{load_tests, CommandError};
+use crate::workflows::calibrate::provenance::{FitProvenance, FittedValue};
 
 use super::diagnosis::describe_window;
 use super::output::{summary_sentence, write_outputs};
@@ -57,6 +58,18 @@ pub fn summary_text(r: &DiscrepancyResult) -> String {
             _ => {}
         }
     }
+    let refitted = r.refitted();
+    if !refitted.is_empty() {
+        let _ = writeln!(
+            s,
+            "\nRefitted with {} on (baseline -> with the effect; ± standard error):",
+            r.chosen.effects.join(" + ")
+        );
+        for v in &refitted {
+            let (before, after) = super::output::refit_texts(v);
+            let _ = writeln!(s, "  {:<40} {before} -> {after}", v.path);
+        }
+    }
     let _ = writeln!(s, "\nResidual RMS per channel in noise units, baseline -> chosen model:");
     for (c, d) in r.baseline.diagnosis.iter().enumerate() {
         let after = r.chosen.diagnosis.get(c).map_or(f64::NAN, |a| a.whole.rms_sigma);
@@ -101,10 +114,22 @@ pub fn run(
         progress(l);
     }
     let test = tests.remove(0);
-    let result = discrepancy(base, &test, spec, progress).map_err(|e| match e {
+    let mut result = discrepancy(base, &test, spec, progress).map_err(|e| match e {
         DiscrepancyError::Input(s) => CommandError::Input(s),
         DiscrepancyError::Fit(s) => CommandError::Fit(s),
     })?;
+    if let Some(mut updated) = result.updated.clone() {
+        let values = result.chosen.values();
+        let fitted: Vec<FittedValue> = values
+            .iter()
+            .map(|v| FittedValue { path: &v.path, unit: &v.unit, value: v.value, standard_error: v.standard_error })
+            .collect();
+        let what = format!("updated with {}", result.named_effects.join(" + "));
+        FitProvenance::now("pdd discrepancy", command_line, &[file.to_path_buf()])
+            .record(&mut updated, base, &fitted, &what)
+            .map_err(CommandError::Fit)?;
+        result.updated = Some(updated);
+    }
     let provenance = json!({
         "program": format!("pddsim {}", env!("CARGO_PKG_VERSION")),
         "command_line": command_line,

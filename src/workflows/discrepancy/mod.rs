@@ -187,10 +187,61 @@ pub struct DiscrepancyResult {
     pub model_runs: usize,
 }
 
+/// A value fitted both in the baseline and again with the chosen effects on: an ordinary
+/// parameter, or the trigger offset (`trigger_offset`, s). An effect takes over part of what
+/// the ordinary parameters absorbed, so their values move.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Refitted {
+    pub path: String,
+    pub unit: String,
+    pub baseline: f64,
+    pub baseline_se: Option<f64>,
+    pub with_effects: f64,
+    pub with_effects_se: Option<f64>,
+}
+
 impl DiscrepancyResult {
     /// The fitted trigger offset of the chosen model, s.
     pub fn trigger_offset_s(&self) -> f64 {
         self.chosen.fit.as_ref().map_or(f64::NAN, |f| f.tests[0].trigger_offset_s)
+    }
+
+    /// The ordinary parameters and the trigger offset, baseline and with the chosen effects
+    /// (empty when no effect is chosen).
+    pub fn refitted(&self) -> Vec<Refitted> {
+        let (Some(base), Some(chosen)) = (self.baseline.fit.as_ref(), self.chosen.fit.as_ref()) else {
+            return Vec::new();
+        };
+        if self.chosen.effects.is_empty() {
+            return Vec::new();
+        }
+        let after = self.chosen.values();
+        let mut out: Vec<Refitted> = self
+            .baseline
+            .values()
+            .into_iter()
+            .filter(|v| !v.path.starts_with("effects."))
+            .filter_map(|b| {
+                let a = after.iter().find(|a| a.path == b.path)?;
+                Some(Refitted {
+                    path: b.path.clone(),
+                    unit: b.unit.clone(),
+                    baseline: b.value,
+                    baseline_se: b.standard_error,
+                    with_effects: a.value,
+                    with_effects_se: a.standard_error,
+                })
+            })
+            .collect();
+        out.push(Refitted {
+            path: "trigger_offset".to_string(),
+            unit: "s".to_string(),
+            baseline: base.tests[0].trigger_offset_s,
+            baseline_se: base.tests[0].trigger_offset_se_s,
+            with_effects: chosen.tests[0].trigger_offset_s,
+            with_effects_se: chosen.tests[0].trigger_offset_se_s,
+        });
+        out
     }
 }
 

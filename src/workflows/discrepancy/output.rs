@@ -17,12 +17,15 @@ use serde_json::{json, Value as Json};
 use crate::io::write_atomically;
 use crate::workflows::calibrate::output::{file_name, write_folder};
 use crate::workflows::calibrate::CalibrationResult;
-use crate::workflows::plot::figure::{display_unit, Axis, Figure, LineStyle, Panel, Series, SeriesKind};
+use crate::workflows::calibrate::provenance::value_with_error;
+use crate::workflows::plot::figure::{
+    band_outline, display_unit, Axis, Figure, Level, LineStyle, Panel, Series, SeriesKind,
+};
 use crate::workflows::plot::render::{figure_svg, write_figure};
 use crate::workflows::Error;
 
 use super::diagnosis::{describe_window, ChannelDiagnosis, Stretch};
-use super::{DiscrepancyResult, ModelFit, Value, Verdict};
+use super::{DiscrepancyResult, ModelFit, Refitted, Value, Verdict};
 
 /// Format name of `discrepancy.json`.
 pub const FORMAT: &str = "pddsim-discrepancy/1";
@@ -120,6 +123,7 @@ pub fn result_json(r: &DiscrepancyResult, provenance: &Json) -> Json {
         "summary": summary_sentence(r),
         "named_effects": named,
         "trigger_offset_s": r.trigger_offset_s(),
+        "refitted_with_effects": refitted_json(r),
         "ambiguity": r.ambiguity.as_ref().map_or(Json::Null, |a| json!({
             "effects": a.effects, "separating_channel": a.separating_channel,
             "separating_time_s": a.separating_time_s, "separation_sigma": a.separation_sigma,
@@ -201,6 +205,95 @@ fn residual_curve(f: &CalibrationResult, c: usize) -> Vec<f64> {
         .collect()
 }
 
+/// Bins of a residual record: about 20 samples each, at least 10 and at most 120 over the
+/// record.
+fn bin_count(n: usize) -> usize {
+    (n / 20).clamp(10, 120)
+}
+
+/// The binned residual of one model: per bin of equal time, its centre (ms), the mean of its
+/// samples and that mean's standard error (NaN for a bin without samples: an event window).
+pub fn binned_residual(t_s: &[f64], r: &[f64]) -> Vec<(f64, f64, f64)> {
+    let finite = || t_s.iter().copied().filter(|t| t.is_finite());
+    let (t0, t1) = (finite().fold(f64::INFINITY, f64::min), finite().fold(f64::NEG_INFINITY, f64::max));
+    if !(t1 > t0) {
+        return Vec::new();
+    }
+    let n = bin_count(t_s.len());
+    let width = (t1 - t0) / n as f64;
+    let mut sums = vec![(0.0, 0.0, 0usize); n];
+    for (t, x) in t_s.iter().zip(r) {
+        if t.is_finite() && x.is_finite() {
+            let k = (((t - t0) / width) as usize).min(n - 1);
+            sums[k].0 += x;
+            sums[k].1 += x * x;
+            sums[k].2 += 1;
+        }
+    }
+    sums.iter()
+        .enumerate()
+        .map(|(k, &(s1, s2, m))| {
+            let centre_ms = (t0 + (k as f64 + 0.5) * width) * 1e3;
+            if m < 2 {
+                return (centre_ms, f64::NAN, f64::NAN);
+            }
+            let mean = s1 / m as f64;
+            let var = ((s2 - s1 * mean) / (m - 1) as f64).max(0.0);
+            (centre_ms, mean, (var / m as f64).sqrt())
+        })
+        .collect()
+}
+
+/// A residual panel's series: each model's samples as faint dots under its binned mean (a
+/// line) and the band of ± the mean's standard error, the baseline's line drawn last so that
+/// the chosen model does not hide it. Samples beyond ± the limit (4 noise levels, or more when
+/// a binned mean goes further) are not drawn, so that a spike at an event window does not
+/// squash the rest; returns the series, how many samples were left out and the limit.
+fn residual_series(t_s: &[f64], models: &[(String, Vec<f64>, usize, LineStyle)]) -> (Vec<Series>, usize, f64) {
+    let binned: Vec<Vec<(f64, f64, f64)>> = models.iter().map(|(_, r, _, _)| binned_residual(t_s, r)).collect();
+    let reach = binned.iter().flatten().map(|(_, m, se)| m.abs() + se).filter(|x| x.is_finite()).fold(0.0, f64::max);
+    let limit = (1.2 * reach).max(4.0).ceil();
+    let mut hidden = 0;
+    let mut dots = Vec::new();
+    let mut bands = Vec::new();
+    let mut lines = Vec::new();
+    for ((label, r, color, style), bins) in models.iter().zip(&binned) {
+        let shown: Vec<f64> = r
+            .iter()
+            .map(|x| {
+                if x.is_finite() && x.abs() > limit {
+                    hidden += 1;
+                    f64::NAN
+                } else {
+                    *x
+                }
+            })
+            .collect();
+        dots.push(series("", t_s, &shown, 1.0, *color, SeriesKind::Dots, *style));
+        let x: Vec<f64> = bins.iter().map(|b| b.0).collect();
+        let lower: Vec<f64> = bins.iter().map(|b| b.1 - b.2).collect();
+        let upper: Vec<f64> = bins.iter().map(|b| b.1 + b.2).collect();
+        bands.push(Series {
+            label: String::new(),
+            points: band_outline(&x, &lower, &upper),
+            color: *color,
+            kind: SeriesKind::Band,
+            style: *style,
+            axis: Axis::Left,
+        });
+        lines.push(Series {
+            label: format!("{label}: mean ± s.e. in {} bins", bins.len()),
+            points: bins.iter().map(|b| (b.0, b.1)).collect(),
+            color: *color,
+            kind: SeriesKind::Line,
+            style: *style,
+            axis: Axis::Left,
+        });
+    }
+    lines.reverse();
+    (dots.into_iter().chain(bands).chain(lines).collect(), hidden, limit)
+}
+
 /// The overlay and residual figures: measured, baseline and chosen model per channel.
 pub fn figures(r: &DiscrepancyResult) -> Option<(Figure, Figure)> {
     let base = r.baseline.fit.as_ref()?;
@@ -226,27 +319,12 @@ pub fn figures(r: &DiscrepancyResult) -> Option<(Figure, Figure)> {
                 LineStyle::Dashed,
             ),
         ];
-        let mut rs = vec![series(
-            "baseline",
-            &ch.times_s,
-            &residual_curve(base, c),
-            1.0,
-            0,
-            SeriesKind::Line,
-            LineStyle::Dashed,
-        )];
+        let mut models = vec![("baseline".to_string(), residual_curve(base, c), 0, LineStyle::Dashed)];
         if !r.chosen.effects.is_empty() {
             s.push(series(&label, &ch.times_s, &with_offset(chosen, c), scale, 1, SeriesKind::Line, LineStyle::Solid));
-            rs.push(series(
-                &label,
-                &ch.times_s,
-                &residual_curve(chosen, c),
-                1.0,
-                1,
-                SeriesKind::Line,
-                LineStyle::Solid,
-            ));
+            models.push((label.clone(), residual_curve(chosen, c), 1, LineStyle::Solid));
         }
+        let (rs, hidden, limit) = residual_series(&ch.times_s, &models);
         overlay.push(Panel {
             title: format!("{} (noise {:.3} {unit})", ch.name, ch.noise.sigma() * scale),
             x_label: "recorder time [ms]".to_string(),
@@ -254,8 +332,11 @@ pub fn figures(r: &DiscrepancyResult) -> Option<(Figure, Figure)> {
             series: s,
             ..Panel::default()
         });
+        let beyond =
+            if hidden > 0 { format!("; {hidden} samples beyond ±{limit:.0} not drawn") } else { String::new() };
         resid.push(Panel {
-            title: format!("{}: (model - measured) / noise", ch.name),
+            title: format!("{}: (model - measured) / noise{beyond}", ch.name),
+            levels: vec![Level { at: 0.0, label: String::new(), axis: Axis::Left }],
             x_label: "recorder time [ms]".to_string(),
             y_label: "[sigma]".to_string(),
             series: rs,
@@ -269,6 +350,28 @@ pub fn figures(r: &DiscrepancyResult) -> Option<(Figure, Figure)> {
         fig(format!("{}: measured, baseline and {label}", r.test_name), overlay),
         fig(format!("{}: residuals before and after (gaps: event windows)", r.test_name), resid),
     ))
+}
+
+/// A refitted value, baseline and with the effects, as printed (the trigger offset in ms).
+pub fn refit_texts(v: &Refitted) -> (String, String) {
+    let (scale, unit) = if v.path == "trigger_offset" { (1e3, "ms") } else { (1.0, v.unit.as_str()) };
+    let text = |x: f64, se: Option<f64>| value_with_error(x * scale, se.map(|s| s * scale), unit);
+    (text(v.baseline, v.baseline_se), text(v.with_effects, v.with_effects_se))
+}
+
+fn refitted_json(r: &DiscrepancyResult) -> Json {
+    Json::Array(
+        r.refitted()
+            .iter()
+            .map(|v| {
+                json!({
+                    "path": v.path, "unit": v.unit,
+                    "baseline": v.baseline, "baseline_standard_error": opt(v.baseline_se),
+                    "with_effects": v.with_effects, "with_effects_standard_error": opt(v.with_effects_se),
+                })
+            })
+            .collect(),
+    )
 }
 
 fn esc(s: &str) -> String {
@@ -300,6 +403,19 @@ pub fn report_html(r: &DiscrepancyResult, overlay_svg: &str, residual_svg: &str)
             }
             let _ = writeln!(h, "</ul>");
         }
+    }
+    let refitted = r.refitted();
+    if !refitted.is_empty() {
+        let _ = writeln!(
+            h,
+            "<h2>Refitted with {} on</h2><p>The ordinary parameters and the trigger offset, fitted again with the effect: what it takes over moves them (± standard error).</p><table><tr><th class=\"l\">parameter</th><th>baseline</th><th>with the effect</th></tr>",
+            esc(&r.chosen.effects.join(" + "))
+        );
+        for v in &refitted {
+            let (before, after) = refit_texts(v);
+            let _ = writeln!(h, "<tr><td class=\"l\"><code>{}</code></td><td>{}</td><td>{}</td></tr>", esc(&v.path), esc(&before), esc(&after));
+        }
+        let _ = writeln!(h, "</table>");
     }
     let _ = writeln!(h, "<h2>Where model and test disagree</h2><p>After calibrating the ordinary parameters ({}), trigger offset {:.4} ms:</p><ul>",
         esc(&r.baseline.values().iter().filter(|v| !v.path.starts_with("effects.")).map(|v| format!("{} = {}", v.path, fmt_value(v))).collect::<Vec<_>>().join("; ")),
@@ -432,4 +548,40 @@ pub fn write_outputs(r: &DiscrepancyResult, dir: &Path, provenance: &Json) -> Re
         files.push("report.html".to_string());
         Ok(files)
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_residual_is_drawn_binned_over_faint_samples_and_clipped_to_the_axes() {
+        // Broke: every sample was a wide line, whose spikes crossed the panel titles, and the
+        // chosen model's red covered the baseline's blue.
+        let n = 2000;
+        let t: Vec<f64> = (0..n).map(|i| i as f64 * 1e-5).collect();
+        let wiggle = |i: usize| ((i * 7919) % 13) as f64 / 6.0 - 1.0;
+        let base: Vec<f64> = (0..n).map(|i| if i == 500 { 80.0 } else { 2.0 + wiggle(i) }).collect();
+        let chosen: Vec<f64> = (0..n).map(|i| if (900..950).contains(&i) { f64::NAN } else { wiggle(i) }).collect();
+        let models = vec![
+            ("baseline".to_string(), base, 0, LineStyle::Dashed),
+            ("with x".to_string(), chosen, 1, LineStyle::Solid),
+        ];
+        let (series, hidden, limit) = residual_series(&t, &models);
+        assert_eq!(hidden, 1, "the one spike is left out");
+        assert!((4.0..80.0).contains(&limit), "{limit}: the axes end below the spike");
+        let kinds: Vec<SeriesKind> = series.iter().map(|s| s.kind).collect();
+        use SeriesKind::*;
+        assert_eq!(kinds, [Dots, Dots, Band, Band, Line, Line], "samples under bands under means");
+        assert_eq!(series.last().map(|s| s.color), Some(0), "the baseline's mean is drawn last, on top");
+        for s in &series {
+            assert!(s.points.iter().all(|p| !p.1.is_finite() || p.1.abs() <= limit), "{}: inside the axes", s.label);
+            if s.kind == Line {
+                assert_eq!(s.points.len(), bin_count(n), "{}: one point a bin, not one a sample", s.label);
+            }
+        }
+        let bins = binned_residual(&t, &models[0].1);
+        let quiet: Vec<&(f64, f64, f64)> = bins.iter().filter(|b| b.0 > 6.0).collect();
+        assert!(quiet.iter().all(|b| (b.1 - 2.0).abs() < 0.3 && b.2 > 0.0 && b.2 < 0.3), "{quiet:?}");
+    }
 }

@@ -30,6 +30,20 @@ pub enum SeriesKind {
     Line,
     /// A thin line with small markers (measured data).
     Points,
+    /// Faint dots without a line: many noisy samples drawn under a summary of them, which a
+    /// line through them would hide (and whose zigzag a wide line draws as spikes).
+    Dots,
+    /// A filled band, faint: the points go along its upper edge and back along its lower edge
+    /// (see [`band_outline`]).
+    Band,
+}
+
+/// The outline of a band between `lower` and `upper` at `x`, for a [`SeriesKind::Band`]:
+/// along the upper edge, then back along the lower one; non-finite entries are left out.
+pub fn band_outline(x: &[f64], lower: &[f64], upper: &[f64]) -> Vec<(f64, f64)> {
+    let ok = |i: &usize| x[*i].is_finite() && lower[*i].is_finite() && upper[*i].is_finite();
+    let idx: Vec<usize> = (0..x.len().min(lower.len()).min(upper.len())).filter(ok).collect();
+    idx.iter().map(|&i| (x[i], upper[i])).chain(idx.iter().rev().map(|&i| (x[i], lower[i]))).collect()
 }
 
 /// The dash pattern of a line: one per overlaid run, so that a run lying on top of another

@@ -181,6 +181,33 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, panel: &Panel) 
                     first = false;
                 }
             }
+            SeriesKind::Dots => {
+                let dots = finite.iter().map(|&p| Circle::new(p, 1, color.mix(0.3).filled()));
+                let anno = match s.axis {
+                    Axis::Left => chart.draw_series(dots),
+                    Axis::Right => chart.draw_secondary_series(dots),
+                }
+                .map_err(|e| err(&e))?;
+                if !s.label.is_empty() {
+                    anno.label(s.label.clone())
+                        .legend(move |(x, y)| Circle::new((x + 10, y), 2, color.mix(0.5).filled()));
+                    labels.push(s.label.clone());
+                }
+            }
+            SeriesKind::Band => {
+                let band = std::iter::once(Polygon::new(finite.clone(), color.mix(0.2).filled()));
+                let anno = match s.axis {
+                    Axis::Left => chart.draw_series(band),
+                    Axis::Right => chart.draw_secondary_series(band),
+                }
+                .map_err(|e| err(&e))?;
+                if !s.label.is_empty() {
+                    anno.label(s.label.clone()).legend(move |(x, y)| {
+                        Rectangle::new([(x, y - 5), (x + 20, y + 5)], color.mix(0.2).filled())
+                    });
+                    labels.push(s.label.clone());
+                }
+            }
             SeriesKind::Points => {
                 let line = LineSeries::new(finite.iter().copied(), color.mix(0.5));
                 let dots = finite.iter().map(|&p| Circle::new(p, 2, color.filled()));
