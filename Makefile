@@ -41,7 +41,8 @@ test-slurm: build
 	PDD=$(PDD) scripts/slurm-montecarlo.sh
 
 # The model-gap workflow on every seed of data/hidden-effect (make test runs two): writes the
-# confusion table of docs/effects.md to target/hidden-effect-confusion.md. About 30 minutes.
+# confusion table of docs/effects.md to target/hidden-effect-confusion.md. Its 210 firings took
+# 40 minutes on two cores when last measured (docs/effects.md, "Run time").
 hidden-effect-table: build
 	PDD_HIDDEN_EFFECT_SEEDS=10 cargo test --release --locked --test discrepancy hidden -- --nocapture
 

@@ -119,3 +119,47 @@ fn every_command_of_the_readme_synopsis_runs_and_accepts_the_options_it_names() 
         assert!(o.status.success(), "pdd {}: {}", args.join(" "), String::from_utf8_lossy(&o.stderr));
     }
 }
+
+#[test]
+fn every_option_of_every_command_is_in_the_readme_synopsis() {
+    // Broke: the synopsis lacked run --conditions-from, synth --velocity-rate/--pre-trigger/
+    // --digits/--no-conditions and discrepancy --max-effects/--channels.
+    let text = readme();
+    let mut commands: Vec<String> = Vec::new();
+    for line in text.lines().skip_while(|l| !l.starts_with("pdd run [CONFIG]")).take_while(|l| !l.starts_with("```")) {
+        if line.starts_with("pdd ") {
+            commands.push(line.to_string());
+        } else if let Some(last) = commands.last_mut() {
+            last.push(' ');
+            last.push_str(line.trim());
+        }
+    }
+    let commands: Vec<&String> = commands.iter().filter(|c| !c.starts_with("pdd --help")).collect();
+    assert!(commands.len() >= 16, "{commands:?}");
+    let words = |c: &str| -> Vec<String> {
+        c.split(|ch: char| ch.is_whitespace() || "[]|".contains(ch))
+            .map(|w| w.split('=').next().unwrap_or(w).to_string())
+            .collect()
+    };
+    let mut missing = Vec::new();
+    for command in &commands {
+        let name = command.split_whitespace().nth(1).expect("a subcommand");
+        let help = pdd(&[name, "--help"]);
+        let help = String::from_utf8_lossy(&help.stdout).into_owned();
+        let shown = words(command);
+        // clap's option lines: `  -o, --output <OUT>` or `      --set <PATH=VALUE>`.
+        for line in help.lines().filter(|l| l.starts_with("  -") || l.starts_with("      --")) {
+            let mut names = line.split_whitespace().take(2).map(|w| w.trim_end_matches(',').to_string());
+            let first = names.next().unwrap_or_default();
+            let long = if first.starts_with("--") { first.clone() } else { names.next().unwrap_or_default() };
+            let short = (!first.starts_with("--")).then_some(first);
+            if long == "--help" || long == "--version" || !long.starts_with("--") {
+                continue;
+            }
+            if !shown.contains(&long) && !short.as_ref().is_some_and(|s| shown.contains(s)) {
+                missing.push(format!("pdd {name} {long}"));
+            }
+        }
+    }
+    assert!(missing.is_empty(), "options of `pdd <command> --help` missing from the README synopsis: {missing:?}");
+}
