@@ -321,7 +321,7 @@ enum Command {
         /// Extra channel to plot on its own (any /timeseries or /derived dataset), repeatable
         #[arg(long)]
         channel: Vec<String>,
-        /// Output folder, created if missing [default: out/plots]
+        /// Output folder, created if missing (its parent must exist) [default: out/plots]
         #[arg(short, long, value_name = "DIR")]
         output: Option<PathBuf>,
     },
@@ -554,7 +554,7 @@ enum Command {
         /// HDF5 file to write (format pddsim-sweep/1)
         #[arg(short, long, value_name = "OUT.h5")]
         output: Option<PathBuf>,
-        /// Folder for one figure per metric (PNG and SVG), created if missing
+        /// Folder for one figure per metric (PNG and SVG), created if missing (its parent must exist)
         #[arg(long, value_name = "DIR")]
         plot: Option<PathBuf>,
         /// Wall-clock limit of each run, s: a run stops there, marked incomplete
