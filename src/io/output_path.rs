@@ -86,7 +86,11 @@ fn folder_problem(folder: &Path, probe_name: &str) -> Option<String> {
 pub fn check(option: &str, path: &Path, kind: OutputKind) -> Result<(), OutputPathError> {
     let refuse = |reason: String| Err(OutputPathError { option: option.to_string(), path: path.to_path_buf(), reason });
     if path.as_os_str().is_empty() {
-        return refuse("the path is empty".to_string());
+        // A library caller's default folder is the current one.
+        return match kind {
+            OutputKind::File => refuse("the path is empty".to_string()),
+            OutputKind::Folder => folder_problem(Path::new("."), "output").map_or(Ok(()), refuse),
+        };
     }
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
     match kind {

@@ -262,8 +262,9 @@ mod tests {
         assert_eq!(
             e.to_string(),
             format!(
-                "--csv {}: cannot write there: the folder {} does not exist",
+                "--csv {}: cannot write there: the folder {} does not exist; create it first (mkdir -p {})",
                 missing.join("a.csv").display(),
+                missing.display(),
                 missing.display()
             )
         );
