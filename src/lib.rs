@@ -4,7 +4,8 @@
 //! [`physics`] (one module per physical part, no I/O), [`config`] (device input files: the
 //! schema, the document and the typed device), [`model`] (the device assembled from the parts,
 //! as an index-1 DAE and as an explicit ODE), [`io`] (HDF5 archives, CSV), [`workflows`] (runs,
-//! convergence ladders, comparisons), and the `pdd` CLI on top.
+//! convergence ladders, comparisons), and the `pdd` CLI on top. Long calls take a [`Cancel`]
+//! token ([`cancel`]) that stops them from outside.
 //!
 //! Run the embedded reference device with IDA and read the key metrics:
 //!
@@ -25,8 +26,11 @@
 #[allow(unsafe_code)]
 pub mod solver;
 
+pub mod cancel;
 pub mod config;
 pub mod io;
 pub mod model;
 pub mod physics;
 pub mod workflows;
+
+pub use cancel::{Cancel, Cancelled};

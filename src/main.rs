@@ -42,6 +42,25 @@ const EXIT_INPUT: u8 = 2;
 const EXIT_RUN: u8 = 3;
 const EXIT_BALANCE: u8 = 4;
 const EXIT_INCOMPLETE: u8 = 5;
+/// Stopped by Ctrl-C (SIGINT), as a shell reports a command its signal ended (128 + 2).
+const EXIT_INTERRUPTED: u8 = 130;
+
+/// The cancellation token of a long command: the first SIGINT (Ctrl-C) sets it and the work
+/// stops at its next check (between runs, between fit iterations, between solver steps) and
+/// says what it kept; the second exits at once with 130. Commands that do not take it keep
+/// the default action (SIGINT ends them).
+fn interrupt_token() -> pddsim::Cancel {
+    use signal_hook::consts::SIGINT;
+    let cancel = pddsim::Cancel::new();
+    // signal-hook runs a signal's actions in the order they were registered: the exit tests
+    // the flag before the second action sets it, so only a second SIGINT exits.
+    let installed = signal_hook::flag::register_conditional_shutdown(SIGINT, i32::from(EXIT_INTERRUPTED), cancel.flag())
+        .and_then(|_| signal_hook::flag::register(SIGINT, cancel.flag()));
+    if let Err(e) = installed {
+        eprintln!("warning: cannot catch Ctrl-C ({e}): it will end the command at once, keeping nothing");
+    }
+    cancel
+}
 
 /// Where `pdd plot` writes without -o.
 const PLOT_DIR_DEFAULT: &str = "out/plots";
@@ -837,7 +856,21 @@ fn compare(
     use pddsim::workflows::compare::{compare, CompareOptions};
     use pddsim::workflows::montecarlo::{compare_archives, is_montecarlo_archive};
     let one_only = match (is_montecarlo_archive(reference), is_montecarlo_archive(other)) {
-        (true, true) => return compare_montecarlo(reference, other, compare_archives(reference, other), json),
+        (true, true) => {
+            // An interrupted campaign's archive holds some of its runs: not the campaign.
+            let incomplete: Vec<(&std::path::Path, String)> = [reference, other]
+                .into_iter()
+                .filter_map(|p| pddsim::workflows::montecarlo::archive_incomplete(p).map(|why| (p, why)))
+                .collect();
+            for (p, why) in &incomplete {
+                eprintln!("warning: {} is an incomplete Monte Carlo archive ({why})", p.display());
+            }
+            if !incomplete.is_empty() && !allow_incomplete {
+                eprintln!("error: an incomplete campaign is not compared; --allow-incomplete compares it anyway");
+                return ExitCode::from(EXIT_INCOMPLETE);
+            }
+            return compare_montecarlo(reference, other, compare_archives(reference, other), json);
+        }
         (true, false) => Some((reference, other)),
         (false, true) => Some((other, reference)),
         (false, false) => None,
@@ -1411,6 +1444,7 @@ fn main() -> ExitCode {
                 channels: (!channels.is_empty()).then_some(channels),
                 rtol,
                 max_effects,
+                cancel: interrupt_token(),
                 ..Default::default()
             };
             let command_line = std::env::args().collect::<Vec<_>>().join(" ");
@@ -1434,6 +1468,10 @@ fn main() -> ExitCode {
                 Err(pddsim::workflows::calibrate::command::CommandError::Fit(e)) => {
                     eprintln!("error: {e}");
                     ExitCode::from(EXIT_RUN)
+                }
+                Err(pddsim::workflows::calibrate::command::CommandError::Cancelled(e)) => {
+                    eprintln!("pdd discrepancy: {e}");
+                    ExitCode::from(EXIT_INTERRUPTED)
                 }
             }
         }
@@ -1471,6 +1509,7 @@ fn main() -> ExitCode {
                 fit_channel_offsets: !no_channel_offsets,
                 rtol,
                 max_iterations,
+                cancel: interrupt_token(),
                 ..Default::default()
             };
             let command_line = std::env::args().collect::<Vec<_>>().join(" ");
@@ -1494,6 +1533,10 @@ fn main() -> ExitCode {
                 Err(pddsim::workflows::calibrate::command::CommandError::Fit(e)) => {
                     eprintln!("error: {e}");
                     ExitCode::from(EXIT_RUN)
+                }
+                Err(pddsim::workflows::calibrate::command::CommandError::Cancelled(e)) => {
+                    eprintln!("pdd calibrate: {e}; nothing was written");
+                    ExitCode::from(EXIT_INTERRUPTED)
                 }
             }
         }
@@ -1554,7 +1597,13 @@ fn sweep(
         Ok(p) => p,
         Err(e) => return input_error(e),
     };
-    let sweep = plan.run(time_limit);
+    let sweep = match plan.run(time_limit, &interrupt_token()) {
+        Ok(s) => s,
+        Err(stopped) => {
+            eprintln!("pdd sweep: {stopped}; nothing written (the table and the archive hold the whole grid)");
+            return ExitCode::from(EXIT_INTERRUPTED);
+        }
+    };
     if json {
         outln!("{}", serde_json::to_string_pretty(&sweep.to_json()).unwrap_or_default());
     } else {
@@ -1683,15 +1732,33 @@ fn montecarlo(
         Ok(p) => p,
         Err(e) => return input_error(e),
     };
-    let campaign = match plan.run(threads) {
+    let campaign = match plan.run(threads, &interrupt_token()) {
         Ok(c) => c,
         Err(e) => return input_error(e),
     };
+    if let (Some(why), true) = (&campaign.incomplete, campaign.records.is_empty()) {
+        eprintln!("pdd montecarlo: {why}; nothing written");
+        return ExitCode::from(EXIT_INTERRUPTED);
+    }
     let stats = campaign.statistics();
     if json {
         outln!("{}", serde_json::to_string_pretty(&campaign.to_json(&stats)).unwrap_or_default());
     } else {
         out!("{}", campaign.table(&stats));
+    }
+    if let Some(why) = &campaign.incomplete {
+        let kept = match &output {
+            Some(out) if write_batch_archive(&output, |out, line| campaign.write_archive_with(&stats, out, line)) => {
+                format!(
+                    "the finished runs are in {}, marked incomplete (pdd compare and pdd report say so; pdd merge refuses it)",
+                    out.display()
+                )
+            }
+            Some(_) => "the archive could not be written".to_string(),
+            None => "no archive written (-o OUT.h5 would keep the finished runs)".to_string(),
+        };
+        eprintln!("pdd montecarlo: {why}; {kept}");
+        return ExitCode::from(EXIT_INTERRUPTED);
     }
     if output.is_none() {
         eprintln!("note: no archive written; -o OUT.h5 keeps every run's inputs, metrics and curves (pdd plot, pdd report, pdd merge read it)");
@@ -1746,7 +1813,13 @@ fn scenarios(
         Ok(p) => p,
         Err(e) => return input_error(e),
     };
-    let result = scenarios::run(base, set, &devices, time_limit);
+    let result = match scenarios::run(base, set, &devices, time_limit, &interrupt_token()) {
+        Ok(r) => r,
+        Err(stopped) => {
+            eprintln!("pdd scenarios: {stopped}; nothing written");
+            return ExitCode::from(EXIT_INTERRUPTED);
+        }
+    };
     if json {
         outln!("{}", serde_json::to_string_pretty(&result.to_json()).unwrap_or_default());
     } else {

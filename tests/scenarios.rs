@@ -231,7 +231,7 @@ fn output_text(o: &std::process::Output) -> String {
 fn the_eight_scenarios_change_from_nominal_with_the_signs_the_physics_demands() {
     let (base, devices) =
         scenarios::plan(pddsim::config::REFERENCE_JSON, pddsim::config::REFERENCE_SOURCE, &[]).unwrap();
-    let result = scenarios::run(base, &[], &devices, Some(WALL_CLOCK_LIMIT_S));
+    let result = scenarios::run(base, &[], &devices, Some(WALL_CLOCK_LIMIT_S), &pddsim::Cancel::new()).unwrap();
     assert_eq!(result.runs.len(), 8);
     let numbers: Vec<u8> = result.runs.iter().map(|r| r.scenario.number).collect();
     assert_eq!(numbers, [1, 2, 3, 4, 5, 6, 7, 8]);

@@ -128,7 +128,7 @@ fn the_library_sweep_gives_every_metric_of_a_single_run() {
     let sets = vec![M_PACK_SET.to_string()];
     let vary = vec![format!("{D_ORIFICE}=1.1mm,1.3mm")];
     let plan = SweepPlan::new(REFERENCE_JSON, REFERENCE_SOURCE, &sets, &vary).unwrap();
-    let sweep = plan.run(None);
+    let sweep = plan.run(None, &pddsim::Cancel::new()).unwrap();
     for (p, v) in sweep.points.iter().zip(["1.1mm", "1.3mm"]) {
         let input =
             load_edited(REFERENCE_JSON, REFERENCE_SOURCE, &[M_PACK_SET.to_string(), format!("{D_ORIFICE}={v}")])

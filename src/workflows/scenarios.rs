@@ -15,6 +15,7 @@ use serde_json::{json, Value};
 
 use crate::config::{units, Device, DeviceConfig, TestKind};
 use crate::io::archive::ArchiveError;
+use crate::cancel::Cancel;
 use crate::workflows::batch::{self, RunSpec};
 use crate::workflows::check::{load_edited, EditedInput};
 use crate::workflows::metrics::{Metric, ALL};
@@ -252,8 +253,15 @@ pub fn plan(text: &str, source: &str, sets: &[String]) -> Result<(EditedInput, V
 }
 
 /// Runs the scenarios of [`plan`] on every core with `pdd run`'s default options of each
-/// device and the wall-clock limit per run.
-pub fn run(base: EditedInput, sets: &[String], devices: &[Device], time_limit_s: Option<f64>) -> Scenarios {
+/// device and the wall-clock limit per run. Stopped by `cancel`, it keeps nothing:
+/// [`batch::Stopped`] counts the scenarios that had finished.
+pub fn run(
+    base: EditedInput,
+    sets: &[String],
+    devices: &[Device],
+    time_limit_s: Option<f64>,
+    cancel: &Cancel,
+) -> Result<Scenarios, batch::Stopped> {
     let runs: Vec<RunSpec> = devices
         .iter()
         .map(|d| {
@@ -262,7 +270,7 @@ pub fn run(base: EditedInput, sets: &[String], devices: &[Device], time_limit_s:
             RunSpec { device: d.clone(), options }
         })
         .collect();
-    let results = batch::run_batch(&runs, "scenarios");
+    let results = batch::run_batch(&runs, "scenarios", cancel).map_err(|stopped| stopped.stopped())?;
     let runs = TABLE_19
         .iter()
         .zip(devices)
@@ -276,7 +284,7 @@ pub fn run(base: EditedInput, sets: &[String], devices: &[Device], time_limit_s:
         })
         .collect();
     let closed_bomb = devices.first().is_some_and(|d| d.test.kind == TestKind::ClosedBomb);
-    Scenarios { base, sets: sets.to_vec(), closed_bomb, runs }
+    Ok(Scenarios { base, sets: sets.to_vec(), closed_bomb, runs })
 }
 
 /// The thesis' figure as a table cell.

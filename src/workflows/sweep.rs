@@ -19,6 +19,7 @@ use serde_json::{json, Value};
 use crate::config::{option_spec, spec, units, Device, DeviceConfig, TestKind, When};
 use crate::io::archive::{ArchiveError, ArchiveWriter};
 use crate::model::simulate::RunOutcome;
+use crate::cancel::Cancel;
 use crate::workflows::batch::{self, BatchResult, RunSpec};
 use crate::workflows::check::{load_edited, split_number, EditedInput};
 use crate::workflows::metrics::{Metric, ALL};
@@ -429,8 +430,10 @@ impl SweepPlan {
     }
 
     /// Runs every point on every core with `pdd run`'s default options of its device
-    /// ([`batch::default_options`]) and the wall-clock limit per run.
-    pub fn run(self, time_limit_s: Option<f64>) -> Sweep {
+    /// ([`batch::default_options`]) and the wall-clock limit per run. A sweep stopped by
+    /// `cancel` keeps nothing (its table and archive hold the whole grid): [`batch::Stopped`]
+    /// counts the points that had finished.
+    pub fn run(self, time_limit_s: Option<f64>, cancel: &Cancel) -> Result<Sweep, batch::Stopped> {
         let runs: Vec<RunSpec> = self
             .points
             .iter()
@@ -440,7 +443,7 @@ impl SweepPlan {
                 RunSpec { device: device.clone(), options }
             })
             .collect();
-        let results = batch::run_batch(&runs, "sweep");
+        let results = batch::run_batch(&runs, "sweep", cancel).map_err(|stopped| stopped.stopped())?;
         let closed_bomb = self.points.first().is_some_and(|(_, d)| d.test.kind == TestKind::ClosedBomb);
         let points = self
             .points
@@ -448,7 +451,7 @@ impl SweepPlan {
             .zip(&results)
             .map(|((index, _), r)| SweepPoint { index, result: PointRun::from_batch(r) })
             .collect();
-        Sweep { base: self.base, sets: self.sets, axes: self.axes, closed_bomb, points }
+        Ok(Sweep { base: self.base, sets: self.sets, axes: self.axes, closed_bomb, points })
     }
 }
 

@@ -103,6 +103,9 @@ pub struct RunOptions {
     /// ([`ActiveEvents`](super::events::ActiveEvents)), which gives the same results in less
     /// time; on only to show that.
     pub every_root_function: bool,
+    /// Stops the run between two solver steps once set, with [`SimError::Cancelled`] (a run
+    /// abandoned has no result). None: nothing outside can stop it.
+    pub cancel: Option<crate::Cancel>,
 }
 
 impl RunOptions {
@@ -120,6 +123,7 @@ impl RunOptions {
             record: true,
             time_limit_s: None,
             every_root_function: false,
+            cancel: None,
         }
     }
 }
@@ -138,6 +142,8 @@ pub enum SimError {
     Solver { error: Box<SolverError>, phase: String },
     /// Invalid run options.
     Options(String),
+    /// The run's cancellation token ([`RunOptions::cancel`]) was set before it ended.
+    Cancelled,
 }
 
 impl fmt::Display for SimError {
@@ -150,6 +156,7 @@ impl fmt::Display for SimError {
             }
             SimError::Solver { error, phase } => write!(f, "{error} (phase: {phase})"),
             SimError::Options(m) => write!(f, "run options: {m}"),
+            SimError::Cancelled => write!(f, "interrupted"),
         }
     }
 }
@@ -642,6 +649,10 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
             if options.time_limit_s.is_some_and(|limit| started.elapsed().as_secs_f64() > limit) {
                 timed_out = true;
                 break;
+            }
+            // One relaxed load a step: nothing beside a step's residuals and LU.
+            if options.cancel.as_ref().is_some_and(crate::Cancel::is_cancelled) {
+                return Err(SimError::Cancelled);
             }
         }
         let t_final_s = self.engine.t();

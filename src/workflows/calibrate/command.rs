@@ -22,6 +22,8 @@ pub enum CommandError {
     Input(String),
     /// The fit could not be carried out (exit 3).
     Fit(String),
+    /// The spec's cancellation token stopped the work; nothing was written (`pdd` exits 130).
+    Cancelled(String),
 }
 
 impl From<Error> for CommandError {
@@ -188,6 +190,7 @@ pub fn run(
     }
     let result = calibrate(base, &tests, spec, &|it, p| progress(&progress_line(it, p))).map_err(|e| match e {
         CalibrationError::Start { .. } => CommandError::Fit(e.to_string()),
+        CalibrationError::Cancelled { .. } => CommandError::Cancelled(e.to_string()),
         other => CommandError::Input(other.to_string()),
     })?;
     let provenance = json!({

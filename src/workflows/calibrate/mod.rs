@@ -29,6 +29,7 @@ use std::time::Instant;
 use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
 use nalgebra_lm::{DMatrix, DVector, Dyn, Owned};
 
+use crate::cancel::Cancel;
 use crate::config::DeviceConfig;
 use crate::io::measured::MeasuredRun;
 use crate::model::events::EventKind;
@@ -48,6 +49,9 @@ pub enum CalibrationError {
     Start { test: String, reason: String },
     /// A setting out of its range.
     Setting { name: &'static str, reason: String },
+    /// The spec's cancellation token was set: the fit stopped after `iterations` iterations
+    /// and gives no result.
+    Cancelled { iterations: usize },
 }
 
 impl fmt::Display for CalibrationError {
@@ -59,6 +63,7 @@ impl fmt::Display for CalibrationError {
                 write!(f, "the model of test {test} cannot be run at the starting parameters: {reason}")
             }
             Self::Setting { name, reason } => write!(f, "{name}: {reason}"),
+            Self::Cancelled { iterations } => write!(f, "interrupted after {iterations} iterations of the fit"),
         }
     }
 }
@@ -94,6 +99,9 @@ pub struct CalibrationSpec {
     pub taper_samples: f64,
     /// Relative finite-difference step in the transformed parameters.
     pub fd_step: f64,
+    /// Stops the fit from outside: checked between iterations and between two steps of every
+    /// model run; a fit stopped so returns [`CalibrationError::Cancelled`].
+    pub cancel: Cancel,
 }
 
 impl Default for CalibrationSpec {
@@ -108,6 +116,7 @@ impl Default for CalibrationSpec {
             window_margin_samples: 3.0,
             taper_samples: 3.0,
             fd_step: 1e-5,
+            cancel: Cancel::new(),
         }
     }
 }
@@ -261,13 +270,20 @@ pub fn setup(base: &DeviceConfig, tests: &[TestInput], spec: &CalibrationSpec) -
             }
         }
     }
-    let mut problem = Problem { parameters, tests: test_problems, settings, n_fit };
+    let mut problem = Problem { parameters, tests: test_problems, settings, n_fit, cancel: spec.cancel.clone() };
     // Per test (each runs alone): the trigger offset, noise baseline, jumps and channel offsets
     // to start from.
     let start_x = problem.start();
     for k in 0..problem.tests.len() {
         let name = problem.tests[k].name.clone();
-        let start_err = |reason| CalibrationError::Start { test: name.clone(), reason };
+        let cancel = &spec.cancel;
+        let start_err = |reason| {
+            if cancel.is_cancelled() {
+                CalibrationError::Cancelled { iterations: 0 }
+            } else {
+                CalibrationError::Start { test: name.clone(), reason }
+            }
+        };
         let probe = problem.evaluate_test(k, &start_x).map_err(start_err)?;
         let t = &problem.tests[k];
         let d0 = if spec.fit_trigger_offset { initial_trigger_offset(t, &probe.model, &probe.events) } else { 0.0 };
@@ -367,6 +383,12 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for LmAdapter<'_> {
 
     fn set_params(&mut self, x: &DVector<f64>) {
         self.x = x.clone();
+        // Stopped: no more model runs; the penalty residuals refuse the step and the Jacobian
+        // below ends the minimisation.
+        if self.spec.cancel.is_cancelled() {
+            self.eval = None;
+            return;
+        }
         self.eval = self.problem.evaluate(x.as_slice()).ok();
         self.runs.set(self.runs.get() + self.problem.tests.len());
     }
@@ -384,9 +406,16 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for LmAdapter<'_> {
     }
 
     fn jacobian(&self) -> Option<DMatrix<f64>> {
+        if self.spec.cancel.is_cancelled() {
+            return None;
+        }
         let eval = self.eval.as_ref()?;
         let (jac, runs) = self.problem.jacobian(self.x.as_slice(), eval, self.spec.fd_step);
         self.runs.set(self.runs.get() + runs);
+        // Set while the columns ran: they may hold abandoned runs.
+        if self.spec.cancel.is_cancelled() {
+            return None;
+        }
         let cost: f64 = eval.residuals.iter().map(|r| r * r).sum();
         let (values, _, _) = self.problem.unpack(self.x.as_slice());
         let mut its = self.iterations.borrow_mut();
@@ -414,9 +443,11 @@ pub fn calibrate(
     let started = Instant::now();
     let problem = setup(base, tests, spec)?;
     let x0 = problem.start();
-    let before = problem
-        .evaluate(&x0)
-        .map_err(|reason| CalibrationError::Start { test: problem.tests[0].name.clone(), reason })?;
+    let cancelled = |iterations| CalibrationError::Cancelled { iterations };
+    let before = problem.evaluate(&x0).map_err(|reason| match spec.cancel.check() {
+        Err(_) => cancelled(0),
+        Ok(()) => CalibrationError::Start { test: problem.tests[0].name.clone(), reason },
+    })?;
     let cost_start: f64 = before.residuals.iter().map(|r| r * r).sum();
     let adapter = LmAdapter {
         problem: &problem,
@@ -434,17 +465,22 @@ pub fn calibrate(
     let termination = format!("{:?}", report.termination);
     let x = adapter.x.as_slice().to_vec();
     let iterations = adapter.iterations.into_inner();
+    if spec.cancel.is_cancelled() {
+        return Err(cancelled(iterations.len()));
+    }
     let mut runs = adapter.runs.get();
     let after = match adapter.eval {
         Some(e) => e,
-        None => problem
-            .evaluate(&x)
-            .map_err(|reason| CalibrationError::Start { test: problem.tests[0].name.clone(), reason })?,
+        None => problem.evaluate(&x).map_err(|reason| match spec.cancel.check() {
+            Err(_) => cancelled(iterations.len()),
+            Ok(()) => CalibrationError::Start { test: problem.tests[0].name.clone(), reason },
+        })?,
     };
     let cost_end: f64 = after.residuals.iter().map(|r| r * r).sum();
     // The uncertainties, from the Jacobian at the end in the parameters' own units.
     let (jac, r) = problem.jacobian(&x, &after, spec.fd_step);
     runs += r + problem.tests.len();
+    spec.cancel.check().map_err(|_| cancelled(iterations.len()))?;
     let ident = identifiability::analyse(&problem, &x, &jac, &after);
     let n_residuals = after.weights.iter().flatten().flatten().filter(|w| **w > 0.0).count()
         + problem.tests.iter().map(|t| t.discontinuities.len()).sum::<usize>();

@@ -25,6 +25,7 @@ use rayon::prelude::*;
 use crate::config::{Device, DeviceConfig};
 use crate::io::measured::{archive_channel_for, MeasuredRun};
 use crate::model::events::EventKind;
+use crate::cancel::Cancel;
 use crate::model::simulate::{simulate_at, Formulation, RunOptions, RunOutcome, CHANNELS};
 
 use super::noise::{self, NoiseEstimate};
@@ -127,6 +128,9 @@ pub struct Problem {
     pub settings: ResidualSettings,
     /// Length of the fit vector.
     pub n_fit: usize,
+    /// Stops every model run between two solver steps once set (the fit then ends with
+    /// [`CalibrationError::Cancelled`](super::CalibrationError::Cancelled)).
+    pub cancel: Cancel,
 }
 
 fn median_interval(times: &[f64]) -> f64 {
@@ -224,6 +228,7 @@ impl TestProblem {
         values: &[f64],
         d_s: f64,
         rtol: f64,
+        cancel: &Cancel,
     ) -> Result<ModelAtSamples, String> {
         let mut cfg = self.config.clone();
         for (p, v) in parameters.iter().zip(values) {
@@ -240,6 +245,7 @@ impl TestProblem {
         // far above the sampling rate, resolved in microsecond steps): it is refused like a
         // point the model cannot run, and the optimiser steps back.
         options.time_limit_s = Some(MODEL_RUN_TIME_LIMIT_S);
+        options.cancel = Some(cancel.clone());
         let run = simulate_at(&device, &options, &model_times).map_err(|e| e.to_string())?;
         if let RunOutcome::TimeLimit { t_s, .. } = run.outcome {
             return Err(format!(
@@ -333,7 +339,7 @@ impl Problem {
         let values: Vec<f64> = self.parameters.iter().zip(x).map(|(p, u)| p.from_internal(*u)).collect();
         let d = self.trigger_s(t, x);
         let (curves, events) = t
-            .run_model(&self.parameters, &values, d, self.settings.rtol)
+            .run_model(&self.parameters, &values, d, self.settings.rtol, &self.cancel)
             .map_err(|e| format!("test {}: {e}", t.name))?;
         let mut residuals = Vec::with_capacity(self.test_rows(ti));
         let mut weights = Vec::new();

@@ -105,6 +105,7 @@ pub fn run(
     let result = discrepancy(base, &test, spec, progress).map_err(|e| match e {
         DiscrepancyError::Input(s) => CommandError::Input(s),
         DiscrepancyError::Fit(s) => CommandError::Fit(s),
+        DiscrepancyError::Cancelled(s) => CommandError::Cancelled(s),
     })?;
     let provenance = json!({
         "program": format!("pddsim {}", env!("CARGO_PKG_VERSION")),

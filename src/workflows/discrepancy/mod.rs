@@ -24,6 +24,7 @@ pub mod output;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
+use crate::cancel::Cancel;
 use crate::config::{effect_spec, Device, DeviceConfig, EffectSpec, TestKind, EFFECTS};
 use crate::io::measured::CHANNELS;
 use crate::model::simulate::{simulate_at, Formulation, RunOptions};
@@ -53,6 +54,8 @@ pub struct DiscrepancySpec {
     /// Two candidates whose gains differ by less are not told apart.
     pub ambiguity_margin: f64,
     pub noise_test: NoiseTest,
+    /// Stops the workflow from outside: every fit and model run checks it.
+    pub cancel: Cancel,
 }
 
 impl Default for DiscrepancySpec {
@@ -67,6 +70,7 @@ impl Default for DiscrepancySpec {
             min_gain: 10.0,
             ambiguity_margin: 10.0,
             noise_test: NoiseTest::default(),
+            cancel: Cancel::new(),
         }
     }
 }
@@ -194,17 +198,19 @@ impl DiscrepancyResult {
     }
 }
 
-/// An error of the workflow (bad input; a baseline that cannot be fitted).
+/// An error of the workflow (bad input; a baseline that cannot be fitted; stopped by the
+/// spec's cancellation token, with what had been done).
 #[derive(Debug)]
 pub enum DiscrepancyError {
     Input(String),
     Fit(String),
+    Cancelled(String),
 }
 
 impl std::fmt::Display for DiscrepancyError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            DiscrepancyError::Input(s) | DiscrepancyError::Fit(s) => f.write_str(s),
+            DiscrepancyError::Input(s) | DiscrepancyError::Fit(s) | DiscrepancyError::Cancelled(s) => f.write_str(s),
         }
     }
 }
@@ -319,6 +325,7 @@ impl Fitter<'_> {
             channels: self.spec.channels.clone(),
             rtol: self.spec.rtol,
             max_iterations: self.spec.max_iterations,
+            cancel: self.spec.cancel.clone(),
             ..Default::default()
         };
         let r = calibrate(&config, &[input], &spec, &|_, _| {}).map_err(|e| match e {
@@ -347,6 +354,7 @@ impl Fitter<'_> {
             fit: fit_paths(&self.ordinary, effects),
             channels: self.spec.channels.clone(),
             rtol: self.spec.rtol,
+            cancel: self.spec.cancel.clone(),
             ..Default::default()
         };
         let problem = setup(&config, &[input], &spec).ok()?;
@@ -413,7 +421,12 @@ impl Fitter<'_> {
         let label = if names.is_empty() { "baseline".to_string() } else { names.join(" + ") };
         let started = Instant::now();
         let hints = if effects.is_empty() { hints.to_vec() } else { self.scan(start, effects, hints) };
-        match self.fit(start, effects, &hints) {
+        let fitted = self.fit(start, effects, &hints);
+        // A fit the token stopped is no failure of the model: it is not reported as one.
+        if self.spec.cancel.is_cancelled() {
+            return ModelFit { effects: names, fit: None, diagnosis: Vec::new(), gain: None, failure: None };
+        }
+        match fitted {
             Ok(fit) => {
                 let diagnosis = diagnosis::diagnose(&fit, 0);
                 let k_extra: usize = effects
@@ -505,7 +518,12 @@ pub fn discrepancy(
         "baseline: the test's conditions, then {} with the trigger and channel offsets",
         ordinary.join(", ")
     ));
+    let stopped = |what: String| match spec.cancel.check() {
+        Err(_) => Err(DiscrepancyError::Cancelled(format!("interrupted {what}; nothing was written"))),
+        Ok(()) => Ok(()),
+    };
     let baseline = fitter.model(&test.config, &[], None, &[]);
+    stopped("during the baseline's fit".to_string())?;
     if baseline.fit.is_none() {
         return Err(DiscrepancyError::Fit(format!(
             "the baseline model cannot be fitted to {}: {}",
@@ -520,6 +538,8 @@ pub fn discrepancy(
         .iter()
         .map(|e| fitter.model(&base_start, &[*e], Some(&baseline), &start_hints(e, &baseline.diagnosis)))
         .collect();
+    let done = first.iter().filter(|m| m.fit.is_some() || m.failure.is_some()).count();
+    stopped(format!("after the baseline and {done} of the {} candidate fits", candidates.len()))?;
     sort_by_gain(&mut first);
     let significant = |m: &ModelFit| m.gain.is_some_and(|g| g.gain > spec.min_gain);
     let mut chosen = baseline.clone();
@@ -552,6 +572,10 @@ pub fn discrepancy(
                     fitter.model(&start, &effects, Some(&chosen), &start_hints(e, &chosen.diagnosis))
                 })
                 .collect();
+            stopped(format!(
+                "in the second round, after the baseline and the {} candidate fits of the first",
+                candidates.len()
+            ))?;
             sort_by_gain(&mut round);
             let next = round.first().filter(|m| significant(m)).cloned();
             second.extend(round);

@@ -29,6 +29,7 @@ use serde_json::{json, Value};
 pub use dispersion::{Dispersion, Marginal};
 use statistics::{envelopes, summarize, Summary, PERCENTILES};
 
+use crate::cancel::Cancel;
 use crate::config::{Device, DeviceConfig};
 use crate::io::archive::{ArchiveError, ArchiveReader, ArchiveWriter};
 use crate::model::simulate::CHANNELS;
@@ -145,6 +146,11 @@ pub struct Campaign {
     /// Wall-clock seconds of the runs (not in the archive's datasets: it differs run to run).
     pub elapsed_s: f64,
     pub threads: usize,
+    /// Why the records are not all the runs of the shard, when they are not: the campaign was
+    /// interrupted ([`Plan::run`] with its token set). The archive's root attribute
+    /// `incomplete`; `pdd compare`, `pdd merge` and `pdd report` say so instead of taking
+    /// the records for the campaign.
+    pub incomplete: Option<String>,
 }
 
 /// The campaign as planned: inputs checked, grid chosen, nothing run yet.
@@ -233,25 +239,39 @@ impl Plan {
         })
     }
 
-    /// Runs the shard's runs on `threads` threads (every core when `None`) with a progress bar.
-    pub fn run(&self, threads: Option<usize>) -> Result<Campaign, String> {
+    /// Runs the shard's runs on `threads` threads (every core when `None`) with the progress on
+    /// stderr. Once `cancel` is set no new run starts and the runs in flight are abandoned: the
+    /// campaign then holds the runs that had finished (any indices of the shard, in index
+    /// order) and says so in [`Campaign::incomplete`].
+    pub fn run(&self, threads: Option<usize>, cancel: &Cancel) -> Result<Campaign, String> {
         let range = self.shard.runs(self.header.runs);
         // Each worker edits its own copy of the device file in place: a run sets every
         // dispersed parameter, so what the last run left there is overwritten (a copy per run
         // was a few percent of a run's time).
         let config = || self.config.clone();
-        let job = |cfg: &mut DeviceConfig, k: usize| self.run_index_in(cfg, range.start + k as u64);
+        let job = |cfg: &mut DeviceConfig, k: usize| self.run_index_in(cfg, range.start + k as u64, Some(cancel));
         let label = format!("montecarlo {}", self.shard);
         let n = (range.end - range.start) as usize;
         let start = Instant::now();
-        let (records, threads) = match threads {
-            None => (run_indexed_with(n, &label, config, job), rayon::current_num_threads()),
+        let (batch, threads) = match threads {
+            None => (run_indexed_with(n, &label, cancel, config, job), rayon::current_num_threads()),
             Some(t) => {
                 let pool = rayon::ThreadPoolBuilder::new()
                     .num_threads(t)
                     .build()
                     .map_err(|e| format!("--threads {t}: cannot start the threads: {e}"))?;
-                (pool.install(|| run_indexed_with(n, &label, config, job)), t)
+                (pool.install(|| run_indexed_with(n, &label, cancel, config, job)), t)
+            }
+        };
+        let (records, incomplete) = match batch {
+            Ok(records) => (records, None),
+            Err(stopped) => {
+                let why = format!(
+                    "interrupted: {} of the {n} runs of shard {} had finished",
+                    stopped.finished(),
+                    self.shard
+                );
+                (stopped.results.into_iter().flatten().collect(), Some(why))
             }
         };
         Ok(Campaign {
@@ -260,17 +280,18 @@ impl Plan {
             records,
             elapsed_s: start.elapsed().as_secs_f64(),
             threads,
+            incomplete,
         })
     }
 
     /// Run `index`: its inputs, its outcome and its curves.
     pub fn run_index(&self, index: u64) -> RunRecord {
-        self.run_index_in(&mut self.config.clone(), index)
+        self.run_index_in(&mut self.config.clone(), index, None)
     }
 
     /// [`Plan::run_index`] on `cfg`, the campaign's device file as it is or as another run left
     /// it: every dispersed parameter is set before the device is built.
-    fn run_index_in(&self, cfg: &mut DeviceConfig, index: u64) -> RunRecord {
+    fn run_index_in(&self, cfg: &mut DeviceConfig, index: u64, cancel: Option<&Cancel>) -> RunRecord {
         let h = &self.header;
         let inputs = h.dispersion.draw(h.seed, index);
         let cells = GRID_POINTS;
@@ -292,7 +313,11 @@ impl Plan {
                 cfg.set(&p.path, *v).map_err(|e| format!("drawn input {} = {v} {}: {e}", p.path, p.si_unit))?;
             }
             let device = Device::from_config(cfg).map_err(|e| format!("drawn inputs: {e}"))?;
-            simulate_at(&device, &self.options, &h.grid_s).map_err(|e| format!("the run failed: {e}"))
+            // The token in the run's options: a run in flight stops between two steps (the
+            // batch drops its record).
+            let mut options = self.options.clone();
+            options.cancel = cancel.cloned();
+            simulate_at(&device, &options, &h.grid_s).map_err(|e| format!("the run failed: {e}"))
         });
         match run {
             Err(panic) => record.reason = format!("the run panicked: {panic}"),
@@ -362,6 +387,9 @@ impl Campaign {
             h.formulation.name().to_uppercase(),
             h.rtol
         );
+        if let Some(why) = &self.incomplete {
+            let _ = writeln!(s, "INCOMPLETE: {why}; the statistics are those of these runs alone");
+        }
         let _ = writeln!(s, "device: {}", h.source);
         let _ = writeln!(
             s,
@@ -474,6 +502,7 @@ impl Campaign {
             "runs": self.records.len(),
             "campaign_runs": self.header.runs,
             "shard": self.shard,
+            "incomplete": self.incomplete,
             "seed": self.header.seed,
             "solver": self.header.formulation.name(),
             "rtol": self.header.rtol,
@@ -503,6 +532,9 @@ impl Campaign {
         let h = &self.header;
         let mut w = crate::io::run_archive::create_study_archive(path, FORMAT, command_line)?;
         w.set_attr_str("/", "shard", &self.shard)?;
+        if let Some(why) = &self.incomplete {
+            w.set_attr_str("/", "incomplete", why)?;
+        }
         w.write_scalar_str(
             "/input/device_json",
             &h.device_json,
@@ -792,6 +824,7 @@ impl Campaign {
             records,
             elapsed_s: 0.0,
             threads: 0,
+            incomplete: a.attr_str("/", "incomplete").ok(),
         })
     }
 }
@@ -876,6 +909,13 @@ pub fn merge(paths: &[PathBuf]) -> Result<Campaign, String> {
     for p in paths {
         parts.push((p.clone(), Campaign::read_archive(p)?));
     }
+    if let Some((p, c)) = parts.iter().find(|(_, c)| c.incomplete.is_some()) {
+        return Err(format!(
+            "{}: an incomplete archive ({}); a merge of it would lack its missing runs: run the shard again to the end",
+            p.display(),
+            c.incomplete.as_deref().unwrap_or_default()
+        ));
+    }
     let (first_path, first) = &parts[0];
     for (p, c) in &parts[1..] {
         let (a, b) = (&first.header, &c.header);
@@ -940,7 +980,7 @@ pub fn merge(paths: &[PathBuf]) -> Result<Campaign, String> {
     let header = first.header.clone();
     let mut records: Vec<RunRecord> = parts.into_iter().flat_map(|(_, c)| c.records).collect();
     records.sort_by_key(|r| r.index);
-    Ok(Campaign { header, shard, records, elapsed_s: 0.0, threads: 0 })
+    Ok(Campaign { header, shard, records, elapsed_s: 0.0, threads: 0, incomplete: None })
 }
 
 /// Every dataset of two Monte Carlo archives, compared bit for bit (values, type and shape);
@@ -975,6 +1015,12 @@ fn datasets(r: &ArchiveReader, group: &str) -> Result<Vec<String>, ArchiveError>
         out.extend(datasets(r, &join(&g))?);
     }
     Ok(out)
+}
+
+/// Why a Monte Carlo archive does not hold its whole campaign (its root attribute
+/// `incomplete`, written for an interrupted campaign), or None.
+pub fn archive_incomplete(path: &Path) -> Option<String> {
+    ArchiveReader::open(path).and_then(|a| a.attr_str("/", "incomplete")).ok()
 }
 
 /// Whether an HDF5 file is a Monte Carlo archive (its root `format`).
@@ -1022,7 +1068,7 @@ pub fn throughput(
         formulation,
         DEFAULT_RTOL,
     )?;
-    let campaign = plan.run(None)?;
+    let campaign = plan.run(None, &Cancel::new())?;
     let file = scratch_dir.join(format!("pdd-bench-montecarlo-{}.h5", std::process::id()));
     let start = Instant::now();
     let written = campaign.write_archive(&file, "pdd bench");

@@ -153,7 +153,12 @@ fn sections(c: &Campaign, stats: &Statistics, provenance: &[(String, String)]) -
 
 fn warning(c: &Campaign) -> Option<String> {
     let n = c.records.iter().filter(|r| !r.complete).count();
-    (n > 0).then(|| format!("WARNING: {n} of {} runs did not complete (failed, or ended before their terminal event); they are counted and listed below", c.records.len()))
+    let runs = (n > 0).then(|| format!("{n} of {} runs did not complete (failed, or ended before their terminal event); they are counted and listed below", c.records.len()));
+    let interrupted = c.incomplete.as_ref().map(|why| {
+        format!("the campaign is INCOMPLETE ({why}): every figure and statistic is of the runs that finished, not of the campaign")
+    });
+    let parts: Vec<String> = interrupted.into_iter().chain(runs).collect();
+    (!parts.is_empty()).then(|| format!("WARNING: {}", parts.join("; ")))
 }
 
 /// Writes `DIR/index.html`, `DIR/report.md` and the two figures of the archive.
