@@ -325,3 +325,33 @@ fn the_cost_stays_continuous_while_the_pin_break_crosses_samples() {
     let worst = costs.windows(3).map(|w| (w[2] - 2.0 * w[1] + w[0]).abs()).fold(0.0, f64::max);
     assert!(worst < 100.0, "cost second difference {worst:.1} over steps: {costs:?}");
 }
+
+#[test]
+fn a_cancellation_token_stops_a_calibration_before_its_first_run_or_between_iterations() {
+    use pddsim::workflows::calibrate::CalibrationError;
+    let truth = device(&[]);
+    let test = test_input(&truth, "shot", firing(&truth, 5, 1.2e-3));
+    // Set before the call: no iteration, no result.
+    let cancel = pddsim::Cancel::new();
+    cancel.cancel();
+    let spec = CalibrationSpec { fit: vec![CD.to_string()], cancel: cancel.clone(), ..Default::default() };
+    let iterations = std::cell::Cell::new(0);
+    let r = calibrate(&truth, std::slice::from_ref(&test), &spec, &|_, _| iterations.set(iterations.get() + 1));
+    assert!(matches!(r, Err(CalibrationError::Cancelled { iterations: 0 })), "{:?}", r.err());
+    assert_eq!(iterations.get(), 0);
+
+    // Set at the first iteration (as a signal handler would, from outside): the fit stops
+    // there instead of going on to convergence.
+    let cancel = pddsim::Cancel::new();
+    let spec = CalibrationSpec { fit: vec![CD.to_string()], cancel: cancel.clone(), ..Default::default() };
+    let r = calibrate(&truth, &[test], &spec, &|_, _| {
+        iterations.set(iterations.get() + 1);
+        cancel.cancel();
+    });
+    assert!(matches!(r, Err(CalibrationError::Cancelled { iterations: 1 })), "{:?}", r.err());
+    assert_eq!(iterations.get(), 1);
+    assert_eq!(
+        CalibrationError::Cancelled { iterations: 1 }.to_string(),
+        "interrupted after 1 iteration of the fit"
+    );
+}

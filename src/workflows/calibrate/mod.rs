@@ -63,7 +63,9 @@ impl fmt::Display for CalibrationError {
                 write!(f, "the model of test {test} cannot be run at the starting parameters: {reason}")
             }
             Self::Setting { name, reason } => write!(f, "{name}: {reason}"),
-            Self::Cancelled { iterations } => write!(f, "interrupted after {iterations} iterations of the fit"),
+            Self::Cancelled { iterations } => {
+                write!(f, "interrupted after {iterations} iteration{} of the fit", if *iterations == 1 { "" } else { "s" })
+            }
         }
     }
 }
