@@ -78,7 +78,9 @@ Without a CONFIG file every command uses the embedded reference device (data/ref
 Exit codes: 0 success, 1 a comparison found a discrepancy, 2 bad input or usage, 3 the run failed, \
 4 a run's mass or energy balance residual exceeded its bound (100 times the tolerance, at least 1e-9), \
 5 a run ended before its terminal event (the end time or the --time-limit came before E4, or before \
-a closed bomb's tank settled; also pdd compare given such a run without --allow-incomplete)."
+a closed bomb's tank settled; also pdd compare given such a run without --allow-incomplete), \
+130 interrupted by Ctrl-C (montecarlo, sweep, scenarios, calibrate, discrepancy: the first stops cleanly, \
+the second at once)."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -283,7 +285,9 @@ enum Command {
     ///
     /// Two Monte Carlo archives (pdd montecarlo, pdd merge) are compared dataset by dataset,
     /// bit for bit (values, type and shape; the tolerances do not apply): exit code 0 when
-    /// every dataset is identical, 1 with the list of those that differ.
+    /// every dataset is identical, 1 with the list of those that differ. An interrupted
+    /// campaign's archive (marked incomplete) is named and exits with code 5, unless
+    /// --allow-incomplete is given.
     ///
     /// Example: pdd compare out/ref.h5 out/coarse.h5 --rtol 1e-6 -o out/compare
     Compare {
@@ -308,7 +312,7 @@ enum Command {
         /// Print the comparison as JSON
         #[arg(long)]
         json: bool,
-        /// Compare an incomplete run too (it is still named); without it an incomplete run exits with code 5
+        /// Compare an incomplete run (or an interrupted Monte Carlo campaign) too (it is still named); without it an incomplete run exits with code 5
         #[arg(long)]
         allow_incomplete: bool,
     },
@@ -384,7 +388,8 @@ enum Command {
     /// calibration.h5 (the same and the curves), fit_TEST.png/.svg and
     /// residuals_TEST.png/.svg (TEST: the file stem). A parameter pair the data cannot separate is named in a
     /// warning (e.g. "Cd and D_orifice ... enter only as the combination Cd D_orifice^2").
-    /// Method and outputs: docs/calibration.md.
+    /// Ctrl-C stops the fit with exit code 130 and writes nothing. Method and outputs:
+    /// docs/calibration.md.
     ///
     /// Example: pdd calibrate data/reference.json --measured cold.csv warm.csv --fit gas_generator.heat.hc_GG,gas_generator.orifices.Cd -o out/cal
     Calibrate {
@@ -436,7 +441,7 @@ enum Command {
     ///
     /// Writes DIR/discrepancy.json, DIR/report.html, overlay and residual figures, and
     /// DIR/updated.json when an effect is found. Exit codes: 0 done (any verdict), 2 bad input,
-    /// 3 the baseline cannot be fitted. The effects and the statistics: docs/effects.md.
+    /// 3 the baseline cannot be fitted, 130 interrupted by Ctrl-C (nothing written). The effects and the statistics: docs/effects.md.
     ///
     /// Example: pdd discrepancy data/reference.json --measured shot.csv -o out/gap
     Discrepancy {
@@ -484,7 +489,11 @@ enum Command {
     /// joins the shards into the archive a single run writes (docs/scaling.md: SLURM).
     ///
     /// Exit codes: 0 the campaign ran and its archive was written (failed runs are data, and
-    /// are counted); 2 bad input, before any run; 3 the archive could not be written.
+    /// are counted); 2 bad input, before any run; 3 the archive could not be written; 130
+    /// interrupted by Ctrl-C: no new run starts, the finished runs are kept in the -o archive
+    /// marked incomplete (pdd compare and pdd report say so, pdd merge refuses it); a second
+    /// Ctrl-C ends it at once. With stderr not a terminal, a progress line every 5 s
+    /// (PDD_PROGRESS_INTERVAL_S) replaces the bar.
     ///
     /// Example: pdd montecarlo --dispersion data/montecarlo/reference-dispersion.json --n 10000 --seed 1 -o out/mc.h5
     Montecarlo {
@@ -557,8 +566,9 @@ enum Command {
     ///
     /// Exit codes: 0 every point reached E4 (a closed bomb: its settled tank); 2 bad input,
     /// before any run; 3 a point's run failed, or a file could not be written; 4 a point's
-    /// balance residual exceeded its bound; 5 a point ended before its terminal event. The table and the files are written
-    /// in every case but 2.
+    /// balance residual exceeded its bound; 5 a point ended before its terminal event; 130
+    /// interrupted by Ctrl-C (nothing written; a second Ctrl-C ends it at once). The table and
+    /// the files are written in every case but 2 and 130.
     ///
     /// Example: pdd sweep --vary gas_generator.orifices.D_orifice=2mm:3mm:5 --vary gas_generator.initiators.n_init=1,2 -o out/sweep.h5 --plot out/sweep
     Sweep {
@@ -599,7 +609,8 @@ enum Command {
     ///
     /// Exit codes: 0 the eight ran (incomplete or flagged scenarios are findings in the
     /// table); 2 bad input; 3 a scenario's run failed, or the file could not be written; 4 a
-    /// scenario's balance residual exceeded its bound. The table and the file are written in every case but 2.
+    /// scenario's balance residual exceeded its bound; 130 interrupted by Ctrl-C (nothing
+    /// written). The table and the file are written in every case but 2 and 130.
     ///
     /// Example: pdd scenarios data/reference.json -o out/scenarios.h5
     Scenarios {
@@ -1300,6 +1311,12 @@ fn main() -> ExitCode {
             let plotted = match (montecarlo.as_slice(), runs.len()) {
                 ([], _) => pddsim::workflows::plot::plot(&runs, &opts),
                 ([mc], 1) if opts.measured.is_empty() && opts.channels.is_empty() => {
+                    if let Some(why) = pddsim::workflows::montecarlo::archive_incomplete(mc) {
+                        eprintln!(
+                            "warning: {} is an incomplete campaign ({why}): its figures are of the runs that finished",
+                            mc.display()
+                        );
+                    }
                     pddsim::workflows::plot::check_output_dir("-o", &opts.out_dir)
                         .and_then(|()| pddsim::workflows::montecarlo::figures::plot(mc, &opts.out_dir))
                 }
