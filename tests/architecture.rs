@@ -46,14 +46,16 @@ fn unsafe_code_only_in_the_solver_layer() {
 /// The layers, bottom first, and the layers each may use (`use crate::...` or a `crate::` path).
 /// The solver and the physics know nothing of the device; the config layer (input files turned
 /// into a typed device) knows only units; the model assembles physics and solver for a device;
-/// io reads and writes what the model produces; workflows use everything below them.
+/// io reads and writes what the model produces; workflows use everything below them. The
+/// cancellation token (src/cancel.rs, which uses nothing of the crate) stands apart, below
+/// all: a flag that a run and a workflow check.
 const LAYERS: &[(&str, &[&str])] = &[
     ("solver", &[]),
     ("physics", &[]),
     ("config", &[]),
-    ("model", &["solver", "physics", "config"]),
+    ("model", &["solver", "physics", "config", "cancel"]),
     ("io", &["config", "model", "physics", "solver"]),
-    ("workflows", &["io", "model", "config", "physics", "solver"]),
+    ("workflows", &["io", "model", "config", "physics", "solver", "cancel"]),
 ];
 
 /// Every `crate::<module>` a file names, with its line number (comments excluded).

@@ -105,7 +105,7 @@ pub struct RunOptions {
     pub every_root_function: bool,
     /// Stops the run between two solver steps once set, with [`SimError::Cancelled`] (a run
     /// abandoned has no result). None: nothing outside can stop it.
-    pub cancel: Option<crate::Cancel>,
+    pub cancel: Option<crate::cancel::Cancel>,
 }
 
 impl RunOptions {
@@ -651,7 +651,7 @@ impl<'s, 'a, E: Engine> EventLoop<'s, 'a, E> {
                 break;
             }
             // One relaxed load a step: nothing beside a step's residuals and LU.
-            if options.cancel.as_ref().is_some_and(crate::Cancel::is_cancelled) {
+            if options.cancel.as_ref().is_some_and(crate::cancel::Cancel::is_cancelled) {
                 return Err(SimError::Cancelled);
             }
         }
