@@ -54,8 +54,9 @@ fn interrupt_token() -> pddsim::Cancel {
     let cancel = pddsim::Cancel::new();
     // signal-hook runs a signal's actions in the order they were registered: the exit tests
     // the flag before the second action sets it, so only a second SIGINT exits.
-    let installed = signal_hook::flag::register_conditional_shutdown(SIGINT, i32::from(EXIT_INTERRUPTED), cancel.flag())
-        .and_then(|_| signal_hook::flag::register(SIGINT, cancel.flag()));
+    let installed =
+        signal_hook::flag::register_conditional_shutdown(SIGINT, i32::from(EXIT_INTERRUPTED), cancel.flag())
+            .and_then(|_| signal_hook::flag::register(SIGINT, cancel.flag()));
     if let Err(e) = installed {
         eprintln!("warning: cannot catch Ctrl-C ({e}): it will end the command at once, keeping nothing");
     }

@@ -350,8 +350,5 @@ fn a_cancellation_token_stops_a_calibration_before_its_first_run_or_between_iter
     });
     assert!(matches!(r, Err(CalibrationError::Cancelled { iterations: 1 })), "{:?}", r.err());
     assert_eq!(iterations.get(), 1);
-    assert_eq!(
-        CalibrationError::Cancelled { iterations: 1 }.to_string(),
-        "interrupted after 1 iteration of the fit"
-    );
+    assert_eq!(CalibrationError::Cancelled { iterations: 1 }.to_string(), "interrupted after 1 iteration of the fit");
 }

@@ -199,7 +199,11 @@ fn a_second_sigint_ends_the_command_at_once_writing_nothing() {
     std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
     let status = child.wait().unwrap();
     assert_eq!(status.code(), Some(130), "{status}");
-    assert!(!err.contains("pdd montecarlo: interrupted"), "the second SIGINT let the stop finish:\n{}", &err[err.len().saturating_sub(500)..]);
+    assert!(
+        !err.contains("pdd montecarlo: interrupted"),
+        "the second SIGINT let the stop finish:\n{}",
+        &err[err.len().saturating_sub(500)..]
+    );
     assert!(!out.exists(), "{} written", out.display());
 }
 

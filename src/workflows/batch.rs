@@ -249,7 +249,11 @@ impl Progress {
         let elapsed = self.started.elapsed().as_secs_f64();
         let rate = if elapsed > 0.0 { done as f64 / elapsed } else { 0.0 };
         let tail = if end {
-            if done == self.total { "done".to_string() } else { "stopped".to_string() }
+            if done == self.total {
+                "done".to_string()
+            } else {
+                "stopped".to_string()
+            }
         } else if rate > 0.0 {
             format!("about {:.0} s left", (self.total - done) as f64 / rate)
         } else {

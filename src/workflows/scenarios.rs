@@ -13,9 +13,9 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{json, Value};
 
+use crate::cancel::Cancel;
 use crate::config::{units, Device, DeviceConfig, TestKind};
 use crate::io::archive::ArchiveError;
-use crate::cancel::Cancel;
 use crate::workflows::batch::{self, RunSpec};
 use crate::workflows::check::{load_edited, EditedInput};
 use crate::workflows::metrics::{Metric, ALL};

@@ -16,10 +16,10 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{json, Value};
 
+use crate::cancel::Cancel;
 use crate::config::{option_spec, spec, units, Device, DeviceConfig, TestKind, When};
 use crate::io::archive::{ArchiveError, ArchiveWriter};
 use crate::model::simulate::RunOutcome;
-use crate::cancel::Cancel;
 use crate::workflows::batch::{self, BatchResult, RunSpec};
 use crate::workflows::check::{load_edited, split_number, EditedInput};
 use crate::workflows::metrics::{Metric, ALL};

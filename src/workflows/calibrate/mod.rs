@@ -64,7 +64,11 @@ impl fmt::Display for CalibrationError {
             }
             Self::Setting { name, reason } => write!(f, "{name}: {reason}"),
             Self::Cancelled { iterations } => {
-                write!(f, "interrupted after {iterations} iteration{} of the fit", if *iterations == 1 { "" } else { "s" })
+                write!(
+                    f,
+                    "interrupted after {iterations} iteration{} of the fit",
+                    if *iterations == 1 { "" } else { "s" }
+                )
             }
         }
     }

@@ -22,10 +22,10 @@
 
 use rayon::prelude::*;
 
+use crate::cancel::Cancel;
 use crate::config::{Device, DeviceConfig};
 use crate::io::measured::{archive_channel_for, MeasuredRun};
 use crate::model::events::EventKind;
-use crate::cancel::Cancel;
 use crate::model::simulate::{simulate_at, Formulation, RunOptions, RunOutcome, CHANNELS};
 
 use super::noise::{self, NoiseEstimate};

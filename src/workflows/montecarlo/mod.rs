@@ -266,11 +266,8 @@ impl Plan {
         let (records, incomplete) = match batch {
             Ok(records) => (records, None),
             Err(stopped) => {
-                let why = format!(
-                    "interrupted: {} of the {n} runs of shard {} had finished",
-                    stopped.finished(),
-                    self.shard
-                );
+                let why =
+                    format!("interrupted: {} of the {n} runs of shard {} had finished", stopped.finished(), self.shard);
                 (stopped.results.into_iter().flatten().collect(), Some(why))
             }
         };
