@@ -184,9 +184,12 @@ fn a_second_sigint_ends_the_command_at_once_writing_nothing() {
         .spawn()
         .unwrap();
     let pid = child.id();
-    while !blocked_writing_stderr(pid) {
+    // Seen blocked at three polls in a row: a write caught in passing is not a full pipe.
+    let mut blocked = 0;
+    while blocked < 3 {
         assert!(child.try_wait().unwrap().is_none(), "the campaign ended before its stderr filled");
         std::thread::sleep(std::time::Duration::from_millis(20));
+        blocked = if blocked_writing_stderr(pid) { blocked + 1 } else { 0 };
     }
     let kill = |sig: &str| assert!(Command::new("kill").args([sig, &pid.to_string()]).status().unwrap().success());
     kill("-INT");
