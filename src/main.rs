@@ -42,6 +42,26 @@ const EXIT_INPUT: u8 = 2;
 const EXIT_RUN: u8 = 3;
 const EXIT_BALANCE: u8 = 4;
 const EXIT_INCOMPLETE: u8 = 5;
+/// Stopped by Ctrl-C (SIGINT), as a shell reports a command its signal ended (128 + 2).
+const EXIT_INTERRUPTED: u8 = 130;
+
+/// The cancellation token of a long command: the first SIGINT (Ctrl-C) sets it and the work
+/// stops at its next check (between runs, between fit iterations, between solver steps) and
+/// says what it kept; the second exits at once with 130. Commands that do not take it keep
+/// the default action (SIGINT ends them).
+fn interrupt_token() -> pddsim::Cancel {
+    use signal_hook::consts::SIGINT;
+    let cancel = pddsim::Cancel::new();
+    // signal-hook runs a signal's actions in the order they were registered: the exit tests
+    // the flag before the second action sets it, so only a second SIGINT exits.
+    let installed =
+        signal_hook::flag::register_conditional_shutdown(SIGINT, i32::from(EXIT_INTERRUPTED), cancel.flag())
+            .and_then(|_| signal_hook::flag::register(SIGINT, cancel.flag()));
+    if let Err(e) = installed {
+        eprintln!("warning: cannot catch Ctrl-C ({e}): it will end the command at once, keeping nothing");
+    }
+    cancel
+}
 
 /// Where `pdd plot` writes without -o.
 const PLOT_DIR_DEFAULT: &str = "out/plots";
@@ -59,7 +79,9 @@ Without a CONFIG file every command uses the embedded reference device (data/ref
 Exit codes: 0 success, 1 a comparison found a discrepancy, 2 bad input or usage, 3 the run failed, \
 4 a run's mass or energy balance residual exceeded its bound (100 times the tolerance, at least 1e-9), \
 5 a run ended before its terminal event (the end time or the --time-limit came before E4, or before \
-a closed bomb's tank settled; also pdd compare given such a run without --allow-incomplete)."
+a closed bomb's tank settled; also pdd compare given such a run without --allow-incomplete), \
+130 interrupted by Ctrl-C (montecarlo, sweep, scenarios, calibrate, discrepancy: the first stops cleanly, \
+the second at once)."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -264,7 +286,9 @@ enum Command {
     ///
     /// Two Monte Carlo archives (pdd montecarlo, pdd merge) are compared dataset by dataset,
     /// bit for bit (values, type and shape; the tolerances do not apply): exit code 0 when
-    /// every dataset is identical, 1 with the list of those that differ.
+    /// every dataset is identical, 1 with the list of those that differ. An interrupted
+    /// campaign's archive (marked incomplete) is named and exits with code 5, unless
+    /// --allow-incomplete is given.
     ///
     /// Example: pdd compare out/ref.h5 out/coarse.h5 --rtol 1e-6 -o out/compare
     Compare {
@@ -289,7 +313,7 @@ enum Command {
         /// Print the comparison as JSON
         #[arg(long)]
         json: bool,
-        /// Compare an incomplete run too (it is still named); without it an incomplete run exits with code 5
+        /// Compare an incomplete run (or an interrupted Monte Carlo campaign) too (it is still named); without it an incomplete run exits with code 5
         #[arg(long)]
         allow_incomplete: bool,
     },
@@ -365,7 +389,8 @@ enum Command {
     /// calibration.h5 (the same and the curves), fit_TEST.png/.svg and
     /// residuals_TEST.png/.svg (TEST: the file stem). A parameter pair the data cannot separate is named in a
     /// warning (e.g. "Cd and D_orifice ... enter only as the combination Cd D_orifice^2").
-    /// Method and outputs: docs/calibration.md.
+    /// Ctrl-C stops the fit with exit code 130 and writes nothing. Method and outputs:
+    /// docs/calibration.md.
     ///
     /// Example: pdd calibrate data/reference.json --measured cold.csv warm.csv --fit gas_generator.heat.hc_GG,gas_generator.orifices.Cd -o out/cal
     Calibrate {
@@ -417,7 +442,7 @@ enum Command {
     ///
     /// Writes DIR/discrepancy.json, DIR/report.html, overlay and residual figures, and
     /// DIR/updated.json when an effect is found. Exit codes: 0 done (any verdict), 2 bad input,
-    /// 3 the baseline cannot be fitted. The effects and the statistics: docs/effects.md.
+    /// 3 the baseline cannot be fitted, 130 interrupted by Ctrl-C (nothing written). The effects and the statistics: docs/effects.md.
     ///
     /// Example: pdd discrepancy data/reference.json --measured shot.csv -o out/gap
     Discrepancy {
@@ -465,7 +490,11 @@ enum Command {
     /// joins the shards into the archive a single run writes (docs/scaling.md: SLURM).
     ///
     /// Exit codes: 0 the campaign ran and its archive was written (failed runs are data, and
-    /// are counted); 2 bad input, before any run; 3 the archive could not be written.
+    /// are counted); 2 bad input, before any run; 3 the archive could not be written; 130
+    /// interrupted by Ctrl-C: no new run starts, the finished runs are kept in the -o archive
+    /// marked incomplete (pdd compare and pdd report say so, pdd merge refuses it); a second
+    /// Ctrl-C ends it at once. With stderr not a terminal, a progress line every 5 s
+    /// (PDD_PROGRESS_INTERVAL_S) replaces the bar.
     ///
     /// Example: pdd montecarlo --dispersion data/montecarlo/reference-dispersion.json --n 10000 --seed 1 -o out/mc.h5
     Montecarlo {
@@ -538,8 +567,9 @@ enum Command {
     ///
     /// Exit codes: 0 every point reached E4 (a closed bomb: its settled tank); 2 bad input,
     /// before any run; 3 a point's run failed, or a file could not be written; 4 a point's
-    /// balance residual exceeded its bound; 5 a point ended before its terminal event. The table and the files are written
-    /// in every case but 2.
+    /// balance residual exceeded its bound; 5 a point ended before its terminal event; 130
+    /// interrupted by Ctrl-C (nothing written; a second Ctrl-C ends it at once). The table and
+    /// the files are written in every case but 2 and 130.
     ///
     /// Example: pdd sweep --vary gas_generator.orifices.D_orifice=2mm:3mm:5 --vary gas_generator.initiators.n_init=1,2 -o out/sweep.h5 --plot out/sweep
     Sweep {
@@ -580,7 +610,8 @@ enum Command {
     ///
     /// Exit codes: 0 the eight ran (incomplete or flagged scenarios are findings in the
     /// table); 2 bad input; 3 a scenario's run failed, or the file could not be written; 4 a
-    /// scenario's balance residual exceeded its bound. The table and the file are written in every case but 2.
+    /// scenario's balance residual exceeded its bound; 130 interrupted by Ctrl-C (nothing
+    /// written). The table and the file are written in every case but 2 and 130.
     ///
     /// Example: pdd scenarios data/reference.json -o out/scenarios.h5
     Scenarios {
@@ -841,7 +872,21 @@ fn compare(
     use pddsim::workflows::compare::{compare, CompareOptions};
     use pddsim::workflows::montecarlo::{compare_archives, is_montecarlo_archive};
     let one_only = match (is_montecarlo_archive(reference), is_montecarlo_archive(other)) {
-        (true, true) => return compare_montecarlo(reference, other, compare_archives(reference, other), json),
+        (true, true) => {
+            // An interrupted campaign's archive holds some of its runs: not the campaign.
+            let incomplete: Vec<(&std::path::Path, String)> = [reference, other]
+                .into_iter()
+                .filter_map(|p| pddsim::workflows::montecarlo::archive_incomplete(p).map(|why| (p, why)))
+                .collect();
+            for (p, why) in &incomplete {
+                eprintln!("warning: {} is an incomplete Monte Carlo archive ({why})", p.display());
+            }
+            if !incomplete.is_empty() && !allow_incomplete {
+                eprintln!("error: an incomplete campaign is not compared; --allow-incomplete compares it anyway");
+                return ExitCode::from(EXIT_INCOMPLETE);
+            }
+            return compare_montecarlo(reference, other, compare_archives(reference, other), json);
+        }
         (true, false) => Some((reference, other)),
         (false, true) => Some((other, reference)),
         (false, false) => None,
@@ -1276,6 +1321,12 @@ fn main() -> ExitCode {
             let plotted = match (montecarlo.as_slice(), runs.len()) {
                 ([], _) => pddsim::workflows::plot::plot(&runs, &opts),
                 ([mc], 1) if opts.measured.is_empty() && opts.channels.is_empty() => {
+                    if let Some(why) = pddsim::workflows::montecarlo::archive_incomplete(mc) {
+                        eprintln!(
+                            "warning: {} is an incomplete campaign ({why}): its figures are of the runs that finished",
+                            mc.display()
+                        );
+                    }
                     pddsim::io::output_path::check_folder("-o", &opts.out_dir)
                         .map_err(pddsim::workflows::Error::from)
                         .and_then(|()| pddsim::workflows::montecarlo::figures::plot(mc, &opts.out_dir))
@@ -1421,6 +1472,7 @@ fn main() -> ExitCode {
                 channels: (!channels.is_empty()).then_some(channels),
                 rtol,
                 max_effects,
+                cancel: interrupt_token(),
                 ..Default::default()
             };
             let command_line = std::env::args().collect::<Vec<_>>().join(" ");
@@ -1444,6 +1496,10 @@ fn main() -> ExitCode {
                 Err(pddsim::workflows::calibrate::command::CommandError::Fit(e)) => {
                     eprintln!("error: {e}");
                     ExitCode::from(EXIT_RUN)
+                }
+                Err(pddsim::workflows::calibrate::command::CommandError::Cancelled(e)) => {
+                    eprintln!("pdd discrepancy: {e}");
+                    ExitCode::from(EXIT_INTERRUPTED)
                 }
             }
         }
@@ -1481,6 +1537,7 @@ fn main() -> ExitCode {
                 fit_channel_offsets: !no_channel_offsets,
                 rtol,
                 max_iterations,
+                cancel: interrupt_token(),
                 ..Default::default()
             };
             let command_line = std::env::args().collect::<Vec<_>>().join(" ");
@@ -1504,6 +1561,10 @@ fn main() -> ExitCode {
                 Err(pddsim::workflows::calibrate::command::CommandError::Fit(e)) => {
                     eprintln!("error: {e}");
                     ExitCode::from(EXIT_RUN)
+                }
+                Err(pddsim::workflows::calibrate::command::CommandError::Cancelled(e)) => {
+                    eprintln!("pdd calibrate: {e}; nothing was written");
+                    ExitCode::from(EXIT_INTERRUPTED)
                 }
             }
         }
@@ -1564,7 +1625,13 @@ fn sweep(
         Ok(p) => p,
         Err(e) => return input_error(e),
     };
-    let sweep = plan.run(time_limit);
+    let sweep = match plan.run(time_limit, &interrupt_token()) {
+        Ok(s) => s,
+        Err(stopped) => {
+            eprintln!("pdd sweep: {stopped}; nothing written (the table and the archive hold the whole grid)");
+            return ExitCode::from(EXIT_INTERRUPTED);
+        }
+    };
     if json {
         outln!("{}", serde_json::to_string_pretty(&sweep.to_json()).unwrap_or_default());
     } else {
@@ -1693,15 +1760,33 @@ fn montecarlo(
         Ok(p) => p,
         Err(e) => return input_error(e),
     };
-    let campaign = match plan.run(threads) {
+    let campaign = match plan.run(threads, &interrupt_token()) {
         Ok(c) => c,
         Err(e) => return input_error(e),
     };
+    if let (Some(why), true) = (&campaign.incomplete, campaign.records.is_empty()) {
+        eprintln!("pdd montecarlo: {why}; nothing written");
+        return ExitCode::from(EXIT_INTERRUPTED);
+    }
     let stats = campaign.statistics();
     if json {
         outln!("{}", serde_json::to_string_pretty(&campaign.to_json(&stats)).unwrap_or_default());
     } else {
         out!("{}", campaign.table(&stats));
+    }
+    if let Some(why) = &campaign.incomplete {
+        let kept = match &output {
+            Some(out) if write_batch_archive(&output, |out, line| campaign.write_archive_with(&stats, out, line)) => {
+                format!(
+                    "the finished runs are in {}, marked incomplete (pdd compare and pdd report say so; pdd merge refuses it)",
+                    out.display()
+                )
+            }
+            Some(_) => "the archive could not be written".to_string(),
+            None => "no archive written (-o OUT.h5 would keep the finished runs)".to_string(),
+        };
+        eprintln!("pdd montecarlo: {why}; {kept}");
+        return ExitCode::from(EXIT_INTERRUPTED);
     }
     if output.is_none() {
         eprintln!("note: no archive written; -o OUT.h5 keeps every run's inputs, metrics and curves (pdd plot, pdd report, pdd merge read it)");
@@ -1756,7 +1841,13 @@ fn scenarios(
         Ok(p) => p,
         Err(e) => return input_error(e),
     };
-    let result = scenarios::run(base, set, &devices, time_limit);
+    let result = match scenarios::run(base, set, &devices, time_limit, &interrupt_token()) {
+        Ok(r) => r,
+        Err(stopped) => {
+            eprintln!("pdd scenarios: {stopped}; nothing written");
+            return ExitCode::from(EXIT_INTERRUPTED);
+        }
+    };
     if json {
         outln!("{}", serde_json::to_string_pretty(&result.to_json()).unwrap_or_default());
     } else {

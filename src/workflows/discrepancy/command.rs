@@ -117,6 +117,7 @@ pub fn run(
     let mut result = discrepancy(base, &test, spec, progress).map_err(|e| match e {
         DiscrepancyError::Input(s) => CommandError::Input(s),
         DiscrepancyError::Fit(s) => CommandError::Fit(s),
+        DiscrepancyError::Cancelled(s) => CommandError::Cancelled(s),
     })?;
     if let Some(mut updated) = result.updated.clone() {
         let values = result.chosen.values();
