@@ -1103,7 +1103,7 @@ struct SynthArgs {
     /// Constant offset of a channel, e.g. force_n=-150N (repeatable)
     #[arg(long, value_name = "CHANNEL=VALUE[UNIT]", allow_hyphen_values = true)]
     offset: Vec<String>,
-    /// Time from the firing command to the recorder's zero, s (events appear this much earlier)
+    /// Time from the firing command to the recorder's zero, s (events appear this much earlier); negative: the recorder started before the firing command (a note says so)
     #[arg(long, value_name = "S", default_value_t = 0.0, allow_negative_numbers = true)]
     trigger_offset: f64,
     /// Record before the recorder's zero, s (rounded to whole samples)
@@ -1179,6 +1179,9 @@ fn synth(config: &Option<PathBuf>, output: &std::path::Path, args: &SynthArgs) -
         }
         Err(e) => return input_error(e),
         Ok(()) => {}
+    }
+    for note in pddsim::workflows::synth::notes(&options) {
+        eprintln!("note: {note}");
     }
     let record = match pddsim::workflows::synth::synthesize(&input.config, &options) {
         Ok(r) => r,

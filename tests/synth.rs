@@ -357,3 +357,52 @@ fn cli_errors_name_what_is_wrong_and_write_nothing() {
         assert!(h.contains(word), "--help lacks {word}");
     }
 }
+
+#[test]
+fn sample_counts_are_capped_before_any_allocation() {
+    let dir = scratch("caps");
+    let out = dir.join("x.csv");
+    // Each names its flag, its value and the largest allowed; none aborts, none writes.
+    let cases: [(&[&str], &[&str]); 4] = [
+        (&["--rate", "1e12"], &["--rate 1000000000000:", "more than 2000000", "at this pre-trigger --rate can be at most 1e9 Hz"]),
+        (&["--rate", "1e9"], &["--rate 1000000000:", "the largest --rate for this record is"]),
+        (&["--velocity-rate", "1e8"], &["--velocity-rate 100000000:", "v_pack_m_s", "the largest --velocity-rate"]),
+        (&["--pre-trigger", "1e7"], &["--pre-trigger 10000000:", "the largest pre-trigger at this rate is 20 s"]),
+    ];
+    for (args, messages) in cases {
+        let mut all = vec!["synth", "-o", out.to_str().unwrap()];
+        all.extend_from_slice(args);
+        let o = pdd(&all);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", text(&o));
+        for m in messages {
+            assert!(text(&o).contains(m), "{args:?} lacks {m}: {}", text(&o));
+        }
+        assert!(!out.exists(), "{args:?} wrote {}", out.display());
+    }
+    // The largest rate the message names is accepted by the cap (checked in the library, whose
+    // refusal comes before the recording run).
+    let o = pdd(&["synth", "-o", out.to_str().unwrap(), "--rate", "1e9"]);
+    let t = text(&o);
+    let largest: f64 = t.split("the largest --rate for this record is ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
+    let cfg = DeviceConfig::reference();
+    let refused = synthesize(&cfg, &SynthOptions { rate_hz: largest * 1.001, ..SynthOptions::noise_free() }).unwrap_err();
+    assert!(refused.to_string().contains("more than 2000000"), "{refused}");
+}
+
+#[test]
+fn a_negative_trigger_offset_is_explained_and_records_the_rest_before_the_firing() {
+    let dir = scratch("negative-offset");
+    let out = dir.join("x.csv");
+    let o = pdd(&["synth", "-o", out.to_str().unwrap(), "--trigger-offset", "-0.001", "--noise", "none", "--rtol", "1e-6"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("note: --trigger-offset -0.001: negative, so the recorder's zero lies 0.001 s before the firing command"), "{}", text(&o));
+    let m = pddsim::io::measured::read(&out).unwrap();
+    let p = channel(&m, "p_gg_pa");
+    // From the recorder's zero to the firing command (1 ms later) the device rests.
+    let rest = before(p, 1e-3 - 1e-9);
+    assert!(rest.len() > 100 && rest.iter().all(|v| *v == rest[0]), "{}", rest.len());
+    // A grossly negative offset (seconds where ms were meant) is caught by the cap, by name.
+    let o = pdd(&["synth", "-o", out.to_str().unwrap(), "--trigger-offset", "-1000"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("--trigger-offset -1000: the recorder's zero would lie 1000 s before"), "{}", text(&o));
+}

@@ -16,7 +16,7 @@ use rand_distr::{Distribution, StandardNormal};
 
 use crate::config::{spec, Device, DeviceConfig, TestKind};
 use crate::io::measured::{self, channel_info, Channel, MeasuredRun, Quantity, CHANNELS};
-use crate::model::simulate::{simulate_at, simulate_metrics};
+use crate::model::simulate::{simulate_at, simulate_metrics, MAX_GRID_POINTS};
 use crate::model::{Formulation, RunOptions};
 
 use super::conditions::{header_text, CONDITIONS};
@@ -226,6 +226,35 @@ fn check_options(options: &SynthOptions) -> Result<(), Error> {
     if !options.trigger_offset_s.is_finite() {
         return Err(bad("--trigger-offset", options.trigger_offset_s, "must be a finite time in s"));
     }
+    // The pre-trigger record is known before the run: refused before it, as its samples alone
+    // would not fit. Of the two flags the one further from its default is named first.
+    let defaults = SynthOptions::default();
+    for (option, rate_hz, default_hz) in [
+        ("--rate", options.rate_hz, defaults.rate_hz),
+        ("--velocity-rate", options.velocity_rate_hz, defaults.velocity_rate_hz),
+    ] {
+        let samples = options.pre_trigger_s * rate_hz;
+        if samples > MAX_GRID_POINTS as f64 {
+            let cap = MAX_GRID_POINTS as f64;
+            let why = format!(
+                "the record before the recorder's zero alone would hold {samples:.3e} samples (--pre-trigger {} s at {option} {rate_hz} Hz), more than {MAX_GRID_POINTS} (the cap of pdd run's output grid)",
+                options.pre_trigger_s
+            );
+            return Err(if rate_hz / default_hz > options.pre_trigger_s / defaults.pre_trigger_s {
+                bad(
+                    option,
+                    rate_hz,
+                    format!("{why}; at this pre-trigger {option} can be at most {} Hz, less for the whole record", readable((cap / options.pre_trigger_s).floor())),
+                )
+            } else {
+                bad(
+                    "--pre-trigger",
+                    options.pre_trigger_s,
+                    format!("{why}; the largest pre-trigger at this rate is {} s", readable(cap / rate_hz)),
+                )
+            });
+        }
+    }
     if let Some(spec) = spec("numerics.rtol") {
         if !(options.rtol.is_finite() && spec.range.contains(options.rtol)) {
             return Err(bad("--rtol", options.rtol, format!("out of range (allowed: {})", spec.range.describe())));
@@ -246,6 +275,30 @@ fn check_options(options: &SynthOptions) -> Result<(), Error> {
         }
     }
     Ok(())
+}
+
+/// A number as plain digits where that is short, else with an exponent (20, not 2e1; 1e-9).
+fn readable(x: f64) -> String {
+    if x == 0.0 || (1e-4..1e7).contains(&x.abs()) {
+        format!("{x}")
+    } else {
+        format!("{x:e}")
+    }
+}
+
+/// What a well-formed but unusual option means, for the command to print before the run: a
+/// negative trigger offset is a recorder started before the firing command, which is meaningful
+/// (the record then shows the device at rest from its zero to the firing) but is more often a
+/// sign slip.
+pub fn notes(options: &SynthOptions) -> Vec<String> {
+    let mut notes = Vec::new();
+    if options.trigger_offset_s < 0.0 {
+        notes.push(format!(
+            "--trigger-offset {}: negative, so the recorder's zero lies {} s before the firing command and the record shows the device at rest from 0 to {} s recorder time; a recorder triggered by the firing has a positive offset",
+            options.trigger_offset_s, -options.trigger_offset_s, -options.trigger_offset_s
+        ));
+    }
+    notes
 }
 
 /// The recorder times of a channel sampled at `rate_hz`: k / rate for whole k from the
@@ -300,13 +353,46 @@ pub fn synthesize(config: &DeviceConfig, options: &SynthOptions) -> Result<Measu
     }
     let rate = |info: &measured::ChannelInfo| {
         if info.quantity == Quantity::Velocity {
-            options.velocity_rate_hz
+            ("--velocity-rate", options.velocity_rate_hz)
         } else {
-            options.rate_hz
+            ("--rate", options.rate_hz)
         }
     };
+    // Before any sample is allocated: a rate of 1e12 Hz would abort on a failed allocation, and
+    // one of 1e9 Hz would run for minutes. The cap is that of pdd run's output grid.
+    let span_s = t_end_rec_s + options.pre_trigger_s;
+    for info in &infos {
+        let (option, rate_hz) = rate(info);
+        let samples = span_s * rate_hz + 1.0;
+        let rest_samples = -options.trigger_offset_s * rate_hz;
+        if rest_samples > MAX_GRID_POINTS as f64 {
+            return Err(bad(
+                "--trigger-offset",
+                options.trigger_offset_s,
+                format!(
+                    "the recorder's zero would lie {} s before the firing command, and the rest before the firing alone would hold {rest_samples:.3e} samples of {} at {option} {rate_hz} Hz, more than {MAX_GRID_POINTS}; the most negative offset at this rate is {} s (the offset is in s: 1.2 ms is 0.0012)",
+                    readable(-options.trigger_offset_s),
+                    info.name,
+                    readable(-(MAX_GRID_POINTS as f64) / rate_hz)
+                ),
+            ));
+        }
+        if samples > MAX_GRID_POINTS as f64 {
+            return Err(bad(
+                option,
+                rate_hz,
+                format!(
+                    "the record of {} ({} s, from the pre-trigger start to the run's end at {} s) would hold {samples:.3e} samples, more than {MAX_GRID_POINTS} (the cap of pdd run's output grid); the largest {option} for this record is {} Hz",
+                    info.name,
+                    format!("{span_s:.6}"),
+                    format!("{t_end_s:.6}"),
+                    readable(((MAX_GRID_POINTS - 1) as f64 / span_s).floor())
+                ),
+            ));
+        }
+    }
     let rec_times: Vec<Vec<f64>> =
-        infos.iter().map(|c| recorder_times(rate(c), options.pre_trigger_s, t_end_rec_s)).collect();
+        infos.iter().map(|c| recorder_times(rate(c).1, options.pre_trigger_s, t_end_rec_s)).collect();
     // Model times of every sample after the firing command, and t = 0 for the rest state.
     let mut model_times: Vec<f64> =
         rec_times.iter().flatten().map(|t| t + options.trigger_offset_s).filter(|t| *t >= 0.0).chain([0.0]).collect();
