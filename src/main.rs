@@ -104,7 +104,7 @@ enum Command {
     /// Simulate one firing: print the event table and key metrics; with -o, write an HDF5 archive.
     ///
     /// The run ends at E4 vent complete (a closed bomb: when, after grain burnout, the gas
-    /// generator has fallen to the tank pressure). A run whose end time comes first is
+    /// generator has fallen to the tank pressure within numerics.E4_tol). A run whose end time comes first is
     /// incomplete: its summary names the events it missed and pdd exits with code 5; a
     /// mass or energy residual beyond its bound exits with code 4 (the summary and the archive
     /// are written all the same, marked). The output path is checked before the run.

@@ -327,16 +327,12 @@ fn check_closed_bomb(file: &str, case: &Case, cfg: &DeviceConfig) -> RunResult {
     });
     let p_gg = *r.steps.channel("p_gg").unwrap().last().unwrap();
     let p_tank = r.summary.p_pl_end_pa;
-    match &r.outcome {
-        RunOutcome::Terminal(EventKind::TankSettled) => {}
-        // The large tank's walls heat up to the gas, the flow fades out and the gas generator
-        // comes down to the tank pressure only asymptotically (data/campaign/README.md): settled
-        // in substance, the end time ends the run.
-        RunOutcome::EndTime { missing, .. } if missing == &[EventKind::TankSettled] => {
-            assert!((p_gg - p_tank).abs() <= 1e-6 * p_tank, "{file}: {p_gg} Pa vs {p_tank} Pa at the end");
-        }
-        other => panic!("{file}: {other:?}: {:#?}", names(&r)),
-    }
+    // Every closed bomb ends by its terminal event: the gas generator within numerics.E4_tol of
+    // the tank (docs/model.md §11), which it approaches only asymptotically once the walls are
+    // as hot as the gas (the large tank's thin walls: data/campaign/README.md).
+    assert_eq!(r.outcome, RunOutcome::Terminal(EventKind::TankSettled), "{file}: {:#?}", names(&r));
+    let e4_tol = cfg.get("numerics.E4_tol").unwrap();
+    assert!(((p_gg - p_tank) / p_tank - e4_tol).abs() <= 1e-9 * e4_tol, "{file}: {p_gg} Pa vs {p_tank} Pa at the end");
     assert!(time_of(&r, EventKind::BurstDisk) < time_of(&r, EventKind::GrainBurnout), "{file}: {:#?}", names(&r));
     assert!(
         (2..=4).all(|code| r.thesis_event_time(code).is_none()),
@@ -358,11 +354,33 @@ fn check_closed_bomb(file: &str, case: &Case, cfg: &DeviceConfig) -> RunResult {
         o.record = true;
         o.dt_output_s = 1e-3;
     });
-    let p_gg_end = *a.steps.channel("p_gg").unwrap().last().unwrap();
-    let p_tank_end = a.summary.p_pl_end_pa;
-    for (what, p) in [("tank", p_tank_end), ("gas generator", p_gg_end)] {
-        assert!((p - exact).abs() <= 1e-10 * exact, "{file}, adiabatic, one gas: {what} {p} Pa vs {exact} Pa");
-    }
+    assert_eq!(a.outcome, RunOutcome::Terminal(EventKind::TankSettled), "{file}, adiabatic: {:#?}", names(&a));
+    let last = |channel: &str| *a.steps.channel(channel).unwrap().last().unwrap();
+    let (p_gg_end, p_tank_end) = (last("p_gg"), a.summary.p_pl_end_pa);
+    // The run ends with the gas generator E4_tol above the tank, not at one common pressure;
+    // the closed vessel's limit still holds exactly at that state. With one gas (one gamma, one
+    // covolume b) each volume obeys p_j (V_j - b m_j) = (gamma - 1) U_j, and the walls are
+    // adiabatic, so the volumes' pressures weighted by their free volumes give the limit:
+    // sum p_j (V_j - b m_j) = p_exact (V - b m), whatever the difference between them.
+    let b = one_gas.get("gas_generator.propellant.b_prop").unwrap();
+    let v_gg = one_gas.get("gas_generator.chamber.V_cc").unwrap() + one_gas.get("gas_generator.chamber.V_pcc").unwrap();
+    let v_tank = one_gas.get("test.closed_bomb.V_tank").unwrap();
+    let (m_gg, m_tank) = (last("m_gas_gg"), last("m_gas_pl"));
+    let free = |v: f64, m: f64| v - b * m;
+    let p_mixed = (p_gg_end * free(v_gg, m_gg) + p_tank_end * free(v_tank, m_tank)) / free(v_gg + v_tank, m_gg + m_tank);
+    assert!(
+        (p_mixed - exact).abs() <= 1e-10 * exact,
+        "{file}, adiabatic, one gas: volume-weighted {p_mixed} Pa vs {exact} Pa (GG {p_gg_end} Pa, tank {p_tank_end} Pa)"
+    );
+    // And the two pressures bracket it, the gas generator E4_tol above the tank.
+    assert!(p_tank_end < exact && exact < p_gg_end, "{file}: {p_tank_end} < {exact} < {p_gg_end} Pa");
+    assert!(((p_gg_end - p_tank_end) / p_tank_end - e4_tol).abs() <= 1e-9 * e4_tol, "{file}: {p_gg_end} vs {p_tank_end} Pa");
+    eprintln!(
+        "{file}: adiabatic one gas: volume-weighted end {:e} from the limit, tank {:e}, GG {:e} (relative)",
+        (p_mixed - exact) / exact,
+        (p_tank_end - exact) / exact,
+        (p_gg_end - exact) / exact
+    );
     if case.kind == Kind::ClosedBomb(Tank::Pdd2) {
         let small = run(&case.with(|c| c.kind = Kind::ClosedBomb(Tank::Pdd1)));
         assert!(p_tank < small.summary.p_pl_end_pa, "{file}: the large tank ends lower than the small one");
@@ -477,6 +495,8 @@ fn check_file(file: &str) {
             r
         }
     };
+    // Every shipped file finishes: `pdd run` exits 0 on it, not 5 (incomplete).
+    assert!(r.outcome.complete(), "{file}: {:?}", r.outcome);
     match case.kind {
         Kind::Flight => check_flight(file, &cfg, &r),
         Kind::Ejection => {

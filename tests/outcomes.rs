@@ -34,7 +34,8 @@ fn closed_bomb(edit: impl FnOnce(&mut serde_json::Value)) -> Device {
 #[test]
 fn closed_bomb_ends_when_the_gas_generator_has_fallen_to_the_tank_pressure_after_burnout() {
     // Broke: the closed bomb had no end; it ran to t_max = 1 s (a 30 MB archive).
-    let r = run(&closed_bomb(|_| {}), 1e-10, |_| {});
+    let dev = closed_bomb(|_| {});
+    let r = run(&dev, 1e-10, |_| {});
     let burnout = r.event_time(EventKind::GrainBurnout).expect("grain burnout");
     let settled = r.event_time(EventKind::TankSettled).expect("tank settled");
     assert!(burnout < settled && settled < 0.1, "burnout {burnout} s, settled {settled} s");
@@ -42,7 +43,13 @@ fn closed_bomb_ends_when_the_gas_generator_has_fallen_to_the_tank_pressure_after
     assert_eq!(r.t_final_s, settled);
     let n = r.steps.len() - 1;
     let (p_gg, p_pl) = (r.steps.channel("p_gg").unwrap()[n], r.steps.channel("p_pl").unwrap()[n]);
-    assert!((p_gg - p_pl).abs() <= 1e-9 * p_pl, "at the end {p_gg} Pa in the GG, {p_pl} Pa in the tank");
+    // Settled: the gas generator within numerics.E4_tol of the tank (docs/model.md §11), which
+    // it approaches only asymptotically, so the root is on the tolerance and not at 0.
+    let e4_tol = dev.numerics.e4_tol;
+    assert!(
+        ((p_gg - p_pl) / p_pl - e4_tol).abs() <= 1e-9 * e4_tol,
+        "at the end {p_gg} Pa in the GG, {p_pl} Pa in the tank, E4_tol {e4_tol}"
+    );
     // The tank pressure peaks after burnout, as the last gas flows in, and has passed its peak
     // (the walls take the heat) when the flow stops.
     let peak = r.summary.p_pl_max;

@@ -398,7 +398,7 @@ device_schema! {
             t_max_s: f64 = param("numerics.t_max", "s", POSITIVE,
                 "End time if E4 (vent complete) is not reached"),
             e4_tol: f64 = param("numerics.E4_tol", "-", OPEN_UNIT,
-                "E4 fires when p_PL falls below P_op (1 + E4_tol)"),
+                "E4 fires when p_PL falls below P_op (1 + E4_tol); a closed bomb's tank settled when p_GG falls below p_tank (1 + E4_tol)"),
             rtol: f64 = param("numerics.rtol", "-", RTOL,
                 "Default relative tolerance of the integrators"),
             atol: f64 = param("numerics.atol", "-", POSITIVE,

@@ -174,8 +174,10 @@ pub fn root(params: &ModelParams, ph: &Phase, event: Event, t: f64, x: &[f64], e
         Event::PlenumAmbient => Some(toggle(ph.plenum_above_ambient, (ev.p_pl_pa - p_env) / p_env)),
         // E6 (eq 3.29 with ground at the start level): the pack falls back to the ground.
         Event::Ground => Some(x[X_PACK]),
-        // The closed bomb's end: after burnout the gas generator falls to the tank pressure.
-        Event::TankSettled => Some((ev.p_gg_pa - ev.p_pl_pa) / ev.p_pl_pa),
+        // The closed bomb's end: after burnout the gas generator falls to the tank pressure,
+        // which it approaches only asymptotically once the walls are as hot as the gas: within
+        // `numerics.E4_tol` of it, as E4 takes the plenum within that of ambient.
+        Event::TankSettled => Some((ev.p_gg_pa - ev.p_pl_pa) / ev.p_pl_pa - dev.numerics.e4_tol),
         // The ignition delay has passed (docs/effects.md §4).
         Event::GrainIgnition => params.t_grain_ignition_s.map(|t_ign_s| t - t_ign_s),
         // The orifice area has grown to full (docs/effects.md §5).

@@ -89,7 +89,7 @@ pub enum Event {
     PlenumAmbient,
     Ground,
     /// The closed bomb's end: after grain burnout the gas generator has fallen to the tank
-    /// pressure, so the flow into the tank has stopped and the tank pressure no longer rises
+    /// pressure (within `numerics.E4_tol` of it), so the flow into the tank has stopped and the tank pressure no longer rises
     /// (it has passed its peak; from here the walls only cool the gas).
     TankSettled,
     /// The grain ignites after the ignition delay (effect `ignition_delay`).
