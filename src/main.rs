@@ -913,7 +913,7 @@ fn sensitivity(
 ) -> ExitCode {
     use pddsim::workflows::sensitivity as sens;
     let input =
-        read_input(config).and_then(|(text, source)| pddsim::workflows::check::load_edited(&text, &source, set));
+        read_input(config).and_then(|(text, source)| load_warned(&text, &source, set));
     let input = match input {
         Ok(x) => x,
         Err(e) => return input_error(e),
@@ -953,6 +953,16 @@ fn sensitivity(
     ExitCode::SUCCESS
 }
 
+/// `check::load_edited`, then a warning on stderr for each value outside its plausible range
+/// (once per parameter; the run goes ahead).
+fn load_warned(text: &str, source: &str, set: &[String]) -> Result<pddsim::workflows::check::EditedInput, String> {
+    let input = pddsim::workflows::check::load_edited(text, source, set)?;
+    for w in input.config.implausible() {
+        eprintln!("warning: {w}");
+    }
+    Ok(input)
+}
+
 fn read_input(config: &Option<PathBuf>) -> Result<(String, String), String> {
     match config {
         None => Ok((REFERENCE_JSON.to_string(), REFERENCE_SOURCE.to_string())),
@@ -978,7 +988,7 @@ fn check_in_schema_range(option: &str, path: &str, v: Option<f64>) -> Result<(),
 
 fn run(config: &Option<PathBuf>, output: Option<PathBuf>, args: &RunArgs) -> ExitCode {
     let input =
-        read_input(config).and_then(|(text, source)| pddsim::workflows::check::load_edited(&text, &source, &args.set));
+        read_input(config).and_then(|(text, source)| load_warned(&text, &source, &args.set));
     let mut input = match input {
         Ok(x) => x,
         Err(e) => return input_error(e),
@@ -1163,7 +1173,7 @@ fn synth_options(args: &SynthArgs) -> Result<pddsim::workflows::synth::SynthOpti
 
 fn synth(config: &Option<PathBuf>, output: &std::path::Path, args: &SynthArgs) -> ExitCode {
     let input =
-        read_input(config).and_then(|(text, source)| pddsim::workflows::check::load_edited(&text, &source, &args.set));
+        read_input(config).and_then(|(text, source)| load_warned(&text, &source, &args.set));
     let input = match input {
         Ok(x) => x,
         Err(e) => return input_error(e),
@@ -1230,6 +1240,11 @@ fn check(
                 eprintln!("not written: {}", out.display());
             }
             return code;
+        }
+        if let Ok(input) = pddsim::workflows::check::load_edited(&text, &source, set) {
+            for w in input.config.implausible() {
+                outln!("warning: {w}");
+            }
         }
         outln!("{source}: valid");
         if let Some((out, meta)) = write {
@@ -1389,7 +1404,7 @@ fn main() -> ExitCode {
         }
         Command::Discrepancy { config, measured, output, fit, candidates, channels, set, rtol, max_effects } => {
             let input = read_input(&config)
-                .and_then(|(text, source)| pddsim::workflows::check::load_edited(&text, &source, &set));
+                .and_then(|(text, source)| load_warned(&text, &source, &set));
             let input = match input {
                 Ok(x) => x,
                 Err(e) => return input_error(e),
@@ -1456,7 +1471,7 @@ fn main() -> ExitCode {
             max_iterations,
         } => {
             let input = read_input(&config)
-                .and_then(|(text, source)| pddsim::workflows::check::load_edited(&text, &source, &set));
+                .and_then(|(text, source)| load_warned(&text, &source, &set));
             let input = match input {
                 Ok(x) => x,
                 Err(e) => return input_error(e),
@@ -1686,6 +1701,9 @@ fn montecarlo(
         Ok(p) => p,
         Err(e) => return input_error(e),
     };
+    for w in plan.warnings() {
+        eprintln!("warning: {w}");
+    }
     let campaign = match plan.run(threads) {
         Ok(c) => c,
         Err(e) => return input_error(e),

@@ -111,14 +111,18 @@ impl Device {
     /// expresses.
     pub fn from_config(cfg: &DeviceConfig) -> Result<Device, ConfigError> {
         let d = Device::from_document(cfg)?;
-        d.check_consistency(cfg.source_name())?;
+        d.check_consistency(cfg)?;
         Ok(d)
     }
 
-    fn check_consistency(&self, file: &str) -> Result<(), ConfigError> {
+    fn check_consistency(&self, cfg: &DeviceConfig) -> Result<(), ConfigError> {
+        let file = cfg.source_name();
         let fail = |paths: &[&'static str], message: String| {
             Err(ConfigError::Inconsistent { file: file.to_string(), paths: paths.to_vec(), message })
         };
+        // A value as the message names it: as written, with the unit it was read in (and in SI
+        // when that differs).
+        let shown = |path: &str, si: f64| written_with_si(cfg, path, si);
         let gg = &self.gas_generator;
         let g = &gg.grain;
         // The 7-perforation grain has D = 3 d + 4 w: a positive web needs D > 3 d.
@@ -176,7 +180,80 @@ impl Device {
         if 2.0 * m.vent.skirt_gap_m >= m.tube.bore_diameter_m {
             return fail(
                 &["mortar.vent.skirt_gap", "mortar.tube.D_bore"],
-                "the skirt gap must be smaller than the bore radius".to_string(),
+                format!(
+                    "the skirt gap must be smaller than the bore radius: the vent's radial gap {} is as wide as the bore of {} or wider",
+                    shown("mortar.vent.skirt_gap", m.vent.skirt_gap_m),
+                    shown("mortar.tube.D_bore", m.tube.bore_diameter_m)
+                ),
+            );
+        }
+        // Geometry that cannot exist (docs/input-format.md, "Plausible ranges and geometry").
+        let o = &gg.orifices;
+        let bore_m = m.tube.bore_diameter_m;
+        if o.orifice_diameter_m >= bore_m {
+            return fail(
+                &["gas_generator.orifices.D_orifice", "mortar.tube.D_bore"],
+                format!(
+                    "an orifice of {} is as wide as or wider than the bore of {} it opens into: D_orifice must be below D_bore (a forgotten unit? 1.2 is metres, 1.2mm millimetres)",
+                    shown("gas_generator.orifices.D_orifice", o.orifice_diameter_m),
+                    shown("mortar.tube.D_bore", bore_m)
+                ),
+            );
+        }
+        let orifices_m2 = f64::from(o.n_orifices) * std::f64::consts::PI / 4.0 * o.orifice_diameter_m.powi(2);
+        let bore_m2 = std::f64::consts::PI / 4.0 * bore_m.powi(2);
+        let gg_walls_m2 = gg.chamber.combustion_wall_area_m2 + gg.chamber.post_wall_area_m2;
+        if orifices_m2 >= bore_m2.min(gg_walls_m2) {
+            return fail(
+                &[
+                    "gas_generator.orifices.n_orifices",
+                    "gas_generator.orifices.D_orifice",
+                    "mortar.tube.D_bore",
+                    "gas_generator.chamber.A_cc",
+                    "gas_generator.chamber.A_pcc",
+                ],
+                format!(
+                    "{} orifices of {} have {orifices_m2:.6e} m2 together, which must be less than both the bore's cross-section pi D_bore^2/4 = {bore_m2:.6e} m2 (D_bore {}) they open into and the gas generator's walls A_cc + A_pcc = {gg_walls_m2:.6e} m2 that hold them",
+                    o.n_orifices,
+                    shown("gas_generator.orifices.D_orifice", o.orifice_diameter_m),
+                    shown("mortar.tube.D_bore", bore_m)
+                ),
+            );
+        }
+        let grain_m3 = std::f64::consts::PI / 4.0
+            * (g.outer_diameter_m.powi(2) - f64::from(g.n_perf) * g.perforation_diameter_m.powi(2))
+            * g.length_m;
+        if grain_m3 >= gg.chamber.combustion_volume_m3 {
+            return fail(
+                &["gas_generator.grain.D_grain", "gas_generator.grain.L_grain", "gas_generator.chamber.V_cc"],
+                format!(
+                    "one grain of D_grain {} and L_grain {} ({grain_m3:.6e} m3) does not fit the combustion chamber V_cc = {}",
+                    shown("gas_generator.grain.D_grain", g.outer_diameter_m),
+                    shown("gas_generator.grain.L_grain", g.length_m),
+                    shown("gas_generator.chamber.V_cc", gg.chamber.combustion_volume_m3)
+                ),
+            );
+        }
+        if m.pack.length_m > m.tube.stroke_m {
+            return fail(
+                &["mortar.pack.L_pack", "mortar.tube.Sm"],
+                format!(
+                    "the pack of L_pack {} is longer than the tube above the piston, whose top reaches the muzzle after the stroke Sm {}: L_pack must be at most Sm",
+                    shown("mortar.pack.L_pack", m.pack.length_m),
+                    shown("mortar.tube.Sm", m.tube.stroke_m)
+                ),
+            );
+        }
+        let band_m2 = std::f64::consts::PI * bore_m * m.seals.cross_section_m;
+        if m.seals.contact_area_m2 > band_m2 {
+            return fail(
+                &["mortar.seals.A_seal", "mortar.seals.d_seal", "mortar.tube.D_bore"],
+                format!(
+                    "an O-ring's contact area A_seal {} exceeds the band pi D_bore d_seal = {band_m2:.6e} m2 its cross-section d_seal {} can touch in the bore of {}",
+                    shown("mortar.seals.A_seal", m.seals.contact_area_m2),
+                    shown("mortar.seals.d_seal", m.seals.cross_section_m),
+                    shown("mortar.tube.D_bore", bore_m)
+                ),
             );
         }
         if let Some(snag) = &self.effects.pack_snag {
@@ -194,5 +271,15 @@ impl Device {
             return fail(&["test.kind", "test.ground"], "a flight has no ground: set test.ground to false".to_string());
         }
         Ok(())
+    }
+}
+
+/// `1.2 m`, or `90 mm (0.09 m)` when the file writes another unit than the SI one.
+fn written_with_si(cfg: &DeviceConfig, path: &str, si: f64) -> String {
+    let si_unit = super::schema::spec(path).map_or("", |s| s.unit);
+    let si_text = format!("{si} {si_unit}");
+    match cfg.written(path) {
+        Some((v, unit)) if unit != si_unit => format!("{v} {unit} ({si_text})"),
+        _ => si_text,
     }
 }

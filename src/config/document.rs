@@ -346,6 +346,12 @@ impl DeviceConfig {
         Ok(())
     }
 
+    /// A parameter's value and unit as the file writes them (the unit it was read in).
+    pub(super) fn written(&self, path: &str) -> Option<(f64, String)> {
+        let pv = self.read_param(spec(path)?).ok()?;
+        Some((pv.written_value, pv.written_unit))
+    }
+
     /// Every parameter with its SI value, unit, description and source, for archives.
     pub fn resolved(&self) -> Result<Vec<ResolvedParam>, ConfigError> {
         self.paths()

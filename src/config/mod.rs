@@ -13,6 +13,8 @@
 //! - `document`: [`DeviceConfig`], the document as written, validated, with get/set by path;
 //! - `effects`: [`EFFECTS`], the library of candidate physical effects of the `effects` group;
 //! - `device`: the switch enums, [`Device::reference`] and the checks between parameters;
+//! - [`plausible`]: each parameter's plausible range beside its hard one, with its source, and
+//!   [`DeviceConfig::implausible`], the values outside it (warned about, not refused);
 //! - `error`: [`ConfigError`] and the "did you mean" suggestions;
 //! - [`units`]: the engineering units accepted in files and their conversion to SI.
 //!
@@ -24,6 +26,7 @@ mod document;
 mod effects;
 mod error;
 mod macros;
+pub mod plausible;
 pub mod schema;
 pub mod units;
 

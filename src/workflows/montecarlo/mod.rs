@@ -233,6 +233,36 @@ impl Plan {
         })
     }
 
+    /// The campaign's plausibility warnings, once each: the device's values outside their
+    /// plausible range (`config::plausible`), then each dispersed parameter whose distribution
+    /// reaches outside it within three sigma (z = -3 and +3 of its copula coordinate, which
+    /// covers 99.7 % of the runs), named once for the whole campaign rather than per run.
+    pub fn warnings(&self) -> Vec<String> {
+        let mut out: Vec<String> = self.config.implausible().iter().map(ToString::to_string).collect();
+        for p in &self.header.dispersion.parameters {
+            let Some(pl) = crate::config::plausible::plausible(&p.path) else {
+                continue;
+            };
+            let (lo, hi) = (p.marginal.at(-3.0), p.marginal.at(3.0));
+            if pl.range.contains(lo) && pl.range.contains(hi) {
+                continue;
+            }
+            out.push(format!(
+                "dispersion \"{}\": `{}` ({}, values read in `{}`) reaches {lo:e} to {hi:e} {} within three sigma, outside its plausible range [{:e}, {:e}] {} from {}; every run outside it is still made",
+                self.header.dispersion.name,
+                p.path,
+                p.marginal.kind(),
+                p.unit,
+                p.si_unit,
+                pl.range.min,
+                pl.range.max,
+                p.si_unit,
+                pl.source
+            ));
+        }
+        out
+    }
+
     /// Runs the shard's runs on `threads` threads (every core when `None`) with a progress bar.
     pub fn run(&self, threads: Option<usize>) -> Result<Campaign, String> {
         let range = self.shard.runs(self.header.runs);
