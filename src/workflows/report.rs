@@ -55,6 +55,8 @@ pub struct PercentRow {
     pub unit: &'static str,
     pub simulated: Option<f64>,
     pub measured: Option<f64>,
+    /// Standard error of `measured` where it is a fitted peak ([`fitted_peak`]), SI.
+    pub measured_se: Option<f64>,
     /// (simulated - measured) / measured * 100.
     pub diff_percent: Option<f64>,
     /// How the values were obtained, or why a value is n/a.
@@ -133,6 +135,69 @@ fn read_scalars(r: &ArchiveReader, group: &str) -> Result<Vec<Entry>, ArchiveErr
     Ok(out)
 }
 
+/// Half-width, in samples, of the window the measured peak is fitted over.
+pub const PEAK_FIT_HALF_WIDTH: usize = 15;
+
+/// The noise sigma of a sampled curve estimated from the data: the median absolute second
+/// difference y[i+1] - 2 y[i] + y[i-1] over 0.6745 sqrt 6 (for white noise its sigma is
+/// sqrt 6 sigma; a smooth curve's is its curvature times dt^2, far below the noise, and the
+/// median ignores the few samples of the firing's jumps).
+pub fn noise_sigma(values: &[f64]) -> f64 {
+    let mut d: Vec<f64> =
+        values.windows(3).map(|w| (w[2] - 2.0 * w[1] + w[0]).abs()).filter(|x| x.is_finite()).collect();
+    if d.is_empty() {
+        return 0.0;
+    }
+    d.sort_by(f64::total_cmp);
+    d[d.len() / 2] / (0.674_489_750_196_081_7 * 6f64.sqrt())
+}
+
+/// The peak of a noisy measured curve and its standard error: a least-squares parabola
+/// through the samples within [`PEAK_FIT_HALF_WIDTH`] of the raw maximum, whose vertex is the
+/// peak. The raw maximum of noisy samples is biased high (it picks the largest noise); the
+/// fit's vertex is not, and its error follows from the noise sigma estimated from the data
+/// ([`noise_sigma`]) through the fit's covariance sigma^2 (X^T X)^-1. Noise-free data, a
+/// record without a full window around its maximum, or a vertex outside the window (no maximum
+/// there) give the raw maximum, with a standard error of 0 (noise free) or `None`.
+pub fn fitted_peak(times_s: &[f64], values: &[f64]) -> Option<(f64, Option<f64>)> {
+    let (i_max, raw) =
+        values.iter().copied().enumerate().filter(|(_, v)| v.is_finite()).max_by(|a, b| a.1.total_cmp(&b.1))?;
+    let sigma = noise_sigma(values);
+    if sigma == 0.0 {
+        return Some((raw, Some(0.0)));
+    }
+    let lo = i_max.saturating_sub(PEAK_FIT_HALF_WIDTH);
+    let hi = (i_max + PEAK_FIT_HALF_WIDTH + 1).min(values.len());
+    // A record too coarse for a full window around its maximum (a hand-made table of a few
+    // rows) has no noise to fit away: its maximum is what it says.
+    if hi - lo < 2 * PEAK_FIT_HALF_WIDTH + 1 {
+        return Some((raw, None));
+    }
+    let t0 = times_s[i_max];
+    let span = (times_s[hi - 1] - times_s[lo]).max(f64::MIN_POSITIVE);
+    // y = a + b u + c u^2 with u = (t - t0)/span, for a well-conditioned 3 x 3 system.
+    let mut xtx = nalgebra::Matrix3::<f64>::zeros();
+    let mut xty = nalgebra::Vector3::<f64>::zeros();
+    for i in lo..hi {
+        let u = (times_s[i] - t0) / span;
+        let row = nalgebra::Vector3::new(1.0, u, u * u);
+        xtx += row * row.transpose();
+        xty += row * values[i];
+    }
+    let inv = xtx.try_inverse()?;
+    let coef = inv * xty;
+    let (a, b, c) = (coef[0], coef[1], coef[2]);
+    let u_vertex = -b / (2.0 * c);
+    let (u_lo, u_hi) = ((times_s[lo] - t0) / span, (times_s[hi - 1] - t0) / span);
+    if !(c < 0.0 && u_vertex >= u_lo && u_vertex <= u_hi) {
+        return Some((raw, None));
+    }
+    let peak = a - b * b / (4.0 * c);
+    let grad = nalgebra::Vector3::new(1.0, -b / (2.0 * c), b * b / (4.0 * c * c));
+    let var = sigma * sigma * (grad.transpose() * inv * grad)[(0, 0)];
+    Some((peak, Some(var.max(0.0).sqrt())))
+}
+
 fn max_of(values: &[f64]) -> Option<f64> {
     values.iter().copied().filter(|v| v.is_finite()).fold(None, |m, v| Some(m.map_or(v, |m: f64| m.max(v))))
 }
@@ -159,29 +224,42 @@ fn percent(sim: Option<f64>, meas: Option<f64>) -> Option<f64> {
 ///   x_pack_m(t_E2) if that column exists (until E2 the pins hold the pack, so the piston's
 ///   travel is compression).
 pub fn percent_table(run: &RunData, summary: &[Entry], m: &MeasuredData) -> Vec<PercentRow> {
-    let meas_max = |col: &str| m.run.channel(col).and_then(|c| max_of(&c.values));
+    let meas_peak = |col: &str| m.run.channel(col).and_then(|c| fitted_peak(&c.times_s, &c.values));
     let sim_peak = |summary_name: &str, channel: &str| {
         summary_value(summary, summary_name).or_else(|| run.channel(channel).and_then(|c| max_of(&c.series.values)))
     };
     let row = |quantity, unit, sim: Option<f64>, col: &str, how: &str| {
-        let meas = meas_max(col);
+        let fitted = meas_peak(col);
+        let (meas, meas_se) = (fitted.map(|f| f.0), fitted.and_then(|f| f.1));
         let mut note = how.to_string();
         if meas.is_none() {
             note = format!("n/a: {} has no `{col}` column", m.label);
         } else if sim.is_none() {
             note = "n/a: the archive has no such value".into();
         }
-        PercentRow { quantity, unit, simulated: sim, measured: meas, diff_percent: percent(sim, meas), note }
+        PercentRow {
+            quantity,
+            unit,
+            simulated: sim,
+            measured: meas,
+            measured_se: meas_se,
+            diff_percent: percent(sim, meas),
+            note,
+        }
     };
+    // The load cell reads the tared mount load (docs/measured-data.md), not the kinematic
+    // reaction force /summary/force_max is the peak of: the simulated peak is that channel's.
+    let force_channel = crate::io::measured::archive_channel_for("force_n").unwrap_or("mount_load");
+    let curve_peak = |channel: &str| run.channel(channel).and_then(|c| max_of(&c.series.values));
     let mut rows = vec![
-        row("GG peak pressure", "Pa", sim_peak("p_gg_max", "p_gg"), "p_gg_pa", "maximum of p_gg / p_gg_pa"),
-        row("Plenum peak pressure", "Pa", sim_peak("p_pl_max", "p_pl"), "p_pl_pa", "maximum of p_pl / p_pl_pa"),
+        row("GG peak pressure", "Pa", sim_peak("p_gg_max", "p_gg"), "p_gg_pa", "maximum of p_gg / fitted peak of p_gg_pa"),
+        row("Plenum peak pressure", "Pa", sim_peak("p_pl_max", "p_pl"), "p_pl_pa", "maximum of p_pl / fitted peak of p_pl_pa"),
         row(
-            "Maximum reaction force",
+            "Maximum mount load",
             "N",
-            sim_peak("force_max", "reaction_force"),
+            curve_peak(force_channel),
             "force_n",
-            "maximum of reaction_force / force_n",
+            &format!("maximum of {force_channel} (the tared mount load) / fitted peak of force_n"),
         ),
     ];
 
@@ -214,6 +292,7 @@ pub fn percent_table(run: &RunData, summary: &[Entry], m: &MeasuredData) -> Vec<
         unit: "m",
         simulated: sim_c,
         measured: meas_c,
+        measured_se: None,
         diff_percent: percent(sim_c, meas_c),
         note: if sim_c.is_none() { "n/a: the archive has no /summary/compression_at_break".into() } else { note },
     });
@@ -261,7 +340,15 @@ fn exit_velocity_row(run: &RunData, summary: &[Entry], m: &MeasuredData) -> Perc
         },
     };
     let note = if simulated.is_none() { "n/a: in the run the pack did not leave the tube".to_string() } else { how };
-    PercentRow { quantity, unit: "m/s", simulated, measured, diff_percent: percent(simulated, measured), note }
+    PercentRow {
+        quantity,
+        unit: "m/s",
+        simulated,
+        measured,
+        measured_se: None,
+        diff_percent: percent(simulated, measured),
+        note,
+    }
 }
 
 /// The first time the sampled curve reaches `level` from below, linearly interpolated.
@@ -462,7 +549,7 @@ fn sections(c: &Contents) -> Vec<(String, String, Table)> {
     for (m, rows) in &c.measured {
         out.push((
             format!("Simulation vs measurement: {}", m.label),
-            "Difference = (simulated - measured) / measured * 100 %.".into(),
+            "Difference = (simulated - measured) / measured * 100 %. Measured peaks are the vertex of a least-squares parabola over the 31 samples around the raw maximum, ± its standard error from the noise estimated from the data.".into(),
             Table {
                 head: vec!["quantity", "unit", "simulated", "measured", "difference", "how"],
                 rows: rows
@@ -473,7 +560,10 @@ fn sections(c: &Contents) -> Vec<(String, String, Table)> {
                             r.quantity.to_string(),
                             unit.to_string(),
                             opt_num(r.simulated, k),
-                            opt_num(r.measured, k),
+                            match (r.measured, r.measured_se) {
+                                (Some(v), Some(se)) if se > 0.0 => format!("{} ± {}", fmt_num(v / k), fmt_num(se / k)),
+                                _ => opt_num(r.measured, k),
+                            },
                             opt_pct(r.diff_percent),
                             r.note.clone(),
                         ]
@@ -727,7 +817,9 @@ mod tests {
         let by = |q: &str| rows.iter().find(|r| r.quantity.starts_with(q)).unwrap();
         let close = |a: Option<f64>, b: f64| (a.unwrap() - b).abs() < 1e-9 * b.abs().max(1.0);
         assert!(close(by("GG peak").diff_percent, 7.004416666666667));
-        assert!(close(by("Maximum reaction").diff_percent, 25.0));
+        // The load cell's column against the run's tared mount load, not the reaction force.
+        assert!(close(by("Maximum mount load").diff_percent, 25.0));
+        assert!(by("Maximum mount load").note.contains("maximum of mount_load (the tared mount load)"));
         assert!(close(by("Compressibility").measured, 0.0025));
         assert!(close(by("Compressibility").diff_percent, -20.0));
         assert!(close(by("Ejection").simulated, 32.0));
@@ -812,5 +904,54 @@ mod tests {
         assert_eq!(fmt_num(-1.5e-7), "-1.5e-7");
         assert_eq!(fmt_num(0.0), "0");
         assert_eq!(with_display(3.0e7, "Pa"), "3e7 (30 MPa)");
+    }
+
+    #[test]
+    fn force_n_is_held_against_the_mount_load() {
+        assert_eq!(crate::io::measured::archive_channel_for("force_n"), Some("mount_load"));
+    }
+
+    /// A noisy parabolic peak sampled at 100 kHz: its raw maximum is biased high by the noise,
+    /// the local fit recovers the true peak within its standard error.
+    #[test]
+    fn a_noisy_peak_is_fitted_not_taken_at_its_largest_sample() {
+        use rand_chacha::rand_core::SeedableRng;
+        use rand_distr::{Distribution, StandardNormal};
+        let (true_peak, t_peak, sigma) = (30e6, 5.003e-3, 0.3e6);
+        let mut raw_bias = 0.0;
+        let mut within = 0;
+        let seeds = 20;
+        for seed in 0..seeds {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let times: Vec<f64> = (0..1000).map(|k| k as f64 * 1e-5).collect();
+            // A Gaussian pulse 1 ms wide: parabolic within the 0.3 ms window around its top.
+            let values: Vec<f64> = times
+                .iter()
+                .map(|t| {
+                    let z: f64 = StandardNormal.sample(&mut rng);
+                    true_peak * (-((t - t_peak) / 1e-3).powi(2)).exp() + sigma * z
+                })
+                .collect();
+            let raw = values.iter().copied().fold(f64::MIN, f64::max);
+            let (peak, se) = fitted_peak(&times, &values).unwrap();
+            let se = se.expect("a standard error for noisy data");
+            // The noise estimate from the data is the noise put in, to 10 %.
+            assert!((noise_sigma(&values) / sigma - 1.0).abs() < 0.1, "{}", noise_sigma(&values));
+            raw_bias += (raw - true_peak) / seeds as f64;
+            if (peak - true_peak).abs() <= 2.0 * se {
+                within += 1;
+            }
+            assert!(se < sigma, "the fit averages the noise: {se} vs {sigma}");
+        }
+        // The largest of ~30 noisy samples near the top is about 2 sigma high.
+        assert!(raw_bias > 1.5 * sigma, "raw maxima biased by {raw_bias} Pa");
+        assert!(within >= 17, "fitted within 2 standard errors in {within} of {seeds}");
+        // Noise-free data: the vertex itself, with no error to speak of.
+        let times: Vec<f64> = (0..100).map(|k| k as f64 * 1e-5).collect();
+        let clean: Vec<f64> = times.iter().map(|t| 1.0 - 1e6 * (t - 5.03e-4).powi(2)).collect();
+        let (peak, se) = fitted_peak(&times, &clean).unwrap();
+        // (The sigma estimate of a noise-free curve is its curvature times dt^2: small, not 0.)
+        assert!((peak - 1.0).abs() < 1e-9 && se.unwrap() < 1e-4, "{peak} ± {se:?}");
+        assert!(clean.iter().copied().fold(f64::MIN, f64::max) < 1.0 - 1e-6, "the samples miss the vertex");
     }
 }
