@@ -126,7 +126,7 @@ enum Command {
     /// Simulate one firing: print the event table and key metrics; with -o, write an HDF5 archive.
     ///
     /// The run ends at E4 vent complete (a closed bomb: when, after grain burnout, the gas
-    /// generator has fallen to the tank pressure). A run whose end time comes first is
+    /// generator has fallen to the tank pressure within numerics.E4_tol). A run whose end time comes first is
     /// incomplete: its summary names the events it missed and pdd exits with code 5; a
     /// mass or energy residual beyond its bound exits with code 4 (the summary and the archive
     /// are written all the same, marked). The output path is checked before the run.
@@ -962,7 +962,7 @@ fn sensitivity(
 ) -> ExitCode {
     use pddsim::workflows::sensitivity as sens;
     let input =
-        read_input(config).and_then(|(text, source)| pddsim::workflows::check::load_edited(&text, &source, set));
+        read_input(config).and_then(|(text, source)| load_warned(&text, &source, set));
     let input = match input {
         Ok(x) => x,
         Err(e) => return input_error(e),
@@ -1002,6 +1002,16 @@ fn sensitivity(
     ExitCode::SUCCESS
 }
 
+/// `check::load_edited`, then a warning on stderr for each value outside its plausible range
+/// (once per parameter; the run goes ahead).
+fn load_warned(text: &str, source: &str, set: &[String]) -> Result<pddsim::workflows::check::EditedInput, String> {
+    let input = pddsim::workflows::check::load_edited(text, source, set)?;
+    for w in input.config.implausible() {
+        eprintln!("warning: {w}");
+    }
+    Ok(input)
+}
+
 fn read_input(config: &Option<PathBuf>) -> Result<(String, String), String> {
     match config {
         None => Ok((REFERENCE_JSON.to_string(), REFERENCE_SOURCE.to_string())),
@@ -1027,7 +1037,7 @@ fn check_in_schema_range(option: &str, path: &str, v: Option<f64>) -> Result<(),
 
 fn run(config: &Option<PathBuf>, output: Option<PathBuf>, args: &RunArgs) -> ExitCode {
     let input =
-        read_input(config).and_then(|(text, source)| pddsim::workflows::check::load_edited(&text, &source, &args.set));
+        read_input(config).and_then(|(text, source)| load_warned(&text, &source, &args.set));
     let mut input = match input {
         Ok(x) => x,
         Err(e) => return input_error(e),
@@ -1152,7 +1162,7 @@ struct SynthArgs {
     /// Constant offset of a channel, e.g. force_n=-150N (repeatable)
     #[arg(long, value_name = "CHANNEL=VALUE[UNIT]", allow_hyphen_values = true)]
     offset: Vec<String>,
-    /// Time from the firing command to the recorder's zero, s (events appear this much earlier)
+    /// Time from the firing command to the recorder's zero, s (events appear this much earlier); negative: the recorder started before the firing command (a note says so)
     #[arg(long, value_name = "S", default_value_t = 0.0, allow_negative_numbers = true)]
     trigger_offset: f64,
     /// Record before the recorder's zero, s (rounded to whole samples)
@@ -1212,7 +1222,7 @@ fn synth_options(args: &SynthArgs) -> Result<pddsim::workflows::synth::SynthOpti
 
 fn synth(config: &Option<PathBuf>, output: &std::path::Path, args: &SynthArgs) -> ExitCode {
     let input =
-        read_input(config).and_then(|(text, source)| pddsim::workflows::check::load_edited(&text, &source, &args.set));
+        read_input(config).and_then(|(text, source)| load_warned(&text, &source, &args.set));
     let input = match input {
         Ok(x) => x,
         Err(e) => return input_error(e),
@@ -1224,6 +1234,9 @@ fn synth(config: &Option<PathBuf>, output: &std::path::Path, args: &SynthArgs) -
     // Before any work: a run is not lost to an output path that cannot be written.
     if let Err(e) = pddsim::io::output_path::check_file("-o", output) {
         return input_error(e);
+    }
+    for note in pddsim::workflows::synth::notes(&options) {
+        eprintln!("note: {note}");
     }
     let record = match pddsim::workflows::synth::synthesize(&input.config, &options) {
         Ok(r) => r,
@@ -1277,6 +1290,11 @@ fn check(
                 eprintln!("not written: {}", out.display());
             }
             return code;
+        }
+        if let Ok(input) = pddsim::workflows::check::load_edited(&text, &source, set) {
+            for w in input.config.implausible() {
+                outln!("warning: {w}");
+            }
         }
         outln!("{source}: valid");
         if let Some((out, meta)) = write {
@@ -1447,7 +1465,7 @@ fn main() -> ExitCode {
         }
         Command::Discrepancy { config, measured, output, fit, candidates, channels, set, rtol, max_effects } => {
             let input = read_input(&config)
-                .and_then(|(text, source)| pddsim::workflows::check::load_edited(&text, &source, &set));
+                .and_then(|(text, source)| load_warned(&text, &source, &set));
             let input = match input {
                 Ok(x) => x,
                 Err(e) => return input_error(e),
@@ -1519,7 +1537,7 @@ fn main() -> ExitCode {
             max_iterations,
         } => {
             let input = read_input(&config)
-                .and_then(|(text, source)| pddsim::workflows::check::load_edited(&text, &source, &set));
+                .and_then(|(text, source)| load_warned(&text, &source, &set));
             let input = match input {
                 Ok(x) => x,
                 Err(e) => return input_error(e),
@@ -1760,6 +1778,9 @@ fn montecarlo(
         Ok(p) => p,
         Err(e) => return input_error(e),
     };
+    for w in plan.warnings() {
+        eprintln!("warning: {w}");
+    }
     let campaign = match plan.run(threads, &interrupt_token()) {
         Ok(c) => c,
         Err(e) => return input_error(e),
