@@ -149,6 +149,8 @@ enum Command {
         /// Take the test conditions from a measured CSV's header (# temperature_c, # initiators, ...; docs/measured-data.md), after --set; the overrides are printed
         #[arg(long, value_name = "TEST.csv")]
         conditions_from: Option<PathBuf>,
+        #[command(flatten)]
+        read: MeasuredReadArgs,
     },
     /// A synthetic firing of a device, written as a measured CSV (docs/synth.md).
     ///
@@ -292,6 +294,8 @@ enum Command {
         /// Compare an incomplete run too (it is still named); without it an incomplete run exits with code 5
         #[arg(long)]
         allow_incomplete: bool,
+        #[command(flatten)]
+        read: MeasuredReadArgs,
     },
     /// Figures of one or more runs: the thesis' six panels, as PNG and SVG.
     ///
@@ -324,6 +328,8 @@ enum Command {
         /// Output folder, created if missing [default: out/plots]
         #[arg(short, long, value_name = "DIR")]
         output: Option<PathBuf>,
+        #[command(flatten)]
+        read: MeasuredReadArgs,
     },
     /// The curves of a run archive as one CSV table, for spreadsheets or as measured data.
     ///
@@ -398,6 +404,8 @@ enum Command {
         /// Most iterations
         #[arg(long, default_value_t = 40)]
         max_iterations: usize,
+        #[command(flatten)]
+        read: MeasuredReadArgs,
     },
     /// Finds where a calibrated model and a measured firing still disagree, and names the missing physical effect.
     ///
@@ -447,6 +455,8 @@ enum Command {
         /// Most effects named together
         #[arg(long, default_value_t = 2)]
         max_effects: usize,
+        #[command(flatten)]
+        read: MeasuredReadArgs,
     },
     /// Monte Carlo dispersion: thousands of runs over manufacturing and environmental tolerances.
     ///
@@ -661,6 +671,8 @@ enum Command {
         /// Output folder
         #[arg(short, long, value_name = "DIR")]
         output: PathBuf,
+        #[command(flatten)]
+        read: MeasuredReadArgs,
     },
 }
 
@@ -832,9 +844,13 @@ fn compare(
     event_tol: f64,
     output: Option<PathBuf>,
     json: bool,
-    allow_incomplete: bool,
+    (allow_incomplete, read): (bool, &MeasuredReadArgs),
 ) -> ExitCode {
     use pddsim::workflows::compare::{compare, CompareOptions};
+    let read = match read.options() {
+        Ok(r) => r,
+        Err(e) => return input_error(e),
+    };
     use pddsim::workflows::montecarlo::{compare_archives, is_montecarlo_archive};
     let one_only = match (is_montecarlo_archive(reference), is_montecarlo_archive(other)) {
         (true, true) => return compare_montecarlo(reference, other, compare_archives(reference, other), json),
@@ -852,7 +868,7 @@ fn compare(
     // The values are checked (finite, >= 0, channels that exist) by `compare`, each error
     // naming its option.
     let mut opts =
-        CompareOptions { rtol, event_tol_s: event_tol, out_dir: output, allow_incomplete, ..CompareOptions::default() };
+        CompareOptions { rtol, event_tol_s: event_tol, out_dir: output, allow_incomplete, read, ..CompareOptions::default() };
     for a in atol {
         if let Err(e) = opts.add_atol_arg(a) {
             return input_error(e);
@@ -884,6 +900,24 @@ fn compare(
     }
 }
 
+/// How a command reads measured CSVs whose names or units are the test stand's own
+/// (docs/measured-data.md, "Column map and header units").
+#[derive(clap::Args, Clone, Default)]
+struct MeasuredReadArgs {
+    /// Map the file's column names onto the format's, FORMAT=FILE[UNIT], comma-separated; a unit in brackets is converted to SI, e.g. --columns time_s=Time[ms],p_gg_pa=PT-101[psi]
+    #[arg(long, value_name = "FORMAT=FILE[,...]")]
+    columns: Vec<String>,
+    /// Mend a measured file whose time or channel unit the checks against the device find certain (ms read as s, p_gg in psi, ...), and say so on stderr, instead of refusing it
+    #[arg(long)]
+    fix_units: bool,
+}
+
+impl MeasuredReadArgs {
+    fn options(&self) -> Result<pddsim::io::measured::ReadOptions, String> {
+        pddsim::io::measured::ReadOptions::from_args(&self.columns, self.fix_units)
+    }
+}
+
 /// The options of `pdd run` besides the input and the output.
 struct RunArgs {
     set: Vec<String>,
@@ -897,6 +931,7 @@ struct RunArgs {
     json: bool,
     flight: bool,
     conditions_from: Option<PathBuf>,
+    read: MeasuredReadArgs,
 }
 
 /// The device file's text and name (the embedded reference without a file).
@@ -984,7 +1019,7 @@ fn run(config: &Option<PathBuf>, output: Option<PathBuf>, args: &RunArgs) -> Exi
         Err(e) => return input_error(e),
     };
     if let Some(csv) = &args.conditions_from {
-        if let Err(e) = apply_measured_conditions(&mut input, csv) {
+        if let Err(e) = apply_measured_conditions(&mut input, csv, &args.read) {
             return input_error(e);
         }
     }
@@ -1070,10 +1105,23 @@ fn run(config: &Option<PathBuf>, output: Option<PathBuf>, args: &RunArgs) -> Exi
 fn apply_measured_conditions(
     input: &mut pddsim::workflows::check::EditedInput,
     csv: &std::path::Path,
+    read: &MeasuredReadArgs,
 ) -> Result<(), pddsim::workflows::Error> {
+    use pddsim::io::measured;
     use pddsim::workflows::conditions::{apply_conditions, describe, kind_note};
-    let measured = pddsim::io::measured::read(csv)?;
+    use pddsim::workflows::measured_checks as checks;
+    let read = read.options().map_err(|reason| pddsim::workflows::Error::BadOption {
+        option: "--columns",
+        value: read.columns.join(","),
+        reason,
+    })?;
+    let (text, name) = measured::read_text(csv)?;
+    let (mut measured, sample_lines, mut notes) = measured::MeasuredRun::parse_raw(&text, &name, &read)?;
     let overrides = apply_conditions(&mut input.config, &measured)?;
+    // The data are checked against the device at the test's conditions before the run.
+    checks::check_and_mend(&mut measured, &checks::Expectation::of_config(&input.config), read.fix_units, &mut notes)?;
+    measured::check_units(&measured, &sample_lines)?;
+    checks::say(&notes);
     if let Some(note) = kind_note(&input.config, &measured) {
         eprintln!("note: {note}");
     }
@@ -1255,13 +1303,17 @@ fn main() -> ExitCode {
         Command::Bench { config, output, repeats, no_flight, montecarlo_runs } => {
             bench(&config, &output, repeats, no_flight, montecarlo_runs)
         }
-        Command::Compare { reference, other, rtol, atol, event_tol, output, json, allow_incomplete } => {
-            compare(&reference, &other, rtol, &atol, event_tol, output, json, allow_incomplete)
+        Command::Compare { reference, other, rtol, atol, event_tol, output, json, allow_incomplete, read } => {
+            compare(&reference, &other, rtol, &atol, event_tol, output, json, (allow_incomplete, &read))
         }
-        Command::Plot { runs, measured, channel, output } => {
+        Command::Plot { runs, measured, channel, output, read } => {
             let default_dir = output.is_none();
             let out_dir = output.unwrap_or_else(|| PathBuf::from(PLOT_DIR_DEFAULT));
-            let opts = pddsim::workflows::plot::PlotOptions { measured, channels: channel, out_dir };
+            let read = match read.options() {
+                Ok(r) => r,
+                Err(e) => return input_error(e),
+            };
+            let opts = pddsim::workflows::plot::PlotOptions { measured, channels: channel, out_dir, read };
             let montecarlo: Vec<&PathBuf> =
                 runs.iter().filter(|r| pddsim::workflows::montecarlo::is_montecarlo_archive(r)).collect();
             let plotted = match (montecarlo.as_slice(), runs.len()) {
@@ -1319,7 +1371,7 @@ fn main() -> ExitCode {
                 Err(e) => input_error(e),
             }
         }
-        Command::Report { run, measured, output } if pddsim::workflows::montecarlo::is_montecarlo_archive(&run) => {
+        Command::Report { run, measured, output, .. } if pddsim::workflows::montecarlo::is_montecarlo_archive(&run) => {
             if !measured.is_empty() {
                 return input_error(format!(
                     "{}: a Monte Carlo archive is reported on its own; --measured is for a run archive",
@@ -1331,8 +1383,12 @@ fn main() -> ExitCode {
                 Err(e) => input_error(e),
             }
         }
-        Command::Report { run, measured, output } => {
-            let opts = pddsim::workflows::report::ReportOptions { measured, out_dir: output };
+        Command::Report { run, measured, output, read } => {
+            let read = match read.options() {
+                Ok(r) => r,
+                Err(e) => return input_error(e),
+            };
+            let opts = pddsim::workflows::report::ReportOptions { measured, out_dir: output, read };
             match pddsim::workflows::report::report(&run, &opts) {
                 Ok(out) => report_written(&out.html, &out.markdown, &out.figures, out.warning.as_deref()),
                 Err(e) => input_error(e),
@@ -1352,9 +1408,22 @@ fn main() -> ExitCode {
             json,
             flight,
             conditions_from,
+            read,
         } => {
-            let args =
-                RunArgs { set, rtol, atol, solver, dt, dt_flight, t_end, time_limit, json, flight, conditions_from };
+            let args = RunArgs {
+                set,
+                rtol,
+                atol,
+                solver,
+                dt,
+                dt_flight,
+                t_end,
+                time_limit,
+                json,
+                flight,
+                conditions_from,
+                read,
+            };
             run(&config, output, &args)
         }
         Command::Montecarlo { config, dispersion, runs, seed, shard, set, rtol, solver, threads, json, output } => {
@@ -1384,7 +1453,11 @@ fn main() -> ExitCode {
             let meta = pddsim::workflows::check::WriteMeta { name, description, sources: source };
             check(&config, &set, write.as_deref().map(|out| (out, &meta)))
         }
-        Command::Discrepancy { config, measured, output, fit, candidates, channels, set, rtol, max_effects } => {
+        Command::Discrepancy { config, measured, output, fit, candidates, channels, set, rtol, max_effects, read } => {
+            let read = match read.options() {
+                Ok(r) => r,
+                Err(e) => return input_error(e),
+            };
             let input = read_input(&config)
                 .and_then(|(text, source)| pddsim::workflows::check::load_edited(&text, &source, &set));
             let input = match input {
@@ -1411,6 +1484,7 @@ fn main() -> ExitCode {
                 channels: (!channels.is_empty()).then_some(channels),
                 rtol,
                 max_effects,
+                read,
                 ..Default::default()
             };
             let command_line = std::env::args().collect::<Vec<_>>().join(" ");
@@ -1451,7 +1525,12 @@ fn main() -> ExitCode {
             no_trigger_offset,
             no_channel_offsets,
             max_iterations,
+            read,
         } => {
+            let read = match read.options() {
+                Ok(r) => r,
+                Err(e) => return input_error(e),
+            };
             let input = read_input(&config)
                 .and_then(|(text, source)| pddsim::workflows::check::load_edited(&text, &source, &set));
             let input = match input {
@@ -1471,6 +1550,7 @@ fn main() -> ExitCode {
                 fit_channel_offsets: !no_channel_offsets,
                 rtol,
                 max_iterations,
+                read,
                 ..Default::default()
             };
             let command_line = std::env::args().collect::<Vec<_>>().join(" ");

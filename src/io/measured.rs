@@ -231,6 +231,19 @@ pub enum ErrorKind {
         value: f64,
         message: String,
     },
+    /// A header cell that names no column, with the plain reason (trailing comma, upper
+    /// case, a typo and its did-you-mean, an empty name, a unit that is not known).
+    BadHeader {
+        message: String,
+    },
+    /// `--columns` names a column the header does not have, or cannot be read.
+    ColumnMap {
+        message: String,
+    },
+    /// The file disagrees with the device it is held against (`workflows::measured_checks`).
+    Device {
+        message: String,
+    },
 }
 
 /// An error reading measured data: file, line (1-based), column, and what.
@@ -295,6 +308,9 @@ impl fmt::Display for MeasuredError {
                 write!(f, "`# {key}:` given twice (first at line {first_line})")
             }
             ErrorKind::Unit { message, .. } => f.write_str(message),
+            ErrorKind::BadHeader { message } | ErrorKind::ColumnMap { message } | ErrorKind::Device { message } => {
+                f.write_str(message)
+            }
         }
     }
 }
@@ -383,7 +399,28 @@ struct Pending {
 impl MeasuredRun {
     /// Parses CSV `text`; `source_name` names it in errors (usually the file path).
     pub fn parse(text: &str, source_name: &str) -> Result<Self> {
+        let (run, lines, _) = Self::parse_raw(text, source_name, &ReadOptions::default())?;
+        check_units(&run, &lines)?;
+        Ok(run)
+    }
+
+    /// Parses CSV `text` with a column map and header units (converted to SI); returns the
+    /// run and one line per conversion or mapping applied, for the user to see.
+    pub fn parse_with(text: &str, source_name: &str, options: &ReadOptions) -> Result<(Self, Vec<String>)> {
+        let (run, lines, notes) = Self::parse_raw(text, source_name, options)?;
+        check_units(&run, &lines)?;
+        Ok((run, notes))
+    }
+
+    /// The parse without the unit plausibility check; also the lines of each channel's
+    /// samples, for [`check_units`] to point at.
+    pub fn parse_raw(
+        text: &str,
+        source_name: &str,
+        options: &ReadOptions,
+    ) -> Result<(Self, Vec<Vec<usize>>, Vec<String>)> {
         let p = Parser { file: source_name };
+        let mut notes = Vec::new();
         let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         let mut meta: BTreeMap<String, String> = BTreeMap::new();
         let mut meta_line: BTreeMap<String, usize> = BTreeMap::new();
@@ -436,18 +473,12 @@ impl MeasuredRun {
         };
 
         let names: Vec<&str> = header.split(',').map(str::trim).collect();
-        if names[0] != TIME_COLUMN {
-            return Err(p.err(header_line, Some(names[0]), ErrorKind::MissingTime { found: names[0].into() }));
-        }
-        let mut pending: Vec<Pending> = Vec::new();
-        for (i, name) in names.iter().enumerate().skip(1) {
-            if let Some(first) = names[..i].iter().position(|n| n == name) {
-                return Err(p.err(header_line, Some(name), ErrorKind::DuplicateColumn { first_column: first + 1 }));
-            }
-            let info = channel_info(name)
-                .ok_or_else(|| p.err(header_line, Some(name), ErrorKind::UnknownColumn { name: (*name).into() }))?;
-            pending.push(Pending { info, times: Vec::new(), values: Vec::new(), lines: Vec::new() });
-        }
+        let layout = resolve_header(&p, header_line, &names, options, &mut notes)?;
+        let mut pending: Vec<Pending> = layout
+            .channels
+            .iter()
+            .map(|c| Pending { info: c.info, times: Vec::new(), values: Vec::new(), lines: Vec::new() })
+            .collect();
         if pending.is_empty() {
             return Err(p.err(header_line, None, ErrorKind::NoChannels));
         }
@@ -479,10 +510,11 @@ impl MeasuredRun {
             if cells.len() != names.len() {
                 return Err(p.err(n, None, ErrorKind::FieldCount { expected: names.len(), found: cells.len() }));
             }
-            if cells[0].is_empty() {
+            let time_cell = cells[layout.time.cell];
+            if time_cell.is_empty() {
                 return Err(p.err(n, Some(TIME_COLUMN), ErrorKind::MissingTimeValue));
             }
-            let t = parse_num(n, TIME_COLUMN, cells[0])?;
+            let t = layout.time.to_si(parse_num(n, TIME_COLUMN, time_cell)?);
             if let Some((prev, prev_line)) = last_time {
                 if t < prev {
                     return Err(p.err(
@@ -494,11 +526,12 @@ impl MeasuredRun {
             }
             last_time = Some((t, n));
             rows += 1;
-            for (ch, cell) in pending.iter_mut().zip(&cells[1..]) {
+            for (ch, col) in pending.iter_mut().zip(&layout.channels) {
+                let cell = cells[col.unit.cell];
                 if cell.is_empty() {
                     continue;
                 }
-                let v = parse_num(n, ch.info.name, cell)?;
+                let v = col.unit.to_si(parse_num(n, ch.info.name, cell)?);
                 if ch.times.last() == Some(&t) {
                     // The repeated time is the mistake (a duplicated row), not the value.
                     return Err(p.err(
@@ -520,10 +553,8 @@ impl MeasuredRun {
             return Err(p.err(header_line, None, ErrorKind::NoRows));
         }
 
-        for ch in &pending {
-            check_unit(&p, ch)?;
-        }
-        Ok(MeasuredRun {
+        let lines = pending.iter().map(|c| c.lines.clone()).collect();
+        let run = MeasuredRun {
             source: source_name.to_string(),
             meta,
             channels: pending
@@ -535,19 +566,13 @@ impl MeasuredRun {
                     values: c.values,
                 })
                 .collect(),
-        })
+        };
+        Ok((run, lines, notes))
     }
 
     /// Reads and parses a CSV file.
     pub fn read(path: impl AsRef<Path>) -> Result<Self> {
-        let path = path.as_ref();
-        let name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| MeasuredError {
-            file: name.clone(),
-            line: None,
-            column: None,
-            kind: Box::new(ErrorKind::Io(e)),
-        })?;
+        let (text, name) = read_text(path.as_ref())?;
         Self::parse(&text, &name)
     }
 
@@ -673,6 +698,254 @@ impl MeasuredRun {
     }
 }
 
+/// A file's text and the name errors give it.
+pub fn read_text(path: &Path) -> Result<(String, String)> {
+    let name = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| MeasuredError {
+        file: name.clone(),
+        line: None,
+        column: None,
+        kind: Box::new(ErrorKind::Io(e)),
+    })?;
+    Ok((text, name))
+}
+
+/// How a file whose names or units are not the format's own is read: the column map of
+/// `--columns` and the mending of `--fix-units`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ReadOptions {
+    /// (format column, the file's header name), e.g. (`p_gg_pa`, `PT-101[psi]`); a unit in
+    /// brackets or parentheses after the file's name says what the column is in.
+    pub columns: Vec<(String, String)>,
+    /// Apply the unit fix that the checks against the device find certain, and say so,
+    /// instead of refusing (`workflows::measured_checks`).
+    pub fix_units: bool,
+}
+
+impl ReadOptions {
+    /// From `--columns` entries (`FORMAT=FILE`, comma-separated) and `--fix-units`.
+    pub fn from_args(columns: &[String], fix_units: bool) -> std::result::Result<Self, String> {
+        let mut map: Vec<(String, String)> = Vec::new();
+        for entry in columns.iter().flat_map(|c| c.split(',')).map(str::trim).filter(|e| !e.is_empty()) {
+            let Some((target, source)) = entry.split_once('=') else {
+                return Err(format!(
+                    "--columns {entry}: expected FORMAT=FILE, e.g. --columns time_s=Time,p_gg_pa=PT-101[psi]"
+                ));
+            };
+            let (target, source) = (target.trim(), source.trim());
+            if target != TIME_COLUMN && channel_info(target).is_none() {
+                let names = std::iter::once(TIME_COLUMN).chain(CHANNELS.iter().map(|c| c.name));
+                let hint = crate::config::suggest(target, names.clone())
+                    .map(|s| format!(" (did you mean `{s}`?)"))
+                    .unwrap_or_default();
+                return Err(format!(
+                    "--columns {entry}: `{target}` is not a column of the format{hint}; the columns are {}",
+                    names.collect::<Vec<_>>().join(", ")
+                ));
+            }
+            if source.is_empty() {
+                return Err(format!("--columns {entry}: the file's column name after `=` is empty"));
+            }
+            if let Some((t, _)) = map.iter().find(|(t, _)| t == target) {
+                return Err(format!("--columns {entry}: `{t}` is mapped twice"));
+            }
+            map.push((target.to_string(), source.to_string()));
+        }
+        Ok(Self { columns: map, fix_units })
+    }
+}
+
+/// One column's unit as read: SI = value * factor + offset.
+#[derive(Debug, Clone, Copy)]
+struct CellUnit {
+    cell: usize,
+    factor: f64,
+    offset: f64,
+}
+
+impl CellUnit {
+    fn to_si(self, v: f64) -> f64 {
+        v * self.factor + self.offset
+    }
+}
+
+struct ColumnLayout {
+    info: &'static ChannelInfo,
+    unit: CellUnit,
+}
+
+struct Layout {
+    time: CellUnit,
+    channels: Vec<ColumnLayout>,
+}
+
+/// Units a data-acquisition export may give in its header, per quantity: (name, factor,
+/// offset) with SI = value * factor + offset.
+fn units_of(quantity: Option<Quantity>) -> &'static [(&'static str, f64, f64)] {
+    match quantity {
+        None => &[("s", 1.0, 0.0), ("ms", 1e-3, 0.0), ("us", 1e-6, 0.0), ("µs", 1e-6, 0.0)],
+        Some(Quantity::Pressure) => &[
+            ("Pa", 1.0, 0.0),
+            ("kPa", 1e3, 0.0),
+            ("MPa", 1e6, 0.0),
+            ("bar", 1e5, 0.0),
+            ("mbar", 100.0, 0.0),
+            ("psi", PSI_PA, 0.0),
+        ],
+        Some(Quantity::Force) => &[("N", 1.0, 0.0), ("kN", 1e3, 0.0), ("lbf", 4.448_221_615_260_5, 0.0)],
+        Some(Quantity::Velocity) => &[("m/s", 1.0, 0.0), ("mm/s", 1e-3, 0.0), ("ft/s", 0.3048, 0.0)],
+        Some(Quantity::Displacement) => &[("m", 1.0, 0.0), ("mm", 1e-3, 0.0), ("cm", 1e-2, 0.0), ("in", 0.0254, 0.0)],
+        Some(Quantity::Temperature) => &[("K", 1.0, 0.0), ("degC", 1.0, 273.15), ("°C", 1.0, 273.15), ("C", 1.0, 273.15)],
+    }
+}
+
+/// Pa per psi (lbf/in2, exact from the inch and the pound-force).
+pub const PSI_PA: f64 = 6_894.757_293_168_361;
+
+/// `p_gg [psi]` -> (`p_gg`, Some(`psi`)); also `p_gg(psi)`, `p_gg (psi)`.
+fn split_unit(cell: &str) -> (&str, Option<&str>) {
+    for (open, close) in [('[', ']'), ('(', ')')] {
+        if let Some(inner) = cell.strip_suffix(close) {
+            if let Some(i) = inner.rfind(open) {
+                return (inner[..i].trim(), Some(inner[i + 1..].trim()));
+            }
+        }
+    }
+    (cell, None)
+}
+
+/// A column name with its unit suffix or without (`p_gg_pa`, `p_gg`, `force`); `time`
+/// and `time_s` for the time column (`None`).
+fn column_by_name(name: &str) -> Option<Option<&'static ChannelInfo>> {
+    if name == TIME_COLUMN || name == "time" {
+        return Some(None);
+    }
+    let short = |c: &str| -> String {
+        ["_m_s", "_pa", "_n", "_m", "_k"].iter().find_map(|s| c.strip_suffix(s)).unwrap_or(c).to_string()
+    };
+    CHANNELS.iter().find(|c| c.name == name || short(c.name) == name).map(Some)
+}
+
+/// Reads the header: which cell holds the time and which each channel, in what unit.
+fn resolve_header(p: &Parser<'_>, line: usize, names: &[&str], options: &ReadOptions, notes: &mut Vec<String>) -> Result<Layout> {
+    let bad = |column: Option<&str>, message: String| p.err(line, column, ErrorKind::BadHeader { message });
+    // Cells the column map claims, with their format column and the unit the map gives.
+    let mut mapped: Vec<Option<(&str, Option<&str>)>> = vec![None; names.len()];
+    for (target, source) in &options.columns {
+        let (sname, sunit) = split_unit(source);
+        let Some(i) = names.iter().position(|n| n == source).or_else(|| names.iter().position(|n| split_unit(n).0 == sname))
+        else {
+            let message = format!(
+                "--columns {target}={source}: the header has no column `{sname}` (its columns: {})",
+                names.join(", ")
+            );
+            return Err(p.err(line, None, ErrorKind::ColumnMap { message }));
+        };
+        if mapped[i].is_some() {
+            let message = format!("--columns maps column `{}` twice", names[i]);
+            return Err(p.err(line, None, ErrorKind::ColumnMap { message }));
+        }
+        let (_, hunit) = split_unit(names[i]);
+        let unit = match (sunit, hunit) {
+            (Some(a), Some(b)) if a != b && names[i] != source => {
+                let message =
+                    format!("--columns {target}={source}: the header gives column `{}` in `{b}`, the map in `{a}`", names[i]);
+                return Err(p.err(line, None, ErrorKind::ColumnMap { message }));
+            }
+            (a, b) => a.or(b),
+        };
+        mapped[i] = Some((target.as_str(), unit));
+    }
+
+    let mut time: Option<(usize, CellUnit)> = None;
+    let mut channels: Vec<ColumnLayout> = Vec::new();
+    let mut seen: Vec<(&str, usize)> = Vec::new();
+    for (i, cell) in names.iter().enumerate() {
+        let (format_name, unit, info) = if let Some((target, unit)) = mapped[i] {
+            let info = column_by_name(target).unwrap_or(None);
+            (target, unit, info)
+        } else {
+            if cell.is_empty() {
+                let message = if i + 1 == names.len() && i > 0 {
+                    format!("the header ends with a comma: column {} has no name (remove the trailing comma)", i + 1)
+                } else {
+                    format!("column {} of the header has no name", i + 1)
+                };
+                return Err(bad(None, message));
+            }
+            let (name, unit) = split_unit(cell);
+            let Some(info) = column_by_name(name).filter(|_| unit.is_some() || channel_info(name).is_some() || name == TIME_COLUMN) else {
+                if i == 0 && unit.is_none() {
+                    return Err(p.err(line, Some(cell), ErrorKind::MissingTime { found: (*cell).into() }));
+                }
+                let lower = name.to_lowercase();
+                if lower != name && column_by_name(&lower).is_some() {
+                    return Err(bad(Some(cell), format!("column names are lower case: `{name}` is `{lower}`")));
+                }
+                if unit.is_none() {
+                    if let Some(s) = crate::config::suggest(name, CHANNELS.iter().map(|c| c.name)) {
+                        return Err(bad(
+                            Some(cell),
+                            format!(
+                                "unknown column `{name}` (did you mean `{s}`?); allowed: {}",
+                                CHANNELS.map(|c| c.name).join(", ")
+                            ),
+                        ));
+                    }
+                    return Err(p.err(line, Some(cell), ErrorKind::UnknownColumn { name: (*cell).into() }));
+                }
+                return Err(bad(
+                    Some(cell),
+                    format!(
+                        "unknown column `{name}`; allowed: {} (or their short names p_gg, p_pl, force, ... with a unit,                          `p_gg [psi]`), or name it with --columns p_gg_pa={cell}",
+                        CHANNELS.map(|c| c.name).join(", ")
+                    ),
+                ));
+            };
+            (info.map_or(TIME_COLUMN, |c| c.name), unit, info)
+        };
+        if let Some((_, first)) = seen.iter().find(|(n, _)| *n == format_name) {
+            return Err(p.err(line, Some(cell), ErrorKind::DuplicateColumn { first_column: first + 1 }));
+        }
+        seen.push((format_name, i));
+        let quantity = info.map(|c| c.quantity);
+        let si = info.map_or("s", |c| c.unit);
+        let (factor, offset) = match unit {
+            None => (1.0, 0.0),
+            Some(u) => {
+                let table = units_of(quantity);
+                let Some(&(_, f, o)) = table.iter().find(|(n, _, _)| *n == u) else {
+                    let known: Vec<&str> = table.iter().map(|(n, _, _)| *n).collect();
+                    return Err(bad(
+                        Some(cell),
+                        format!("unit `{u}` of column `{cell}` is not known; for {format_name} use one of {}", known.join(", ")),
+                    ));
+                };
+                if u != si || *cell != format_name {
+                    let conversion = if u == si { String::new() } else { format!(" in {u}, converted to {si}") };
+                    notes.push(format!("{}: column `{cell}` read as {format_name}{conversion}", p.file));
+                }
+                (f, o)
+            }
+        };
+        if mapped[i].is_some() && unit.is_none() && *cell != format_name {
+            notes.push(format!("{}: column `{cell}` read as {format_name} ({si})", p.file));
+        }
+        let cu = CellUnit { cell: i, factor, offset };
+        match info {
+            None => time = Some((i, cu)),
+            Some(info) => channels.push(ColumnLayout { info, unit: cu }),
+        }
+    }
+    let Some((_, time)) = time else {
+        return Err(p.err(line, Some(names[0]), ErrorKind::MissingTime { found: names[0].into() }));
+    };
+    if time.cell != 0 && !options.columns.iter().any(|(t, _)| t == TIME_COLUMN) {
+        return Err(p.err(line, Some(names[0]), ErrorKind::MissingTime { found: names[0].into() }));
+    }
+    Ok(Layout { time, channels })
+}
+
 /// Parses CSV text; see [`MeasuredRun::parse`].
 pub fn parse(text: &str, source_name: &str) -> Result<MeasuredRun> {
     MeasuredRun::parse(text, source_name)
@@ -699,6 +972,18 @@ fn format_f64(v: f64) -> String {
     }
 }
 
+/// The plausibility check of every channel's peak in its SI unit (the ranges of
+/// [`CHANNELS`]); `lines[i]` are the file lines of channel `i`'s samples.
+pub fn check_units(run: &MeasuredRun, lines: &[Vec<usize>]) -> Result<()> {
+    let p = Parser { file: &run.source };
+    for (ch, lines) in run.channels.iter().zip(lines) {
+        let Some(info) = channel_info(&ch.name) else { continue };
+        let pending = Pending { info, times: Vec::new(), values: ch.values.clone(), lines: lines.clone() };
+        check_unit(&p, &pending)?;
+    }
+    Ok(())
+}
+
 fn check_unit(p: &Parser<'_>, ch: &Pending) -> Result<()> {
     let info = ch.info;
     let Some((i_peak, peak)) = ch.values.iter().map(|v| v.abs()).enumerate().max_by(|a, b| a.1.total_cmp(&b.1)) else {
@@ -718,8 +1003,8 @@ fn check_unit(p: &Parser<'_>, ch: &Pending) -> Result<()> {
     }
     if peak < lo {
         let guess = match info.quantity {
-            Quantity::Pressure if peak < 1e3 => "looks like MPa or bar, expected Pa",
-            Quantity::Pressure => "looks like kPa, expected Pa",
+            Quantity::Pressure if peak < 1e3 => "looks like MPa, bar or psi, expected Pa",
+            Quantity::Pressure => "looks like kPa or psi, expected Pa",
             Quantity::Force => "looks like kN, expected N",
             Quantity::Velocity => "implausibly slow for m/s (km/s?)",
             Quantity::Displacement | Quantity::Temperature => "implausibly small",

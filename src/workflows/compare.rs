@@ -103,6 +103,8 @@ pub struct CompareOptions {
     pub out_dir: Option<PathBuf>,
     /// Judge the curves even when a run is incomplete (it is still named).
     pub allow_incomplete: bool,
+    /// How a measured OTHER is read (`--columns`, `--fix-units`).
+    pub read: measured::ReadOptions,
 }
 
 impl Default for CompareOptions {
@@ -115,6 +117,7 @@ impl Default for CompareOptions {
             event_tol_s: 1e-5,
             out_dir: None,
             allow_incomplete: false,
+            read: Default::default(),
         }
     }
 }
@@ -539,7 +542,7 @@ struct OtherData {
     status: Option<RunStatus>,
 }
 
-fn other_curves(other: &Path) -> Result<OtherData, Error> {
+fn other_curves(other: &Path, reference: &RunData, read: &measured::ReadOptions) -> Result<OtherData, Error> {
     if is_hdf5_file(other)? {
         let run = RunData::load(other)?;
         check_time(other, "/timeseries/time", &run.time)?;
@@ -556,7 +559,10 @@ fn other_curves(other: &Path) -> Result<OtherData, Error> {
             .collect();
         return Ok(OtherData { kind: OtherKind::Archive, curves, events: run.events, status: run.status });
     }
-    let m: MeasuredRun = measured::read(other).map_err(|e| export_table_hint(other).unwrap_or(Error::Measured(e)))?;
+    let expectation = crate::workflows::measured_checks::Expectation::of_run(reference);
+    let (m, notes): (MeasuredRun, _) = crate::workflows::measured_checks::load(other, &expectation, read)
+        .map_err(|e| export_table_hint(other).unwrap_or(Error::Measured(e)))?;
+    crate::workflows::measured_checks::say(&notes);
     let mut curves = Vec::new();
     for ch in &m.channels {
         let Some(name) = archive_channel_for(&ch.name) else {
@@ -601,7 +607,7 @@ pub fn compare(reference: &Path, other: &Path, opts: &CompareOptions) -> Result<
     }
     let run = RunData::load(reference)?;
     check_time(reference, "/timeseries/time", &run.time)?;
-    let OtherData { kind: other_kind, curves, events: other_events, status: other_status } = other_curves(other)?;
+    let OtherData { kind: other_kind, curves, events: other_events, status: other_status } = other_curves(other, &run, &opts.read)?;
     opts.check_channels(
         reference,
         run.channels.keys().map(String::as_str).chain(curves.iter().map(|c| c.name.as_str())),

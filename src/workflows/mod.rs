@@ -18,6 +18,7 @@ pub mod converge;
 pub mod discrepancy;
 pub mod error;
 pub mod export;
+pub mod measured_checks;
 pub mod metrics;
 pub mod montecarlo;
 pub mod plot;

@@ -22,6 +22,8 @@ use crate::workflows::Error;
 pub struct ReportOptions {
     pub measured: Vec<PathBuf>,
     pub out_dir: PathBuf,
+    /// How the measured files are read (`--columns`, `--fix-units`).
+    pub read: crate::io::measured::ReadOptions,
 }
 
 /// The files `pdd report` wrote.
@@ -311,7 +313,7 @@ struct Contents {
     measured: Vec<(MeasuredData, Vec<PercentRow>)>,
 }
 
-fn read_contents(path: &Path, measured: &[PathBuf]) -> Result<Contents, Error> {
+fn read_contents(path: &Path, measured: &[PathBuf], read: &crate::io::measured::ReadOptions) -> Result<Contents, Error> {
     let run = RunData::load(path)?;
     let r = ArchiveReader::open(path)?;
     let opt_str = |p: &str| -> String {
@@ -339,7 +341,7 @@ fn read_contents(path: &Path, measured: &[PathBuf]) -> Result<Contents, Error> {
     let measured = measured
         .iter()
         .map(|p| {
-            let m = MeasuredData::load(p)?;
+            let m = MeasuredData::load_for(p, &run, read)?;
             let rows = percent_table(&run, &summary, &m);
             Ok((m, rows))
         })
@@ -622,7 +624,7 @@ fn markdown(c: &Contents) -> String {
 /// `pdd report RUN -o DIR`: writes `DIR/index.html`, `DIR/report.md` and the figure files.
 pub fn report(run: &Path, opts: &ReportOptions) -> Result<ReportOutput, Error> {
     plot::check_output_dir("-o", &opts.out_dir)?;
-    let c = read_contents(run, &opts.measured)?;
+    let c = read_contents(run, &opts.measured, &opts.read)?;
     let measured: Vec<MeasuredData> = c.measured.iter().map(|(m, _)| m.clone()).collect();
     let fig = overview_figure(std::slice::from_ref(&c.run), &measured);
     let svg = figure_svg(&fig)?;
@@ -645,7 +647,7 @@ pub fn report(run: &Path, opts: &ReportOptions) -> Result<ReportOutput, Error> {
 
 /// Convenience for callers that want the table without writing a report.
 pub fn percent_table_for(run: &Path, measured: &Path) -> Result<Vec<PercentRow>, Error> {
-    let c = read_contents(run, &[measured.to_path_buf()])?;
+    let c = read_contents(run, &[measured.to_path_buf()], &Default::default())?;
     Ok(c.measured.into_iter().next().map(|(_, rows)| rows).unwrap_or_default())
 }
 

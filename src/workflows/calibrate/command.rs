@@ -58,13 +58,23 @@ pub fn load_tests(
     base: &DeviceConfig,
     files: &[PathBuf],
     fit: &[String],
+    read: &measured::ReadOptions,
 ) -> Result<(Vec<TestInput>, Vec<String>), CommandError> {
     let mut tests = Vec::new();
     let mut lines = Vec::new();
     for (k, file) in files.iter().enumerate() {
-        let measured = measured::read(file).map_err(|e| CommandError::Input(e.to_string()))?;
+        let input = |e: measured::MeasuredError| CommandError::Input(e.to_string());
+        let (text, name) = measured::read_text(file).map_err(input)?;
+        let (mut measured, sample_lines, notes) = measured::MeasuredRun::parse_raw(&text, &name, read).map_err(input)?;
         let mut config = base.clone();
         let overrides = apply_conditions(&mut config, &measured)?;
+        // Against the device at the test's conditions, before any model run.
+        let mut notes = notes;
+        let expectation = crate::workflows::measured_checks::Expectation::of_config(&config);
+        crate::workflows::measured_checks::check_and_mend(&mut measured, &expectation, read.fix_units, &mut notes)
+            .map_err(input)?;
+        measured::check_units(&measured, &sample_lines).map_err(input)?;
+        lines.extend(notes);
         for o in &overrides {
             if fit.iter().any(|p| p == &o.path) {
                 return Err(CommandError::Input(format!(
@@ -182,7 +192,7 @@ pub fn run(
 ) -> Result<(String, Vec<PathBuf>), CommandError> {
     // The output folder is checked before any work.
     output::check_output_folder(out_dir)?;
-    let (tests, lines) = load_tests(base, files, &spec.fit)?;
+    let (tests, lines) = load_tests(base, files, &spec.fit, &spec.read)?;
     for l in &lines {
         progress(l);
     }

@@ -94,6 +94,8 @@ pub struct CalibrationSpec {
     pub taper_samples: f64,
     /// Relative finite-difference step in the transformed parameters.
     pub fd_step: f64,
+    /// How the measured files are read (`--columns`, `--fix-units`).
+    pub read: crate::io::measured::ReadOptions,
 }
 
 impl Default for CalibrationSpec {
@@ -108,6 +110,7 @@ impl Default for CalibrationSpec {
             window_margin_samples: 3.0,
             taper_samples: 3.0,
             fd_step: 1e-5,
+            read: Default::default(),
         }
     }
 }

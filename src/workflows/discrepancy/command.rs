@@ -97,7 +97,7 @@ pub fn run(
 ) -> Result<(DiscrepancyResult, String, Vec<PathBuf>), CommandError> {
     check_output_folder(out_dir)?;
     let fitted: Vec<String> = spec.ordinary.clone();
-    let (mut tests, lines) = load_tests(base, &[file.to_path_buf()], &fitted)?;
+    let (mut tests, lines) = load_tests(base, &[file.to_path_buf()], &fitted, &spec.read)?;
     for l in &lines {
         progress(l);
     }

@@ -53,6 +53,8 @@ pub struct DiscrepancySpec {
     /// Two candidates whose gains differ by less are not told apart.
     pub ambiguity_margin: f64,
     pub noise_test: NoiseTest,
+    /// How the measured file is read (`--columns`, `--fix-units`).
+    pub read: crate::io::measured::ReadOptions,
 }
 
 impl Default for DiscrepancySpec {
@@ -67,6 +69,7 @@ impl Default for DiscrepancySpec {
             min_gain: 10.0,
             ambiguity_margin: 10.0,
             noise_test: NoiseTest::default(),
+            read: Default::default(),
         }
     }
 }

@@ -319,6 +319,22 @@ impl MeasuredData {
             path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| path.display().to_string());
         Ok(Self { label, run })
     }
+
+    /// Reads a measured file for the device of `run`: the column map, header units and
+    /// the checks against the device (`workflows::measured_checks`); the notes on stderr.
+    pub fn load_for(
+        path: impl AsRef<Path>,
+        run: &RunData,
+        read: &crate::io::measured::ReadOptions,
+    ) -> Result<Self, MeasuredError> {
+        let path = path.as_ref();
+        let expectation = crate::workflows::measured_checks::Expectation::of_run(run);
+        let (run, notes) = crate::workflows::measured_checks::load(path, &expectation, read)?;
+        crate::workflows::measured_checks::say(&notes);
+        let label =
+            path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| path.display().to_string());
+        Ok(Self { label, run })
+    }
 }
 
 /// Pressure level at which the gas force on the piston equals the shear-pin load that

@@ -30,6 +30,8 @@ pub struct PlotOptions {
     pub channels: Vec<String>,
     /// Output directory (created if missing).
     pub out_dir: PathBuf,
+    /// How the measured files are read (`--columns`, `--fix-units`).
+    pub read: crate::io::measured::ReadOptions,
 }
 
 /// `pdd plot`: writes `overview.png/.svg` and `channel_NAME.png/.svg` per `--channel` into
@@ -40,7 +42,8 @@ pub fn plot(runs: &[PathBuf], opts: &PlotOptions) -> Result<Vec<PathBuf>, Error>
     }
     check_output_dir("-o", &opts.out_dir)?;
     let runs = runs.iter().map(RunData::load).collect::<Result<Vec<_>, _>>()?;
-    let measured = opts.measured.iter().map(MeasuredData::load).collect::<Result<Vec<_>, _>>()?;
+    let measured =
+        opts.measured.iter().map(|m| MeasuredData::load_for(m, &runs[0], &opts.read)).collect::<Result<Vec<_>, _>>()?;
     // Check every channel name before drawing anything, so a typo costs no waiting.
     let figures = opts
         .channels
