@@ -188,3 +188,24 @@ fn plenum_pressure_in_psi_names_psi() {
     let f = messy("p_pl-psi.csv", str::to_string, |c| scale(c, 2, 1.0 / 6894.757293168361));
     assert_refused(&f, &[], "p_pl_pa", "psi");
 }
+
+#[test]
+fn an_exported_cold_run_keeps_its_conditions_and_a_clean_time_column() {
+    let d = dir();
+    let (h5, csv) = (d.join("cold.h5"), d.join("cold.csv"));
+    let o = pdd().args(["run", "--set", "environment.operation.T_op=-40degC", "-o"]).arg(&h5).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = pdd().arg("export").arg(&h5).arg("--csv").arg(&csv).args(["--format", "measured"]).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    for key in ["# temperature_c: -40\n", "# assembly_temperature_c: 21\n", "# initiators: 2\n", "# propellant_g: 8.01\n"] {
+        assert!(text.contains(key), "{key} missing:\n{}", &text[..400.min(text.len())]);
+    }
+    // Times at the grid's resolution (1e-5 s), not 3.0000000000000004e-5.
+    let times: Vec<&str> = text.lines().filter(|l| !l.starts_with('#')).skip(1).map(|l| l.split(',').next().unwrap()).collect();
+    assert_eq!(&times[..4], ["0", "0.00001", "0.00002", "0.00003"]);
+    assert!(times.iter().all(|t| t.len() <= 8), "{:?}", times.iter().find(|t| t.len() > 8));
+    // Run at the file's conditions: the cold temperature comes back.
+    let o = pdd().args(["run", "--t-end", "1e-4", "--conditions-from"]).arg(&csv).output().unwrap();
+    assert!(stderr(&o).contains("environment.operation.T_op = 233.15 K"), "{}", stderr(&o));
+}

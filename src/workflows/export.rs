@@ -133,6 +133,7 @@ pub fn measured_csv_text(run: &RunData) -> String {
     if let Some(kind) = run.option("test.kind").filter(|k| crate::config::TestKind::from_name(k).is_some()) {
         out.push_str(&format!("# test: {kind}\n"));
     }
+    out.push_str(&conditions_header(run));
     out.push_str(&format!("# source: pdd export --format measured of {}\n", run.label));
     out.push_str("time_s");
     for (name, _) in &columns {
@@ -140,13 +141,14 @@ pub fn measured_csv_text(run: &RunData) -> String {
         out.push_str(name);
     }
     out.push('\n');
+    let times = grid_times(&run.time);
     let mut previous: Option<f64> = None;
     for (i, t) in run.time.iter().enumerate() {
         if previous == Some(*t) {
             continue;
         }
         previous = Some(*t);
-        out.push_str(&cell(*t, Units::Si));
+        out.push_str(&times[i]);
         for (_, values) in &columns {
             out.push(',');
             out.push_str(&cell(values[i], Units::Si));
@@ -154,6 +156,64 @@ pub fn measured_csv_text(run: &RunData) -> String {
         out.push('\n');
     }
     out
+}
+
+/// The test conditions of the run as the measured-data header keys (docs/measured-data.md),
+/// so that a calibration of the exported file runs at the run's conditions and does not
+/// quietly assume the configuration's. Rounded as a test sheet gives them (0.01 °C, 12
+/// significant digits), which `--conditions-from` maps back to the same parameters.
+fn conditions_header(run: &RunData) -> String {
+    let sig12 = |v: f64| -> String { format!("{}", format!("{v:.11e}").parse::<f64>().unwrap_or(v)) };
+    let celsius = |k: f64| -> String { format!("{}", ((k - 273.15) * 100.0).round() / 100.0) };
+    let closed_bomb = run.option("test.kind") == Some(crate::config::TestKind::ClosedBomb.name());
+    let keys: [(&str, Option<String>); 5] = [
+        ("temperature_c", run.parameter("environment.operation.T_op").map(celsius)),
+        ("assembly_temperature_c", run.parameter("environment.assembly.T_as").map(celsius)),
+        ("initiators", run.parameter("gas_generator.initiators.n_init").map(|n| format!("{}", n.round() as i64))),
+        ("propellant_g", run.parameter("gas_generator.propellant.m_load").map(|m| sig12(m * 1e3))),
+        ("tank_cm3", run.parameter("test.closed_bomb.V_tank").filter(|_| closed_bomb).map(|v| sig12(v * 1e6))),
+    ];
+    let mut out = String::new();
+    for (key, value) in keys {
+        // A value the reader would refuse (a temperature out of its range) is left out.
+        if let Some(v) = value.filter(|v| measured::check_meta_value(key, v).is_ok()) {
+            out.push_str(&format!("# {key}: {v}\n"));
+        }
+    }
+    out
+}
+
+/// The time column's cells, printed at the grid's resolution (the fewest decimals that
+/// hold its median step) so that 3e-5 is not written `3.0000000000000004e-5`; in full
+/// where rounding would merge two times or the step has no short decimal form.
+fn grid_times(time: &[f64]) -> Vec<String> {
+    let full = || time.iter().map(|t| cell(*t, Units::Si)).collect();
+    let mut steps: Vec<f64> = time.windows(2).map(|w| w[1] - w[0]).filter(|d| *d > 0.0).collect();
+    if steps.is_empty() {
+        return full();
+    }
+    steps.sort_by(f64::total_cmp);
+    let dt = steps[steps.len() / 2];
+    let Some(decimals) = (0..=12usize).find(|d| {
+        let r = format!("{dt:.d$}", d = *d).parse::<f64>().unwrap_or(0.0);
+        (r - dt).abs() <= 1e-6 * dt
+    }) else {
+        return full();
+    };
+    let text: Vec<String> = time
+        .iter()
+        .map(|t| {
+            let s = format!("{t:.decimals$}");
+            let s = if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.').to_string() } else { s };
+            if s == "-0" { "0".to_string() } else { s }
+        })
+        .collect();
+    let merged = time.windows(2).zip(text.windows(2)).any(|(t, s)| t[1] != t[0] && s[1] == s[0]);
+    if merged {
+        full()
+    } else {
+        text
+    }
 }
 
 /// `pdd export RUN --csv OUT --format measured`: writes the measured-data CSV atomically, after
