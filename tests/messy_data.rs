@@ -186,7 +186,8 @@ fn header_mistakes_get_a_plain_message() {
 fn plenum_pressure_in_psi_names_psi() {
     // p_pl_pa is column 2; the plain range check would have guessed "MPa or bar".
     let f = messy("p_pl-psi.csv", str::to_string, |c| scale(c, 2, 1.0 / 6894.757293168361));
-    assert_refused(&f, &[], "p_pl_pa", "psi");
+    assert_refused(&f, &[], "p_pl_pa", "looks like psi");
+    assert_refused(&f, &[], "p_pl_pa", "the pin-break pressure");
 }
 
 #[test]

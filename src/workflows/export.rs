@@ -185,7 +185,8 @@ fn conditions_header(run: &RunData) -> String {
 
 /// The time column's cells, printed at the grid's resolution (the fewest decimals that
 /// hold its median step) so that 3e-5 is not written `3.0000000000000004e-5`; in full
-/// where rounding would merge two times or the step has no short decimal form.
+/// where rounding would move a time by more than 1e-9 of the step (an event's time off the
+/// grid), would merge two times, or the step has no short decimal form.
 fn grid_times(time: &[f64]) -> Vec<String> {
     let full = || time.iter().map(|t| cell(*t, Units::Si)).collect();
     let mut steps: Vec<f64> = time.windows(2).map(|w| w[1] - w[0]).filter(|d| *d > 0.0).collect();
@@ -205,7 +206,12 @@ fn grid_times(time: &[f64]) -> Vec<String> {
         .map(|t| {
             let s = format!("{t:.decimals$}");
             let s = if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.').to_string() } else { s };
-            if s == "-0" { "0".to_string() } else { s }
+            let s = if s == "-0" { "0".to_string() } else { s };
+            // Only float noise is removed: a time off the grid (an event's) is kept exactly.
+            match s.parse::<f64>() {
+                Ok(r) if (r - t).abs() <= 1e-9 * dt => s,
+                _ => cell(*t, Units::Si),
+            }
         })
         .collect();
     let merged = time.windows(2).zip(text.windows(2)).any(|(t, s)| t[1] != t[0] && s[1] == s[0]);

@@ -315,9 +315,10 @@ pub fn check(run: &MeasuredRun, exp: &Expectation) -> Option<Finding> {
             Quantity::Force => &FORCE_UNITS,
             _ => &[],
         };
-        let mid = (lo * hi).sqrt();
+        // Nearest the lower bound first: a device's peaks lie a few times above its burst and
+        // pin-break levels (reference: 2.4 to 3.7 times), far below the closed-vessel bound.
         let mut candidates: Vec<(&str, f64)> = units.iter().copied().filter(|(_, k)| (lo..=hi).contains(&(peak * k))).collect();
-        candidates.sort_by(|a, b| (peak * a.1 / mid).ln().abs().total_cmp(&(peak * b.1 / mid).ln().abs()));
+        candidates.sort_by(|a, b| a.1.total_cmp(&b.1));
         let short = b.column.rsplit_once('_').map_or(b.column, |(s, _)| s);
         let names: Vec<String> = candidates.iter().map(|(u, k)| format!("{u} (it would peak at {})", si(peak * k, info.unit))).collect();
         let message = match candidates.as_slice() {
@@ -403,5 +404,63 @@ pub fn load(path: &Path, exp: &Expectation, options: &ReadOptions) -> Result<(Me
 pub fn say(notes: &[String]) {
     for n in notes {
         eprintln!("note: {n}");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A firing-shaped p_gg record: ambient, a rise over 8 ms to 88 MPa, a fall; 100 kHz.
+    fn firing_run(time_factor: f64, shift_s: f64, p_factor: f64) -> MeasuredRun {
+        let times: Vec<f64> = (-500..4000).map(|i| i as f64 * 1e-5).collect();
+        let p = |t: f64| {
+            let rise = (t / 0.009).clamp(0.0, 1.0);
+            let fall = (-(t - 0.009).max(0.0) / 0.004).exp();
+            101_325.0 + 88e6 * rise * rise * fall
+        };
+        let channel = Channel {
+            name: "p_gg_pa".into(),
+            unit: "Pa".into(),
+            times_s: times.iter().map(|t| (t + shift_s) * time_factor).collect(),
+            values: times.iter().map(|t| p(*t) / p_factor).collect(),
+        };
+        MeasuredRun { source: "shot.csv".into(), channels: vec![channel], ..Default::default() }
+    }
+
+    #[test]
+    fn the_reference_devices_expectation_follows_from_its_parameters() {
+        let e = Expectation::of_config(&DeviceConfig::reference());
+        let gg = e.peaks.iter().find(|b| b.column == "p_gg_pa").unwrap();
+        assert_eq!(gg.lo, 30e6);
+        // Eq. (CV): (8.01 g * 0.984 MJ/kg + 2 * 54 mg * 0.831 MJ/kg) / (18.8 - 8.01 - 0.108) cm3.
+        assert!((gg.hi / 746e6 - 1.0).abs() < 0.01, "{}", gg.hi);
+        // Half the 0.5 mm web at 2.3 mm/s * 30^0.78.
+        assert!((e.burn_time_s / 7.66e-3 - 1.0).abs() < 0.01, "{}", e.burn_time_s);
+        let pl = e.peaks.iter().find(|b| b.column == "p_pl_pa").unwrap();
+        assert!((pl.lo - (101_325.0 + 4700.0 / (std::f64::consts::PI * 0.09f64.powi(2) / 4.0))).abs() < 1.0);
+    }
+
+    #[test]
+    fn check_finds_the_unit_and_the_clock_without_a_run() {
+        let e = Expectation::of_config(&DeviceConfig::reference());
+        assert_eq!(check(&firing_run(1.0, 0.0, 1.0), &e), None);
+        let f = check(&firing_run(1e3, 0.0, 1.0), &e).unwrap();
+        assert_eq!(f.fix, Some(Fix::Time { factor: 1e-3, unit: "ms" }), "{}", f.message);
+        let f = check(&firing_run(1.0, 5.0, 1.0), &e).unwrap();
+        assert!(f.fix.is_none() && f.message.contains("looks shifted"), "{}", f.message);
+        let f = check(&firing_run(1.0, 0.0, PSI_PA), &e).unwrap();
+        assert_eq!(f.fix, Some(Fix::Scale { column: "p_gg_pa", factor: PSI_PA, unit: "psi" }), "{}", f.message);
+        let f = check(&firing_run(1.0, 0.0, 1e3), &e).unwrap();
+        assert!(f.fix.is_none() && f.message.contains("kPa") && f.message.contains("psi"), "{}", f.message);
+        // Mended: each certain fix applied and said, then nothing is left to find.
+        let mut run = firing_run(1e3, 0.0, 1e6);
+        let mut notes = Vec::new();
+        check_and_mend(&mut run, &e, true, &mut notes).unwrap();
+        assert_eq!(notes.len(), 2, "{notes:?}");
+        assert_eq!(check(&run, &e), None);
+        // Without the flag: refused, naming the file and the column.
+        let err = check_and_mend(&mut firing_run(1.0, 0.0, 1e6), &e, false, &mut notes).unwrap_err();
+        assert!(err.to_string().starts_with("shot.csv: column `p_gg_pa`: "), "{err}");
     }
 }

@@ -688,7 +688,7 @@ mod tests {
         let run = run_with_pack_out(&dir.join("run.h5"));
         let csv = shot_csv(&dir);
         let out_dir = dir.join("out");
-        let out = report(&run, &ReportOptions { measured: vec![csv.clone()], out_dir: out_dir.clone() }).unwrap();
+        let out = report(&run, &ReportOptions { measured: vec![csv.clone()], out_dir: out_dir.clone(), ..Default::default() }).unwrap();
         assert_eq!(out.html, out_dir.join("index.html"));
         let html = std::fs::read_to_string(&out.html).unwrap();
         assert!(html.starts_with("<!DOCTYPE html>"));
@@ -745,7 +745,7 @@ mod tests {
     fn report_without_measured_data_and_errors() {
         let dir = tmp_dir("report-plain");
         let run = write_run(&dir.join("run.h5"), &FakeRun::default());
-        let out = report(&run, &ReportOptions { measured: vec![], out_dir: dir.join("out") }).unwrap();
+        let out = report(&run, &ReportOptions { measured: vec![], out_dir: dir.join("out"), ..Default::default() }).unwrap();
         let html = std::fs::read_to_string(&out.html).unwrap();
         assert!(!html.contains("Simulation vs measurement"));
         assert!(html.contains("Resolved parameters"));

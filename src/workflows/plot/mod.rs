@@ -108,6 +108,7 @@ mod tests {
                 measured: vec![csv],
                 channels: vec!["p_gg".into(), "/derived/force_gas".into(), "force_n".into()],
                 out_dir: out.clone(),
+                ..Default::default()
             },
         )
         .unwrap();
