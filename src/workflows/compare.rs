@@ -594,6 +594,32 @@ fn export_table_hint(file: &Path) -> Option<Error> {
     })
 }
 
+/// OTHER's times moved onto the reference's where they lie within 1e-9 of a reference
+/// step of one: a CSV prints its times at the grid's resolution (`pdd export --format
+/// measured`), which drops only float noise, and a sample at the same time is compared as
+/// such instead of through an interpolation that would turn the noise into a difference.
+fn snap_to_grid(times: &[f64], grid: &[f64]) -> Vec<f64> {
+    let mut steps: Vec<f64> = grid.windows(2).map(|w| w[1] - w[0]).filter(|d| *d > 0.0).collect();
+    if steps.is_empty() {
+        return times.to_vec();
+    }
+    steps.sort_by(f64::total_cmp);
+    let tol = 1e-9 * steps[steps.len() / 2];
+    times
+        .iter()
+        .map(|&t| {
+            let i = grid.partition_point(|g| *g < t);
+            [i.checked_sub(1), Some(i)]
+                .into_iter()
+                .flatten()
+                .filter_map(|j| grid.get(j))
+                .find(|g| (**g - t).abs() <= tol)
+                .copied()
+                .unwrap_or(t)
+        })
+        .collect()
+}
+
 fn span(t: &[f64]) -> (f64, f64) {
     (t.first().copied().unwrap_or(f64::NAN), t.last().copied().unwrap_or(f64::NAN))
 }
@@ -637,6 +663,14 @@ pub fn compare(reference: &Path, other: &Path, opts: &CompareOptions) -> Result<
         let os = span(&curve.times);
         other_span_all = (other_span_all.0.min(os.0), other_span_all.1.max(os.1));
         let (lo, hi) = (ref_span.0.max(os.0), ref_span.1.min(os.1));
+        let snapped = snap_to_grid(&curve.times, &run.time);
+        let curve = &Curve {
+            name: curve.name.clone(),
+            other_name: curve.other_name.clone(),
+            units: curve.units.clone(),
+            times: snapped,
+            values: curve.values.clone(),
+        };
         let same_grid = curve.times == run.time;
         let mut common_t = Vec::new();
         let mut ref_v = Vec::new();
