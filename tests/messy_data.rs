@@ -13,7 +13,7 @@ fn pdd() -> Command {
 }
 
 fn dir() -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pdd-messy-{}", std::process::id()));
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join("messy");
     std::fs::create_dir_all(&d).unwrap();
     d
 }
@@ -97,7 +97,7 @@ fn assert_accepted(file: &Path, extra: &[&str]) -> String {
 
 #[test]
 fn the_good_file_reaches_the_model_run() {
-    assert_accepted(&messy("good.csv", str::to_string, |_| {}), &[]);
+    assert_accepted(&messy("unchanged.csv", str::to_string, |_| {}), &[]);
 }
 
 #[test]
@@ -209,4 +209,38 @@ fn an_exported_cold_run_keeps_its_conditions_and_a_clean_time_column() {
     // Run at the file's conditions: the cold temperature comes back.
     let o = pdd().args(["run", "--t-end", "1e-4", "--conditions-from"]).arg(&csv).output().unwrap();
     assert!(stderr(&o).contains("environment.operation.T_op = 233.15 K"), "{}", stderr(&o));
+}
+
+#[test]
+fn compare_plot_report_and_conditions_from_check_against_the_run_device() {
+    let d = dir();
+    let h5 = d.join("ref.h5");
+    let o = pdd().arg("run").arg("-o").arg(&h5).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let shifted = messy("cmp-shifted.csv", str::to_string, |c| scale_add(c, 0, 5.0));
+    let psi = messy("cmp-psi.csv", str::to_string, |c| scale(c, 1, 1.0 / 6894.757293168361));
+    // compare said "the time ranges do not overlap"; it now names the clock.
+    let o = pdd().arg("compare").arg(&h5).arg(&shifted).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("column `time_s`") && stderr(&o).contains("looks shifted"), "{}", stderr(&o));
+    let o = pdd().arg("plot").arg(&h5).arg("--measured").arg(&psi).arg("-o").arg(d.join("plot")).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("column `p_gg_pa`") && stderr(&o).contains("looks like psi"), "{}", stderr(&o));
+    let o = pdd().arg("report").arg(&h5).arg("--measured").arg(&psi).arg("-o").arg(d.join("report")).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let o = pdd()
+        .arg("plot")
+        .arg(&h5)
+        .arg("--measured")
+        .arg(&psi)
+        .arg("--fix-units")
+        .arg("-o")
+        .arg(d.join("plot"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--fix-units: column `p_gg_pa` read in psi"), "{}", stderr(&o));
+    let o = pdd().args(["run", "--t-end", "1e-4", "--conditions-from"]).arg(&psi).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("looks like psi"), "{}", stderr(&o));
 }
