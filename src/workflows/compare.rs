@@ -103,6 +103,8 @@ pub struct CompareOptions {
     pub out_dir: Option<PathBuf>,
     /// Judge the curves even when a run is incomplete (it is still named).
     pub allow_incomplete: bool,
+    /// How a measured OTHER is read (`--columns`, `--fix-units`).
+    pub read: measured::ReadOptions,
 }
 
 impl Default for CompareOptions {
@@ -115,6 +117,7 @@ impl Default for CompareOptions {
             event_tol_s: 1e-5,
             out_dir: None,
             allow_incomplete: false,
+            read: Default::default(),
         }
     }
 }
@@ -539,7 +542,7 @@ struct OtherData {
     status: Option<RunStatus>,
 }
 
-fn other_curves(other: &Path) -> Result<OtherData, Error> {
+fn other_curves(other: &Path, reference: &RunData, read: &measured::ReadOptions) -> Result<OtherData, Error> {
     if is_hdf5_file(other)? {
         let run = RunData::load(other)?;
         check_time(other, "/timeseries/time", &run.time)?;
@@ -556,7 +559,10 @@ fn other_curves(other: &Path) -> Result<OtherData, Error> {
             .collect();
         return Ok(OtherData { kind: OtherKind::Archive, curves, events: run.events, status: run.status });
     }
-    let m: MeasuredRun = measured::read(other).map_err(|e| export_table_hint(other).unwrap_or(Error::Measured(e)))?;
+    let expectation = crate::workflows::measured_checks::Expectation::of_run(reference);
+    let (m, notes): (MeasuredRun, _) = crate::workflows::measured_checks::load(other, &expectation, read)
+        .map_err(|e| export_table_hint(other).unwrap_or(Error::Measured(e)))?;
+    crate::workflows::measured_checks::say(&notes);
     let mut curves = Vec::new();
     for ch in &m.channels {
         let Some(name) = archive_channel_for(&ch.name) else {
@@ -588,6 +594,32 @@ fn export_table_hint(file: &Path) -> Option<Error> {
     })
 }
 
+/// OTHER's times moved onto the reference's where they lie within 1e-9 of a reference
+/// step of one: a CSV prints its times at the grid's resolution (`pdd export --format
+/// measured`), which drops only float noise, and a sample at the same time is compared as
+/// such instead of through an interpolation that would turn the noise into a difference.
+fn snap_to_grid(times: &[f64], grid: &[f64]) -> Vec<f64> {
+    let mut steps: Vec<f64> = grid.windows(2).map(|w| w[1] - w[0]).filter(|d| *d > 0.0).collect();
+    if steps.is_empty() {
+        return times.to_vec();
+    }
+    steps.sort_by(f64::total_cmp);
+    let tol = 1e-9 * steps[steps.len() / 2];
+    times
+        .iter()
+        .map(|&t| {
+            let i = grid.partition_point(|g| *g < t);
+            [i.checked_sub(1), Some(i)]
+                .into_iter()
+                .flatten()
+                .filter_map(|j| grid.get(j))
+                .find(|g| (**g - t).abs() <= tol)
+                .copied()
+                .unwrap_or(t)
+        })
+        .collect()
+}
+
 fn span(t: &[f64]) -> (f64, f64) {
     (t.first().copied().unwrap_or(f64::NAN), t.last().copied().unwrap_or(f64::NAN))
 }
@@ -601,7 +633,7 @@ pub fn compare(reference: &Path, other: &Path, opts: &CompareOptions) -> Result<
     }
     let run = RunData::load(reference)?;
     check_time(reference, "/timeseries/time", &run.time)?;
-    let OtherData { kind: other_kind, curves, events: other_events, status: other_status } = other_curves(other)?;
+    let OtherData { kind: other_kind, curves, events: other_events, status: other_status } = other_curves(other, &run, &opts.read)?;
     opts.check_channels(
         reference,
         run.channels.keys().map(String::as_str).chain(curves.iter().map(|c| c.name.as_str())),
@@ -631,6 +663,14 @@ pub fn compare(reference: &Path, other: &Path, opts: &CompareOptions) -> Result<
         let os = span(&curve.times);
         other_span_all = (other_span_all.0.min(os.0), other_span_all.1.max(os.1));
         let (lo, hi) = (ref_span.0.max(os.0), ref_span.1.min(os.1));
+        let snapped = snap_to_grid(&curve.times, &run.time);
+        let curve = &Curve {
+            name: curve.name.clone(),
+            other_name: curve.other_name.clone(),
+            units: curve.units.clone(),
+            times: snapped,
+            values: curve.values.clone(),
+        };
         let same_grid = curve.times == run.time;
         let mut common_t = Vec::new();
         let mut ref_v = Vec::new();

@@ -109,6 +109,8 @@ pub struct CalibrationSpec {
     /// Stops the fit from outside: checked between iterations and between two steps of every
     /// model run; a fit stopped so returns [`CalibrationError::Cancelled`].
     pub cancel: Cancel,
+    /// How the measured files are read (`--columns`, `--fix-units`).
+    pub read: crate::io::measured::ReadOptions,
 }
 
 impl Default for CalibrationSpec {
@@ -124,6 +126,7 @@ impl Default for CalibrationSpec {
             taper_samples: 3.0,
             fd_step: 1e-5,
             cancel: Cancel::new(),
+            read: Default::default(),
         }
     }
 }

@@ -109,7 +109,7 @@ pub fn run(
 ) -> Result<(DiscrepancyResult, String, Vec<PathBuf>), CommandError> {
     crate::io::output_path::check_folder("-o", out_dir).map_err(crate::workflows::Error::from)?;
     let fitted: Vec<String> = spec.ordinary.clone();
-    let (mut tests, lines) = load_tests(base, &[file.to_path_buf()], &fitted)?;
+    let (mut tests, lines) = load_tests(base, &[file.to_path_buf()], &fitted, &spec.read)?;
     for l in &lines {
         progress(l);
     }

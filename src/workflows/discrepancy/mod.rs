@@ -56,6 +56,8 @@ pub struct DiscrepancySpec {
     pub noise_test: NoiseTest,
     /// Stops the workflow from outside: every fit and model run checks it.
     pub cancel: Cancel,
+    /// How the measured file is read (`--columns`, `--fix-units`).
+    pub read: crate::io::measured::ReadOptions,
 }
 
 impl Default for DiscrepancySpec {
@@ -71,6 +73,7 @@ impl Default for DiscrepancySpec {
             ambiguity_margin: 10.0,
             noise_test: NoiseTest::default(),
             cancel: Cancel::new(),
+            read: Default::default(),
         }
     }
 }
