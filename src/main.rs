@@ -702,6 +702,12 @@ enum Command {
         /// Output folder
         #[arg(short, long, value_name = "DIR")]
         output: PathBuf,
+        /// The recorder's trigger offset in s (model time = recorder time + offset, as pdd synth
+        /// and pdd calibrate define it; e.g. the value calibrate fitted): the measured times are
+        /// moved onto the model's clock before the table and the figures. One value for every
+        /// --measured file, or one per file in their order; default 0
+        #[arg(long, value_name = "S", allow_negative_numbers = true, value_delimiter = ',')]
+        trigger_offset: Vec<f64>,
         #[command(flatten)]
         read: MeasuredReadArgs,
     },
@@ -1462,12 +1468,17 @@ fn main() -> ExitCode {
                 Err(e) => input_error(e),
             }
         }
-        Command::Report { run, measured, output, read } => {
+        Command::Report { run, measured, output, trigger_offset, read } => {
             let read = match read.options() {
                 Ok(r) => r,
                 Err(e) => return input_error(e),
             };
-            let opts = pddsim::workflows::report::ReportOptions { measured, out_dir: output, read };
+            let opts = pddsim::workflows::report::ReportOptions {
+                measured,
+                out_dir: output,
+                read,
+                trigger_offsets_s: trigger_offset,
+            };
             match pddsim::workflows::report::report(&run, &opts) {
                 Ok(out) => report_written(&out.html, &out.markdown, &out.figures, out.warning.as_deref()),
                 Err(e) => input_error(e),

@@ -24,6 +24,32 @@ pub struct ReportOptions {
     pub out_dir: PathBuf,
     /// How the measured files are read (`--columns`, `--fix-units`).
     pub read: crate::io::measured::ReadOptions,
+    /// The recorders' trigger offsets Delta, s (docs/synth.md §1: model time = recorder time +
+    /// Delta), e.g. as `pdd calibrate` fitted them: none, one for every measured file, or one
+    /// per file in the order of `measured`. Each file's times are moved onto the model's clock
+    /// before any comparison or figure.
+    pub trigger_offsets_s: Vec<f64>,
+}
+
+/// The trigger offset of the `index`-th measured file: none given is 0, one given holds for all.
+fn trigger_offset_for(offsets: &[f64], index: usize) -> f64 {
+    match offsets {
+        [] => 0.0,
+        [one] => *one,
+        many => many[index],
+    }
+}
+
+/// Moves a measured record onto the model's clock: t = t_rec + Delta (docs/synth.md §1).
+fn align_to_model_clock(m: &mut MeasuredData, trigger_offset_s: f64) {
+    if trigger_offset_s == 0.0 {
+        return;
+    }
+    for c in &mut m.run.channels {
+        for t in &mut c.times_s {
+            *t += trigger_offset_s;
+        }
+    }
 }
 
 /// The files `pdd report` wrote.
@@ -400,7 +426,25 @@ struct Contents {
     measured: Vec<(MeasuredData, Vec<PercentRow>)>,
 }
 
-fn read_contents(path: &Path, measured: &[PathBuf], read: &crate::io::measured::ReadOptions) -> Result<Contents, Error> {
+fn read_contents(path: &Path, opts: &ReportOptions) -> Result<Contents, Error> {
+    let (measured, read) = (&opts.measured, &opts.read);
+    if opts.trigger_offsets_s.len() > 1 && opts.trigger_offsets_s.len() != measured.len() {
+        return Err(Error::BadOption {
+            option: "--trigger-offset",
+            value: format!("given {} times", opts.trigger_offsets_s.len()),
+            reason: format!(
+                "there are {} --measured files: give one offset for all files or one per file, in their order",
+                measured.len()
+            ),
+        });
+    }
+    if let Some(bad) = opts.trigger_offsets_s.iter().find(|d| !d.is_finite()) {
+        return Err(Error::BadOption {
+            option: "--trigger-offset",
+            value: bad.to_string(),
+            reason: "must be a finite number of seconds".into(),
+        });
+    }
     let run = RunData::load(path)?;
     let r = ArchiveReader::open(path)?;
     let opt_str = |p: &str| -> String {
@@ -427,8 +471,10 @@ fn read_contents(path: &Path, measured: &[PathBuf], read: &crate::io::measured::
     let summary = read_scalars(&r, "/summary")?;
     let measured = measured
         .iter()
-        .map(|p| {
-            let m = MeasuredData::load_for(p, &run, read)?;
+        .enumerate()
+        .map(|(i, p)| {
+            let mut m = MeasuredData::load_for(p, &run, read)?;
+            align_to_model_clock(&mut m, trigger_offset_for(&opts.trigger_offsets_s, i));
             let rows = percent_table(&run, &summary, &m);
             Ok((m, rows))
         })
@@ -714,7 +760,7 @@ fn markdown(c: &Contents) -> String {
 /// `pdd report RUN -o DIR`: writes `DIR/index.html`, `DIR/report.md` and the figure files.
 pub fn report(run: &Path, opts: &ReportOptions) -> Result<ReportOutput, Error> {
     crate::io::output_path::check_folder("-o", &opts.out_dir)?;
-    let c = read_contents(run, &opts.measured, &opts.read)?;
+    let c = read_contents(run, opts)?;
     let measured: Vec<MeasuredData> = c.measured.iter().map(|(m, _)| m.clone()).collect();
     let fig = overview_figure(std::slice::from_ref(&c.run), &measured);
     let svg = figure_svg(&fig)?;
@@ -737,7 +783,8 @@ pub fn report(run: &Path, opts: &ReportOptions) -> Result<ReportOutput, Error> {
 
 /// Convenience for callers that want the table without writing a report.
 pub fn percent_table_for(run: &Path, measured: &Path) -> Result<Vec<PercentRow>, Error> {
-    let c = read_contents(run, &[measured.to_path_buf()], &Default::default())?;
+    let opts = ReportOptions { measured: vec![measured.to_path_buf()], ..Default::default() };
+    let c = read_contents(run, &opts)?;
     Ok(c.measured.into_iter().next().map(|(_, rows)| rows).unwrap_or_default())
 }
 
@@ -763,6 +810,54 @@ mod tests {
         )
         .unwrap();
         csv
+    }
+
+    /// `shot_csv` as a recorder whose zero lies 1 ms after the firing command writes it:
+    /// every time 1 ms earlier (t_rec = t - Delta, docs/synth.md §1).
+    fn shot_csv_late_trigger(dir: &Path) -> PathBuf {
+        let text = std::fs::read_to_string(shot_csv(dir)).unwrap();
+        let shifted: Vec<String> = text
+            .lines()
+            .map(|line| match line.split_once(',') {
+                Some((t, rest)) if t.parse::<f64>().is_ok() => {
+                    format!("{:.3},{rest}", t.parse::<f64>().unwrap() - 0.001)
+                }
+                _ => line.to_string(),
+            })
+            .collect();
+        let csv = dir.join("shot-late-trigger.csv");
+        std::fs::write(&csv, shifted.join("\n") + "\n").unwrap();
+        csv
+    }
+
+    #[test]
+    fn a_trigger_offset_moves_the_record_onto_the_models_clock() {
+        let dir = tmp_dir("report-trigger-offset");
+        let run = run_with_pack_out(&dir.join("run.h5"));
+        let table = |csv: &Path, offsets: Vec<f64>| {
+            let opts = ReportOptions { measured: vec![csv.to_path_buf()], trigger_offsets_s: offsets, ..Default::default() };
+            read_contents(&run, &opts).unwrap().measured.into_iter().next().unwrap().1
+        };
+        let aligned = table(&shot_csv(&dir), vec![]);
+        let late = shot_csv_late_trigger(&dir);
+        let compression = |rows: &[PercentRow]| rows.iter().find(|r| r.quantity.starts_with("Compressibility")).unwrap().measured;
+        // Read on the recorder's clock, the piston travel at the simulated E2 (4 ms) is the
+        // one of 5 ms; moved by the offset, it is the aligned record's again.
+        assert!((compression(&table(&late, vec![])).unwrap() - 0.0025).abs() > 1e-4);
+        let moved = table(&late, vec![0.001]);
+        assert_eq!(moved.len(), aligned.len());
+        for (a, b) in aligned.iter().zip(&moved) {
+            let same = |x: Option<f64>, y: Option<f64>| match (x, y) {
+                (Some(x), Some(y)) => (x - y).abs() <= 1e-9 * x.abs().max(1e-9),
+                (x, y) => x == y,
+            };
+            assert!(same(a.measured, b.measured) && same(a.diff_percent, b.diff_percent), "{}: {:?} vs {:?}", a.quantity, a, b);
+        }
+        // One offset for each file or one for all: two for one file is refused by name.
+        let opts = ReportOptions { measured: vec![late.clone()], trigger_offsets_s: vec![0.001, 0.002], ..Default::default() };
+        let e = read_contents(&run, &opts).err().unwrap().to_string();
+        assert!(e.starts_with("--trigger-offset given 2 times: there are 1 --measured files"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     /// The fake run with the pack leaving the tube at 11 ms.
