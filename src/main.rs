@@ -706,7 +706,7 @@ enum Command {
         /// and pdd calibrate define it; e.g. the value calibrate fitted): the measured times are
         /// moved onto the model's clock before the table and the figures. One value for every
         /// --measured file, or one per file in their order; default 0
-        #[arg(long, value_name = "S", allow_negative_numbers = true, value_delimiter = ',')]
+        #[arg(long, value_name = "S", allow_hyphen_values = true, value_delimiter = ',')]
         trigger_offset: Vec<f64>,
         #[command(flatten)]
         read: MeasuredReadArgs,
@@ -758,6 +758,9 @@ fn bench(
         Ok(x) => x,
         Err(code) => return code,
     };
+    for w in cfg.implausible() {
+        eprintln!("warning: {w}");
+    }
     let parameters = match cfg.resolved() {
         Ok(p) => p,
         Err(e) => return input_error(e),
@@ -831,7 +834,12 @@ fn bench(
 
 fn converge(config: &Option<PathBuf>, output: Option<PathBuf>, tightest: f64, json: bool) -> ExitCode {
     let device = match load_device(config) {
-        Ok(d) => d.3,
+        Ok((_, _, cfg, device)) => {
+            for w in cfg.implausible() {
+                eprintln!("warning: {w}");
+            }
+            device
+        }
         Err(code) => return code,
     };
     if !(tightest > 0.0 && tightest <= 1e-4) {
@@ -1053,6 +1061,13 @@ fn load_warned(text: &str, source: &str, set: &[String]) -> Result<pddsim::workf
     Ok(input)
 }
 
+/// The plausibility warnings of the device a batch starts from (a sweep's or the scenarios'
+/// base, before their own edits); an input that does not load is left to the batch's own
+/// reading, which says why.
+fn warn_implausible(text: &str, source: &str, set: &[String]) {
+    let _ = load_warned(text, source, set);
+}
+
 fn read_input(config: &Option<PathBuf>) -> Result<(String, String), String> {
     match config {
         None => Ok((REFERENCE_JSON.to_string(), REFERENCE_SOURCE.to_string())),
@@ -1217,7 +1232,7 @@ struct SynthArgs {
     #[arg(long, value_name = "CHANNEL=VALUE[UNIT]", allow_hyphen_values = true)]
     offset: Vec<String>,
     /// Time from the firing command to the recorder's zero, s (events appear this much earlier); negative: the recorder started before the firing command (a note says so)
-    #[arg(long, value_name = "S", default_value_t = 0.0, allow_negative_numbers = true)]
+    #[arg(long, value_name = "S", default_value_t = 0.0, allow_hyphen_values = true)]
     trigger_offset: f64,
     /// Record before the recorder's zero, s (rounded to whole samples)
     #[arg(long, value_name = "S", default_value_t = 2e-3, allow_negative_numbers = true)]
@@ -1728,7 +1743,10 @@ fn sweep(
     json: bool,
 ) -> ExitCode {
     let plan = read_input(config)
-        .and_then(|(text, source)| pddsim::workflows::sweep::SweepPlan::new(&text, &source, set, vary))
+        .and_then(|(text, source)| {
+            warn_implausible(&text, &source, set);
+            pddsim::workflows::sweep::SweepPlan::new(&text, &source, set, vary)
+        })
         .and_then(|plan| check_batch_outputs(&output, &plot, time_limit).map(|()| plan));
     let plan = match plan {
         Ok(p) => p,
@@ -1947,7 +1965,10 @@ fn scenarios(
 ) -> ExitCode {
     use pddsim::workflows::scenarios;
     let plan = read_input(config)
-        .and_then(|(text, source)| scenarios::plan(&text, &source, set))
+        .and_then(|(text, source)| {
+            warn_implausible(&text, &source, set);
+            scenarios::plan(&text, &source, set)
+        })
         .and_then(|plan| check_batch_outputs(&output, &None, time_limit).map(|()| plan));
     let (base, devices) = match plan {
         Ok(p) => p,

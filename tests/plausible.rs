@@ -134,3 +134,29 @@ fn docs_list_every_plausible_range() {
     let table = pddsim::config::plausible::plausible_markdown();
     assert!(doc.contains(&table), "docs/input-format.md is out of date; its plausible-range table should read:\n{table}");
 }
+
+#[test]
+fn batches_and_studies_warn_of_their_base_device_once() {
+    let expected = "`gas_generator.orifices.D_orifice` = 12 mm (read in `mm`) is outside its plausible range";
+    let set = ["--set", "gas_generator.orifices.D_orifice=12mm"];
+    for args in [
+        vec!["sweep", "--vary", "mortar.pack.m_pack=2.9,3.0", set[0], set[1], "--json"],
+        vec!["scenarios", set[0], set[1], "--json"],
+    ] {
+        let o = pdd(&args);
+        let e = stderr(&o);
+        assert!(o.status.success(), "{args:?}: {e}");
+        assert!(e.contains(expected), "{args:?}: {e}");
+        assert_eq!(e.matches("warning:").count(), 1, "{args:?}: once, not per run: {e}");
+    }
+    // converge takes no --set: a device file holding the value.
+    let dir = std::env::temp_dir().join(format!("pddsim-plausible-converge-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("wide-orifice.json");
+    let o = pdd(&["check", &data("reference.json"), set[0], set[1], "--write", file.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = pdd(&["converge", file.to_str().unwrap(), "--tightest", "1e-7", "--json"]);
+    let e = stderr(&o);
+    assert!(e.contains(expected), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -393,7 +393,7 @@ fn sample_counts_are_capped_before_any_allocation() {
 fn a_negative_trigger_offset_is_explained_and_records_the_rest_before_the_firing() {
     let dir = scratch("negative-offset");
     let out = dir.join("x.csv");
-    let o = pdd(&["synth", "-o", out.to_str().unwrap(), "--trigger-offset", "-0.001", "--noise", "none", "--rtol", "1e-6"]);
+    let o = pdd(&["synth", "-o", out.to_str().unwrap(), "--trigger-offset", "-1e-3", "--noise", "none", "--rtol", "1e-6"]);
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("note: --trigger-offset -0.001: negative, so the recorder's zero lies 0.001 s before the firing command"), "{}", text(&o));
     let m = pddsim::io::measured::read(&out).unwrap();
