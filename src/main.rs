@@ -854,11 +854,20 @@ fn converge(config: &Option<PathBuf>, output: Option<PathBuf>, tightest: f64, js
     let rungs = pddsim::workflows::converge::ladder_rungs(tightest);
     let total = 2 * rungs.len();
     let mut done = 0;
+    // A terminal gets one line rewritten in place; a log (SLURM, nohup, a pipe) a line per rung,
+    // without carriage returns.
+    let terminal = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let ladder = pddsim::workflows::converge::run_ladder(&device, &rungs, |f, rtol| {
         done += 1;
-        eprint!("\r[{done:>2}/{total}] {} rtol {rtol:.0e}   ", f.name());
+        if terminal {
+            eprint!("\r[{done:>2}/{total}] {} rtol {rtol:.0e}   ", f.name());
+        } else {
+            eprintln!("converge: {done}/{total} runs, {} rtol {rtol:.0e}", f.name());
+        }
     });
-    eprintln!();
+    if terminal {
+        eprintln!();
+    }
     if json {
         outln!("{}", serde_json::to_string_pretty(&ladder.to_json()).unwrap_or_default());
     } else {

@@ -174,6 +174,9 @@ fn cvode_formulation_runs_from_the_cli() {
 fn converge_shows_eight_digits_at_the_tightest_rungs() {
     let o = pdd(&["converge", "--json"]);
     assert!(o.status.success(), "{}", stderr(&o));
+    // stderr is a pipe here: a line per rung, no carriage returns for a log to garble.
+    let e = stderr(&o);
+    assert!(!e.contains('\r') && e.lines().any(|l| l.starts_with("converge: 1/")), "{e:?}");
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let names: Vec<String> =
         v["metrics"].as_array().unwrap().iter().map(|m| m["name"].as_str().unwrap().to_string()).collect();
