@@ -84,6 +84,21 @@ struct Row {
     outcome: String,
     residual_after: f64,
     seconds: f64,
+    /// Candidates of its discrepancy.json that did not lower chi2 and still carry parameters.
+    unreported: Vec<String>,
+}
+
+/// The rule of docs/model-gap.md over one discrepancy.json: a candidate whose fit did not lower
+/// chi2 (or ended above the model it extends) says so and reports no parameter or uncertainty.
+fn candidates_reported_without_improvement_carrying_parameters(js: &Value) -> Vec<String> {
+    let mut bad = Vec::new();
+    for c in js["candidates"].as_array().into_iter().chain(js["second_round"].as_array()).flatten() {
+        let Some(d) = c["criterion"]["delta_chi2"].as_f64() else { continue };
+        if d <= 0.0 && (c["outcome"] == "improved" || !c["parameters"].is_null() || !c["uncertainties"].is_null()) {
+            bad.push(format!("{} (delta chi2 {d:.3}, outcome {})", c["effects"], c["outcome"]));
+        }
+    }
+    bad
 }
 
 /// Writes the confusion table (label against outcome, every seed) and the run times.
@@ -131,7 +146,9 @@ fn hidden_effects_are_named_controls_are_clean_and_the_snag_is_unexplained() {
             let r = run_firing(file, device);
             let residual_after =
                 r.chosen.diagnosis.iter().map(|d| d.whole.rms_sigma / d.rest_ratio).fold(0.0, f64::max);
+            let js = pddsim::workflows::discrepancy::output::result_json(&r, &Value::Null);
             Row {
+                unreported: candidates_reported_without_improvement_carrying_parameters(&js),
                 label: label.clone(),
                 file: file.clone(),
                 outcome: outcome(&r),
@@ -165,6 +182,9 @@ fn hidden_effects_are_named_controls_are_clean_and_the_snag_is_unexplained() {
             );
         }
     }
+    let unreported: Vec<String> =
+        rows.iter().flat_map(|r| r.unreported.iter().map(move |c| format!("{}: {c}", r.file))).collect();
+    assert!(unreported.is_empty(), "no improvement reported as a result:\n{}", unreported.join("\n"));
     for (label, (right, all)) in &by_label {
         let allowed = all / 10;
         assert!(all - right <= allowed, "{label}: right in {right} of {all}:\n{}\n{table}", failures.join("\n"));

@@ -694,3 +694,29 @@ fn h5diff_finds_two_archives_of_one_run_comparable_and_equal_but_for_their_comma
     assert!(!status.complete);
     assert_eq!(status.missing_events, ["E2 shear pins", "E3 stroke end, vent start", "E4 vent complete"]);
 }
+
+#[test]
+fn a_report_of_a_run_against_its_own_export_shows_no_difference_in_the_peaks() {
+    // Broke: a measured pressure with a standard error was printed in Pa times 1e6 under an
+    // MPa heading, and the mount load's peak was a parabola's vertex across the pin-break
+    // step, 6.4 % above the largest sample.
+    let (reference, _) = runs();
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("report-own-export");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("own.csv");
+    let o = pdd(&["export", reference.to_str().unwrap(), "--format", "measured", "--csv", csv.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let out = dir.join("report");
+    let o = pdd(&["report", reference.to_str().unwrap(), "--measured", csv.to_str().unwrap(), "-o", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    for quantity in ["GG peak pressure", "Plenum peak pressure", "Maximum mount load", "Ejection velocity"] {
+        let row = md.lines().find(|l| l.starts_with(&format!("| {quantity}"))).unwrap_or_else(|| panic!("{quantity}: {md}"));
+        let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+        // | quantity | unit | simulated | measured | difference | how |
+        assert_eq!(cells[5], "+0.00 %", "{row}");
+        let measured = cells[4].split(" ± ").next().unwrap();
+        assert_eq!(cells[3], measured, "the same number in the same unit: {row}");
+    }
+}

@@ -34,7 +34,7 @@ pub use device::{InitiatorModel, TestKind, INITIATOR_MODELS, TEST_KINDS};
 pub use document::{DeviceConfig, OptionValue, ResolvedParam};
 pub use effects::{effect_spec, EffectParam, EffectSpec, EFFECTS};
 pub use error::ConfigError;
-pub(crate) use error::{suggest, suggest_path};
+pub(crate) use error::{levenshtein as edit_distance, suggest, suggest_path};
 pub use schema::{
     option_spec, spec, Air, Ambient, BurstDiskOpening, Chamber, CondensedPhase, Device, Effects, Environment,
     GasGenerator, GgHeatLoss, Grain, Gravity, IgnitionDelay, Initiators, Lid, ModelOptions, Mortar, MountCompliance,

@@ -221,6 +221,12 @@ pub enum ErrorKind {
         value: String,
         expected: String,
     },
+    /// A `# key:` one slip away from a checked key (`temprature_c`): read as free text, the
+    /// test's conditions would quietly be the device file's.
+    MisspelledMeta {
+        key: String,
+        suggestion: String,
+    },
     /// A known `# key:` given twice with different meanings possible.
     DuplicateMeta {
         key: String,
@@ -273,10 +279,19 @@ impl fmt::Display for MeasuredError {
             ErrorKind::MissingTime { found } => {
                 let hint =
                     if found.contains(';') || found.contains('\t') { " (the delimiter must be a comma)" } else { "" };
-                write!(f, "first column must be `{TIME_COLUMN}`, found `{found}`{hint}")
+                let map = if hint.is_empty() {
+                    format!("; a stand's own names are mapped with --columns, e.g. --columns {TIME_COLUMN}={found}")
+                } else {
+                    String::new()
+                };
+                write!(f, "first column must be `{TIME_COLUMN}`, found `{found}`{hint}{map}")
             }
             ErrorKind::UnknownColumn { name } => {
-                write!(f, "unknown column `{name}`; allowed: {}", CHANNELS.map(|c| c.name).join(", "))
+                write!(
+                    f,
+                    "unknown column `{name}`; allowed: {}; a stand's own name is mapped with --columns, e.g. --columns p_gg_pa={name}",
+                    CHANNELS.map(|c| c.name).join(", ")
+                )
             }
             ErrorKind::DuplicateColumn { first_column } => {
                 write!(f, "duplicate column (first given as column {first_column})")
@@ -304,6 +319,10 @@ impl fmt::Display for MeasuredError {
                 write!(f, "blank line between sample rows (allowed only at the end)")
             }
             ErrorKind::BadMeta { key, value, expected } => write!(f, "`# {key}: {value}`: expected {expected}"),
+            ErrorKind::MisspelledMeta { key, suggestion } => write!(
+                f,
+                "`# {key}:` is not a key of the format; did you mean `{suggestion}`? (as written it would be free text, and the test's condition would not be used)"
+            ),
             ErrorKind::DuplicateMeta { key, first_line } => {
                 write!(f, "`# {key}:` given twice (first at line {first_line})")
             }
@@ -362,6 +381,30 @@ fn check_meta(key: &str, value: &str) -> std::result::Result<(), String> {
         }
         _ => Ok(()),
     }
+}
+
+/// The keys whose values are checked and used (the test's conditions).
+const CHECKED_META_KEYS: [&str; 6] =
+    ["test", "temperature_c", "assembly_temperature_c", "initiators", "propellant_g", "tank_cm3"];
+
+/// The checked key a free-text key is a slip of: another case, or at most two edits from one
+/// of the long keys (8 characters or more, so that short free-text keys such as `note` or
+/// `tester` are never taken for `test`).
+fn misspelled_checked_key(key: &str) -> Option<String> {
+    if CHECKED_META_KEYS.contains(&key) {
+        return None;
+    }
+    if let Some(k) = CHECKED_META_KEYS.iter().find(|k| k.eq_ignore_ascii_case(key)) {
+        return Some(k.to_string());
+    }
+    let lower = key.to_ascii_lowercase();
+    CHECKED_META_KEYS
+        .iter()
+        .filter(|k| k.len() >= 8)
+        .map(|k| (crate::config::edit_distance(&lower, k), *k))
+        .filter(|(d, _)| *d <= 2)
+        .min()
+        .map(|(_, k)| k.to_string())
 }
 
 /// Keys whose lines are joined rather than refused when repeated.
@@ -450,6 +493,9 @@ impl MeasuredRun {
                 _ if comment.is_empty() => continue,
                 _ => ("note", comment),
             };
+            if let Some(suggestion) = misspelled_checked_key(key) {
+                return Err(p.err(n, None, ErrorKind::MisspelledMeta { key: key.into(), suggestion }));
+            }
             if let Err(expected) = check_meta(key, value) {
                 return Err(p.err(n, None, ErrorKind::BadMeta { key: key.into(), value: value.into(), expected }));
             }
@@ -897,7 +943,7 @@ fn resolve_header(p: &Parser<'_>, line: usize, names: &[&str], options: &ReadOpt
                 return Err(bad(
                     Some(cell),
                     format!(
-                        "unknown column `{name}`; allowed: {} (or their short names p_gg, p_pl, force, ... with a unit,                          `p_gg [psi]`), or name it with --columns p_gg_pa={cell}",
+                        "unknown column `{name}`; allowed: {} (or their short names p_gg, p_pl, force, ... with a unit, `p_gg [psi]`), or name it with --columns p_gg_pa={cell}",
                         CHANNELS.map(|c| c.name).join(", ")
                     ),
                 ));
@@ -1091,6 +1137,37 @@ mod tests {
         assert_eq!(f.values, [5.0, 3.0, 12000.0, 8000.0]);
         let x = run.channel("x_piston_m").unwrap();
         assert_eq!(x.times_s, [-0.002, 0.001]);
+    }
+
+    #[test]
+    fn a_slip_in_a_condition_key_is_refused_with_the_key_it_was_meant_to_be() {
+        // Broke: `# temprature_c: -40` was free text, so a -40 C firing was calibrated at 21 C
+        // without a word.
+        for (line, meant) in [
+            ("# temprature_c: -40", "temperature_c"),
+            ("# Temperature_C: -40", "temperature_c"),
+            ("# initiator: 1", "initiators"),
+            ("# propelant_g: 1.8", "propellant_g"),
+            ("# tank_cm: 250", "tank_cm3"),
+            ("# TEST: deployment", "test"),
+            ("# temperature: -40", "temperature_c"),
+        ] {
+            let e = err(&format!("{line}\ntime_s,p_gg_pa\n0,1e6\n"));
+            assert_at(&e, 1, None);
+            assert!(e.to_string().contains(&format!("did you mean `{meant}`?")), "{line}: {e}");
+        }
+        // Free-text keys stay free text, short ones included.
+        for line in ["# note: x", "# tester: A. N. Other", "# rig: B3", "# operator: lab", "# stand: tank 2"] {
+            assert!(MeasuredRun::parse(&format!("{line}\ntime_s,p_gg_pa\n0,1e6\n"), "shot.csv").is_ok(), "{line}");
+        }
+    }
+
+    #[test]
+    fn a_stands_own_column_names_are_pointed_to_the_column_map() {
+        let e = err("Time,PT-101\n0,1e6\n").to_string();
+        assert!(e.contains("mapped with --columns, e.g. --columns time_s=Time"), "{e}");
+        let e = err("time_s,PT-101\n0,1e6\n").to_string();
+        assert!(e.contains("--columns p_gg_pa=PT-101"), "{e}");
     }
 
     #[test]

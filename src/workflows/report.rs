@@ -165,6 +165,10 @@ fn read_scalars(r: &ArchiveReader, group: &str) -> Result<Vec<Entry>, ArchiveErr
 
 /// Half-width, in samples, of the window the measured peak is fitted over.
 pub const PEAK_FIT_HALF_WIDTH: usize = 15;
+/// The parabola's residual RMS may reach this many noise sigmas before the maximum is taken
+/// as not smooth: for white noise the RMS of 28 residuals lies within 1 +- 0.14 sigma, so 2
+/// is far outside chance and far below a step's residuals.
+pub const PEAK_FIT_MAX_RESIDUAL: f64 = 2.0;
 
 /// The noise sigma of a sampled curve estimated from the data: the median absolute second
 /// difference y[i+1] - 2 y[i] + y[i-1] over 0.6745 sqrt 6 (for white noise its sigma is
@@ -218,6 +222,19 @@ pub fn fitted_peak(times_s: &[f64], values: &[f64]) -> Option<(f64, Option<f64>)
     let u_vertex = -b / (2.0 * c);
     let (u_lo, u_hi) = ((times_s[lo] - t0) / span, (times_s[hi - 1] - t0) / span);
     if !(c < 0.0 && u_vertex >= u_lo && u_vertex <= u_hi) {
+        return Some((raw, None));
+    }
+    // A parabola is the shape of a smooth maximum only: across a kink or a step (the mount
+    // load at the pin break) it leaves residuals far above the noise and its vertex is no peak
+    // of the curve. Then the largest sample is the better estimate.
+    let rss: f64 = (lo..hi)
+        .map(|i| {
+            let u = (times_s[i] - t0) / span;
+            (values[i] - (a + b * u + c * u * u)).powi(2)
+        })
+        .sum();
+    let residual_rms = (rss / (hi - lo - 3) as f64).sqrt();
+    if residual_rms > PEAK_FIT_MAX_RESIDUAL * sigma {
         return Some((raw, None));
     }
     let peak = a - b * b / (4.0 * c);
@@ -609,7 +626,7 @@ fn sections(c: &Contents) -> Vec<(String, String, Table)> {
                             unit.to_string(),
                             opt_num(r.simulated, k),
                             match (r.measured, r.measured_se) {
-                                (Some(v), Some(se)) if se > 0.0 => format!("{} ± {}", fmt_num(v / k), fmt_num(se / k)),
+                                (Some(v), Some(se)) if se > 0.0 => format!("{} ± {}", fmt_num(v * k), fmt_num(se * k)),
                                 _ => opt_num(r.measured, k),
                             },
                             opt_pct(r.diff_percent),
@@ -1050,5 +1067,19 @@ mod tests {
         // (The sigma estimate of a noise-free curve is its curvature times dt^2: small, not 0.)
         assert!((peak - 1.0).abs() < 1e-9 && se.unwrap() < 1e-4, "{peak} ± {se:?}");
         assert!(clean.iter().copied().fold(f64::MIN, f64::max) < 1.0 - 1e-6, "the samples miss the vertex");
+    }
+
+    #[test]
+    fn a_peak_at_a_step_is_its_largest_sample_not_a_parabolas_vertex() {
+        // Broke: the mount load of a run's own export, which rises to the pin break and drops
+        // there, was "fitted" 6.4 % above its largest sample by a parabola across the step.
+        let times: Vec<f64> = (0..400).map(|k| k as f64 * 1e-5).collect();
+        let load: Vec<f64> = times
+            .iter()
+            .map(|t| if *t <= 2e-3 { 5e3 + 4e6 * t + 1e8 * t * t } else { 6e3 + 1e6 * (t - 2e-3) })
+            .collect();
+        let raw = load.iter().copied().fold(f64::MIN, f64::max);
+        let (peak, se) = fitted_peak(&times, &load).unwrap();
+        assert_eq!((peak, se), (raw, None));
     }
 }

@@ -42,7 +42,11 @@ pub fn summary_text(r: &DiscrepancyResult) -> String {
     );
     for m in r.candidates.iter().chain(&r.second_round) {
         let name = m.effects.join(" + ");
+        let outcome = m.outcome();
         match (&m.gain, &m.failure) {
+            (Some(g), None) if !outcome.has_parameters() => {
+                let _ = writeln!(s, "  {name:<40} gain {:>10.1}   {}", g.gain, outcome.describe());
+            }
             (Some(g), _) => {
                 let params: Vec<String> = m
                     .effects

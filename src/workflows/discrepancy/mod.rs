@@ -115,6 +115,50 @@ pub struct Value {
     pub standard_error: Option<f64>,
 }
 
+/// How a candidate's fit ended ([`ModelFit::outcome`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FitOutcome {
+    /// Lower chi2 than the model it extends (significant or not: the gain says).
+    Improved,
+    /// The same chi2: the effect is absent, or the fit never left its start.
+    NoImprovement,
+    /// Higher chi2 than the model it extends, which the effect nearly off would match: the fit
+    /// failed to find that minimum.
+    WorseThanBaseline { delta_chi2: f64 },
+    /// The fit did not end (the model could not be run, or the optimiser gave up).
+    Failed,
+}
+
+impl FitOutcome {
+    /// Whether its parameters are a result worth a value and an uncertainty.
+    pub fn has_parameters(&self) -> bool {
+        matches!(self, FitOutcome::Improved)
+    }
+
+    /// The outcome's name in discrepancy.json.
+    pub fn name(&self) -> &'static str {
+        match self {
+            FitOutcome::Improved => "improved",
+            FitOutcome::NoImprovement => "no improvement",
+            FitOutcome::WorseThanBaseline { .. } => "worse than the baseline",
+            FitOutcome::Failed => "failed",
+        }
+    }
+
+    /// What the terminal and the report say instead of parameters.
+    pub fn describe(&self) -> String {
+        match self {
+            FitOutcome::Improved => String::new(),
+            FitOutcome::NoImprovement => "no improvement: the effect is absent or the fit did not move".into(),
+            FitOutcome::WorseThanBaseline { delta_chi2 } => format!(
+                "no improvement: the fit ended {:.3} in chi2 above the model it extends, which the effect nearly off would match (a failed fit, not an effect)",
+                -delta_chi2
+            ),
+            FitOutcome::Failed => "fit failed".into(),
+        }
+    }
+}
+
 /// One model fitted to the test: the baseline, or the baseline with effects.
 #[derive(Debug, Clone)]
 pub struct ModelFit {
@@ -142,6 +186,19 @@ impl ModelFit {
                 })
                 .collect()
         })
+    }
+
+    /// How a candidate's fit ended against the model it extends. The baseline (no gain) and
+    /// any fit that lowered chi2 is `Improved`; a fit that did not lower it is no improvement,
+    /// and one that ended above it a failed fit: its parameters stand for no effect, so
+    /// they are reported without values or uncertainties (docs/model-gap.md).
+    pub fn outcome(&self) -> FitOutcome {
+        match (&self.failure, &self.gain) {
+            (Some(_), _) => FitOutcome::Failed,
+            (None, Some(g)) if g.delta_chi2 < 0.0 => FitOutcome::WorseThanBaseline { delta_chi2: g.delta_chi2 },
+            (None, Some(g)) if g.delta_chi2 == 0.0 => FitOutcome::NoImprovement,
+            _ => FitOutcome::Improved,
+        }
     }
 
     /// The parameters of one effect.

@@ -83,9 +83,12 @@ fn rms_by_channel(m: &ModelFit) -> Json {
 }
 
 fn model_json(m: &ModelFit) -> Json {
-    let (params, errors) = values_json(&m.values());
+    let outcome = m.outcome();
+    // No improvement: the fitted numbers stand for no effect, so none is reported.
+    let (params, errors) = if outcome.has_parameters() { values_json(&m.values()) } else { (Json::Null, Json::Null) };
     json!({
         "effects": m.effects,
+        "outcome": outcome.name(),
         "criterion": m.gain.map_or(Json::Null, |g| json!({
             "gain": g.gain, "delta_chi2": g.delta_chi2, "delta_chi2_effective": g.delta_chi2_eff,
             "effective_samples": g.n_eff, "parameters_added": g.k_extra,
@@ -481,7 +484,20 @@ pub fn report_html(r: &DiscrepancyResult, overlay_svg: &str, residual_svg: &str)
             .map(|d| format!("{} {:.2}", d.channel, d.whole.rms_sigma))
             .collect::<Vec<_>>()
             .join(", ");
+        let outcome = m.outcome();
         match (&m.gain, &m.failure) {
+            (Some(g), None) if !outcome.has_parameters() => {
+                let _ = writeln!(
+                    h,
+                    "<tr><td class=\"l\">{}</td><td>{:.1}</td><td>{:.1}</td><td>{:.0}</td><td class=\"l\">{}</td><td class=\"l\">{}</td></tr>",
+                    esc(&m.effects.join(" + ")),
+                    g.gain,
+                    g.delta_chi2_eff,
+                    g.n_eff,
+                    esc(&outcome.describe()),
+                    esc(&rms)
+                );
+            }
             (Some(g), _) => {
                 let _ = writeln!(
                     h,
@@ -553,6 +569,50 @@ pub fn write_outputs(r: &DiscrepancyResult, dir: &Path, provenance: &Json) -> Re
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn candidate(delta_chi2: f64, failure: Option<&str>) -> ModelFit {
+        ModelFit {
+            effects: vec!["seal_blowby".into()],
+            fit: None,
+            diagnosis: Vec::new(),
+            gain: Some(super::super::criterion::Gain {
+                delta_chi2,
+                delta_chi2_eff: delta_chi2,
+                n_eff: 1000.0,
+                k_extra: 1,
+                gain: delta_chi2 - 1000f64.ln(),
+            }),
+            failure: failure.map(String::from),
+        }
+    }
+
+    #[test]
+    fn a_candidate_that_does_not_lower_chi2_is_no_improvement_and_carries_no_parameter() {
+        use super::super::FitOutcome;
+        // Broke: a clean control's seal blow-by at delta chi2 -2.35 was reported as
+        // "A_leak = 3.09e-7 +- 5.48e-8 m2", a 5.6 sigma leak that does not exist.
+        let worse = candidate(-2.35, None);
+        assert_eq!(worse.outcome(), FitOutcome::WorseThanBaseline { delta_chi2: -2.35 });
+        assert!(worse.outcome().describe().contains("2.350 in chi2 above the model it extends"));
+        let j = model_json(&worse);
+        assert_eq!(j["outcome"], "worse than the baseline");
+        assert!(j["parameters"].is_null() && j["uncertainties"].is_null(), "{j}");
+        assert!(j["criterion"]["delta_chi2"].as_f64().unwrap() < 0.0, "the numbers that show it stay");
+
+        let same = candidate(0.0, None);
+        assert_eq!(same.outcome(), FitOutcome::NoImprovement);
+        assert!(model_json(&same)["parameters"].is_null());
+
+        let better = candidate(5.0, None);
+        assert_eq!(better.outcome(), FitOutcome::Improved);
+        let j = model_json(&better);
+        assert_eq!(j["outcome"], "improved");
+        assert!(j["parameters"].is_object() && j["uncertainties"].is_object(), "{j}");
+
+        let failed = candidate(5.0, Some("the model cannot be run"));
+        assert_eq!(failed.outcome(), FitOutcome::Failed);
+        assert!(model_json(&failed)["parameters"].is_null());
+    }
 
     #[test]
     fn a_residual_is_drawn_binned_over_faint_samples_and_clipped_to_the_axes() {
