@@ -44,17 +44,19 @@ pub fn summary_text(r: &DiscrepancyResult) -> String {
         let name = m.effects.join(" + ");
         let outcome = m.outcome();
         match (&m.gain, &m.failure) {
-            (Some(g), None) if !outcome.has_parameters() => {
-                let _ = writeln!(s, "  {name:<40} gain {:>10.1}   {}", g.gain, outcome.describe());
-            }
             (Some(g), _) => {
-                let params: Vec<String> = m
-                    .effects
-                    .iter()
-                    .flat_map(|e| m.effect_values(e))
-                    .map(|v| format!("{} = {}", v.path.rsplit('.').next().unwrap_or(""), fmt_value(&v)))
-                    .collect();
-                let _ = writeln!(s, "  {name:<40} gain {:>10.1}   {}", g.gain, params.join(", "));
+                // No improvement: what happened instead of numbers that would suggest an effect.
+                let what = if outcome.has_parameters() {
+                    m.effects
+                        .iter()
+                        .flat_map(|e| m.effect_values(e))
+                        .map(|v| format!("{} = {}", v.path.rsplit('.').next().unwrap_or(""), fmt_value(&v)))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                } else {
+                    outcome.describe()
+                };
+                let _ = writeln!(s, "  {name:<40} gain {:>10.1}   {what}", g.gain);
             }
             (None, Some(f)) => {
                 let _ = writeln!(s, "  {name:<40} fit failed: {f}");

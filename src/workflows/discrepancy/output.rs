@@ -486,27 +486,20 @@ pub fn report_html(r: &DiscrepancyResult, overlay_svg: &str, residual_svg: &str)
             .join(", ");
         let outcome = m.outcome();
         match (&m.gain, &m.failure) {
-            (Some(g), None) if !outcome.has_parameters() => {
-                let _ = writeln!(
-                    h,
-                    "<tr><td class=\"l\">{}</td><td>{:.1}</td><td>{:.1}</td><td>{:.0}</td><td class=\"l\">{}</td><td class=\"l\">{}</td></tr>",
-                    esc(&m.effects.join(" + ")),
-                    g.gain,
-                    g.delta_chi2_eff,
-                    g.n_eff,
-                    esc(&outcome.describe()),
-                    esc(&rms)
-                );
-            }
             (Some(g), _) => {
+                // No improvement: what happened instead of numbers that would suggest an effect.
+                let cell = if outcome.has_parameters() {
+                    esc(&params).replace("&lt;br&gt;", "<br>")
+                } else {
+                    esc(&outcome.describe())
+                };
                 let _ = writeln!(
                     h,
-                    "<tr><td class=\"l\">{}</td><td>{:.1}</td><td>{:.1}</td><td>{:.0}</td><td class=\"l\">{}</td><td class=\"l\">{}</td></tr>",
+                    "<tr><td class=\"l\">{}</td><td>{:.1}</td><td>{:.1}</td><td>{:.0}</td><td class=\"l\">{cell}</td><td class=\"l\">{}</td></tr>",
                     esc(&m.effects.join(" + ")),
                     g.gain,
                     g.delta_chi2_eff,
                     g.n_eff,
-                    esc(&params).replace("&lt;br&gt;", "<br>"),
                     esc(&rms)
                 );
             }
