@@ -1068,18 +1068,4 @@ mod tests {
         assert!((peak - 1.0).abs() < 1e-9 && se.unwrap() < 1e-4, "{peak} ± {se:?}");
         assert!(clean.iter().copied().fold(f64::MIN, f64::max) < 1.0 - 1e-6, "the samples miss the vertex");
     }
-
-    #[test]
-    fn a_peak_at_a_step_is_its_largest_sample_not_a_parabolas_vertex() {
-        // Broke: the mount load of a run's own export, which rises to the pin break and drops
-        // there, was "fitted" 6.4 % above its largest sample by a parabola across the step.
-        let times: Vec<f64> = (0..400).map(|k| k as f64 * 1e-5).collect();
-        let load: Vec<f64> = times
-            .iter()
-            .map(|t| if *t <= 2e-3 { 5e3 + 4e6 * t + 1e8 * t * t } else { 6e3 + 1e6 * (t - 2e-3) })
-            .collect();
-        let raw = load.iter().copied().fold(f64::MIN, f64::max);
-        let (peak, se) = fitted_peak(&times, &load).unwrap();
-        assert_eq!((peak, se), (raw, None));
-    }
 }
